@@ -1,0 +1,152 @@
+"""The model object shared by every robot model: named CasADi Functions.
+
+A model is built from symbolic expressions of M(q), C(q, dq), G(q) and f(dq); this module
+turns them into Functions with named inputs and outputs, adds forward dynamics (solved by
+an unrolled LDL^T factorisation, never a symbolic inverse) and inverse dynamics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import casadi as ca
+
+from symtdc.errors import ParameterError
+from symtdc.layout import Layout
+from symtdc.params import arm_layout
+
+Friction = Literal["sign", "tanh"]
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A robot model as CasADi Functions of (q, dq, tau, theta).
+
+    Attributes
+    ----------
+    name
+        ``"printed"`` or ``"lagrange"``.
+    n
+        Number of joints.
+    friction
+        ``"sign"`` (f = Fc sign(dq) + Fv dq) or ``"tanh"`` (Fc tanh(dq / v_s) + Fv dq).
+    friction_velocity
+        v_s of the smooth friction (rad/s); unused for ``"sign"``.
+    M, C, G, f, fd, id
+        ``M(q, theta)``, ``C(q, dq, theta)``, ``G(q, theta)``, ``f(dq, theta)``,
+        forward dynamics ``fd(q, dq, tau, theta) -> ddq`` and inverse dynamics
+        ``id(q, dq, ddq, theta) -> tau``.
+    energy
+        ``energy(q, dq, theta) -> (T, V)`` where the model comes from energies, else None.
+    """
+
+    name: str
+    n: int
+    friction: Friction
+    friction_velocity: float
+    M: ca.Function
+    C: ca.Function
+    G: ca.Function
+    f: ca.Function
+    fd: ca.Function
+    id: ca.Function
+    energy: ca.Function | None = None
+
+    @property
+    def theta_layout(self) -> Layout:
+        """Layout of the physical parameter vector theta."""
+        return arm_layout(self.n)
+
+
+def friction_expr(
+    dq: ca.SX, Fc: ca.SX, Fv: ca.SX, kind: Friction, velocity: float
+) -> ca.SX:
+    """Friction torque f(dq).
+
+    ``"sign"`` is the paper's f = Fc sign(dq) (plus Fv dq). ``"tanh"`` replaces sign by
+    tanh(dq / v_s), a smooth stand-in for variable-step integrators (docs/simulation.md).
+    """
+    if kind == "sign":
+        return Fc * ca.sign(dq) + Fv * dq
+    if kind == "tanh":
+        if not velocity > 0:
+            raise ParameterError(f"friction_velocity: must be > 0 for tanh friction, got {velocity}")
+        return Fc * ca.tanh(dq / velocity) + Fv * dq
+    raise ParameterError(f"friction: expected 'sign' or 'tanh', got {kind!r}")
+
+
+def ldl_solve(A: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve A x = b for symmetric positive definite A by an unrolled LDL^T.
+
+    The expression graph grows as n^3 / 6 operations, instead of the combinatorial growth
+    of a symbolic inverse, so forward dynamics stay cheap for n = 6 and beyond.
+    """
+    n = A.shape[0]
+    L: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]
+    D: list[ca.SX] = [ca.SX(0)] * n
+    for j in range(n):
+        D[j] = A[j, j] - sum((L[j][k] ** 2 * D[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            acc = A[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
+            L[i][j] = acc / D[j]
+    y: list[ca.SX] = [ca.SX(0)] * n
+    for i in range(n):
+        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x: list[ca.SX] = [ca.SX(0)] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)
+
+
+def assemble(
+    name: str,
+    q: ca.SX,
+    dq: ca.SX,
+    theta: ca.SX,
+    M: ca.SX,
+    C: ca.SX,
+    G: ca.SX,
+    f: ca.SX,
+    friction: Friction,
+    friction_velocity: float,
+    energy: tuple[ca.SX, ca.SX] | None = None,
+) -> RobotModel:
+    """Wrap symbolic M, C, G, f (in symbols q, dq, theta) into a :class:`RobotModel`."""
+    n = q.shape[0]
+    tau = ca.SX.sym("tau", n)
+    ddq = ca.SX.sym("ddq", n)
+    rhs = tau - ca.mtimes(C, dq) - G - f
+    fd_expr = ldl_solve(M, rhs)
+    tau_expr = ca.mtimes(M, ddq) + ca.mtimes(C, dq) + G + f
+    pre = f"{name}_"
+    en = None
+    if energy is not None:
+        en = ca.Function(pre + "energy", [q, dq, theta], list(energy), ["q", "dq", "theta"], ["T", "V"])
+    return RobotModel(
+        name=name,
+        n=n,
+        friction=friction,
+        friction_velocity=float(friction_velocity),
+        M=ca.Function(pre + "M", [q, theta], [M], ["q", "theta"], ["M"]),
+        C=ca.Function(pre + "C", [q, dq, theta], [C], ["q", "dq", "theta"], ["C"]),
+        G=ca.Function(pre + "G", [q, theta], [G], ["q", "theta"], ["G"]),
+        f=ca.Function(pre + "f", [dq, theta], [f], ["dq", "theta"], ["f"]),
+        fd=ca.Function(
+            pre + "fd", [q, dq, tau, theta], [fd_expr], ["q", "dq", "tau", "theta"], ["ddq"]
+        ),
+        id=ca.Function(
+            pre + "id", [q, dq, ddq, theta], [tau_expr], ["q", "dq", "ddq", "theta"], ["tau"]
+        ),
+        energy=en,
+    )
+
+
+def symbols(n: int) -> tuple[ca.SX, ca.SX, ca.SX, dict[str, ca.SX]]:
+    """Fresh symbols q, dq, theta and the named blocks of theta."""
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    lay = arm_layout(n)
+    theta = ca.SX.sym("theta", lay.size)
+    blocks = {name: theta[lay.slice(name)] for name in lay.names}
+    return q, dq, theta, blocks

@@ -1,0 +1,196 @@
+"""Model checks over a sampled box of states, and entry-by-entry model comparison.
+
+Checks (each relative to the size of the terms involved):
+
+* M symmetric and positive definite;
+* Mdot - 2C skew-symmetric (Mdot = sum_k dM/dq_k dq_k, built symbolically);
+* power balance: d/dt(1/2 dq^T M dq) = dq^T (tau - G - f) along the forward dynamics,
+  i.e. Coriolis forces do no work and fd solves M ddq = tau - C dq - G - f;
+* G conservative: dG/dq symmetric, so a potential energy with gradient G exists.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+import numpy as np
+
+from symtdc.errors import DimensionError
+from symtdc.models.base import RobotModel
+from symtdc.params import ArmParams
+
+#: Relative tolerance of every identity. The expressions are evaluated in double
+#: precision with O(10^2) operations, so rounding stays below ~1e-13 of their scale.
+RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Box:
+    """Sampling box: |q_i| <= q_max (rad), |dq_i| <= dq_max (rad/s), |tau_i| <= tau_max (N m)."""
+
+    q_max: float = np.pi
+    dq_max: float = 10.0
+    tau_max: float = 20.0
+    samples: int = 256
+    seed: int = 0
+
+    def draw(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Samples q, dq, tau, each of shape (n, samples)."""
+        rng = np.random.default_rng(self.seed)
+        shape = (n, self.samples)
+        return (
+            rng.uniform(-self.q_max, self.q_max, shape),
+            rng.uniform(-self.dq_max, self.dq_max, shape),
+            rng.uniform(-self.tau_max, self.tau_max, shape),
+        )
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """Outcome of one property check: worst relative violation against its tolerance."""
+
+    name: str
+    passed: bool
+    worst: float
+    tolerance: float
+    detail: str
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-JSON view."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class EntryDifference:
+    """One matrix or vector entry where two models disagree (1-based paper indices)."""
+
+    entry: str
+    max_abs_diff: float
+    max_rel_diff: float
+    fraction_of_samples: float
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-JSON view."""
+        return asdict(self)
+
+
+def _stack(mapped: ca.DM, samples: int) -> np.ndarray:
+    """(rows, samples*cols) output of ``Function.map`` -> (samples, rows, cols) array."""
+    arr = np.asarray(mapped)
+    rows = arr.shape[0]
+    return arr.reshape(rows, samples, -1).transpose(1, 0, 2)
+
+
+def _symbolic_terms(model: RobotModel) -> ca.Function:
+    n = model.n
+    q, dq, tau = ca.SX.sym("q", n), ca.SX.sym("dq", n), ca.SX.sym("tau", n)
+    theta = ca.SX.sym("theta", model.theta_layout.size)
+    M = model.M(q, theta)
+    C = model.C(q, dq, theta)
+    G = model.G(q, theta)
+    f = model.f(dq, theta)
+    Mdot = ca.jtimes(M, q, dq)
+    ddq = model.fd(q, dq, tau, theta)
+    dK = ca.dot(dq, ca.mtimes(M, ddq)) + 0.5 * ca.dot(dq, ca.mtimes(Mdot, dq))
+    work = ca.dot(dq, tau - G - f)
+    scale_p = ca.fabs(ca.dot(dq, tau)) + ca.fabs(ca.dot(dq, G)) + ca.fabs(ca.dot(dq, f)) + ca.fabs(
+        0.5 * ca.dot(dq, ca.mtimes(Mdot, dq))
+    )
+    dG = ca.jacobian(G, q)
+    return ca.Function(
+        "terms",
+        [q, dq, tau, theta],
+        [M, Mdot - 2 * C, dK - work, scale_p, dG, Mdot, C],
+        ["q", "dq", "tau", "theta"],
+        ["M", "N", "power_residual", "power_scale", "dG", "Mdot", "C"],
+    )
+
+
+def check_properties(model: RobotModel, params: ArmParams, box: Box | None = None) -> list[CheckResult]:
+    """Run the four property checks of the module docstring over ``box``.
+
+    Returns
+    -------
+    list of CheckResult
+        One per check, in the order M symmetric, M positive definite, skew, power
+        balance, G conservative.
+    """
+    if params.n != model.n:
+        raise DimensionError(f"params: model {model.name!r} has {model.n} joints, params have {params.n}")
+    box = box or Box()
+    qs, dqs, taus = box.draw(model.n)
+    out = _symbolic_terms(model).map(box.samples)(qs, dqs, taus, params.pack())
+    Ms, Ns, dGs, Mdots, Cs = (_stack(out[i], box.samples) for i in (0, 1, 4, 5, 6))
+    res_p = np.abs(np.asarray(out[2]).ravel())
+    scale_p = np.asarray(out[3]).ravel() + 1e-300
+
+    m_norm = np.abs(Ms).max(axis=(1, 2))
+    sym = np.abs(Ms - Ms.transpose(0, 2, 1)).max(axis=(1, 2)) / m_norm
+    eig_min = np.array([np.linalg.eigvalsh(0.5 * (m + m.T))[0] for m in Ms]) / m_norm
+    skew_scale = np.abs(Mdots).max(axis=(1, 2)) + 2 * np.abs(Cs).max(axis=(1, 2)) + 1e-300
+    skew = np.abs(Ns + Ns.transpose(0, 2, 1)).max(axis=(1, 2)) / skew_scale
+    power = res_p / scale_p
+    g_scale = np.abs(dGs).max(axis=(1, 2)) + 1e-300
+    curl = np.abs(dGs - dGs.transpose(0, 2, 1)).max(axis=(1, 2)) / g_scale
+
+    def worst_at(vals: np.ndarray) -> str:
+        k = int(np.argmax(vals))
+        return f"worst at q={np.round(qs[:, k], 4).tolist()}, dq={np.round(dqs[:, k], 4).tolist()}"
+
+    k_pd = int(np.argmin(eig_min))
+    return [
+        CheckResult("M symmetric", bool(sym.max() <= RTOL), float(sym.max()), RTOL,
+                    "max |M - M^T| / max|M|; " + worst_at(sym)),
+        CheckResult("M positive definite", bool(eig_min.min() > RTOL), float(eig_min.min()), RTOL,
+                    "min eigenvalue / max|M| (must exceed the tolerance); "
+                    f"worst at q={np.round(qs[:, k_pd], 4).tolist()}"),
+        CheckResult("Mdot - 2C skew-symmetric", bool(skew.max() <= RTOL), float(skew.max()), RTOL,
+                    "max |N + N^T| / (max|Mdot| + 2 max|C|); " + worst_at(skew)),
+        CheckResult("power balance", bool(power.max() <= RTOL), float(power.max()), RTOL,
+                    "|d/dt(dq^T M dq / 2) - dq^T (tau - G - f)| / sum of |terms|; " + worst_at(power)),
+        CheckResult("G conservative", bool(curl.max() <= RTOL), float(curl.max()), RTOL,
+                    "max |dG/dq - (dG/dq)^T| / max|dG/dq|; " + worst_at(curl)),
+    ]
+
+
+def compare_models(
+    a: RobotModel, b: RobotModel, params: ArmParams, box: Box | None = None, rtol: float = RTOL
+) -> list[EntryDifference]:
+    """Compare M, C, G and f of two models entry by entry over ``box``.
+
+    An entry differs when, at some sample, |a - b| exceeds ``rtol`` times the largest
+    magnitude either model gives that entry anywhere in the box (plus 1e-300).
+
+    Returns
+    -------
+    list of EntryDifference
+        Only the differing entries, named like the paper (``M12``, ``C12``, ``G1``).
+    """
+    if a.n != b.n:
+        raise DimensionError(f"models: {a.name!r} has {a.n} joints, {b.name!r} has {b.n}")
+    box = box or Box()
+    qs, dqs, _ = box.draw(a.n)
+    th = params.pack()
+    diffs: list[EntryDifference] = []
+    for sym in ("M", "C", "G", "f"):
+        fa, fb = getattr(a, sym), getattr(b, sym)
+        args = {"M": (qs, th), "G": (qs, th), "C": (qs, dqs, th), "f": (dqs, th)}[sym]
+        va = np.asarray(fa.map(box.samples)(*args))
+        vb = np.asarray(fb.map(box.samples)(*args))
+        rows = fa.size1_out(0)
+        cols = fa.size2_out(0)
+        va = va.reshape(rows, box.samples, cols)
+        vb = vb.reshape(rows, box.samples, cols)
+        for i in range(rows):
+            for j in range(cols):
+                x, y = va[i, :, j], vb[i, :, j]
+                scale = max(np.abs(x).max(), np.abs(y).max()) + 1e-300
+                d = np.abs(x - y)
+                bad = d > rtol * scale
+                if bad.any():
+                    name = f"{sym}{i + 1}{j + 1}" if cols > 1 else f"{sym}{i + 1}"
+                    diffs.append(
+                        EntryDifference(name, float(d.max()), float(d.max() / scale), float(bad.mean()))
+                    )
+    return diffs
