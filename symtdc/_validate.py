@@ -74,7 +74,9 @@ def diagonal(name: str, value: object, *, positive_definite: bool = True) -> Vec
     arr = _as_array(name, value)
     if arr.ndim == 2:
         if arr.shape[0] != arr.shape[1]:
-            raise DimensionError(f"{name}: expected a square diagonal matrix, got shape {arr.shape}")
+            raise DimensionError(
+                f"{name}: expected a square diagonal matrix, got shape {arr.shape}"
+            )
         off = arr - np.diag(np.diag(arr))
         if np.any(off != 0.0):
             raise ParameterError(
@@ -85,7 +87,7 @@ def diagonal(name: str, value: object, *, positive_definite: bool = True) -> Vec
     try:
         return vector(name, arr, sign=sign)
     except ParameterError as exc:
-        if positive_definite and "must be" in str(exc):
+        if positive_definite and "must be >" in str(exc):
             raise ParameterError(
                 f"{name}: must be positive definite (all diagonal entries > 0), "
                 f"got diagonal {arr.tolist()}"
@@ -115,7 +117,8 @@ def positive_int(name: str, value: object) -> int:
 
 
 def _check_sign(name: str, arr: np.ndarray, sign: str) -> None:
+    shown = arr.tolist()[0] if arr.size == 1 else arr.tolist()
     if sign == "positive" and np.any(arr <= 0):
-        raise ParameterError(f"{name}: values must be > 0, got {arr.tolist()}")
+        raise ParameterError(f"{name}: must be > 0, got {shown}")
     if sign == "nonnegative" and np.any(arr < 0):
-        raise ParameterError(f"{name}: values must be >= 0, got {arr.tolist()}")
+        raise ParameterError(f"{name}: must be >= 0, got {shown}")

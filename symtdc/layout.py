@@ -43,9 +43,7 @@ class Field:
         """Flat, 1-based names of the entries: ``KP_1`` or ``tau_hist_2_1``."""
         if self.cols == 1:
             return [f"{self.name}_{i + 1}" for i in range(self.rows)]
-        return [
-            f"{self.name}_{i + 1}_{k + 1}" for k in range(self.cols) for i in range(self.rows)
-        ]
+        return [f"{self.name}_{i + 1}_{k + 1}" for k in range(self.cols) for i in range(self.rows)]
 
 
 @dataclass(frozen=True)

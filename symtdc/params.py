@@ -44,7 +44,7 @@ class ArmParams:
     m: Vector
     l: Vector
     lc: Vector | None = None
-    I: Vector | None = None  # noqa: E741 - the paper's symbol
+    I: Vector | None = None
     g: float = 9.8
     Fc: Vector | None = None
     Fv: Vector | None = None
@@ -96,7 +96,9 @@ class ArmParams:
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
-        return {k: (list(x) if isinstance(x, tuple) else x) for k, x in dataclasses.asdict(self).items()}
+        return {
+            k: (list(x) if isinstance(x, tuple) else x) for k, x in dataclasses.asdict(self).items()
+        }
 
 
 def arm_layout(n: int) -> Layout:

@@ -59,9 +59,7 @@ class RobotModel:
         return arm_layout(self.n)
 
 
-def friction_expr(
-    dq: ca.SX, Fc: ca.SX, Fv: ca.SX, kind: Friction, velocity: float
-) -> ca.SX:
+def friction_expr(dq: ca.SX, Fc: ca.SX, Fv: ca.SX, kind: Friction, velocity: float) -> ca.SX:
     """Friction torque f(dq).
 
     ``"sign"`` is the paper's f = Fc sign(dq) (plus Fv dq). ``"tanh"`` replaces sign by
@@ -71,7 +69,9 @@ def friction_expr(
         return Fc * ca.sign(dq) + Fv * dq
     if kind == "tanh":
         if not velocity > 0:
-            raise ParameterError(f"friction_velocity: must be > 0 for tanh friction, got {velocity}")
+            raise ParameterError(
+                f"friction_velocity: must be > 0 for tanh friction, got {velocity}"
+            )
         return Fc * ca.tanh(dq / velocity) + Fv * dq
     raise ParameterError(f"friction: expected 'sign' or 'tanh', got {kind!r}")
 
@@ -122,7 +122,9 @@ def assemble(
     pre = f"{name}_"
     en = None
     if energy is not None:
-        en = ca.Function(pre + "energy", [q, dq, theta], list(energy), ["q", "dq", "theta"], ["T", "V"])
+        en = ca.Function(
+            pre + "energy", [q, dq, theta], list(energy), ["q", "dq", "theta"], ["T", "V"]
+        )
     return RobotModel(
         name=name,
         n=n,

@@ -94,8 +94,11 @@ def _symbolic_terms(model: RobotModel) -> ca.Function:
     ddq = model.fd(q, dq, tau, theta)
     dK = ca.dot(dq, ca.mtimes(M, ddq)) + 0.5 * ca.dot(dq, ca.mtimes(Mdot, dq))
     work = ca.dot(dq, tau - G - f)
-    scale_p = ca.fabs(ca.dot(dq, tau)) + ca.fabs(ca.dot(dq, G)) + ca.fabs(ca.dot(dq, f)) + ca.fabs(
-        0.5 * ca.dot(dq, ca.mtimes(Mdot, dq))
+    scale_p = (
+        ca.fabs(ca.dot(dq, tau))
+        + ca.fabs(ca.dot(dq, G))
+        + ca.fabs(ca.dot(dq, f))
+        + ca.fabs(0.5 * ca.dot(dq, ca.mtimes(Mdot, dq)))
     )
     dG = ca.jacobian(G, q)
     return ca.Function(
@@ -107,7 +110,9 @@ def _symbolic_terms(model: RobotModel) -> ca.Function:
     )
 
 
-def check_properties(model: RobotModel, params: ArmParams, box: Box | None = None) -> list[CheckResult]:
+def check_properties(
+    model: RobotModel, params: ArmParams, box: Box | None = None
+) -> list[CheckResult]:
     """Run the four property checks of the module docstring over ``box``.
 
     Returns
@@ -117,7 +122,9 @@ def check_properties(model: RobotModel, params: ArmParams, box: Box | None = Non
         balance, G conservative.
     """
     if params.n != model.n:
-        raise DimensionError(f"params: model {model.name!r} has {model.n} joints, params have {params.n}")
+        raise DimensionError(
+            f"params: model {model.name!r} has {model.n} joints, params have {params.n}"
+        )
     box = box or Box()
     qs, dqs, taus = box.draw(model.n)
     out = _symbolic_terms(model).map(box.samples)(qs, dqs, taus, params.pack())
@@ -140,17 +147,42 @@ def check_properties(model: RobotModel, params: ArmParams, box: Box | None = Non
 
     k_pd = int(np.argmin(eig_min))
     return [
-        CheckResult("M symmetric", bool(sym.max() <= RTOL), float(sym.max()), RTOL,
-                    "max |M - M^T| / max|M|; " + worst_at(sym)),
-        CheckResult("M positive definite", bool(eig_min.min() > RTOL), float(eig_min.min()), RTOL,
-                    "min eigenvalue / max|M| (must exceed the tolerance); "
-                    f"worst at q={np.round(qs[:, k_pd], 4).tolist()}"),
-        CheckResult("Mdot - 2C skew-symmetric", bool(skew.max() <= RTOL), float(skew.max()), RTOL,
-                    "max |N + N^T| / (max|Mdot| + 2 max|C|); " + worst_at(skew)),
-        CheckResult("power balance", bool(power.max() <= RTOL), float(power.max()), RTOL,
-                    "|d/dt(dq^T M dq / 2) - dq^T (tau - G - f)| / sum of |terms|; " + worst_at(power)),
-        CheckResult("G conservative", bool(curl.max() <= RTOL), float(curl.max()), RTOL,
-                    "max |dG/dq - (dG/dq)^T| / max|dG/dq|; " + worst_at(curl)),
+        CheckResult(
+            "M symmetric",
+            bool(sym.max() <= RTOL),
+            float(sym.max()),
+            RTOL,
+            "max |M - M^T| / max|M|; " + worst_at(sym),
+        ),
+        CheckResult(
+            "M positive definite",
+            bool(eig_min.min() > RTOL),
+            float(eig_min.min()),
+            RTOL,
+            "min eigenvalue / max|M| (must exceed the tolerance); "
+            f"worst at q={np.round(qs[:, k_pd], 4).tolist()}",
+        ),
+        CheckResult(
+            "Mdot - 2C skew-symmetric",
+            bool(skew.max() <= RTOL),
+            float(skew.max()),
+            RTOL,
+            "max |N + N^T| / (max|Mdot| + 2 max|C|); " + worst_at(skew),
+        ),
+        CheckResult(
+            "power balance",
+            bool(power.max() <= RTOL),
+            float(power.max()),
+            RTOL,
+            "|d/dt(dq^T M dq / 2) - dq^T (tau - G - f)| / sum of |terms|; " + worst_at(power),
+        ),
+        CheckResult(
+            "G conservative",
+            bool(curl.max() <= RTOL),
+            float(curl.max()),
+            RTOL,
+            "max |dG/dq - (dG/dq)^T| / max|dG/dq|; " + worst_at(curl),
+        ),
     ]
 
 
@@ -191,6 +223,8 @@ def compare_models(
                 if bad.any():
                     name = f"{sym}{i + 1}{j + 1}" if cols > 1 else f"{sym}{i + 1}"
                     diffs.append(
-                        EntryDifference(name, float(d.max()), float(d.max() / scale), float(bad.mean()))
+                        EntryDifference(
+                            name, float(d.max()), float(d.max() / scale), float(bad.mean())
+                        )
                     )
     return diffs

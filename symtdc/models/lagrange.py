@@ -33,7 +33,9 @@ def christoffel_coriolis(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
     return C
 
 
-def build_lagrange(n: int, friction: Friction = "sign", friction_velocity: float = 1e-3) -> RobotModel:
+def build_lagrange(
+    n: int, friction: Friction = "sign", friction_velocity: float = 1e-3
+) -> RobotModel:
     """Build the n-link Euler–Lagrange planar arm (model name ``"lagrange"``)."""
     q, dq, theta, p = symbols(n)
     m, l_, lc, inertia, g = p["m"], p["l"], p["lc"], p["I"], p["g"]
@@ -55,4 +57,6 @@ def build_lagrange(n: int, friction: Friction = "sign", friction_velocity: float
     G = ca.gradient(V, q)
     C = christoffel_coriolis(M, q, dq)
     f = friction_expr(dq, p["Fc"], p["Fv"], friction, friction_velocity)
-    return assemble("lagrange", q, dq, theta, M, C, G, f, friction, friction_velocity, energy=(T, V))
+    return assemble(
+        "lagrange", q, dq, theta, M, C, G, f, friction, friction_velocity, energy=(T, V)
+    )

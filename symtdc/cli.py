@@ -1,0 +1,295 @@
+"""The ``symtdc`` command. Thin: parse, call the library, print.
+
+Exit codes: 0 ok, 1 a run that failed (diverged, solver failure), 2 bad input,
+3 a check that found violations (``model check --strict``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from symtdc import __version__
+from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
+from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.experiment import FRICTIONS, Experiment, parse_set
+from symtdc.models import MODEL_NAMES
+from symtdc.simulation import INTEGRATORS, METRIC_DOCS, SimulationResult
+
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated numbers, got {text!r}"
+        ) from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(
+        prog="symtdc",
+        description="Time-delay control of robot manipulators: symbolic models, "
+        "closed-loop simulation through CasADi integrators.",
+        epilog="Exit codes: 0 ok, 1 run failed (e.g. diverged), 2 bad input, "
+        "3 check found violations (--strict).",
+    )
+    top.add_argument("--version", action="version", version=f"symtdc {__version__}")
+    sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser(
+        "simulate",
+        help="run a controller in closed loop and write metrics, CSV, JSON and a plot",
+        description="Sampled-data closed loop (ZOH on the torque) over the whole horizon as "
+        "one CasADi call. Defaults reproduce the paper's conventional TDC, eq. (6), on "
+        "eq. (48) as printed: 10 s, h = 1 ms, q_d = sin(2 pi t), q(0) = q_d(0), dq(0) = 0.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sim.add_argument("--controller", choices=CONTROLLER_NAMES, default="tdc", help="controller law")
+    sim.add_argument(
+        "--model",
+        choices=MODEL_NAMES,
+        default="printed",
+        help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm",
+    )
+    sim.add_argument("--links", type=int, default=2, help="number of links (lagrange)")
+    sim.add_argument(
+        "--measurement",
+        choices=MEASUREMENTS,
+        default="ideal",
+        help="'ideal': true q, dq and consistent delayed acceleration; "
+        "'difference': backward differences of sampled q",
+    )
+    sim.add_argument("--time", type=float, default=10.0, help="horizon (s)")
+    sim.add_argument("--step", type=float, default=1e-3, help="sample time h (s)")
+    sim.add_argument("--delay-steps", type=int, default=1, help="d in L = d h")
+    sim.add_argument("--substeps", type=int, default=4, help="RK4 steps per sample (rk)")
+    sim.add_argument("--integrator", choices=INTEGRATORS, default="rk", help="plant integrator")
+    sim.add_argument(
+        "--friction",
+        choices=FRICTIONS,
+        default="auto",
+        help="friction law; auto = sign for rk, tanh(dq/v_s) for cvodes/idas",
+    )
+    sim.add_argument(
+        "--friction-velocity", type=float, default=1e-3, help="v_s of the tanh friction (rad/s)"
+    )
+    sim.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="override a gain (Mbar, KP, KD) or arm parameter (m, l, lc, I, g, Fc, Fv), "
+        "e.g. --set KP=100,100; repeatable",
+    )
+    sim.add_argument(
+        "--reference",
+        default="sin(2*pi*t)",
+        help="q_d(t): one expression for all joints or one per joint separated by ';'",
+    )
+    sim.add_argument("--q0", type=_floats, default=None, help="initial q (rad); default q_d(0)")
+    sim.add_argument("--dq0", type=_floats, default=None, help="initial dq (rad/s); default 0")
+    sim.add_argument("--noise-std", type=float, default=0.0, help="Gaussian noise on q (rad)")
+    sim.add_argument(
+        "--encoder-counts", type=int, default=0, help="quantize q to 2 pi / counts (0: off)"
+    )
+    sim.add_argument("--seed", type=int, default=0, help="noise seed")
+    sim.add_argument("--jit", action="store_true", help="compile the horizon with gcc (rk only)")
+    sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
+    sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
+    sim.add_argument("--plot", type=Path, help="write a PNG of tracking, error and torque")
+    sim.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+    model = sub.add_parser("model", help="model checks and comparisons")
+    msub = model.add_subparsers(dest="model_command", required=True, metavar="SUBCOMMAND")
+    chk = msub.add_parser(
+        "check",
+        help="check M SPD, Mdot - 2C skew, power balance, G conservative; compare two models",
+        description="Property checks over a sampled box of states, and an entry-by-entry "
+        "comparison with a second model (--against).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    chk.add_argument("--model", choices=MODEL_NAMES, default="printed")
+    chk.add_argument(
+        "--against",
+        choices=MODEL_NAMES,
+        default=None,
+        help="second model for the entry-by-entry comparison",
+    )
+    chk.add_argument("--links", type=int, default=2)
+    chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
+    chk.add_argument("--seed", type=int, default=0)
+    chk.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="PATH",
+        help="JSON report to PATH, or to stdout when no PATH is given",
+    )
+    chk.add_argument(
+        "--strict", action="store_true", help="exit 3 when a property fails or the models differ"
+    )
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``symtdc`` console script."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _simulate(args)
+        return _model_check(args)
+    except SymtdcInputError as exc:
+        print(f"symtdc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    sets = dict(parse_set(s) for s in args.sets)
+    exp = Experiment(
+        controller=args.controller,
+        model=args.model,
+        links=args.links,
+        measurement=args.measurement,
+        time=args.time,
+        h=args.step,
+        delay_steps=args.delay_steps,
+        substeps=args.substeps,
+        integrator=args.integrator,
+        friction=args.friction,
+        friction_velocity=args.friction_velocity,
+        sets=sets,
+        reference=args.reference,
+        q0=args.q0,
+        dq0=args.dq0,
+        noise_std=args.noise_std,
+        encoder_counts=args.encoder_counts,
+        seed=args.seed,
+        jit=args.jit,
+    )
+    resolved = exp.resolve()  # every input checked before CasADi work
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr)
+
+    say(
+        f"building {exp.controller} ({exp.measurement}) and model '{exp.model}' "
+        f"(n={resolved.params.n})"
+    )
+    from symtdc.simulation import simulate
+
+    ctrl, mdl, _ = exp.build(resolved)
+    status = EXIT_OK
+    try:
+        result = simulate(
+            ctrl, mdl, resolved.params, resolved.settings, resolved.reference, progress=say
+        )
+    except DivergenceError as exc:
+        print(f"symtdc: run failed: {exc}", file=sys.stderr)
+        result, status = exc.result, EXIT_FAILED
+    say("writing outputs")
+    _write_outputs(result, args)
+    _print_metrics(result)
+    return status
+
+
+def _write_outputs(result: SimulationResult, args: argparse.Namespace) -> None:
+    if args.csv:
+        print(f"wrote {result.to_csv(args.csv)}")
+    if args.json:
+        print(f"wrote {result.to_json(args.json)}")
+    if args.plot:
+        result.plot(args.plot)
+        print(f"wrote {args.plot}")
+
+
+def _print_metrics(result: SimulationResult) -> None:
+    n = result.n
+    head = "metric".ljust(12) + "".join(f"joint {i + 1}".rjust(14) for i in range(n))
+    print(head)
+    for key in METRIC_DOCS:
+        print(key.ljust(12) + "".join(f"{x:14.6g}" for x in result.metrics[key]))
+    if result.diverged_at is not None:
+        print(f"diverged at t = {result.diverged_at:.6g} s ({result.t.size} samples kept)")
+
+
+def _model_check(args: argparse.Namespace) -> int:
+    from symtdc.models import build_model
+    from symtdc.models.checks import Box, check_properties, compare_models
+    from symtdc.params import ArmParams
+
+    if args.samples < 1:
+        raise SymtdcInputError(f"--samples: expected a positive integer, got {args.samples}")
+    if "printed" in (args.model, args.against) and args.links != 2:
+        raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
+    box = Box(samples=args.samples, seed=args.seed)
+    params = ArmParams.default(args.links)
+    m = build_model(args.model, args.links)
+    checks = check_properties(m, params, box)
+    report: dict[str, object] = {
+        "model": args.model,
+        "params": params.as_dict(),
+        "box": {
+            "q_max": box.q_max,
+            "dq_max": box.dq_max,
+            "tau_max": box.tau_max,
+            "samples": box.samples,
+            "seed": box.seed,
+        },
+        "checks": {args.model: [c.as_dict() for c in checks]},
+    }
+    diffs = []
+    if args.against:
+        other = build_model(args.against, args.links)
+        other_checks = check_properties(other, params, box)
+        report["checks"][args.against] = [c.as_dict() for c in other_checks]  # type: ignore[index]
+        diffs = compare_models(m, other, params, box)
+        report["against"] = args.against
+        report["differences"] = [d.as_dict() for d in diffs]
+        checks = checks + other_checks
+    if args.json == "-":
+        print(json.dumps(report, indent=2))
+    else:
+        _print_check(report)
+        if args.json:
+            Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+            print(f"wrote {args.json}")
+    bad = any(not c.passed for c in checks) or bool(diffs)
+    return EXIT_VIOLATION if (args.strict and bad) else EXIT_OK
+
+
+def _print_check(report: dict) -> None:  # type: ignore[type-arg]
+    for name, checks in report["checks"].items():
+        print(f"model '{name}':")
+        for c in checks:
+            mark = "ok  " if c["passed"] else "FAIL"
+            print(
+                f"  {mark} {c['name']:<26} worst {c['worst']:.3e} (tol {c['tolerance']:.0e})"
+                f"  {c['detail']}"
+            )
+    if "differences" in report:
+        diffs = report["differences"]
+        print(
+            f"entries of '{report['model']}' that differ from '{report['against']}': "
+            f"{', '.join(d['entry'] for d in diffs) or 'none'}"
+        )
+        for d in diffs:
+            print(
+                f"  {d['entry']:<5} max |diff| {d['max_abs_diff']:.4g}"
+                f"  relative {d['max_rel_diff']:.3g}  "
+                f"on {100 * d['fraction_of_samples']:.0f}% of samples"
+            )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""Time delay estimation front end shared by the TDC family.
+
+It owns the z fields that hold delayed torques and past measurements, and turns the
+sampled measurements into the signals a TDC law needs at sample k (t = t_k, L = d h):
+
+``ideal``
+    q and dq are the true sampled values; ddq_{t-L} is the plant's acceleration at the
+    end of interval [t_{k-d}, t_{k-d+1}) under tau_{k-d}, the torque applied over it
+    (NOTES.md 2), so tau_{t-L} and ddq_{t-L} are a consistent pair.
+``difference``
+    dq_k = (q_k - q_{k-1}) / h and ddq_{t-L} = (q_{k-d+1} - 2 q_{k-d} + q_{k-d-1}) / h^2,
+    the central second difference at t - L = t_{k-d}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+import casadi as ca
+
+from symtdc import _validate as v
+from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.layout import Field
+
+Measurement = Literal["ideal", "difference"]
+MEASUREMENTS: tuple[str, ...] = get_args(Measurement)
+
+
+@dataclass(frozen=True)
+class TDESignals:
+    """Symbolic signals at sample k: q, dq, ddq_{t-L} and tau_{t-L}."""
+
+    q: ca.SX
+    dq: ca.SX
+    ddq_L: ca.SX
+    tau_L: ca.SX
+
+
+@dataclass(frozen=True)
+class TDEFrontEnd:
+    """Delay buffers and measurement model of a TDC-family controller.
+
+    Parameters
+    ----------
+    n
+        Number of joints.
+    h
+        Sample time (s), > 0.
+    delay_steps
+        d >= 1 with L = d h.
+    measurement
+        ``"ideal"`` or ``"difference"`` (module docstring).
+    """
+
+    n: int
+    h: float
+    delay_steps: int = 1
+    measurement: Measurement = "ideal"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
+        object.__setattr__(self, "delay_steps", v.positive_int("delay_steps", self.delay_steps))
+        if self.measurement not in MEASUREMENTS:
+            raise UnknownNameError(
+                f"measurement: unknown {self.measurement!r}; expected one of {list(MEASUREMENTS)}"
+            )
+        if self.n < 1:
+            raise ParameterError(f"n: expected >= 1 joints, got {self.n}")
+
+    def z_fields(self) -> tuple[Field, ...]:
+        """Memory: d past torques, and past accelerations or positions."""
+        n, d = self.n, self.delay_steps
+        fields = [Field("tau_hist", n, d, "past torques tau_{k-1} ... tau_{k-d} (N m)")]
+        if self.measurement == "ideal" and d > 1:
+            fields.append(
+                Field("ddq_hist", n, d - 1, "past acceleration readings, newest first (rad/s^2)")
+            )
+        if self.measurement == "difference":
+            fields.append(Field("q_hist", n, d + 1, "past positions q_{k-1} ... q_{k-d-1} (rad)"))
+        return tuple(fields)
+
+    def y_fields(self) -> tuple[Field, ...]:
+        """Measurements: q always; dq and ddq_prev for ``ideal``."""
+        fields = [Field("q", self.n, description="measured position (rad)")]
+        if self.measurement == "ideal":
+            fields += [
+                Field("dq", self.n, description="measured velocity (rad/s)"),
+                Field(
+                    "ddq_prev", self.n, description="acceleration at the end of the last interval"
+                ),
+            ]
+        return tuple(fields)
+
+    def signals(self, z: dict[str, ca.SX], y: dict[str, ca.SX]) -> TDESignals:
+        """Signals at sample k from memory z and measurements y."""
+        d, h = self.delay_steps, self.h
+        tau_hist = _cols(z["tau_hist"], d)
+        if self.measurement == "ideal":
+            readings = [y["ddq_prev"], *_cols(z.get("ddq_hist"), d - 1)]
+            return TDESignals(y["q"], y["dq"], readings[d - 1], tau_hist[d - 1])
+        qs = [y["q"], *_cols(z["q_hist"], d + 1)]
+        dq = (qs[0] - qs[1]) / h
+        ddq_L = (qs[d - 1] - 2 * qs[d] + qs[d + 1]) / h**2
+        return TDESignals(y["q"], dq, ddq_L, tau_hist[d - 1])
+
+    def update(self, z: dict[str, ca.SX], y: dict[str, ca.SX], tau: ca.SX) -> dict[str, ca.SX]:
+        """Next value of each front-end z field after applying ``tau`` at sample k."""
+        d = self.delay_steps
+        out = {"tau_hist": ca.horzcat(tau, *_cols(z["tau_hist"], d)[: d - 1])}
+        if self.measurement == "ideal" and d > 1:
+            out["ddq_hist"] = ca.horzcat(y["ddq_prev"], *_cols(z["ddq_hist"], d - 1)[: d - 2])
+        if self.measurement == "difference":
+            out["q_hist"] = ca.horzcat(y["q"], *_cols(z["q_hist"], d + 1)[:d])
+        return out
+
+    def options(self) -> dict[str, object]:
+        """Structural choices, for reports."""
+        return {"measurement": self.measurement, "delay_steps": self.delay_steps, "h": self.h}
+
+
+def _cols(block: ca.SX | None, count: int) -> list[ca.SX]:
+    if block is None or count == 0:
+        return []
+    return [block[:, k] for k in range(count)]

@@ -1,0 +1,222 @@
+"""One closed-loop experiment described by names and numbers, validated in one pass.
+
+This is the Python call behind ``symtdc simulate``: everything the command line can say
+is a field here, and :meth:`Experiment.resolve` checks all of it (names, dimensions,
+signs, definiteness, finiteness) before any CasADi work starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from symtdc import _validate as v
+from symtdc.controllers import (
+    CONTROLLER_NAMES,
+    MEASUREMENTS,
+    Controller,
+    Gains,
+    build_controller,
+    gains_class,
+)
+from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.models import MODEL_NAMES, build_model
+from symtdc.models.base import RobotModel
+from symtdc.params import ArmParams
+from symtdc.reference import Reference
+from symtdc.simulation import (
+    INTEGRATORS,
+    IntegratorOptions,
+    SimSettings,
+    SimulationResult,
+    simulate,
+)
+
+FrictionChoice = Literal["auto", "sign", "tanh"]
+FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
+ARM_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(ArmParams))
+
+
+def parse_set(text: str) -> tuple[str, tuple[float, ...]]:
+    """Parse one ``NAME=V1,V2,...`` override.
+
+    Raises
+    ------
+    ParameterError
+        If the text has no ``=``, an empty name, or a value that is not a number.
+    """
+    if "=" not in text:
+        raise ParameterError(f"--set: expected NAME=VALUES such as KP=100,100, got {text!r}")
+    name, _, rhs = text.partition("=")
+    name = name.strip()
+    if not name or not rhs.strip():
+        raise ParameterError(f"--set: expected NAME=VALUES such as KP=100,100, got {text!r}")
+    try:
+        values = tuple(float(x) for x in rhs.split(","))
+    except ValueError:
+        raise ParameterError(
+            f"--set {name}: values must be comma-separated numbers, got {rhs!r}"
+        ) from None
+    return name, values
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """An experiment with every name resolved to validated objects (no CasADi yet)."""
+
+    gains: Gains
+    params: ArmParams
+    settings: SimSettings
+    reference: Reference
+    friction: Literal["sign", "tanh"]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A closed-loop run named the way the command line names it.
+
+    Parameters
+    ----------
+    controller
+        Registered controller name (``"tdc"``).
+    model
+        ``"printed"`` or ``"lagrange"``.
+    links
+        Number of links (``printed`` is 2 only).
+    measurement
+        ``"ideal"`` or ``"difference"``.
+    time, h, delay_steps
+        Horizon (s), sample time (s), and d in L = d h.
+    substeps, integrator
+        Plant integration over one sample.
+    friction, friction_velocity
+        ``"auto"`` takes sign(dq) for ``rk`` and tanh(dq / v_s) for the variable-step
+        solvers; v_s in rad/s.
+    sets
+        Overrides ``{name: values}`` of gains (by the paper's symbol) or arm parameters.
+    reference
+        q_d(t) as text, see :meth:`symtdc.reference.Reference.parse`.
+    q0, dq0, noise_std, encoder_counts, seed, jit, divergence_limit
+        See :class:`symtdc.simulation.SimSettings`.
+    """
+
+    controller: str = "tdc"
+    model: str = "printed"
+    links: int = 2
+    measurement: str = "ideal"
+    time: float = 10.0
+    h: float = 1e-3
+    delay_steps: int = 1
+    substeps: int = 4
+    integrator: str = "rk"
+    friction: str = "auto"
+    friction_velocity: float = 1e-3
+    sets: Mapping[str, Sequence[float]] = dataclasses.field(default_factory=dict)
+    reference: str = "sin(2*pi*t)"
+    q0: Sequence[float] | None = None
+    dq0: Sequence[float] | None = None
+    noise_std: float = 0.0
+    encoder_counts: int = 0
+    seed: int = 0
+    jit: bool = False
+    divergence_limit: float = 1e3
+
+    def resolve(self) -> Resolved:
+        """Validate every field and build gains, parameters, settings and reference."""
+        for label, value, allowed in (
+            ("controller", self.controller, CONTROLLER_NAMES),
+            ("model", self.model, MODEL_NAMES),
+            ("measurement", self.measurement, MEASUREMENTS),
+            ("integrator", self.integrator, INTEGRATORS),
+            ("friction", self.friction, FRICTIONS),
+        ):
+            if value not in allowed:
+                raise UnknownNameError(
+                    f"{label}: unknown name {value!r}; expected one of {list(allowed)}"
+                )
+        n = v.positive_int("links", self.links)
+        if self.model == "printed" and n != 2:
+            raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
+        v.scalar("h (--step)", self.h, sign="positive")
+        v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
+        gcls = gains_class(self.controller)
+        gains: Gains = gcls.default(n)
+        params = ArmParams.default(n)
+        gain_names = set(gains.layout().names)
+        g_changes: dict[str, Any] = {}
+        a_changes: dict[str, Any] = {}
+        for name, values in self.sets.items():
+            vals = tuple(float(x) for x in values)
+            if name in gain_names:
+                g_changes[name] = vals
+            elif name in ARM_FIELDS:
+                a_changes[name] = vals[0] if name == "g" and len(vals) == 1 else vals
+            else:
+                raise UnknownNameError(
+                    f"--set: unknown name {name!r}; gains of {self.controller!r} are "
+                    f"{sorted(gain_names)}, arm parameters are {list(ARM_FIELDS)}"
+                )
+        gains = gains.replace(**g_changes) if g_changes else gains
+        params = params.replace(**a_changes) if a_changes else params
+        if gains.n != n:
+            raise ParameterError(f"gains: have {gains.n} entries per gain, the arm has {n} links")
+        if params.n != n:
+            raise ParameterError(f"arm parameters: have {params.n} links, --links says {n}")
+        if self.model == "printed" and (any(params.I) or params.lc != params.l):
+            raise ParameterError(
+                "model 'printed' (eq. (48)) has point masses only: lc must equal l and I be 0"
+            )
+        friction = self.friction
+        if friction == "auto":
+            friction = "sign" if self.integrator == "rk" else "tanh"
+        if friction == "sign" and self.integrator != "rk":
+            raise ParameterError(
+                f"friction: {self.integrator!r} cannot step through sign(dq); "
+                "use friction 'tanh' or 'auto'"
+            )
+        v.scalar("friction_velocity", self.friction_velocity, sign="positive")
+        settings = SimSettings(
+            time=self.time,
+            h=self.h,
+            integrator=IntegratorOptions(self.integrator, self.substeps),  # type: ignore[arg-type]
+            q0=None if self.q0 is None else tuple(self.q0),
+            dq0=None if self.dq0 is None else tuple(self.dq0),
+            noise_std=self.noise_std,
+            encoder_counts=self.encoder_counts,
+            seed=self.seed,
+            divergence_limit=self.divergence_limit,
+            jit=self.jit,
+        )
+        for label, vec in (("q0", settings.q0), ("dq0", settings.dq0)):
+            if vec is not None and len(vec) != n:
+                raise ParameterError(
+                    f"{label}: expected {n} values (one per joint), got {len(vec)}"
+                )
+        reference = Reference.parse(self.reference, n)
+        return Resolved(gains, params, settings, reference, friction)  # type: ignore[arg-type]
+
+    def build(self, resolved: Resolved | None = None) -> tuple[Controller, RobotModel, Resolved]:
+        """Build the controller and the model (the CasADi work)."""
+        res = resolved or self.resolve()
+        ctrl = build_controller(
+            self.controller,
+            n=res.params.n,
+            h=self.h,
+            gains=res.gains,
+            measurement=self.measurement,
+            delay_steps=self.delay_steps,
+        )
+        model = build_model(
+            self.model,
+            res.params.n,
+            friction=res.friction,
+            friction_velocity=self.friction_velocity,
+        )
+        return ctrl, model, res
+
+    def run(self, progress: Callable[[str], None] | None = None) -> SimulationResult:
+        """Resolve, build and simulate; raises DivergenceError with the partial result."""
+        ctrl, model, res = self.build()
+        return simulate(ctrl, model, res.params, res.settings, res.reference, progress=progress)

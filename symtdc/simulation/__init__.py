@@ -1,0 +1,20 @@
+"""Closed-loop simulation through CasADi integrators."""
+
+from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, trace_layout
+from symtdc.simulation.plant import INTEGRATORS, IntegratorOptions, plant_step
+from symtdc.simulation.result import METRIC_DOCS, SimulationResult, compute_metrics
+from symtdc.simulation.run import simulate
+
+__all__ = [
+    "INTEGRATORS",
+    "METRIC_DOCS",
+    "ClosedLoop",
+    "IntegratorOptions",
+    "SimSettings",
+    "SimulationResult",
+    "build_closed_loop",
+    "compute_metrics",
+    "plant_step",
+    "simulate",
+    "trace_layout",
+]

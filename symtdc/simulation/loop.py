@@ -1,0 +1,249 @@
+"""The sampled-data closed loop, and the whole horizon as one CasADi Function.
+
+At sample k (t_k = k h) the sensor reads the plant, the controller's step computes
+tau_k, and the plant is integrated over [t_k, t_{k+1}) with tau_k held (ZOH). The
+closed-loop state is s = (x, a_prev, z): plant state x = (q, dq), the acceleration
+reading a_prev for the next sample, and the controller memory z. ``Function.mapaccum``
+chains N such steps into one Function, so a 10 s run is one call into CasADi.
+
+The simulator consumes the controller contract only: it fills y from the sensor
+vocabulary by the names in the controller's y layout.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from symtdc import _validate as v
+from symtdc.controllers.base import Controller
+from symtdc.errors import DimensionError, ParameterError
+from symtdc.layout import Field, Layout
+from symtdc.models.base import RobotModel
+from symtdc.params import ArmParams
+from symtdc.reference import Reference
+from symtdc.simulation.plant import IntegratorOptions, plant_step
+
+#: Flags for CasADi's JIT through the shell compiler (gcc).
+JIT_OPTIONS: dict[str, object] = {
+    "jit": True,
+    "compiler": "shell",
+    "jit_options": {"compiler": "gcc", "flags": ["-O2"], "verbose": False},
+}
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Settings of one closed-loop run.
+
+    Parameters
+    ----------
+    time
+        Horizon (s), > 0. N = round(time / h) samples are simulated.
+    h
+        Sample time (s), > 0; must equal the controller's h.
+    integrator
+        How the plant is integrated over one sample.
+    q0, dq0
+        Initial plant state; ``None`` gives q(0) = q_d(0) and dq(0) = 0.
+    noise_std
+        Standard deviation (rad) of Gaussian noise added to the sampled q, >= 0.
+    encoder_counts
+        Counts per revolution of an encoder that quantizes the sampled q
+        (step 2 pi / counts, rounding to nearest); 0 for none.
+    seed
+        Seed of the noise generator (numpy ``default_rng``).
+    divergence_limit
+        A run whose |q| or |dq| exceeds this (rad, rad/s), or goes non-finite, diverged.
+    jit
+        Compile the horizon with CasADi's JIT (gcc); ``rk`` only.
+    """
+
+    time: float = 10.0
+    h: float = 1e-3
+    integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
+    q0: tuple[float, ...] | None = None
+    dq0: tuple[float, ...] | None = None
+    noise_std: float = 0.0
+    encoder_counts: int = 0
+    seed: int = 0
+    divergence_limit: float = 1e3
+    jit: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
+        object.__setattr__(self, "time", v.scalar("time", self.time, sign="positive"))
+        if self.time < self.h:
+            raise ParameterError(f"time: must be at least one sample h={self.h}, got {self.time}")
+        if self.q0 is not None:
+            object.__setattr__(self, "q0", v.vector("q0", self.q0))
+        if self.dq0 is not None:
+            object.__setattr__(self, "dq0", v.vector("dq0", self.dq0))
+        v.scalar("noise_std", self.noise_std, sign="nonnegative")
+        if self.encoder_counts != 0:
+            v.positive_int("encoder_counts", self.encoder_counts)
+        v.scalar("divergence_limit", self.divergence_limit, sign="positive")
+        if self.jit and self.integrator.name != "rk":
+            raise ParameterError(
+                f"jit: only the 'rk' integrator can be compiled, got {self.integrator.name!r}"
+            )
+
+    @property
+    def samples(self) -> int:
+        """Number of samples N."""
+        return round(self.time / self.h)
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-JSON view."""
+        return {
+            "time": self.time,
+            "h": self.h,
+            "samples": self.samples,
+            "integrator": self.integrator.name,
+            "substeps": self.integrator.substeps,
+            "abstol": self.integrator.abstol,
+            "reltol": self.integrator.reltol,
+            "q0": None if self.q0 is None else list(self.q0),
+            "dq0": None if self.dq0 is None else list(self.dq0),
+            "noise_std": self.noise_std,
+            "encoder_counts": self.encoder_counts,
+            "seed": self.seed,
+            "divergence_limit": self.divergence_limit,
+            "jit": self.jit,
+        }
+
+
+def trace_layout(controller: Controller) -> Layout:
+    """Layout of the per-sample output column of the closed-loop step."""
+    n = controller.n
+    return Layout(
+        (
+            Field("q", n, description="plant position at t_k (rad)"),
+            Field("dq", n, description="plant velocity at t_k (rad/s)"),
+            Field("tau", n, description="torque applied over [t_k, t_k+h) (N m)"),
+            Field("qd", n, description="desired position (rad)"),
+            Field("q_meas", n, description="position as the controller saw it (rad)"),
+            Field("z", controller.z_layout.size, description="controller memory entering step k"),
+        )
+    )
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """A controller, a plant and a reference wired into one sampled-data step.
+
+    Attributes
+    ----------
+    step
+        ``step(s, u, p, theta) -> (s_next, trace)`` with u = (t_k, noise_k).
+    """
+
+    controller: Controller
+    model: RobotModel
+    reference: Reference
+    settings: SimSettings
+    step: ca.Function
+
+    @property
+    def trace(self) -> Layout:
+        """Layout of the trace column."""
+        return trace_layout(self.controller)
+
+    def horizon(self, samples: int | None = None, jit: bool | None = None) -> ca.Function:
+        """``mapaccum`` of the step over N samples, JIT-compiled if asked."""
+        N = samples or self.settings.samples
+        H = self.step.mapaccum("horizon", N)
+        if not (self.settings.jit if jit is None else jit):
+            return H
+        ins = [ca.MX.sym(H.name_in(i), H.sparsity_in(i)) for i in range(H.n_in())]
+        return ca.Function("horizon_jit", ins, H.call(ins), H.name_in(), H.name_out(), JIT_OPTIONS)
+
+    def initial_state(self, params: ArmParams, z0: np.ndarray | None = None) -> np.ndarray:
+        """s_0: x(0), the acceleration reading before the first sample, and z_0.
+
+        The reading a_prev(0) is the plant's acceleration at x(0) under zero torque, the
+        torque the zeroed memory says was applied before t = 0.
+        """
+        n = self.controller.n
+        qd0 = np.asarray(self.reference.fn(0.0)[0]).ravel()
+        q0 = qd0 if self.settings.q0 is None else np.asarray(self.settings.q0)
+        dq0 = np.zeros(n) if self.settings.dq0 is None else np.asarray(self.settings.dq0)
+        for name, val in (("q0", q0), ("dq0", dq0)):
+            if val.size != n:
+                raise DimensionError(f"{name}: expected {n} values (one per joint), got {val.size}")
+        a0 = np.asarray(self.model.fd(q0, dq0, np.zeros(n), params.pack())).ravel()
+        z = self.controller.z0() if z0 is None else np.asarray(z0, dtype=float)
+        if z.size != self.controller.z_layout.size:
+            raise DimensionError(
+                f"z0: expected {self.controller.z_layout.size} values, got {z.size}"
+            )
+        return np.concatenate([q0, dq0, a0, z])
+
+    def inputs(self) -> np.ndarray:
+        """Per-sample inputs u_k = (t_k, noise_k), shape (1 + n, N), seeded."""
+        N, n = self.settings.samples, self.controller.n
+        t = np.arange(N) * self.settings.h
+        rng = np.random.default_rng(self.settings.seed)
+        noise = (
+            rng.normal(0.0, self.settings.noise_std, (n, N))
+            if self.settings.noise_std > 0
+            else np.zeros((n, N))
+        )
+        return np.vstack([t, noise])
+
+
+def build_closed_loop(
+    controller: Controller,
+    model: RobotModel,
+    reference: Reference,
+    settings: SimSettings,
+) -> ClosedLoop:
+    """Wire a contract controller to a plant model and a reference.
+
+    Raises
+    ------
+    DimensionError
+        If the joint counts of controller, model and reference differ.
+    ParameterError
+        If the controller was built for another sample time than ``settings.h``.
+    """
+    n = controller.n
+    if model.n != n or reference.n != n:
+        raise DimensionError(
+            f"joint counts differ: controller {n}, model {model.n}, reference {reference.n}"
+        )
+    if not math.isclose(controller.h, settings.h, rel_tol=1e-12):
+        raise ParameterError(
+            f"h: controller {controller.name!r} was built for h={controller.h}, "
+            f"settings ask for h={settings.h}"
+        )
+    plant = plant_step(model, settings.h, settings.integrator)
+    nz = controller.z_layout.size
+    s = ca.MX.sym("s", 3 * n + nz)
+    u = ca.MX.sym("u", 1 + n)
+    p = ca.MX.sym("p", controller.p_layout.size)
+    th = ca.MX.sym("theta", model.theta_layout.size)
+    x, a_prev, z = s[: 2 * n], s[2 * n : 3 * n], s[3 * n :]
+    q, dq = x[:n], x[n:]
+    qd, dqd, ddqd = reference.fn(u[0])
+    q_meas = q + u[1:]
+    if settings.encoder_counts:
+        delta = 2 * math.pi / settings.encoder_counts
+        q_meas = delta * ca.floor(q_meas / delta + 0.5)
+    sensors = {"q": q_meas, "dq": dq, "ddq_prev": a_prev}
+    y = ca.vertcat(*[sensors[f.name] for f in controller.y_layout.fields])
+    tau, zn = controller.step(z, y, ca.vertcat(qd, dqd, ddqd), p)
+    xn, a_end = plant(x, tau, th)
+    step = ca.Function(
+        "closed_loop_step",
+        [s, u, p, th],
+        [ca.vertcat(xn, a_end, zn), ca.vertcat(q, dq, tau, qd, q_meas, z)],
+        ["s", "u", "p", "theta"],
+        ["s_next", "trace"],
+    )
+    if settings.integrator.name == "rk":
+        step = step.expand()
+    return ClosedLoop(controller, model, reference, settings, step)
