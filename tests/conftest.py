@@ -1,0 +1,52 @@
+"""Shared fixtures: headless matplotlib, figure cleanup, and the toolchain policy.
+
+Toolchain tests (marker ``toolchain``) skip with a stated reason when gcc is missing on a
+developer machine; under CI (``CI`` set) a missing toolchain is a failure, never a skip.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import pytest
+
+from symtdc.models import build_model
+from symtdc.params import ArmParams
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+@pytest.fixture
+def gcc() -> str:
+    """Path of gcc, for tests that compile; never skipped silently."""
+    path = shutil.which("gcc")
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("gcc is required in CI (toolchain test) but was not found on PATH")
+        pytest.skip("toolchain test: gcc not found on PATH (install gcc to run it)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def printed():
+    return build_model("printed")
+
+
+@pytest.fixture(scope="session")
+def lagrange2():
+    return build_model("lagrange", 2)
+
+
+@pytest.fixture(scope="session")
+def paper_arm() -> ArmParams:
+    return ArmParams.paper()

@@ -1,0 +1,153 @@
+"""The symtdc command: outputs, exit codes, and a clear error for each bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from symtdc.cli import main
+
+
+def test_simulate_writes_csv_json_png(tmp_path, capsys):
+    rc = main(
+        [
+            "simulate",
+            "--time",
+            "0.5",
+            "--quiet",
+            "--csv",
+            str(tmp_path / "a.csv"),
+            "--json",
+            str(tmp_path / "a.json"),
+            "--plot",
+            str(tmp_path / "a.png"),
+            "--set",
+            "KP=100,100",
+        ]
+    )
+    assert rc == 0
+    js = json.loads((tmp_path / "a.json").read_text())
+    assert len(js["metrics"]["e_abs_max"]) == 2 and len(js["metrics"]["e_abs_min"]) == 2
+    assert js["settings"]["controller"]["gains"]["KP"] == [100.0, 100.0]
+    assert js["settings"]["simulation"]["samples"] == 500
+    data = np.genfromtxt(tmp_path / "a.csv", delimiter=",", skip_header=1)
+    assert data.shape[0] == 500
+    assert np.isclose(np.abs(data[:, 9]).max(), js["metrics"]["e_abs_max"][0])  # e_1 column
+    assert (tmp_path / "a.png").stat().st_size > 1000
+    assert "e_abs_max" in capsys.readouterr().out
+
+
+def test_divergence_exits_1_and_keeps_the_partial_csv(tmp_path, capsys):
+    rc = main(
+        [
+            "simulate",
+            "--model",
+            "lagrange",
+            "--quiet",
+            "--csv",
+            str(tmp_path / "l.csv"),
+            "--json",
+            str(tmp_path / "l.json"),
+        ]
+    )
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "diverged at t =" in err
+    js = json.loads((tmp_path / "l.json").read_text())
+    assert js["diverged"] is True and js["diverged_at"] > 0
+    rows = (tmp_path / "l.csv").read_text().strip().splitlines()
+    assert len(rows) - 1 == js["samples"] > 0
+
+
+def test_model_check_reports_the_misprints(capsys):
+    assert main(["model", "check", "--model", "printed", "--against", "lagrange", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert sorted(d["entry"] for d in report["differences"]) == ["C12", "G1", "M12", "M21"]
+    assert main(["model", "check", "--model", "printed", "--against", "lagrange", "--strict"]) == 3
+    assert main(["model", "check", "--model", "lagrange", "--links", "3", "--strict"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--set", "KP=1,2,3"], "must have one length"),  # wrong dimensions
+        (["--set", "Mbar=1,-0.1"], "positive definite"),
+        (["--set", "KD=-1,5"], "KD: must be >= 0"),
+        (["--step", "0"], "h (--step): must be > 0"),
+        (["--step=-1e-3"], "must be > 0"),
+        (["--delay-steps", "0"], "positive integer"),
+        (["--set", "m=nan,0.5"], "finite"),
+        (["--set", "KP"], "expected NAME=VALUES"),
+        (["--set", "KP=1,abc"], "comma-separated numbers"),
+        (["--set", "Kx=1,1"], "unknown name 'Kx'"),
+        (["--model", "printed", "--links", "3"], "2-link"),
+        (["--q0", "0,0,0"], "q0: expected 2 values"),
+        (["--reference", "sin(2*pi*t); cos(t); t"], "expected 1 or 2 expressions"),
+        (["--reference", "__import__('os')"], "not allowed"),
+        (["--integrator", "cvodes", "--friction", "sign"], "cannot step through sign"),
+    ],
+)
+def test_bad_input_exits_2_with_a_clear_message(argv, needle, capsys):
+    rc = main(["simulate", "--quiet", *argv])
+    assert rc == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_mismatched_lengths_name_the_gain(capsys):
+    assert main(["simulate", "--set", "KP=1,2,3"]) == 2
+    err = capsys.readouterr().err
+    assert "TDCGains" in err and "'KP': 3" in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--controller", "pid"],
+        ["--model", "urdf"],
+        ["--integrator", "euler"],
+        ["--measurement", "kalman"],
+        ["--time", "ten"],
+    ],
+)
+def test_unknown_names_are_rejected_by_the_parser(argv, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", *argv])
+    assert info.value.code == 2
+    assert "invalid" in capsys.readouterr().err
+
+
+def test_every_subcommand_has_help():
+    for argv in (
+        ["--help"],
+        ["simulate", "--help"],
+        ["model", "--help"],
+        ["model", "check", "--help"],
+    ):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 0
+
+
+def test_console_script_runs(tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "symtdc.cli",
+            "simulate",
+            "--time",
+            "0.2",
+            "--quiet",
+            "--json",
+            str(tmp_path / "s.json"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["settings"]["model"]["name"] == "printed"
