@@ -50,3 +50,16 @@ def lagrange2():
 @pytest.fixture(scope="session")
 def paper_arm() -> ArmParams:
     return ArmParams.paper()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Under CI nothing may be skipped: turn any skip into a failing exit status."""
+    if not os.environ.get("CI"):
+        return
+    reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+    skipped = reporter.stats.get("skipped", []) if reporter else []
+    if skipped:
+        reporter.write_line(
+            f"CI: {len(skipped)} test(s) skipped; nothing may be skipped in CI", red=True
+        )
+        session.exitstatus = 1

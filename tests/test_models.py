@@ -140,3 +140,17 @@ def test_model_name_and_size_errors():
         build_model("urdf")
     with pytest.raises(DimensionError, match="2-link"):
         build_model("printed", 3)
+
+
+def test_docs_errata_table_is_what_the_check_finds(printed, lagrange2, paper_arm):
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "docs" / "models.md").read_text()
+    section = text.split("## Errata of eq. (48)")[1].split("\n## ")[0]
+    rows = [ln.split("|")[1].strip() for ln in section.splitlines() if ln.startswith("| ")]
+    documented = [r for r in rows if r not in ("entry", "---")]
+    found = compare_models(printed, lagrange2, paper_arm)
+    assert documented == [d.entry for d in found]
+    for d in found:
+        row = next(ln for ln in section.splitlines() if ln.startswith(f"| {d.entry} |"))
+        assert row.endswith(f"| {round(d.max_abs_diff, 2):g} |"), (row, d.max_abs_diff)

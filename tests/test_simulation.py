@@ -62,6 +62,7 @@ def test_zero_order_hold_interval_matches_scipy(lagrange2, paper_arm):
     assert_allclose(a_end, np.linalg.solve(M, tau - C @ xn[2:] - G - f), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_cvodes_and_idas_agree_with_rk_on_smooth_friction(paper_arm):
     model = build_model("printed", friction="tanh", friction_velocity=1e-2)
     c = build_tdc()
