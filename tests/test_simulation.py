@@ -165,6 +165,9 @@ def test_delay_of_two_samples_runs(printed, paper_arm):
     c = build_tdc(delay_steps=2, gains=TDCGains(Mbar=(0.3, 0.2), KD=(80, 60), KP=(200, 180)))
     r = simulate(c, printed, paper_arm, SimSettings(time=1.0))
     assert r.diverged_at is None and "ddq_hist" in r.z
+    # entries by name: tau_hist_2_1 is joint 2 of the newest stored torque, tau_{k-1}
+    assert_allclose(r["tau_hist_2_1"][1:], r["tau"][:-1, 1])
+    assert_allclose(r["z.tau_hist_1_2"][2:], r["tau"][:-2, 0])
 
 
 def test_n_link_lagrange_with_small_mbar_tracks():

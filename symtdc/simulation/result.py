@@ -70,12 +70,22 @@ class SimulationResult:
         return int(self.signals["q"].shape[1])
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A signal or a z field by name."""
+        """A signal (``"q"``), a z field (``"tau_hist"``) or one z entry (``"tau_hist_2"``).
+
+        Signals and fields are (N, width) arrays; a single entry is an (N,) array.
+        """
         if name in self.signals:
             return self.signals[name]
         if name in self.z:
             return self.z[name]
-        raise KeyError(f"no signal {name!r}; have {sorted(self.signals) + sorted(self.z)}")
+        entry = name.removeprefix("z.")
+        if entry in self.z_entries:
+            k = self.z_entries.index(entry)
+            return np.hstack(list(self.z.values()))[:, k]
+        raise KeyError(
+            f"no signal {name!r}; have {sorted(self.signals)}, z fields {sorted(self.z)} "
+            f"and z entries {self.z_entries}"
+        )
 
     def columns(self) -> tuple[list[str], np.ndarray]:
         """CSV header and the (N, columns) data matrix."""
