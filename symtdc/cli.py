@@ -14,9 +14,10 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from symtdc import __version__
+from symtdc._outputs import check_output_path, plot_formats
 from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
 from symtdc.errors import DivergenceError, SymtdcInputError
-from symtdc.experiment import FRICTIONS, Experiment, parse_set
+from symtdc.experiment import FRICTIONS, Experiment, parse_sets
 from symtdc.models import MODEL_NAMES
 from symtdc.simulation import INTEGRATORS, METRIC_DOCS, SimulationResult
 
@@ -101,6 +102,12 @@ def _parser() -> argparse.ArgumentParser:
         "--encoder-counts", type=int, default=0, help="quantize q to 2 pi / counts (0: off)"
     )
     sim.add_argument("--seed", type=int, default=0, help="noise seed")
+    sim.add_argument(
+        "--cold-start",
+        action="store_true",
+        help="use the zeroed measurement history as it is on the first step, instead of "
+        "filling it from the first measurement (docs/simulation.md)",
+    )
     sim.add_argument("--jit", action="store_true", help="compile the horizon with gcc (rk only)")
     sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
     sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
@@ -153,7 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    sets = dict(parse_set(s) for s in args.sets)
+    sets = parse_sets(args.sets)
     exp = Experiment(
         controller=args.controller,
         model=args.model,
@@ -174,8 +181,16 @@ def _simulate(args: argparse.Namespace) -> int:
         encoder_counts=args.encoder_counts,
         seed=args.seed,
         jit=args.jit,
+        warm_start=not args.cold_start,
     )
     resolved = exp.resolve()  # every input checked before CasADi work
+    for label, path, formats in (
+        ("--csv", args.csv, None),
+        ("--json", args.json, None),
+        ("--plot", args.plot, plot_formats()),
+    ):
+        if path is not None:
+            check_output_path(label, path, formats)
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -232,6 +247,10 @@ def _model_check(args: argparse.Namespace) -> int:
         raise SymtdcInputError(f"--samples: expected a positive integer, got {args.samples}")
     if "printed" in (args.model, args.against) and args.links != 2:
         raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
+    if args.seed < 0:
+        raise SymtdcInputError(f"--seed: expected an integer >= 0, got {args.seed}")
+    if args.json not in (None, "-"):
+        check_output_path("--json", args.json)
     box = Box(samples=args.samples, seed=args.seed)
     params = ArmParams.default(args.links)
     m = build_model(args.model, args.links)

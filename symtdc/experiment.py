@@ -62,6 +62,17 @@ def parse_set(text: str) -> tuple[str, tuple[float, ...]]:
     return name, values
 
 
+def parse_sets(texts: Sequence[str]) -> dict[str, tuple[float, ...]]:
+    """Parse repeated ``--set`` arguments; a name given twice is an error."""
+    out: dict[str, tuple[float, ...]] = {}
+    for text in texts:
+        name, values = parse_set(text)
+        if name in out:
+            raise ParameterError(f"--set {name}: given twice ({out[name]} and {values})")
+        out[name] = values
+    return out
+
+
 @dataclass(frozen=True)
 class Resolved:
     """An experiment with every name resolved to validated objects (no CasADi yet)."""
@@ -100,6 +111,9 @@ class Experiment:
         q_d(t) as text, see :meth:`symtdc.reference.Reference.parse`.
     q0, dq0, noise_std, encoder_counts, seed, jit, divergence_limit
         See :class:`symtdc.simulation.SimSettings`.
+    warm_start
+        Fill the controller's measurement history from its first measurement
+        (:mod:`symtdc.controllers.tde`).
     """
 
     controller: str = "tdc"
@@ -122,6 +136,7 @@ class Experiment:
     seed: int = 0
     jit: bool = False
     divergence_limit: float = 1e3
+    warm_start: bool = True
 
     def resolve(self) -> Resolved:
         """Validate every field and build gains, parameters, settings and reference."""
@@ -149,6 +164,13 @@ class Experiment:
         a_changes: dict[str, Any] = {}
         for name, values in self.sets.items():
             vals = tuple(float(x) for x in values)
+            if name in gain_names or name in ARM_FIELDS:
+                want = 1 if name == "g" else n
+                if name in gain_names:
+                    want = gains.layout().field(name).size
+                if len(vals) != want:
+                    what = "one value" if want == 1 else f"{want} values (one per joint)"
+                    raise ParameterError(f"--set {name}: expected {what}, got {len(vals)}")
             if name in gain_names:
                 g_changes[name] = vals
             elif name in ARM_FIELDS:
@@ -207,6 +229,7 @@ class Experiment:
             gains=res.gains,
             measurement=self.measurement,
             delay_steps=self.delay_steps,
+            warm_start=self.warm_start,
         )
         model = build_model(
             self.model,

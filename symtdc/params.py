@@ -86,6 +86,8 @@ class ArmParams:
         unknown = sorted(set(changes) - names)
         if unknown:
             raise UnknownNameError(f"unknown arm parameter(s) {unknown}; expected {sorted(names)}")
+        if "l" in changes and "lc" not in changes and self.lc == self.l:
+            changes["lc"] = None  # point masses stay at the (new) link ends
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
     def pack(self) -> np.ndarray:

@@ -103,13 +103,18 @@ class Reference:
             if "__" in part:
                 raise ParameterError(f"--reference: '__' is not allowed in {part!r}")
             try:
-                value = eval(part, {"__builtins__": {}}, {**_TEXT_NAMESPACE, "t": t})
-                exprs.append(ca.SX(value))
+                value = ca.SX(eval(part, {"__builtins__": {}}, {**_TEXT_NAMESPACE, "t": t}))
             except Exception as exc:
                 raise ParameterError(
                     f"--reference: cannot parse {part!r} as an expression of t ({exc}); "
                     f"allowed names: t, {', '.join(sorted(_TEXT_NAMESPACE))}"
                 ) from None
+            if value.numel() != 1:
+                raise DimensionError(
+                    f"--reference: {part!r} gives {value.numel()} values; each ';'-separated "
+                    "expression must be one scalar expression of t"
+                )
+            exprs.append(value)
         qd = ca.vertcat(*exprs)
         if qd.numel() == 1 and n > 1:
             qd = ca.repmat(qd, n, 1)

@@ -74,7 +74,7 @@ def test_model_check_reports_the_misprints(capsys):
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
-        (["--set", "KP=1,2,3"], "must have one length"),  # wrong dimensions
+        (["--set", "KP=1,2,3"], "--set KP: expected 2 values"),  # wrong dimensions
         (["--set", "Mbar=1,-0.1"], "positive definite"),
         (["--set", "KD=-1,5"], "KD: must be >= 0"),
         (["--step", "0"], "h (--step): must be > 0"),
@@ -98,9 +98,9 @@ def test_bad_input_exits_2_with_a_clear_message(argv, needle, capsys):
 
 
 def test_mismatched_lengths_name_the_gain(capsys):
-    assert main(["simulate", "--set", "KP=1,2,3"]) == 2
+    assert main(["simulate", "--model", "lagrange", "--links", "3", "--set", "KP=1,2"]) == 2
     err = capsys.readouterr().err
-    assert "TDCGains" in err and "'KP': 3" in err
+    assert "--set KP: expected 3 values (one per joint), got 2" in err
 
 
 @pytest.mark.parametrize(
@@ -151,3 +151,95 @@ def test_console_script_runs(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     assert json.loads((tmp_path / "s.json").read_text())["settings"]["model"]["name"] == "printed"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--json", "/proc/symtdc/x.json"], "cannot create folder"),
+        (["--csv", "/proc/x.csv"], "cannot write"),
+        (["--plot", "out.txt"], "cannot write '.txt' files"),
+        (["--seed=-1"], "seed: expected an integer >= 0"),
+        (["--set", "m=0.5"], "--set m: expected 2 values"),
+        (["--set", "g=1,2"], "--set g: expected one value"),
+        (["--set", "KP=1,1", "--set", "KP=2,2"], "given twice"),
+        (["--reference", "1,2"], "must be one scalar expression"),
+        (["--model", "lagrange", "--set", "lc=0,0"], "M(q0) is not positive definite"),
+        (["--time", "0.0015"], "whole number of samples"),
+        (["--substeps", "0"], "substeps: expected a positive integer"),
+        (["--encoder-counts=-5"], "encoder_counts: expected a positive integer"),
+        (["--noise-std=-1"], "noise_std: must be >= 0"),
+        (["--model", "lagrange", "--links", "0"], "links: expected a positive integer"),
+    ],
+)
+def test_more_bad_input_is_caught_before_the_run(argv, needle, tmp_path, capsys):
+    argv = [str(tmp_path / a) if a.startswith("out.") else a for a in argv]
+    assert main(["simulate", "--quiet", *argv]) == 2
+    captured = capsys.readouterr()
+    assert needle in captured.err
+    assert "e_abs_max" not in captured.out  # nothing ran
+
+
+def test_output_directory_passed_as_file_is_rejected(tmp_path, capsys):
+    assert main(["simulate", "--quiet", "--json", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert main(["model", "check", "--json", "/proc/symtdc/r.json"]) == 2
+
+
+def test_set_lengths_move_point_masses_with_the_links(tmp_path):
+    # --set l changes the link lengths and keeps the masses at the link ends (lc = l)
+    assert (
+        main(
+            [
+                "simulate",
+                "--quiet",
+                "--time",
+                "0.1",
+                "--set",
+                "l=1.2,0.9",
+                "--json",
+                str(tmp_path / "l.json"),
+            ]
+        )
+        == 0
+    )
+    params = json.loads((tmp_path / "l.json").read_text())["settings"]["params"]
+    assert params["l"] == [1.2, 0.9] and params["lc"] == [1.2, 0.9]
+
+
+def test_variable_step_divergence_is_located_to_the_sample(tmp_path, capsys):
+    rc = main(
+        [
+            "simulate",
+            "--quiet",
+            "--model",
+            "lagrange",
+            "--integrator",
+            "cvodes",
+            "--json",
+            str(tmp_path / "c.json"),
+        ]
+    )
+    assert rc == 1
+    text = (tmp_path / "c.json").read_text()
+    assert "NaN" not in text and "Infinity" not in text  # valid JSON
+    js = json.loads(text)
+    # rk finds the state beyond the limit at 6 ms; cvodes must not report t = 0
+    assert js["diverged_at"] == pytest.approx(0.006) and js["samples"] == 6
+
+
+def test_difference_measurement_starts_away_from_zero():
+    # q_d(0) = 1: with the warm start the zeroed history is filled from q(0) on the first
+    # step; with --cold-start the first difference sees a jump of 1 rad / 1 ms
+    argv = [
+        "simulate",
+        "--quiet",
+        "--time",
+        "1",
+        "--reference",
+        "cos(2*pi*t)",
+        "--measurement",
+        "difference",
+    ]
+    assert main(argv) == 0
+    assert main([*argv, "--cold-start"]) == 1

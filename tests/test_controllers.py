@@ -12,6 +12,14 @@ from symtdc.errors import DimensionError, ParameterError, UnknownNameError
 RNG = np.random.default_rng(42)
 
 
+def _running_memory(c):
+    """Random memory of a controller that has been running (history primed)."""
+    z = RNG.normal(size=c.z_layout.size)
+    if "primed" in c.z_layout.names:
+        z[c.z_layout.slice("primed")] = 1.0
+    return z
+
+
 def _eq6(tau_L, ddq_L, q, dq, r, g: TDCGains):
     qd, dqd, ddqd = np.split(r, 3)
     Mb, KD, KP = (np.array(x) for x in (g.Mbar, g.KD, g.KP))
@@ -31,7 +39,7 @@ def test_contract_names_and_layouts():
 def test_ideal_tdc_is_eq6_with_consistent_delayed_pair(d):
     g = TDCGains(Mbar=(0.7, 0.3), KD=(10.0, 20.0), KP=(30.0, 40.0))
     c = build_tdc(gains=g, delay_steps=d)
-    z = RNG.normal(size=c.z_layout.size)
+    z = _running_memory(c)
     y = RNG.normal(size=6)
     r = RNG.normal(size=6)
     tau, zn = (np.array(a).ravel() for a in c.step(z, y, r, c.p))
@@ -55,7 +63,7 @@ def test_difference_tdc_uses_backward_differences(d):
     g = TDCGains.paper()
     c = build_tdc(h=h, measurement="difference", delay_steps=d)
     assert c.y_layout.names == ("q",)
-    z = RNG.normal(size=c.z_layout.size)
+    z = _running_memory(c)
     qk = RNG.normal(size=2)
     r = RNG.normal(size=6)
     tau, zn = (np.array(a).ravel() for a in c.step(z, qk, r, c.p))
@@ -74,9 +82,31 @@ def test_difference_acceleration_is_exact_on_a_parabola():
     c = build_tdc(h=h, measurement="difference", gains=TDCGains(Mbar=(1, 1), KD=(0, 0), KP=(0, 0)))
     t = 5 * h
     past = np.concatenate([a * (t - h) ** 2, a * (t - 2 * h) ** 2])
-    z = np.concatenate([np.zeros(2), past])
+    z = c.z_layout.pack({"tau_hist": np.zeros(2), "q_hist": past, "primed": 1.0})
     tau, _ = c.step(z, a * t**2, np.zeros(6), c.p)
     assert_allclose(np.array(tau).ravel(), -2 * a, rtol=1e-6)  # tau = -Mbar ddq_L
+
+
+@pytest.mark.parametrize(("measurement", "d"), [("difference", 1), ("difference", 3), ("ideal", 3)])
+def test_warm_start_fills_the_history_on_the_first_step(measurement, d):
+    g = TDCGains(Mbar=(0.7, 0.3), KD=(10.0, 20.0), KP=(30.0, 40.0))
+    c = build_tdc(gains=g, measurement=measurement, delay_steps=d)
+    y = RNG.normal(size=c.y_layout.size)
+    r = RNG.normal(size=6)
+    tau, zn = (np.array(a).ravel() for a in c.step(c.z0(), y, r, c.p))
+    yb = c.y_layout.unpack(y)
+    if measurement == "difference":
+        # history = q_0 everywhere: no velocity and no acceleration at the first step
+        expected = _eq6(np.zeros(2), np.zeros(2), yb["q"], np.zeros(2), r, g)
+    else:
+        # the first d pairs are (tau = 0, first acceleration reading)
+        expected = _eq6(np.zeros(2), yb["ddq_prev"], yb["q"], yb["dq"], r, g)
+    assert_allclose(tau, expected, rtol=1e-12)
+    assert c.z_layout.unpack(zn)["primed"] == 1.0
+    cold = build_tdc(gains=g, measurement=measurement, delay_steps=d, warm_start=False)
+    assert "primed" not in cold.z_layout.names
+    tau_cold = np.array(cold.step(cold.z0(), y, r, cold.p)[0]).ravel()
+    assert np.abs(tau_cold - tau).max() > 1.0  # zero history is a different, literal start
 
 
 def test_gain_validation_errors():

@@ -5,7 +5,6 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
-import reference_dynamics as ref
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -14,6 +13,8 @@ from symtdc.errors import DimensionError, UnknownNameError
 from symtdc.models import build_model, ldl_solve
 from symtdc.models.checks import Box, check_properties, compare_models
 from symtdc.params import ArmParams
+
+import reference_dynamics as ref
 
 angles = st.floats(-np.pi, np.pi)
 rates = st.floats(-10, 10).filter(lambda x: abs(x) > 1e-6)

@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-import reference_dynamics as ref
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
@@ -22,6 +21,8 @@ from symtdc.simulation import (
     plant_step,
     simulate,
 )
+
+import reference_dynamics as ref
 
 FRICTIONLESS = ArmParams(m=(0.5, 0.5), l=(1.0, 0.8), g=9.8)
 

@@ -81,6 +81,19 @@ class Gains:
         """The flat gain vector p."""
         return self.layout().pack({k: getattr(self, k) for k in self.layout().names})
 
+    def from_p(self, p: object) -> Gains:
+        """Validated gains of this type from a flat vector p in this layout."""
+        lay = self.layout()
+        arr = np.asarray(p, dtype=float).ravel()
+        if arr.size != lay.size:
+            raise DimensionError(f"p: expected {lay.size} gains {list(lay.names)}, got {arr.size}")
+        blocks = lay.unpack(arr)
+        values = {
+            k: tuple(blocks[k]) if isinstance(getattr(self, k), tuple) else float(blocks[k][0])
+            for k in lay.names
+        }
+        return type(self)(**values)
+
     def replace(self, **changes: Any) -> Gains:
         """Return a validated copy with some gains replaced."""
         names = [f.name for f in dataclasses.fields(self)]  # type: ignore[arg-type]

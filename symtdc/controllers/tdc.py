@@ -50,10 +50,14 @@ class TDCGains(Gains):
 
     @classmethod
     def default(cls, n: int) -> TDCGains:
-        """The paper's gains for n = 2; otherwise joint 1's gains repeated n times."""
+        """The paper's gains for n = 2; otherwise M̄ = 0.05, K_D = 80, K_P = 200 per joint.
+
+        For n != 2 this is our choice (docs/choices.md): joint 1's K_D and K_P, with an M̄
+        small enough that conventional TDC stays bounded on the default n-link arm.
+        """
         if n == 2:
             return cls.paper()
-        return cls(Mbar=(0.5,) * n, KD=(80.0,) * n, KP=(200.0,) * n)
+        return cls(Mbar=(0.05,) * n, KD=(80.0,) * n, KP=(200.0,) * n)
 
 
 def build_tdc(
@@ -62,6 +66,7 @@ def build_tdc(
     gains: TDCGains | None = None,
     measurement: Measurement = "ideal",
     delay_steps: int = 1,
+    warm_start: bool = True,
 ) -> Controller:
     """Build conventional TDC, eq. (6), as a contract :class:`Controller`.
 
@@ -77,9 +82,12 @@ def build_tdc(
         ``"ideal"`` or ``"difference"``, see :mod:`symtdc.controllers.tde`.
     delay_steps
         d in L = d h.
+    warm_start
+        Fill the measurement history from the first measurement
+        (:mod:`symtdc.controllers.tde`).
     """
     gains = gains if gains is not None else TDCGains.default(n)
-    fe = TDEFrontEnd(n, h, delay_steps, measurement)
+    fe = TDEFrontEnd(n, h, delay_steps, measurement, warm_start)
 
     def law(z, y, r, p):  # type: ignore[no-untyped-def]
         s = fe.signals(z, y)

@@ -10,6 +10,11 @@ sampled measurements into the signals a TDC law needs at sample k (t = t_k, L = 
 ``difference``
     dq_k = (q_k - q_{k-1}) / h and ddq_{t-L} = (q_{k-d+1} - 2 q_{k-d} + q_{k-d-1}) / h^2,
     the central second difference at t - L = t_{k-d}.
+
+Memory starts at zero. With ``warm_start`` (the default) the first step fills the
+measurement history from its own measurement (a ``primed`` flag in z records that it
+has), so a start away from q = 0 does not see a jump of q_0 / h, and the first d pairs
+(tau = 0, acceleration reading) are consistent. The torque history stays zero.
 """
 
 from __future__ import annotations
@@ -51,12 +56,15 @@ class TDEFrontEnd:
         d >= 1 with L = d h.
     measurement
         ``"ideal"`` or ``"difference"`` (module docstring).
+    warm_start
+        Fill the measurement history from the first measurement (module docstring).
     """
 
     n: int
     h: float
     delay_steps: int = 1
     measurement: Measurement = "ideal"
+    warm_start: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
@@ -78,7 +86,31 @@ class TDEFrontEnd:
             )
         if self.measurement == "difference":
             fields.append(Field("q_hist", n, d + 1, "past positions q_{k-1} ... q_{k-d-1} (rad)"))
+        if self._primes:
+            fields.append(Field("primed", 1, description="1 once the history holds measurements"))
         return tuple(fields)
+
+    @property
+    def _primes(self) -> bool:
+        has_history = self.measurement == "difference" or self.delay_steps > 1
+        return self.warm_start and has_history
+
+    def _history(self, z: dict[str, ca.SX], y: dict[str, ca.SX]) -> dict[str, ca.SX]:
+        """Measurement history as used at this step (filled from y on the first step)."""
+        d = self.delay_steps
+        out: dict[str, ca.SX] = {}
+        if self.measurement == "ideal" and d > 1:
+            out["ddq_hist"] = z["ddq_hist"]
+            fill = ca.repmat(y["ddq_prev"], 1, d - 1)
+        elif self.measurement == "difference":
+            out["q_hist"] = z["q_hist"]
+            fill = ca.repmat(y["q"], 1, d + 1)
+        else:
+            return out
+        if self._primes:
+            key = next(iter(out))
+            out[key] = ca.if_else(z["primed"] > 0.5, out[key], fill)
+        return out
 
     def y_fields(self) -> tuple[Field, ...]:
         """Measurements: q always; dq and ddq_prev for ``ideal``."""
@@ -96,10 +128,11 @@ class TDEFrontEnd:
         """Signals at sample k from memory z and measurements y."""
         d, h = self.delay_steps, self.h
         tau_hist = _cols(z["tau_hist"], d)
+        hist = self._history(z, y)
         if self.measurement == "ideal":
-            readings = [y["ddq_prev"], *_cols(z.get("ddq_hist"), d - 1)]
+            readings = [y["ddq_prev"], *_cols(hist.get("ddq_hist"), d - 1)]
             return TDESignals(y["q"], y["dq"], readings[d - 1], tau_hist[d - 1])
-        qs = [y["q"], *_cols(z["q_hist"], d + 1)]
+        qs = [y["q"], *_cols(hist["q_hist"], d + 1)]
         dq = (qs[0] - qs[1]) / h
         ddq_L = (qs[d - 1] - 2 * qs[d] + qs[d + 1]) / h**2
         return TDESignals(y["q"], dq, ddq_L, tau_hist[d - 1])
@@ -107,16 +140,24 @@ class TDEFrontEnd:
     def update(self, z: dict[str, ca.SX], y: dict[str, ca.SX], tau: ca.SX) -> dict[str, ca.SX]:
         """Next value of each front-end z field after applying ``tau`` at sample k."""
         d = self.delay_steps
+        hist = self._history(z, y)
         out = {"tau_hist": ca.horzcat(tau, *_cols(z["tau_hist"], d)[: d - 1])}
-        if self.measurement == "ideal" and d > 1:
-            out["ddq_hist"] = ca.horzcat(y["ddq_prev"], *_cols(z["ddq_hist"], d - 1)[: d - 2])
-        if self.measurement == "difference":
-            out["q_hist"] = ca.horzcat(y["q"], *_cols(z["q_hist"], d + 1)[:d])
+        if "ddq_hist" in hist:
+            out["ddq_hist"] = ca.horzcat(y["ddq_prev"], *_cols(hist["ddq_hist"], d - 1)[: d - 2])
+        if "q_hist" in hist:
+            out["q_hist"] = ca.horzcat(y["q"], *_cols(hist["q_hist"], d + 1)[:d])
+        if self._primes:
+            out["primed"] = ca.SX(1)
         return out
 
     def options(self) -> dict[str, object]:
         """Structural choices, for reports."""
-        return {"measurement": self.measurement, "delay_steps": self.delay_steps, "h": self.h}
+        return {
+            "measurement": self.measurement,
+            "delay_steps": self.delay_steps,
+            "h": self.h,
+            "warm_start": self.warm_start,
+        }
 
 
 def _cols(block: ca.SX | None, count: int) -> list[ca.SX]:

@@ -78,6 +78,18 @@ class SimSettings:
         object.__setattr__(self, "time", v.scalar("time", self.time, sign="positive"))
         if self.time < self.h:
             raise ParameterError(f"time: must be at least one sample h={self.h}, got {self.time}")
+        ratio = self.time / self.h
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ParameterError(
+                f"time: must be a whole number of samples h={self.h:g} s, got time={self.time:g} s "
+                f"(time/h = {ratio:.6g})"
+            )
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, (int, np.integer))
+            or self.seed < 0
+        ):
+            raise ParameterError(f"seed: expected an integer >= 0, got {self.seed!r}")
         if self.q0 is not None:
             object.__setattr__(self, "q0", v.vector("q0", self.q0))
         if self.dq0 is not None:
@@ -174,7 +186,15 @@ class ClosedLoop:
         for name, val in (("q0", q0), ("dq0", dq0)):
             if val.size != n:
                 raise DimensionError(f"{name}: expected {n} values (one per joint), got {val.size}")
-        a0 = np.asarray(self.model.fd(q0, dq0, np.zeros(n), params.pack())).ravel()
+        theta = params.pack()
+        eig = np.linalg.eigvalsh(np.asarray(self.model.M(q0, theta)))
+        if eig[0] <= 1e-12 * max(eig[-1], 1e-300):
+            raise ParameterError(
+                f"M(q0) is not positive definite (eigenvalues {eig.tolist()}): with these arm "
+                f"parameters (lc={list(params.lc)}, I={list(params.I)}) some link has no inertia "
+                "about its joint"
+            )
+        a0 = np.asarray(self.model.fd(q0, dq0, np.zeros(n), theta)).ravel()
         z = self.controller.z0() if z0 is None else np.asarray(z0, dtype=float)
         if z.size != self.controller.z_layout.size:
             raise DimensionError(

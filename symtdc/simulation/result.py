@@ -34,6 +34,17 @@ def compute_metrics(e: np.ndarray, tau: np.ndarray) -> dict[str, list[float]]:
     }
 
 
+def _finite_or_null(obj: Any) -> Any:
+    """Replace NaN and infinities by None, so the JSON is valid JSON."""
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """Samples t_k, k = 0 .. N-1, and everything measured at them.
@@ -125,7 +136,9 @@ class SimulationResult:
         """Write :meth:`summary` as JSON."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.summary(), indent=2, allow_nan=True) + "\n")
+        path.write_text(
+            json.dumps(_finite_or_null(self.summary()), indent=2, allow_nan=False) + "\n"
+        )
         return path
 
     def plot(self, path: str | Path | None = None, title: str | None = None) -> Any:

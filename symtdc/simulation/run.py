@@ -63,9 +63,8 @@ def simulate(
         raise DimensionError(
             f"params: controller has {controller.n} joints, params have {params.n}"
         )
-    pvec = controller.p if p is None else np.asarray(p, dtype=float).ravel()
-    if pvec.size != controller.p_layout.size:
-        raise DimensionError(f"p: expected {controller.p_layout.size} gains, got {pvec.size}")
+    # a raw gain vector is validated like the gains dataclass it stands for
+    pvec = controller.p if p is None else controller.gains.from_p(p).pack()
     say = progress or (lambda _msg: None)
     loop = build_closed_loop(controller, model, reference, settings)
     s0 = loop.initial_state(params, z0)
@@ -87,24 +86,48 @@ def simulate(
 def _replay(
     loop: ClosedLoop, s0: np.ndarray, U: np.ndarray, p: np.ndarray, theta: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, str | None]:
-    """Re-run in chunks of REPLAY_CHUNK samples up to the chunk that fails."""
-    N, h = U.shape[1], loop.settings.h
+    """Re-run in chunks of REPLAY_CHUNK samples; step through the failing chunk one
+    sample at a time, so the trajectory is kept up to the sample that failed."""
+    N = U.shape[1]
     S_parts: list[np.ndarray] = [np.zeros((s0.size, 0))]
     Y_parts: list[np.ndarray] = [np.zeros((loop.trace.size, 0))]
     s, k, failure = s0, 0, None
-    while k < N:
+    chunk = loop.step.mapaccum("chunk", REPLAY_CHUNK)
+    while k < N and failure is None:
         m = min(REPLAY_CHUNK, N - k)
+        fn = chunk if m == REPLAY_CHUNK else loop.step.mapaccum("chunk", m)
         try:
-            S, Y = (
-                np.asarray(a) for a in loop.step.mapaccum("chunk", m)(s, U[:, k : k + m], p, theta)
-            )
-        except RuntimeError as exc:
-            failure = f"integrator failed between t = {k * h:g} s and {(k + m) * h:g} s: {exc}"
-            break
+            S, Y = (np.asarray(a) for a in fn(s, U[:, k : k + m], p, theta))
+        except RuntimeError:
+            S, Y, failure = _one_by_one(loop, s, U[:, k : k + m], p, theta, k)
         S_parts.append(S)
         Y_parts.append(Y)
-        s, k = S[:, -1], k + m
+        if S.shape[1]:
+            s = S[:, -1]
+        k += S.shape[1]
     return np.hstack(S_parts), np.hstack(Y_parts), failure
+
+
+def _one_by_one(
+    loop: ClosedLoop, s: np.ndarray, U: np.ndarray, p: np.ndarray, theta: np.ndarray, k0: int
+) -> tuple[np.ndarray, np.ndarray, str]:
+    S_cols = [np.zeros((s.size, 0))]
+    Y_cols = [np.zeros((loop.trace.size, 0))]
+    for j in range(U.shape[1]):
+        try:
+            sn, y = (np.asarray(a) for a in loop.step(s, U[:, j], p, theta))
+        except RuntimeError as exc:
+            lines = str(exc).strip().splitlines()
+            t = (k0 + j) * loop.settings.h
+            why = (
+                f"integrator {loop.settings.integrator.name!r} failed over the sample at "
+                f"t = {t:g} s ({lines[-1] if lines else 'no message'})"
+            )
+            return np.hstack(S_cols), np.hstack(Y_cols), why
+        S_cols.append(sn)
+        Y_cols.append(y)
+        s = sn.ravel()
+    return np.hstack(S_cols), np.hstack(Y_cols), "integrator failed in chunk but not one by one"
 
 
 def _finish(
@@ -127,9 +150,9 @@ def _finish(
     if N:
         bad[:N] |= ~np.isfinite(tr["tau"]).all(axis=1)
     k_bad = int(np.argmax(bad)) if bad.any() else None
-    keep = N if k_bad is None else min(k_bad, N)
     if failure is not None and k_bad is None:
-        k_bad = keep = N
+        k_bad = N  # the solver failed over the sample after the last one kept
+    keep = N if k_bad is None else min(k_bad, N)
     signals = {k: tr[k][:keep] for k in ("q", "dq", "tau", "qd", "q_meas")}
     signals["e"] = signals["qd"] - signals["q"]
     z_tr = ctrl.z_layout.unpack(tr["z"][:keep].T) if ctrl.z_layout.size else {}
@@ -156,9 +179,8 @@ def _finish(
         diverged_at=t_bad,
     )
     if k_bad is not None:
-        why = failure or (
-            f"state non-finite or beyond divergence_limit={lim:g} (|q| rad, |dq| rad/s)"
-        )
+        limit = f"state non-finite or beyond divergence_limit={lim:g} (|q| rad, |dq| rad/s)"
+        why = failure if (failure and k_bad == N) else limit
         raise DivergenceError(
             f"{ctrl.name} on model '{loop.model.name}' diverged at t = {t_bad:.6g} s: {why}; "
             f"the partial trajectory ({keep} samples) is kept in the error's .result",

@@ -1,0 +1,47 @@
+"""Checks on output paths, made before a run so a finished run is never lost to them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from symtdc.errors import ParameterError
+
+
+def plot_formats() -> tuple[str, ...]:
+    """File suffixes matplotlib can write."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(sorted(FigureCanvasBase.get_supported_filetypes()))
+
+
+def check_output_path(label: str, path: Path | str, formats: tuple[str, ...] | None = None) -> Path:
+    """Make sure ``path`` can be written: not a directory, parent creatable and writable.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option (``label``), the path and what is wrong with it.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError(f"{label}: {str(path)!r} is a directory; expected a file path")
+    if formats is not None and path.suffix.lstrip(".").lower() not in formats:
+        raise ParameterError(
+            f"{label}: cannot write {path.suffix or 'no suffix'!r} files; "
+            f"expected one of {', '.join('.' + f for f in formats)}"
+        )
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(
+            f"{label}: cannot create folder {str(path.parent)!r} ({exc.strerror})"
+        ) from None
+    existed = path.exists()
+    try:  # a real probe: permissions alone do not tell (e.g. /proc, read-only mounts)
+        with path.open("a"):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot write {str(path)!r} ({exc.strerror})") from None
+    if not existed:
+        path.unlink()
+    return path
