@@ -59,7 +59,12 @@ def _parser() -> argparse.ArgumentParser:
         default="printed",
         help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm",
     )
-    sim.add_argument("--links", type=int, default=2, help="number of links (lagrange)")
+    sim.add_argument(
+        "--links",
+        type=int,
+        default=2,
+        help="number of links (lagrange); n != 2 uses Mbar = 0.05, KD = 80, KP = 200 per joint",
+    )
     sim.add_argument(
         "--measurement",
         choices=MEASUREMENTS,
