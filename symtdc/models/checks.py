@@ -145,15 +145,14 @@ def check_properties(
         k = int(np.argmax(vals))
         return f"worst at q={np.round(qs[:, k], 4).tolist()}, dq={np.round(dqs[:, k], 4).tolist()}"
 
+    def at_most_tol(name: str, vals: np.ndarray, what: str) -> CheckResult:
+        return CheckResult(
+            name, bool(vals.max() <= RTOL), float(vals.max()), RTOL, f"{what}; {worst_at(vals)}"
+        )
+
     k_pd = int(np.argmin(eig_min))
     return [
-        CheckResult(
-            "M symmetric",
-            bool(sym.max() <= RTOL),
-            float(sym.max()),
-            RTOL,
-            "max |M - M^T| / max|M|; " + worst_at(sym),
-        ),
+        at_most_tol("M symmetric", sym, "max |M - M^T| / max|M|"),
         CheckResult(
             "M positive definite",
             bool(eig_min.min() > RTOL),
@@ -162,27 +161,11 @@ def check_properties(
             "min eigenvalue / max|M| (must exceed the tolerance); "
             f"worst at q={np.round(qs[:, k_pd], 4).tolist()}",
         ),
-        CheckResult(
-            "Mdot - 2C skew-symmetric",
-            bool(skew.max() <= RTOL),
-            float(skew.max()),
-            RTOL,
-            "max |N + N^T| / (max|Mdot| + 2 max|C|); " + worst_at(skew),
+        at_most_tol("Mdot - 2C skew-symmetric", skew, "max |N + N^T| / (max|Mdot| + 2 max|C|)"),
+        at_most_tol(
+            "power balance", power, "|d/dt(dq^T M dq / 2) - dq^T (tau - G - f)| / sum of |terms|"
         ),
-        CheckResult(
-            "power balance",
-            bool(power.max() <= RTOL),
-            float(power.max()),
-            RTOL,
-            "|d/dt(dq^T M dq / 2) - dq^T (tau - G - f)| / sum of |terms|; " + worst_at(power),
-        ),
-        CheckResult(
-            "G conservative",
-            bool(curl.max() <= RTOL),
-            float(curl.max()),
-            RTOL,
-            "max |dG/dq - (dG/dq)^T| / max|dG/dq|; " + worst_at(curl),
-        ),
+        at_most_tol("G conservative", curl, "max |dG/dq - (dG/dq)^T| / max|dG/dq|"),
     ]
 
 
