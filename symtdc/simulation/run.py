@@ -76,10 +76,9 @@ def simulate(
     try:
         S, Y = (np.asarray(a) for a in H(s0, U, pvec, theta))
         failure = None
-    except RuntimeError as exc:  # a variable-step solver gave up: locate it
+    except RuntimeError:  # a variable-step solver gave up: locate it
         say("integrator failed; replaying in chunks to keep the partial trajectory")
         S, Y, failure = _replay(loop, s0, U, pvec, theta)
-        failure = failure or str(exc)
     return _finish(loop, settings, params, reference, S, Y, failure)
 
 
@@ -110,7 +109,7 @@ def _replay(
 
 def _one_by_one(
     loop: ClosedLoop, s: np.ndarray, U: np.ndarray, p: np.ndarray, theta: np.ndarray, k0: int
-) -> tuple[np.ndarray, np.ndarray, str]:
+) -> tuple[np.ndarray, np.ndarray, str | None]:
     S_cols = [np.zeros((s.size, 0))]
     Y_cols = [np.zeros((loop.trace.size, 0))]
     for j in range(U.shape[1]):
@@ -127,7 +126,7 @@ def _one_by_one(
         S_cols.append(sn)
         Y_cols.append(y)
         s = sn.ravel()
-    return np.hstack(S_cols), np.hstack(Y_cols), "integrator failed in chunk but not one by one"
+    return np.hstack(S_cols), np.hstack(Y_cols), None  # the chunk failed, its samples did not
 
 
 def _finish(
