@@ -17,8 +17,9 @@ from symtdc import __version__
 from symtdc._outputs import check_output_path, plot_formats
 from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
 from symtdc.errors import DivergenceError, SymtdcInputError
-from symtdc.experiment import FRICTIONS, Experiment, parse_sets
+from symtdc.experiment import FRICTIONS, Experiment, apply_sets, parse_sets
 from symtdc.models import MODEL_NAMES
+from symtdc.models.checks import Box
 from symtdc.simulation import INTEGRATORS, METRIC_DOCS, SimulationResult
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
@@ -135,9 +136,24 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="second model for the entry-by-entry comparison",
     )
-    chk.add_argument("--links", type=int, default=2)
+    chk.add_argument("--links", type=int, default=2, help="number of links")
     chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
-    chk.add_argument("--seed", type=int, default=0)
+    chk.add_argument("--seed", type=int, default=0, help="sampling seed")
+    chk.add_argument("--q-max", type=float, default=Box.q_max, help="box: |q_i| <= Q_MAX (rad)")
+    chk.add_argument(
+        "--dq-max", type=float, default=Box.dq_max, help="box: |dq_i| <= DQ_MAX (rad/s)"
+    )
+    chk.add_argument(
+        "--tau-max", type=float, default=Box.tau_max, help="box: |tau_i| <= TAU_MAX (N m)"
+    )
+    chk.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="NAME=VALUES",
+        help="override an arm parameter (m, l, lc, I, g, Fc, Fv); repeatable",
+    )
     chk.add_argument(
         "--json",
         nargs="?",
@@ -245,7 +261,7 @@ def _print_metrics(result: SimulationResult) -> None:
 
 def _model_check(args: argparse.Namespace) -> int:
     from symtdc.models import build_model
-    from symtdc.models.checks import Box, check_properties, compare_models
+    from symtdc.models.checks import check_properties, compare_models
     from symtdc.params import ArmParams
 
     if args.samples < 1:
@@ -256,8 +272,9 @@ def _model_check(args: argparse.Namespace) -> int:
         raise SymtdcInputError(f"--seed: expected an integer >= 0, got {args.seed}")
     if args.json not in (None, "-"):
         check_output_path("--json", args.json)
-    box = Box(samples=args.samples, seed=args.seed)
+    box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
     params = ArmParams.default(args.links)
+    _, params = apply_sets(parse_sets(args.sets), params)
     m = build_model(args.model, args.links)
     checks = check_properties(m, params, box)
     report: dict[str, object] = {

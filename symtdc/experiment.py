@@ -73,6 +73,43 @@ def parse_sets(texts: Sequence[str]) -> dict[str, tuple[float, ...]]:
     return out
 
 
+def apply_sets(
+    sets: Mapping[str, Sequence[float]],
+    params: ArmParams,
+    gains: Gains | None = None,
+    owner: str = "",
+) -> tuple[dict[str, tuple[float, ...]], ArmParams]:
+    """Check ``--set`` overrides against the joint count and apply the arm's.
+
+    Returns the gain overrides (for the caller's gains class) and the arm parameters
+    with their overrides applied. Each override must have one value per joint (``g``:
+    one value).
+    """
+    n = params.n
+    gain_fields = gains.layout() if gains is not None else None
+    gain_names = set(gain_fields.names) if gain_fields is not None else set()
+    g_changes: dict[str, tuple[float, ...]] = {}
+    a_changes: dict[str, Any] = {}
+    for name, values in sets.items():
+        vals = tuple(float(x) for x in values)
+        if name not in gain_names and name not in ARM_FIELDS:
+            gains_part = f"gains of {owner} are {sorted(gain_names)}, " if gains is not None else ""
+            raise UnknownNameError(
+                f"--set: unknown name {name!r}; {gains_part}arm parameters are {list(ARM_FIELDS)}"
+            )
+        want = 1 if name == "g" else n
+        if gain_fields is not None and name in gain_names:
+            want = gain_fields.field(name).size
+        if len(vals) != want:
+            what = "one value" if want == 1 else f"{want} values (one per joint)"
+            raise ParameterError(f"--set {name}: expected {what}, got {len(vals)}")
+        if name in gain_names:
+            g_changes[name] = vals
+        else:
+            a_changes[name] = vals[0] if name == "g" else vals
+    return g_changes, params.replace(**a_changes) if a_changes else params
+
+
 @dataclass(frozen=True)
 class Resolved:
     """An experiment with every name resolved to validated objects (no CasADi yet)."""
@@ -159,29 +196,8 @@ class Experiment:
         gcls = gains_class(self.controller)
         gains: Gains = gcls.default(n)
         params = ArmParams.default(n)
-        gain_names = set(gains.layout().names)
-        g_changes: dict[str, Any] = {}
-        a_changes: dict[str, Any] = {}
-        for name, values in self.sets.items():
-            vals = tuple(float(x) for x in values)
-            if name in gain_names or name in ARM_FIELDS:
-                want = 1 if name == "g" else n
-                if name in gain_names:
-                    want = gains.layout().field(name).size
-                if len(vals) != want:
-                    what = "one value" if want == 1 else f"{want} values (one per joint)"
-                    raise ParameterError(f"--set {name}: expected {what}, got {len(vals)}")
-            if name in gain_names:
-                g_changes[name] = vals
-            elif name in ARM_FIELDS:
-                a_changes[name] = vals[0] if name == "g" and len(vals) == 1 else vals
-            else:
-                raise UnknownNameError(
-                    f"--set: unknown name {name!r}; gains of {self.controller!r} are "
-                    f"{sorted(gain_names)}, arm parameters are {list(ARM_FIELDS)}"
-                )
+        g_changes, params = apply_sets(self.sets, params, gains, owner=repr(self.controller))
         gains = gains.replace(**g_changes) if g_changes else gains
-        params = params.replace(**a_changes) if a_changes else params
         if gains.n != n:
             raise ParameterError(f"gains: have {gains.n} entries per gain, the arm has {n} links")
         if params.n != n:

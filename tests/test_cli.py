@@ -243,3 +243,40 @@ def test_difference_measurement_starts_away_from_zero():
     ]
     assert main(argv) == 0
     assert main([*argv, "--cold-start"]) == 1
+
+
+def test_model_check_takes_a_box_and_arm_parameters(capsys):
+    argv = [
+        "model",
+        "check",
+        "--model",
+        "lagrange",
+        "--links",
+        "3",
+        "--set",
+        "I=0.1,0.1,0.1",
+        "--q-max",
+        "1",
+        "--samples",
+        "16",
+        "--json",
+    ]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["params"]["I"] == [0.1, 0.1, 0.1] and report["box"]["q_max"] == 1.0
+    assert all(c["passed"] for c in report["checks"]["lagrange"])
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--set", "KP=1,1"], "unknown name 'KP'"),
+        (["--dq-max=-1"], "dq_max: must be > 0"),
+        (["--samples", "0"], "--samples: expected a positive integer"),
+        (["--model", "printed", "--links", "3"], "2-link"),
+        (["--set", "m=1,1,1"], "expected 2 values"),
+    ],
+)
+def test_model_check_bad_input(argv, needle, capsys):
+    assert main(["model", "check", *argv]) == 2
+    assert needle in capsys.readouterr().err

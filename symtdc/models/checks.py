@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass
 import casadi as ca
 import numpy as np
 
-from symtdc.errors import DimensionError
+from symtdc import _validate as v
+from symtdc.errors import DimensionError, ParameterError
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 
@@ -34,6 +35,13 @@ class Box:
     tau_max: float = 20.0
     samples: int = 256
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("q_max", "dq_max", "tau_max"):
+            v.scalar(name, getattr(self, name), sign="positive")
+        v.positive_int("samples", self.samples)
+        if self.seed < 0:
+            raise ParameterError(f"seed: expected an integer >= 0, got {self.seed}")
 
     def draw(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Samples q, dq, tau, each of shape (n, samples)."""
