@@ -155,3 +155,18 @@ def test_docs_errata_table_is_what_the_check_finds(printed, lagrange2, paper_arm
     for d in found:
         row = next(ln for ln in section.splitlines() if ln.startswith(f"| {d.entry} |"))
         assert row.endswith(f"| {round(d.max_abs_diff, 2):g} |"), (row, d.max_abs_diff)
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_dynamics_use_the_christoffel_coriolis_torque(n):
+    # fd and id form C dq by AD (Mdot dq - dT/dq); it must equal the C Function times dq
+    rng = np.random.default_rng(3 + n)
+    p = ArmParams(m=rng.uniform(0.2, 2, n), l=rng.uniform(0.3, 1.2, n), I=rng.uniform(0, 0.1, n))
+    model = build_model("lagrange", n)
+    th = p.pack()
+    for _ in range(5):
+        q, dq = rng.uniform(-3, 3, n), rng.uniform(-5, 5, n)
+        c_from_id = np.array(model.id(q, dq, np.zeros(n), th)).ravel()
+        c_from_id -= np.array(model.G(q, th)).ravel() + np.array(model.f(dq, th)).ravel()
+        c_from_C = np.array(model.C(q, dq, th)) @ dq
+        assert_allclose(c_from_id, c_from_C, rtol=1e-11, atol=1e-11)

@@ -111,14 +111,19 @@ def assemble(
     friction: Friction,
     friction_velocity: float,
     energy: tuple[ca.SX, ca.SX] | None = None,
+    Cdq: ca.SX | None = None,
 ) -> RobotModel:
-    """Wrap symbolic M, C, G, f (in symbols q, dq, theta) into a :class:`RobotModel`."""
+    """Wrap symbolic M, C, G, f (in symbols q, dq, theta) into a :class:`RobotModel`.
+
+    ``Cdq`` is an equal but cheaper expression of C(q, dq) dq for the dynamics, when the
+    model has one; by default C dq is formed from C.
+    """
     n = q.shape[0]
     tau = ca.SX.sym("tau", n)
     ddq = ca.SX.sym("ddq", n)
-    rhs = tau - ca.mtimes(C, dq) - G - f
-    fd_expr = ldl_solve(M, rhs)
-    tau_expr = ca.mtimes(M, ddq) + ca.mtimes(C, dq) + G + f
+    c = ca.mtimes(C, dq) if Cdq is None else Cdq
+    fd_expr = ldl_solve(M, tau - c - G - f)
+    tau_expr = ca.mtimes(M, ddq) + c + G + f
     pre = f"{name}_"
     en = None
     if energy is not None:

@@ -56,7 +56,10 @@ def build_lagrange(
     M = ca.simplify(ca.hessian(T, dq)[0])
     G = ca.gradient(V, q)
     C = christoffel_coriolis(M, q, dq)
+    # C dq for the dynamics by AD: the Christoffel form gives C dq = Mdot dq - dT/dq,
+    # with Mdot a directional derivative, cheaper than n^2 sums of n terms
+    Cdq = ca.mtimes(ca.jtimes(M, q, dq), dq) - ca.gradient(T, q)
     f = friction_expr(dq, p["Fc"], p["Fv"], friction, friction_velocity)
     return assemble(
-        "lagrange", q, dq, theta, M, C, G, f, friction, friction_velocity, energy=(T, V)
+        "lagrange", q, dq, theta, M, C, G, f, friction, friction_velocity, energy=(T, V), Cdq=Cdq
     )
