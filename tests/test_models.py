@@ -130,10 +130,13 @@ def test_ldl_solve_matches_numpy():
 
 
 def test_forward_dynamics_stays_cheap_for_six_links():
-    # a symbolic inverse of M grows combinatorially; the LDL solve adds O(n^3) nodes,
-    # so fd costs a small multiple of M itself
-    model = build_model("lagrange", 6)
-    assert model.fd.n_nodes() < 20 * model.M.n_nodes() + 20000
+    # the LDL^T solve and the AD Coriolis torque keep fd polynomial in n: doubling n from
+    # 3 to 6 must cost less than 2^4 (a cofactor inverse would grow factorially), and fd
+    # stays within a small multiple of M itself
+    fd3 = build_model("lagrange", 3).fd.n_nodes()
+    six = build_model("lagrange", 6)
+    assert six.fd.n_nodes() < 16 * fd3
+    assert six.fd.n_nodes() < 4 * six.M.n_nodes()
 
 
 def test_model_name_and_size_errors():
