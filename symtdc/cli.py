@@ -23,6 +23,10 @@ from symtdc.models.checks import Box
 from symtdc.simulation import INTEGRATORS, METRIC_DOCS, SimulationResult
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
+EPILOG = (
+    "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
+    "2 bad input, 3 check found violations (--strict)."
+)
 
 
 def _floats(text: str) -> list[float]:
@@ -39,8 +43,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="symtdc",
         description="Time-delay control of robot manipulators: symbolic models, "
         "closed-loop simulation through CasADi integrators.",
-        epilog="Exit codes: 0 ok, 1 run failed (e.g. diverged), 2 bad input, "
-        "3 check found violations (--strict).",
+        epilog=EPILOG,
     )
     top.add_argument("--version", action="version", version=f"symtdc {__version__}")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -51,6 +54,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Sampled-data closed loop (ZOH on the torque) over the whole horizon as "
         "one CasADi call. Defaults reproduce the paper's conventional TDC, eq. (6), on "
         "eq. (48) as printed: 10 s, h = 1 ms, q_d = sin(2 pi t), q(0) = q_d(0), dq(0) = 0.",
+        epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     sim.add_argument("--controller", choices=CONTROLLER_NAMES, default="tdc", help="controller law")
@@ -73,10 +77,12 @@ def _parser() -> argparse.ArgumentParser:
         help="'ideal': true q, dq and consistent delayed acceleration; "
         "'difference': backward differences of sampled q",
     )
-    sim.add_argument("--time", type=float, default=10.0, help="horizon (s)")
+    sim.add_argument(
+        "--time", type=float, default=10.0, help="horizon (s); a whole number of samples"
+    )
     sim.add_argument("--step", type=float, default=1e-3, help="sample time h (s)")
     sim.add_argument("--delay-steps", type=int, default=1, help="d in L = d h")
-    sim.add_argument("--substeps", type=int, default=4, help="RK4 steps per sample (rk)")
+    sim.add_argument("--substeps", type=int, default=4, help="RK4 steps per sample (rk only)")
     sim.add_argument("--integrator", choices=INTEGRATORS, default="rk", help="plant integrator")
     sim.add_argument(
         "--friction",
@@ -91,7 +97,7 @@ def _parser() -> argparse.ArgumentParser:
         "--set",
         dest="sets",
         action="append",
-        default=[],
+        default=None,
         metavar="NAME=VALUES",
         help="override a gain (Mbar, KP, KD) or arm parameter (m, l, lc, I, g, Fc, Fv), "
         "e.g. --set KP=100,100; repeatable",
@@ -127,9 +133,10 @@ def _parser() -> argparse.ArgumentParser:
         help="check M SPD, Mdot - 2C skew, power balance, G conservative; compare two models",
         description="Property checks over a sampled box of states, and an entry-by-entry "
         "comparison with a second model (--against).",
+        epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    chk.add_argument("--model", choices=MODEL_NAMES, default="printed")
+    chk.add_argument("--model", choices=MODEL_NAMES, default="printed", help="model to check")
     chk.add_argument(
         "--against",
         choices=MODEL_NAMES,
@@ -150,7 +157,7 @@ def _parser() -> argparse.ArgumentParser:
         "--set",
         dest="sets",
         action="append",
-        default=[],
+        default=None,
         metavar="NAME=VALUES",
         help="override an arm parameter (m, l, lc, I, g, Fc, Fv); repeatable",
     )
@@ -181,7 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    sets = parse_sets(args.sets)
+    sets = parse_sets(args.sets or [])
     exp = Experiment(
         controller=args.controller,
         model=args.model,
@@ -261,7 +268,7 @@ def _print_metrics(result: SimulationResult) -> None:
 
 def _model_check(args: argparse.Namespace) -> int:
     from symtdc.models import build_model
-    from symtdc.models.checks import check_properties, compare_models
+    from symtdc.models.checks import check_report
     from symtdc.params import ArmParams
 
     if args.samples < 1:
@@ -274,39 +281,18 @@ def _model_check(args: argparse.Namespace) -> int:
         check_output_path("--json", args.json)
     box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
     params = ArmParams.default(args.links)
-    _, params = apply_sets(parse_sets(args.sets), params)
-    m = build_model(args.model, args.links)
-    checks = check_properties(m, params, box)
-    report: dict[str, object] = {
-        "model": args.model,
-        "params": params.as_dict(),
-        "box": {
-            "q_max": box.q_max,
-            "dq_max": box.dq_max,
-            "tau_max": box.tau_max,
-            "samples": box.samples,
-            "seed": box.seed,
-        },
-        "checks": {args.model: [c.as_dict() for c in checks]},
-    }
-    diffs = []
-    if args.against:
-        other = build_model(args.against, args.links)
-        other_checks = check_properties(other, params, box)
-        report["checks"][args.against] = [c.as_dict() for c in other_checks]  # type: ignore[index]
-        diffs = compare_models(m, other, params, box)
-        report["against"] = args.against
-        report["differences"] = [d.as_dict() for d in diffs]
-        checks = checks + other_checks
+    _, params = apply_sets(parse_sets(args.sets or []), params)
+    other = build_model(args.against, args.links) if args.against else None
+    report = check_report(build_model(args.model, args.links), params, box, other)
+    data = report.as_dict()
     if args.json == "-":
-        print(json.dumps(report, indent=2))
+        print(json.dumps(data, indent=2))
     else:
-        _print_check(report)
+        _print_check(data)
         if args.json:
-            Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+            Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
             print(f"wrote {args.json}")
-    bad = any(not c.passed for c in checks) or bool(diffs)
-    return EXIT_VIOLATION if (args.strict and bad) else EXIT_OK
+    return EXIT_VIOLATION if (args.strict and not report.clean) else EXIT_OK
 
 
 def _print_check(report: dict) -> None:  # type: ignore[type-arg]

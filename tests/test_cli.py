@@ -69,6 +69,9 @@ def test_model_check_reports_the_misprints(capsys):
     assert sorted(d["entry"] for d in report["differences"]) == ["C12", "G1", "M12", "M21"]
     assert main(["model", "check", "--model", "printed", "--against", "lagrange", "--strict"]) == 3
     assert main(["model", "check", "--model", "lagrange", "--links", "3", "--strict"]) == 0
+    # property failures alone, and differences alone, each make --strict fail
+    assert main(["model", "check", "--model", "printed", "--strict"]) == 3
+    assert main(["model", "check", "--model", "lagrange", "--against", "lagrange", "--strict"]) == 0
 
 
 @pytest.mark.parametrize(
@@ -224,6 +227,8 @@ def test_variable_step_divergence_is_located_to_the_sample(tmp_path, capsys):
     text = (tmp_path / "c.json").read_text()
     assert "NaN" not in text and "Infinity" not in text  # valid JSON
     js = json.loads(text)
+    assert js["settings"]["simulation"]["integrator"] == "cvodes"
+    assert js["settings"]["model"]["friction"] == "tanh"
     # rk finds the state beyond the limit at 6 ms; cvodes must not report t = 0
     assert js["diverged_at"] == pytest.approx(0.006) and js["samples"] == 6
 

@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from symtdc.errors import DimensionError, UnknownNameError
 from symtdc.models import build_model, ldl_solve
-from symtdc.models.checks import Box, check_properties, compare_models
+from symtdc.models.checks import Box, check_properties, check_report, compare_models
 from symtdc.params import ArmParams
 
 import reference_dynamics as ref
@@ -173,3 +173,33 @@ def test_dynamics_use_the_christoffel_coriolis_torque(n):
         c_from_id -= np.array(model.G(q, th)).ravel() + np.array(model.f(dq, th)).ravel()
         c_from_C = np.array(model.C(q, dq, th)) @ dq
         assert_allclose(c_from_id, c_from_C, rtol=1e-11, atol=1e-11)
+
+
+def test_comparison_sees_a_one_in_a_million_parameter_change(lagrange2, paper_arm):
+    # m2 * (1 + 1e-6) changes every entry that m2 enters by 1e-6 relative, far above the
+    # 1e-9 tolerance; f does not depend on m2
+    b = paper_arm.replace(m=(0.5, 0.5 * (1 + 1e-6)))
+    diffs = compare_models(lagrange2, lagrange2, paper_arm, params_b=b)
+    assert sorted(d.entry for d in diffs) == [
+        "C11",
+        "C12",
+        "C21",
+        "G1",
+        "G2",
+        "M11",
+        "M12",
+        "M21",
+        "M22",
+    ]
+    assert all(5e-7 < d.max_rel_diff < 2e-6 for d in diffs)
+    report = check_report(lagrange2, paper_arm)
+    assert report.clean and report.against is None
+
+
+def test_report_is_not_clean_with_differences_only(lagrange2, paper_arm):
+    from symtdc.models.checks import CheckReport
+
+    base = check_report(lagrange2, paper_arm, against=build_model("lagrange", 2))
+    assert base.clean
+    diff = compare_models(lagrange2, lagrange2, paper_arm, params_b=paper_arm.replace(g=9.81))
+    assert not CheckReport("a", "b", paper_arm, Box(), base.checks, diff).clean

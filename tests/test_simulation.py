@@ -9,8 +9,9 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from symtdc.controllers import TDCGains, build_tdc
+from symtdc.controllers import TDCGains, build_tdc, make_controller
 from symtdc.errors import DimensionError, DivergenceError, ParameterError
+from symtdc.layout import Field
 from symtdc.models import build_model
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
@@ -132,7 +133,10 @@ def test_tde_condition_explains_the_divergence(lagrange2, printed, paper_arm):
 def test_metrics_match_an_independent_computation(printed, paper_arm):
     r = simulate(build_tdc(), printed, paper_arm, SimSettings(time=1.0))
     e = r["qd"] - r["q"]
+    assert r.metrics["e_abs_min"][0] < 1e-3 < r.metrics["e_abs_max"][0]  # e crosses zero
     assert_allclose(r.metrics["e_abs_max"], np.abs(e).max(axis=0))
+    assert_allclose(r.metrics["e_abs_min"], np.abs(e).min(axis=0))
+    assert_allclose(r.metrics["tau_abs_max"], np.abs(r["tau"]).max(axis=0))
     assert_allclose(r.metrics["e_rms"], np.sqrt((e**2).mean(axis=0)))
     tau = r["tau"]
     assert_allclose(
@@ -217,3 +221,57 @@ def test_jit_horizon_matches_interpreted(gcc, printed, paper_arm):
     b = simulate(c, printed, paper_arm, SimSettings(time=0.5, jit=True))
     # same operations compiled with -O2 (no fast-math): agreement to rounding level
     assert_allclose(b["q"], a["q"], rtol=1e-10, atol=1e-12)
+
+
+def test_divergence_time_on_lagrange_is_six_milliseconds(lagrange2, paper_arm):
+    # |dq| first exceeds the 1e3 limit at t = 6 ms (docs/models.md)
+    with pytest.raises(DivergenceError) as info:
+        simulate(build_tdc(), lagrange2, paper_arm)
+    assert info.value.time == pytest.approx(0.006)
+
+
+def test_divergence_in_the_last_interval_is_caught(lagrange2, paper_arm):
+    # a 6 ms run keeps samples 0..5; only the state after the last interval is bad
+    with pytest.raises(DivergenceError) as info:
+        simulate(build_tdc(), lagrange2, paper_arm, SimSettings(time=0.006))
+    assert info.value.time == pytest.approx(0.006) and info.value.result.t.size == 6
+
+
+@pytest.mark.slow
+def test_solver_failure_with_a_finite_state_is_a_divergence(paper_arm):
+    # with no state limit, the loop runs until CVODES gives up; that sample is reported
+    model = build_model("lagrange", friction="tanh")
+    s = SimSettings(integrator=IntegratorOptions("cvodes"), divergence_limit=1e300)
+    with pytest.raises(DivergenceError, match="integrator 'cvodes' failed over the sample") as info:
+        simulate(build_tdc(), model, paper_arm, s)
+    err = info.value
+    assert err.time > 0.006
+    assert err.result.t.size == round(err.time / 1e-3)
+    assert np.isfinite(err.result["q"]).all()
+
+
+def test_non_finite_torque_from_any_controller_is_a_divergence(printed, paper_arm):
+    # a contract controller written here (0/0 torque): the simulator needs no change
+    def law(z, y, r, p):
+        return y["q"] / (y["q"] - y["q"]), {}
+
+    c = make_controller("nan", 2, 1e-3, 1, TDCGains.paper(), (), (Field("q", 2),), law)
+    with pytest.raises(DivergenceError) as info:
+        simulate(c, printed, paper_arm, SimSettings(time=0.01))
+    assert info.value.time == 0.0 and info.value.result.t.size == 0
+
+
+def test_custom_contract_controller_runs_unchanged(printed, paper_arm):
+    # a plain PD law with an integrator in z: tau = KP e + KD (dqd - dq) + KP * int e
+    def law(z, y, r, p):
+        e = r["qd"] - y["q"]
+        return p["KP"] * (e + 0.1 * z["ie"]) + p["KD"] * (r["dqd"] - y["dq"]), {
+            "ie": z["ie"] + 1e-3 * e
+        }
+
+    g = TDCGains(Mbar=(1.0, 1.0), KD=(5.0, 5.0), KP=(50.0, 50.0))
+    c = make_controller(
+        "pd", 2, 1e-3, 1, g, (Field("ie", 2),), (Field("q", 2), Field("dq", 2)), law
+    )
+    r = simulate(c, printed, paper_arm, SimSettings(time=0.5))
+    assert_allclose(r["ie"][1:], np.cumsum(1e-3 * r["e"], axis=0)[:-1], rtol=1e-12, atol=1e-15)

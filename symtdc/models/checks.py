@@ -178,9 +178,16 @@ def check_properties(
 
 
 def compare_models(
-    a: RobotModel, b: RobotModel, params: ArmParams, box: Box | None = None, rtol: float = RTOL
+    a: RobotModel,
+    b: RobotModel,
+    params: ArmParams,
+    box: Box | None = None,
+    rtol: float = RTOL,
+    params_b: ArmParams | None = None,
 ) -> list[EntryDifference]:
     """Compare M, C, G and f of two models entry by entry over ``box``.
+
+    ``params_b`` gives model ``b`` other parameters (default: the same ``params``).
 
     An entry differs when, at some sample, |a - b| exceeds ``rtol`` times the largest
     magnitude either model gives that entry anywhere in the box (plus 1e-300).
@@ -194,13 +201,16 @@ def compare_models(
         raise DimensionError(f"models: {a.name!r} has {a.n} joints, {b.name!r} has {b.n}")
     box = box or Box()
     qs, dqs, _ = box.draw(a.n)
-    th = params.pack()
+    th_a = params.pack()
+    th_b = (params_b or params).pack()
+    if th_b.size != th_a.size:
+        raise DimensionError(f"params_b: has {(params_b or params).n} links, params {params.n}")
     diffs: list[EntryDifference] = []
     for sym in ("M", "C", "G", "f"):
         fa, fb = getattr(a, sym), getattr(b, sym)
-        args = {"M": (qs, th), "G": (qs, th), "C": (qs, dqs, th), "f": (dqs, th)}[sym]
-        va = np.asarray(fa.map(box.samples)(*args))
-        vb = np.asarray(fb.map(box.samples)(*args))
+        state = {"M": (qs,), "G": (qs,), "C": (qs, dqs), "f": (dqs,)}[sym]
+        va = np.asarray(fa.map(box.samples)(*state, th_a))
+        vb = np.asarray(fb.map(box.samples)(*state, th_b))
         rows = fa.size1_out(0)
         cols = fa.size2_out(0)
         va = va.reshape(rows, box.samples, cols)
@@ -219,3 +229,60 @@ def compare_models(
                         )
                     )
     return diffs
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Property checks of one or two models and, for two, their differing entries.
+
+    Attributes
+    ----------
+    model, against
+        Model names (``against`` is None for a single model).
+    checks
+        Property checks by model name.
+    differences
+        Differing entries of ``model`` against ``against`` (empty for one model).
+    """
+
+    model: str
+    against: str | None
+    params: ArmParams
+    box: Box
+    checks: dict[str, list[CheckResult]]
+    differences: list[EntryDifference]
+
+    @property
+    def clean(self) -> bool:
+        """True when every property holds and the two models (if two) agree."""
+        props = all(c.passed for cs in self.checks.values() for c in cs)
+        return props and not self.differences
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain-JSON view (what ``symtdc model check --json`` prints)."""
+        out: dict[str, object] = {
+            "model": self.model,
+            "params": self.params.as_dict(),
+            "box": asdict(self.box),
+            "checks": {k: [c.as_dict() for c in cs] for k, cs in self.checks.items()},
+            "clean": self.clean,
+        }
+        if self.against is not None:
+            out["against"] = self.against
+            out["differences"] = [d.as_dict() for d in self.differences]
+        return out
+
+
+def check_report(
+    model: RobotModel, params: ArmParams, box: Box | None = None, against: RobotModel | None = None
+) -> CheckReport:
+    """Run :func:`check_properties` on one or two models and :func:`compare_models`."""
+    box = box or Box()
+    checks = {model.name: check_properties(model, params, box)}
+    diffs: list[EntryDifference] = []
+    if against is not None:
+        checks[against.name] = check_properties(against, params, box)
+        diffs = compare_models(model, against, params, box)
+    return CheckReport(
+        model.name, None if against is None else against.name, params, box, checks, diffs
+    )

@@ -13,6 +13,7 @@ vocabulary by the names in the controller's y layout.
 from __future__ import annotations
 
 import math
+import shutil
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -102,6 +103,8 @@ class SimSettings:
             raise ParameterError(
                 f"jit: only the 'rk' integrator can be compiled, got {self.integrator.name!r}"
             )
+        if self.jit and shutil.which("gcc") is None:
+            raise ParameterError("jit: needs gcc on PATH (Debian package 'gcc')")
 
     @property
     def samples(self) -> int:
@@ -115,7 +118,7 @@ class SimSettings:
             "h": self.h,
             "samples": self.samples,
             "integrator": self.integrator.name,
-            "substeps": self.integrator.substeps,
+            "substeps": self.integrator.substeps if self.integrator.name == "rk" else None,
             "abstol": self.integrator.abstol,
             "reltol": self.integrator.reltol,
             "q0": None if self.q0 is None else list(self.q0),
