@@ -133,7 +133,7 @@ def test_tde_condition_explains_the_divergence(lagrange2, printed, paper_arm):
 def test_metrics_match_an_independent_computation(printed, paper_arm):
     r = simulate(build_tdc(), printed, paper_arm, SimSettings(time=1.0))
     e = r["qd"] - r["q"]
-    assert r.metrics["e_abs_min"][0] < 1e-3 < r.metrics["e_abs_max"][0]  # e crosses zero
+    assert r.metrics["e_abs_min"] == [0.0, 0.0]  # q(0) = q_d(0): the paper's e_r starts at 0
     assert_allclose(r.metrics["e_abs_max"], np.abs(e).max(axis=0))
     assert_allclose(r.metrics["e_abs_min"], np.abs(e).min(axis=0))
     assert_allclose(r.metrics["tau_abs_max"], np.abs(r["tau"]).max(axis=0))
