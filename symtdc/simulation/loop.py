@@ -43,7 +43,7 @@ class SimSettings:
     Parameters
     ----------
     time
-        Horizon (s), > 0. N = round(time / h) samples are simulated.
+        Horizon (s), > 0, a whole number N = time / h of samples.
     h
         Sample time (s), > 0; must equal the controller's h.
     integrator
