@@ -198,10 +198,6 @@ class Experiment:
         params = ArmParams.default(n)
         g_changes, params = apply_sets(self.sets, params, gains, owner=repr(self.controller))
         gains = gains.replace(**g_changes) if g_changes else gains
-        if gains.n != n:
-            raise ParameterError(f"gains: have {gains.n} entries per gain, the arm has {n} links")
-        if params.n != n:
-            raise ParameterError(f"arm parameters: have {params.n} links, --links says {n}")
         if self.model == "printed" and (any(params.I) or params.lc != params.l):
             raise ParameterError(
                 "model 'printed' (eq. (48)) has point masses only: lc must equal l and I be 0"

@@ -157,17 +157,6 @@ class Controller:
         """Initial memory: all zeros (the paper's K_GE(0) = 0, no past torque)."""
         return np.zeros(self.z_layout.size)
 
-    def pack_gains(self, gains: Gains) -> np.ndarray:
-        """Pack other gains of the same type into p, checking the joint count."""
-        if type(gains) is not type(self.gains):
-            raise UnknownNameError(
-                f"gains: controller {self.name!r} takes {type(self.gains).__name__}, "
-                f"got {type(gains).__name__}"
-            )
-        if gains.n != self.n:
-            raise DimensionError(f"gains: controller has {self.n} joints, gains have {gains.n}")
-        return gains.pack()
-
     def describe(self) -> dict[str, Any]:
         """Plain-JSON description: layouts, options and gains."""
         return {
