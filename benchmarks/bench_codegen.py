@@ -22,10 +22,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from codegen.export import export_controller
-from codegen.footprint import footprint_report, to_json, to_markdown
-from codegen.options import ExportOptions
-from codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
+from symtdc.codegen.export import export_controller
+from symtdc.codegen.footprint import footprint_report, to_json, to_markdown
+from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 from symtdc.models import build_model
 

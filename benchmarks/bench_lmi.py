@@ -13,8 +13,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from lmi import DesignSpec, check_lemma1, design_gains
 from symtdc.controllers import ObserverGains
+from symtdc.lmi import DesignSpec, check_lemma1, design_gains
 
 
 def main() -> None:

@@ -6,15 +6,15 @@ gcc and calls it through ctypes; ``codegen.replay`` and ``codegen.pil`` run it o
 mps2-an386 board; ``codegen.footprint`` measures it. See docs/codegen.md.
 """
 
-from codegen.errors import (
+from symtdc.codegen.errors import (
     BuildError,
     CodegenError,
     TargetRunError,
     ToolchainNotFoundError,
     VerificationError,
 )
-from codegen.export import Export, export_controller
-from codegen.options import ExportOptions
+from symtdc.codegen.export import Export, export_controller
+from symtdc.codegen.options import ExportOptions
 
 __all__ = [
     "BuildError",

@@ -7,10 +7,10 @@ from typing import Any
 
 import casadi as ca
 
-from codegen import flags
-from codegen.capi import ERROR_CODES, STRUCTS, ApiSpec
-from codegen.cnames import field_identifiers
-from codegen.kernel import KernelSource
+from symtdc.codegen import flags
+from symtdc.codegen.capi import ERROR_CODES, STRUCTS, ApiSpec
+from symtdc.codegen.cnames import field_identifiers
+from symtdc.codegen.kernel import KernelSource
 from symtdc.controllers.base import SENSOR_SIGNALS
 
 

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.cnames import field_identifiers
-from codegen.errors import CodegenError
+from symtdc.codegen.cnames import field_identifiers
+from symtdc.codegen.errors import CodegenError
 from symtdc.layout import Field, Layout
 
 #: return codes of the step, in order

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 
-from codegen.errors import CodegenError
+from symtdc.codegen.errors import CodegenError
 
 #: C99 keywords and names our generated code defines, which no field may take.
 C_KEYWORDS: frozenset[str] = frozenset(

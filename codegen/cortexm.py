@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from codegen import flags
-from codegen.errors import BuildError
-from codegen.toolchain import ArmToolchain, run
+from symtdc.codegen import flags
+from symtdc.codegen.errors import BuildError
+from symtdc.codegen.toolchain import ArmToolchain, run
 
 #: undefined symbols that mean double precision on a single-precision FPU
 _DOUBLE_HELPER = re.compile(r"^__aeabi_(d|cd)\w*$|^__aeabi_\w*2d$|^__(add|sub|mul|div)df3$")
@@ -32,7 +32,7 @@ _SIZE_GROUPS = (".text", ".rodata", ".data", ".bss")
 
 def template(name: str) -> Path:
     """Path of a C template shipped with the package (``codegen/c/NAME``)."""
-    path = Path(str(resources.files("codegen").joinpath("c", name)))
+    path = Path(str(resources.files("symtdc.codegen").joinpath("c", name)))
     if not path.is_file():
         raise BuildError(f"package data {name!r} is missing from codegen/c (broken install?)")
     return path

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from codegen import artifacts, capi
-from codegen.cnames import c_identifier
-from codegen.errors import CodegenError
-from codegen.kernel import KernelSource, generate_kernel, kernel_function
-from codegen.options import ExportOptions
+from symtdc.codegen import artifacts, capi
+from symtdc.codegen.cnames import c_identifier
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
+from symtdc.codegen.options import ExportOptions
 from symtdc.controllers.base import Controller
 from symtdc.layout import Field, Layout
 

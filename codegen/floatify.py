@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from codegen.ctext import Token, _code, join, tokenize
-from codegen.errors import CodegenError
-from codegen.options import Math
-from codegen.portable import PORTABLE_FUNCTIONS
+from symtdc.codegen.ctext import Token, _code, join, tokenize
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.options import Math
+from symtdc.codegen.portable import PORTABLE_FUNCTIONS
 
 #: C99 math functions whose float result is exact (correctly rounded by IEEE 754), so
 #: every conforming libm returns the same bits.

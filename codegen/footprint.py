@@ -24,13 +24,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from codegen import flags
-from codegen.cortexm import compile_controller, double_symbols
-from codegen.export import export_controller
-from codegen.kernel import op_count
-from codegen.options import ExportOptions
-from codegen.replay import record, replay
-from codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
+from symtdc.codegen import flags
+from symtdc.codegen.cortexm import compile_controller, double_symbols
+from symtdc.codegen.export import export_controller
+from symtdc.codegen.kernel import op_count
+from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.replay import record, replay
+from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 from symtdc.models import build_model
 

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import flags
-from codegen.capi import ERROR_CODES
-from codegen.errors import CodegenError
-from codegen.export import Export
-from codegen.toolchain import host_gcc, run
+from symtdc.codegen import flags
+from symtdc.codegen.capi import ERROR_CODES
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.export import Export
+from symtdc.codegen.toolchain import host_gcc, run
 
 
 def build_shared(

@@ -21,11 +21,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from codegen.ctext import require_all_pointers, silence_unused_parameters, tokenize
-from codegen.errors import CodegenError
-from codegen.floatify import MATH_FUNCTIONS, to_float
-from codegen.options import Math, Real
-from codegen.portable import portable_source
+from symtdc.codegen.ctext import require_all_pointers, silence_unused_parameters, tokenize
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.floatify import MATH_FUNCTIONS, to_float
+from symtdc.codegen.options import Math, Real
+from symtdc.codegen.portable import portable_source
 
 _OP_NAMES: dict[int, str] = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
 _NOT_ARITHMETIC = {"input", "output", "const", "parameter", "assign"}

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-from codegen.cnames import c_identifier
-from codegen.errors import CodegenError
+from symtdc.codegen.cnames import c_identifier
+from symtdc.codegen.errors import CodegenError
 
 Real = Literal["double", "float"]
 REALS: tuple[str, ...] = get_args(Real)

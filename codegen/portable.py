@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 
-from codegen.errors import CodegenError
+from symtdc.codegen.errors import CodegenError
 
 #: libm name (double spelling) -> portable function name
 PORTABLE_FUNCTIONS: dict[str, str] = {
@@ -70,7 +70,7 @@ PORTABLE_DOMAINS: dict[str, str] = {
 
 @cache
 def _sections() -> dict[str, tuple[tuple[str, ...], str]]:
-    text = resources.files("codegen").joinpath("c/portable_math.c").read_text()
+    text = resources.files("symtdc.codegen").joinpath("c/portable_math.c").read_text()
     parts = re.split(r"^/\* @section ", text, flags=re.MULTILINE)[1:]
     out: dict[str, tuple[tuple[str, ...], str]] = {}
     for part in parts:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-from codegen.errors import TargetRunError
-from codegen.toolchain import qemu_arm
+from symtdc.codegen.errors import TargetRunError
+from symtdc.codegen.toolchain import qemu_arm
 
 BOARD = "mps2-an386"
 

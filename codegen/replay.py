@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import flags
-from codegen.capi import c_number
-from codegen.cortexm import link_firmware, template
-from codegen.errors import TargetRunError
-from codegen.export import Export
-from codegen.qemu import run_firmware, run_host
-from codegen.sensors import sensor_plan
-from codegen.toolchain import host_gcc, run
+from symtdc.codegen import flags
+from symtdc.codegen.capi import c_number
+from symtdc.codegen.cortexm import link_firmware, template
+from symtdc.codegen.errors import TargetRunError
+from symtdc.codegen.export import Export
+from symtdc.codegen.qemu import run_firmware, run_host
+from symtdc.codegen.sensors import sensor_plan
+from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams

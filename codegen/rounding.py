@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from codegen.errors import CodegenError
-from codegen.kernel import as_sx
-from codegen.options import Math
-from codegen.portable import LIBM_BOUND, PORTABLE_BOUNDS, ErrorBound
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.kernel import as_sx
+from symtdc.codegen.options import Math
+from symtdc.codegen.portable import LIBM_BOUND, PORTABLE_BOUNDS, ErrorBound
 
 U = 2.0**-24  # unit roundoff of float (round to nearest)
 EPS = 2.0**-23  # float machine epsilon, ulp(1)

@@ -7,7 +7,7 @@ closed-loop state is s = (x, a_prev, z) with x = (q, dq).
 
 from __future__ import annotations
 
-from codegen.errors import CodegenError
+from symtdc.codegen.errors import CodegenError
 from symtdc.controllers.base import SENSOR_SIGNALS, Controller
 
 #: sensor name -> (source, offset in units of n): x = (q, dq), a = the acceleration reading

@@ -8,8 +8,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from codegen import flags
-from codegen.errors import BuildError, ToolchainNotFoundError
+from symtdc.codegen import flags
+from symtdc.codegen.errors import BuildError, ToolchainNotFoundError
 
 #: program -> Debian package that provides it
 DEBIAN_PACKAGES: dict[str, str] = {

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.export import Export
-from codegen.host import ERROR, HostController
-from codegen.replay import Recording
-from codegen.rounding import float_error_bound
+from symtdc.codegen.export import Export
+from symtdc.codegen.host import ERROR, HostController
+from symtdc.codegen.replay import Recording
+from symtdc.codegen.rounding import float_error_bound
 
 DOUBLE_RTOL = 1e-12
 FLOAT_FACTOR = 2.0

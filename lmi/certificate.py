@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from lmi._data import LemmaData
 from symtdc import _validate as v
 from symtdc.errors import DimensionError, ParameterError
+from symtdc.lmi._data import LemmaData
 
 #: relative tolerance of the eigenvalue tests (Q < 0, condition 4)
 EIG_RTOL = 1e-9

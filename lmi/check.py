@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from lmi._data import LemmaData
-from lmi.certificate import Certificate, verify
-from lmi.errors import SolverError
-from lmi.programs import (
+from symtdc.errors import UnknownNameError
+from symtdc.lmi._data import LemmaData
+from symtdc.lmi.certificate import Certificate, verify
+from symtdc.lmi.errors import SolverError
+from symtdc.lmi.programs import (
     FORMS,
     Form,
     LemmaProgram,
@@ -28,9 +29,8 @@ from lmi.programs import (
     dual_r_lower,
     sigma_for,
 )
-from lmi.report import CONDITIONS, Condition, Lemma1Report
-from lmi.solvers import DEFAULT_SOLVER, SolveInfo, check_solver
-from symtdc.errors import UnknownNameError
+from symtdc.lmi.report import CONDITIONS, Condition, Lemma1Report
+from symtdc.lmi.solvers import DEFAULT_SOLVER, SolveInfo, check_solver
 
 #: relative slack of σ for C̄ = 0: P P / σ ⪯ SIGMA_REL · I
 SIGMA_REL = 1e-9

@@ -28,15 +28,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from lmi._data import LemmaData, check_lipschitz, switching_weight
-from lmi.certificate import Certificate, Verification, verify
-from lmi.check import SIGMA_REL, check_lemma1
-from lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
-from lmi.report import Lemma1Report
-from lmi.solvers import DEFAULT_SOLVER, check_solver
 from symtdc import _validate as v
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.lmi._data import LemmaData, check_lipschitz, switching_weight
+from symtdc.lmi.certificate import Certificate, Verification, verify
+from symtdc.lmi.check import SIGMA_REL, check_lemma1
+from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
+from symtdc.lmi.report import Lemma1Report
+from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
 
 Objective = Literal["R", "decay"]
 OBJECTIVES: tuple[str, ...] = ("R", "decay")
@@ -153,7 +153,7 @@ class DesignResult:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view; ``"gains"`` is ``ObserverGains.as_dict()``."""
-        from lmi.report import _finite
+        from symtdc.lmi.report import _finite
 
         return _finite(
             {

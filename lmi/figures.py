@@ -44,8 +44,8 @@ def observer_error_figure(path: str | Path, time: float = 3.0) -> Path:
     """Design gains (T = 10 I, eta_min = 0.01), run both, and write the figure."""
     import matplotlib.pyplot as plt
 
-    from lmi.design import DesignSpec, design_gains
     from symtdc.controllers import ObserverGains
+    from symtdc.lmi.design import DesignSpec, design_gains
 
     paper = ObserverGains.paper()
     des = design_gains(paper, DesignSpec(eta_min=0.01), T=(10.0, 10.0))

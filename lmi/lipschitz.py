@@ -32,10 +32,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from lmi.interval import IntervalFunction, IntervalUnsupportedError
 from symtdc import _validate as v
 from symtdc.controllers.observer import F_VARIANTS
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
 from symtdc.models import MODEL_NAMES, build_model
 from symtdc.params import ArmParams
 

@@ -27,7 +27,7 @@ from typing import Literal
 import cvxpy as cp
 import numpy as np
 
-from lmi.solvers import SolveInfo, solve
+from symtdc.lmi.solvers import SolveInfo, solve
 
 Form = Literal["joint", "full"]
 FORMS: tuple[str, ...] = ("joint", "full")
@@ -191,7 +191,7 @@ class LemmaProgram:
         return out
 
     def _full_lmi(self, r: float | cp.Expression, decay: float) -> cp.Constraint:
-        from lmi._data import a_matrix
+        from symtdc.lmi._data import a_matrix
 
         n, C = self.n, self.C
         A = a_matrix(self.t, self.l1, self.l2)  # type: ignore[arg-type]
@@ -280,7 +280,7 @@ class MaxMargin:
 
     def solve(self, solver: str) -> Solution:
         """Solve; the problem is always feasible, so anything else is a solver failure."""
-        from lmi.errors import SolverError
+        from symtdc.lmi.errors import SolverError
 
         info = solve(self.problem, solver, "max margin")
         if info.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):

@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from lmi.certificate import TOLERANCES, Certificate, Verification
-from lmi.solvers import SolveInfo
+from symtdc.lmi.certificate import TOLERANCES, Certificate, Verification
+from symtdc.lmi.solvers import SolveInfo
 
 Verdict = Literal["holds", "fails"]
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import cvxpy as cp
 
-from lmi.errors import SolverError
 from symtdc.errors import UnknownNameError
+from symtdc.lmi.errors import SolverError
 
 #: cvxpy solvers that accept the semidefinite constraints of Lemma 1
 SDP_SOLVERS: tuple[str, ...] = ("CLARABEL", "SCS", "MOSEK", "CVXOPT", "COPT", "SDPA")

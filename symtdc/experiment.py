@@ -262,7 +262,7 @@ class Experiment:
                 raise ParameterError(
                     "observer_gains (--observer-gains): needs the observer (velocity 'observer')"
                 )
-            from lmi import load_observer_gains
+            from symtdc.gains_io import load_observer_gains
 
             og = load_observer_gains(self.observer_gains)
             if og.n != n:

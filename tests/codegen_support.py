@@ -12,8 +12,8 @@ from typing import TypeVar
 
 import pytest
 
-from codegen.errors import ToolchainNotFoundError
-from codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
+from symtdc.codegen.errors import ToolchainNotFoundError
+from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 
 T = TypeVar("T")
 

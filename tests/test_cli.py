@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from symtdc.cli import main
+from symtdc.cli.main import main
 
 
 def test_simulate_writes_csv_json_png(tmp_path, capsys):

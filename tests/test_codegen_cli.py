@@ -8,7 +8,7 @@ import json
 import pytest
 from codegen_support import require_host_gcc, require_qemu
 
-from symtdc.cli import main
+from symtdc.cli.main import main
 
 
 def test_help_lists_codegen(capsys):

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from codegen_support import require_arm, require_host_gcc, require_qemu
 
-from codegen.cortexm import compile_controller, double_symbols
-from codegen.export import export_controller
-from codegen.footprint import measure
-from codegen.host import HostController
-from codegen.options import ExportOptions
-from codegen.pil import PilSettings, build_pil, parse_pil, pil_tolerance, run_pil
-from codegen.qemu import run_host
-from codegen.replay import decode, record, replay
+from symtdc.codegen.cortexm import compile_controller, double_symbols
+from symtdc.codegen.export import export_controller
+from symtdc.codegen.footprint import measure
+from symtdc.codegen.host import HostController
+from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.pil import PilSettings, build_pil, parse_pil, pil_tolerance, run_pil
+from symtdc.codegen.qemu import run_host
+from symtdc.codegen.replay import decode, record, replay
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 
 pytestmark = pytest.mark.toolchain
@@ -146,7 +146,7 @@ def test_pil_tolerance_catches_a_one_percent_gain_error(tmp_path, printed):
     ex = export_controller(wrong, tmp_path / "f", ExportOptions(real="float"))
     exe, _ = build_pil(ex, printed, tmp_path / "b", PilSettings(time=10.0), mcu=False)
     run = parse_pil(run_host(exe), "float")
-    from codegen.pil import simulation_metrics
+    from symtdc.codegen.pil import simulation_metrics
 
     right = simulation_metrics(export_controller(c, tmp_path / "c"), printed, PilSettings())
     assert np.any(np.abs(run.e_abs_max - right.e_abs_max) > pil_tolerance(right.e_abs_max))

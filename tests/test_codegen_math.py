@@ -12,9 +12,9 @@ from codegen_support import require_host_gcc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from codegen import flags
-from codegen.host import build_shared
-from codegen.portable import PORTABLE_BOUNDS, portable_source
+from symtdc.codegen import flags
+from symtdc.codegen.host import build_shared
+from symtdc.codegen.portable import PORTABLE_BOUNDS, portable_source
 
 pytestmark = pytest.mark.toolchain
 

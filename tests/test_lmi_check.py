@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-import lmi
-from lmi import Certificate, check_lemma1, verify_certificate
+import symtdc.lmi as lmi
 from symtdc.controllers import ObserverGains, default_gains
 from symtdc.errors import DimensionError, ParameterError, UnknownNameError
+from symtdc.lmi import Certificate, check_lemma1, verify_certificate
 
 
 def gains(t, l1, l2, chi=1e-6, k1=1e-3, k2=1e-4, k3=1e-4, gamma=0.5) -> ObserverGains:
@@ -291,7 +291,7 @@ def no_solve(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("a solve started")
 
-    monkeypatch.setattr("lmi.programs.solve", boom)
+    monkeypatch.setattr("symtdc.lmi.programs.solve", boom)
 
 
 @pytest.mark.parametrize(

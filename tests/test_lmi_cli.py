@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from lmi import load_observer_gains
-from symtdc.cli import main
+from symtdc.cli.main import main
+from symtdc.gains_io import load_observer_gains
 
 FEASIBLE = ["--set", "T=1,2", "--set", "L1=5,6", "--set", "L2=2,3", "--set", "chi=1e-6,1e-6",
             "--set", "k1=1e-3", "--set", "k2=1e-4", "--set", "k3=1e-4"]  # fmt: skip

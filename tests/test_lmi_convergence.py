@@ -13,9 +13,9 @@ import itertools
 import numpy as np
 import pytest
 
-from lmi import check_lemma1, load_observer_gains
-from symtdc.cli import main
+from symtdc.cli.main import main
 from symtdc.controllers import ObserverOptions, build_controller, default_gains
+from symtdc.lmi import check_lemma1, load_observer_gains
 from symtdc.models import build_model
 from symtdc.simulation import SimSettings, simulate
 

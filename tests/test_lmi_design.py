@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from lmi import DesignSpec, check_lemma1, design_gains
 from symtdc.controllers import ObserverGains
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.lmi import DesignSpec, check_lemma1, design_gains
 
 BASE = ObserverGains.paper()  # k2 = 1, k3 = 3, gamma = 0.5, chi = 1e-4
 

@@ -6,10 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lmi import lipschitz_bound
-from lmi.interval import IntervalFunction, IntervalUnsupportedError
-from lmi.lipschitz import jacobian_function
 from symtdc.errors import DimensionError, ParameterError, UnknownNameError
+from symtdc.lmi import lipschitz_bound
+from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
+from symtdc.lmi.lipschitz import jacobian_function
 from symtdc.params import ArmParams
 
 from reference_dynamics import two_link_printed

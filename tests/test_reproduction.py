@@ -7,7 +7,7 @@ import csv
 import numpy as np
 import pytest
 
-from symtdc.cli import main
+from symtdc.cli.main import main
 from symtdc.controllers import build_controller
 from symtdc.experiment import Experiment
 from symtdc.reproduction import reproduce

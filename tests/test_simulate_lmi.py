@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from symtdc.cli import main
+from symtdc.cli.main import main
 from symtdc.experiment import Experiment
 
 

@@ -175,7 +175,7 @@ def _write(path, data: bytes):
 
 
 def test_sweep_cli_grid_and_bad_input(tmp_path, capsys):
-    from symtdc.cli import main
+    from symtdc.cli.main import main
 
     out = tmp_path / "s"
     args = ["sweep", "--time", "0.2", "--grid", "KP_1=100,200", "--out", str(out), "--quiet"]

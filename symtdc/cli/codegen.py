@@ -25,7 +25,7 @@ EPILOG = (
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
-    from codegen.options import MATHS, REALS, TARGETS
+    from symtdc.codegen.options import MATHS, REALS, TARGETS
     from symtdc.controllers import CONTROLLER_NAMES
     from symtdc.models import MODEL_NAMES
 
@@ -104,7 +104,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc codegen`` (or ``codegen report``) and return the exit code."""
-    from codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
+    from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
     from symtdc.errors import SymtdcInputError
 
     try:
@@ -140,7 +140,7 @@ def _writable(folder: Path) -> bool:
 
 
 def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
-    from codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
+    from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 
     if need_host:
         host_gcc()
@@ -151,7 +151,7 @@ def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from codegen.options import ExportOptions
+    from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
 
     if args.controller is None or args.out is None:
@@ -176,7 +176,7 @@ def _export(args: argparse.Namespace) -> int:
         need_arm=arm or args.pil,
         need_qemu=args.pil or (args.verify and arm),
     )
-    from codegen.export import export_controller
+    from symtdc.codegen.export import export_controller
     from symtdc.controllers import build_controller
 
     controller = build_controller(args.controller)
@@ -204,7 +204,7 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> int:
-    from codegen.host import build_shared
+    from symtdc.codegen.host import build_shared
 
     lib = build_shared(
         export.c_sources,
@@ -217,7 +217,7 @@ def _build_host(export: Any, summary: dict[str, Any]) -> int:
 
 
 def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
-    from codegen.cortexm import compile_controller, double_symbols
+    from symtdc.codegen.cortexm import compile_controller, double_symbols
 
     obj = compile_controller(
         export.c_sources, export.directory / "build-m4f", export.prefix, export.options.is_float
@@ -244,8 +244,8 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
 
 
 def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
-    from codegen.replay import record, replay
-    from codegen.verify import verify_host
+    from symtdc.codegen.replay import record, replay
+    from symtdc.codegen.verify import verify_host
     from symtdc.models import build_model
 
     model = build_model(args.model, export.controller.n)
@@ -269,7 +269,7 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
 
 
 def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
-    from codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
+    from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
     from symtdc.models import build_model
 
     model = build_model(args.model, export.controller.n)
@@ -295,7 +295,7 @@ def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from codegen.footprint import footprint_report, to_markdown, write_report
+    from symtdc.codegen.footprint import footprint_report, to_markdown, write_report
     from symtdc.controllers import CONTROLLER_NAMES
     from symtdc.errors import ParameterError, UnknownNameError
 

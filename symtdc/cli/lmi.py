@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc.cli_types import floats
+from symtdc.cli.args import floats
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
@@ -177,8 +177,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc lmi ...``; returns the exit code."""
-    from lmi.errors import SolverError
     from symtdc.errors import SymtdcInputError
+    from symtdc.lmi.errors import SolverError
 
     try:
         if args.lmi_command == "check":
@@ -195,9 +195,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _gains(args: argparse.Namespace) -> Any:
-    from lmi.gains_io import apply_observer_sets, load_observer_gains, preset_gains
     from symtdc import _validate as v
     from symtdc.experiment import parse_sets
+    from symtdc.gains_io import apply_observer_sets, load_observer_gains, preset_gains
 
     n = None if args.links is None else v.positive_int("--links", args.links)
     if args.observer_gains is not None:
@@ -214,7 +214,7 @@ def _gains(args: argparse.Namespace) -> Any:
 
 
 def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
-    from lmi.lipschitz import lipschitz_bound
+    from symtdc.lmi.lipschitz import lipschitz_bound
 
     model = args.model or ("printed" if n == 2 else "lagrange")
     return lipschitz_bound(
@@ -226,7 +226,7 @@ def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
 
 
 def _cbar(args: argparse.Namespace, n: int) -> tuple[float, Any, str]:
-    from lmi._data import check_lipschitz
+    from symtdc.lmi._data import check_lipschitz
 
     if args.lipschitz is not None:
         C = check_lipschitz(args.lipschitz)
@@ -257,8 +257,8 @@ def _check_paths(args: argparse.Namespace) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from lmi.check import check_lemma1
-    from lmi.solvers import check_solver
+    from symtdc.lmi.check import check_lemma1
+    from symtdc.lmi.solvers import check_solver
 
     g = _gains(args)
     solver = check_solver(args.solver)
@@ -291,9 +291,9 @@ def _lipschitz(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from lmi.design import DesignSpec, design_gains
-    from lmi.solvers import check_solver
     from symtdc._outputs import check_output_path
+    from symtdc.lmi.design import DesignSpec, design_gains
+    from symtdc.lmi.solvers import check_solver
 
     g = _gains(args)
     solver = check_solver(args.solver)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from symtdc import __version__
 from symtdc._outputs import check_output_path, plot_formats
-from symtdc.cli_types import floats
+from symtdc.cli.args import floats
 from symtdc.controllers import (
     ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
@@ -276,13 +276,13 @@ def _parser() -> argparse.ArgumentParser:
     chk.add_argument(
         "--strict", action="store_true", help="exit 3 when a property fails or the models differ"
     )
-    from lmi.cli import add_parser as add_lmi_parser  # lazy: cvxpy loads only for 'lmi'
+    from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy loads only for 'lmi'
 
     add_lmi_parser(sub)
-    from codegen.cli import add_parser as add_codegen_parser  # lazy: CasADi codegen on use
+    from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: CasADi codegen on use
 
     add_codegen_parser(sub)
-    from symtdc.cli_batch import add_parsers as add_batch_parsers
+    from symtdc.cli.batch import add_parsers as add_batch_parsers
 
     add_batch_parsers(sub, add_experiment_arguments)
     return top
@@ -297,19 +297,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "paper":
             return _paper(args)
         if args.command == "lmi":
-            from lmi.cli import run as run_lmi
+            from symtdc.cli.lmi import run as run_lmi
 
             return run_lmi(args)
         if args.command == "codegen":
-            from codegen.cli import run as run_codegen
+            from symtdc.cli.codegen import run as run_codegen
 
             return run_codegen(args)
         if args.command == "sweep":
-            from symtdc.cli_batch import run_sweep_command
+            from symtdc.cli.batch import run_sweep_command
 
             return run_sweep_command(args, experiment_from_args)
         if args.command == "bench":
-            from symtdc.cli_batch import run_bench_command
+            from symtdc.cli.batch import run_bench_command
 
             return run_bench_command(args)
         return _model_check(args)
@@ -355,7 +355,7 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
 
 def _require_lmi(resolved: object) -> str | None:
     """The failing conditions of Lemma 1 for the run's observer, or None when they hold."""
-    from lmi import check_lemma1, lipschitz_bound
+    from symtdc.lmi import check_lemma1, lipschitz_bound
 
     obs = resolved.observer  # type: ignore[attr-defined]
     n = resolved.params.n  # type: ignore[attr-defined]
