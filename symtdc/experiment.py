@@ -15,6 +15,7 @@ from typing import Any, Literal
 from symtdc import _validate as v
 from symtdc.controllers import (
     ADAPTIVE_CHOICES,
+    ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
     DEFAULT_ADAPTIVE,
     ESTIMATES,
@@ -29,92 +30,26 @@ from symtdc.controllers import (
     gains_class,
 )
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.gains_io import load_observer_gains
 from symtdc.models import MODEL_NAMES, build_model
 from symtdc.models.base import RobotModel
+from symtdc.options import default_of, flag_of, option, options_of
+from symtdc.overrides import apply_overrides
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.simulation import (
-    INTEGRATORS,
-    IntegratorOptions,
     SimSettings,
     SimulationResult,
     simulate,
 )
 
-FrictionChoice = Literal["auto", "sign", "tanh"]
 FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
-ARM_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(ArmParams))
-
-
-def parse_set(text: str) -> tuple[str, tuple[float, ...]]:
-    """Parse one ``NAME=V1,V2,...`` override.
-
-    Raises
-    ------
-    ParameterError
-        If the text has no ``=``, an empty name, or a value that is not a number.
-    """
-    if "=" not in text:
-        raise ParameterError(f"--set: expected NAME=VALUES such as KP=100,100, got {text!r}")
-    name, _, rhs = text.partition("=")
-    name = name.strip()
-    if not name or not rhs.strip():
-        raise ParameterError(f"--set: expected NAME=VALUES such as KP=100,100, got {text!r}")
-    try:
-        values = tuple(float(x) for x in rhs.split(","))
-    except ValueError:
-        raise ParameterError(
-            f"--set {name}: values must be comma-separated numbers, got {rhs!r}"
-        ) from None
-    return name, values
-
-
-def parse_sets(texts: Sequence[str]) -> dict[str, tuple[float, ...]]:
-    """Parse repeated ``--set`` arguments; a name given twice is an error."""
-    out: dict[str, tuple[float, ...]] = {}
-    for text in texts:
-        name, values = parse_set(text)
-        if name in out:
-            raise ParameterError(f"--set {name}: given twice ({out[name]} and {values})")
-        out[name] = values
-    return out
-
-
-def apply_sets(
-    sets: Mapping[str, Sequence[float]],
-    params: ArmParams,
-    gains: Gains | None = None,
-    owner: str = "",
-) -> tuple[dict[str, tuple[float, ...]], ArmParams]:
-    """Check ``--set`` overrides against the joint count and apply the arm's.
-
-    Returns the gain overrides (for the caller's gains class) and the arm parameters
-    with their overrides applied. Each override must have one value per joint (``g``:
-    one value).
-    """
-    n = params.n
-    gain_fields = gains.layout() if gains is not None else None
-    gain_names = set(gain_fields.names) if gain_fields is not None else set()
-    g_changes: dict[str, tuple[float, ...]] = {}
-    a_changes: dict[str, Any] = {}
-    for name, values in sets.items():
-        vals = tuple(float(x) for x in values)
-        if name not in gain_names and name not in ARM_FIELDS:
-            gains_part = f"gains of {owner} are {sorted(gain_names)}, " if gains is not None else ""
-            raise UnknownNameError(
-                f"--set: unknown name {name!r}; {gains_part}arm parameters are {list(ARM_FIELDS)}"
-            )
-        want = 1 if name == "g" else n
-        if gain_fields is not None and name in gain_names:
-            want = gain_fields.field(name).size
-        if len(vals) != want:
-            what = "one value" if want == 1 else f"{want} values (one per joint)"
-            raise ParameterError(f"--set {name}: expected {what}, got {len(vals)}")
-        if name in gain_names:
-            g_changes[name] = vals
-        else:
-            a_changes[name] = vals[0] if name == "g" else vals
-    return g_changes, params.replace(**a_changes) if a_changes else params
+#: keywords of :class:`SimSettings` an Experiment takes directly (``Experiment(time=2)``)
+SETTINGS_NAMES: frozenset[str] = frozenset(
+    f.name for f in dataclasses.fields(SimSettings) if f.name != "integrator"
+)
+#: keywords of :class:`IntegratorOptions` an Experiment takes directly, by their names there
+INTEGRATOR_NAMES: dict[str, str] = {"integrator": "name", "substeps": "substeps"}
 
 
 @dataclass(frozen=True)
@@ -131,24 +66,45 @@ class Resolved:
     adaptive: str | None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Experiment:
     """A closed-loop run named the way the command line names it.
+
+    Every field is declared once, with its default, its help and its command-line flag
+    (:func:`symtdc.options.option`); ``symtdc simulate`` and ``symtdc sweep`` build their
+    shared options from these fields and from those of :class:`SimSettings` and
+    :class:`IntegratorOptions`.
+
+    The run's settings are a :class:`SimSettings`. Its keywords may also be given
+    directly, as may ``integrator`` (the method's name) and ``substeps``:
+    ``Experiment(time=2.0, substeps=8)`` is
+    ``Experiment(settings=SimSettings(time=2.0, integrator=IntegratorOptions(substeps=8)))``,
+    and ``exp.time`` reads ``exp.settings.time``.
 
     Parameters
     ----------
     controller
         Registered controller name (``"tdc"``).
+    velocity
+        ``"measured"`` or ``"observer"``; ``None`` takes the controller's own
+        (``"observer"`` for velocity-free, else ``"measured"``).
+    observer_f, observer_substeps, observer_estimate
+        Observer options (:class:`symtdc.controllers.ObserverOptions`), used with the
+        observer only.
+    observer_gains
+        A JSON file of observer gains (``symtdc lmi design --json``), applied before
+        ``sets``; needs the observer.
+    adaptive
+        Adaptive law by name for ``agsm``, ``age`` and ``velocity-free``; ``None`` takes
+        the controller's default.
     model
         ``"printed"`` or ``"lagrange"``.
     links
         Number of links (``printed`` is 2 only).
     measurement
         ``"ideal"`` or ``"difference"``.
-    time, h, delay_steps
-        Horizon (s), sample time (s), and d in L = d h.
-    substeps, integrator
-        Plant integration over one sample.
+    delay_steps
+        d in L = d h.
     friction, friction_velocity
         ``"auto"`` takes sign(dq) for ``rk`` and tanh(dq / v_s) for the variable-step
         solvers; v_s in rad/s.
@@ -156,75 +112,154 @@ class Experiment:
         Overrides ``{name: values}`` of gains (by the paper's symbol) or arm parameters.
     reference
         q_d(t) as text, see :meth:`symtdc.reference.Reference.parse`.
-    q0, dq0, noise_std, encoder_counts, seed, jit, compiled, log_every, divergence_limit
-        See :class:`symtdc.simulation.SimSettings`.
     warm_start
         Fill the controller's measurement history from its first measurement
         (:mod:`symtdc.controllers.tde`).
-    velocity
-        ``"measured"`` or ``"observer"``; ``None`` takes the controller's own
-        (``"observer"`` for velocity-free, else ``"measured"``).
-    observer_f, observer_substeps, observer_estimate
-        Observer options (:class:`symtdc.controllers.ObserverOptions`), used with the
-        observer only.
-    adaptive
-        Adaptive law by name for ``agsm``, ``age`` and ``velocity-free``; ``None`` takes
-        the controller's default.
-    observer_gains
-        A JSON file of observer gains (``symtdc lmi design --json``), applied before
-        ``sets``; needs the observer.
+    settings
+        Horizon, sample time, integrator, initial state, sensor noise, compilation
+        (:class:`symtdc.simulation.SimSettings`).
     """
 
-    controller: str = "tdc"
-    model: str = "printed"
-    links: int = 2
-    measurement: str = "ideal"
-    time: float = 10.0
-    h: float = 1e-3
-    delay_steps: int = 1
-    substeps: int = 4
-    integrator: str = "rk"
-    friction: str = "auto"
-    friction_velocity: float = 1e-3
-    sets: Mapping[str, Sequence[float]] = dataclasses.field(default_factory=dict)
-    reference: str = "sin(2*pi*t)"
-    q0: Sequence[float] | None = None
-    dq0: Sequence[float] | None = None
-    noise_std: float = 0.0
-    encoder_counts: int = 0
-    seed: int = 0
-    jit: bool = False
-    compiled: bool = False
-    log_every: int = 1
-    divergence_limit: float = 1e3
-    warm_start: bool = True
-    velocity: str | None = None
-    observer_f: str = "paper"
-    observer_substeps: int = 1
-    observer_estimate: str = "state"
-    adaptive: str | None = None
-    observer_gains: str | None = None
+    controller: str = option(
+        "tdc",
+        choices=CONTROLLER_NAMES,
+        help="tdc: conventional TDC (6); agsm: adaptive-gain sliding-mode TDC of ref. [9]; "
+        "ge: TDC with gradient estimator (13); age: with adaptive gradient estimator (15); "
+        "velocity-free: the proposed control (21), age on the observer",
+    )
+    velocity: str | None = option(
+        None,
+        choices=VELOCITIES,
+        help="where dq and the delayed acceleration come from: 'measured' (see "
+        "--measurement) or the 'observer' (18), which measures q only; default: observer "
+        "for velocity-free, measured otherwise",
+    )
+    observer_f: str = option(
+        "paper",
+        choices=F_VARIANTS,
+        help="F of the observer (18): 'paper' the delayed acceleration, 'tde' the TDE "
+        "prediction with the current torque, 'model' the symbolic model at the estimates",
+    )
+    observer_substeps: int = option(1, type=int, help="explicit Euler observer steps per sample")
+    observer_estimate: str = option(
+        "state",
+        choices=ESTIMATES,
+        help="velocity estimate: 'state' x2 + T x1, or 'derivative' dx1/dt as eq. (21) writes it",
+    )
+    observer_gains: str | None = option(
+        None,
+        metavar="FILE",
+        help="observer gains from a JSON file, e.g. from 'symtdc lmi design --json FILE'",
+    )
+    adaptive: str | None = option(
+        None,
+        choices=tuple(ADAPTIVE_LAWS),
+        help="adaptive law: 'printed' eq. (14) with eps = dDelta/dt (age, velocity-free "
+        "default), 's-only' eq. (14) without its '- eps', 'plestan' the law of ref. [9]'s "
+        "family (agsm default, and the only one agsm takes)",
+    )
+    model: str = option(
+        "printed",
+        choices=MODEL_NAMES,
+        help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm",
+    )
+    links: int = option(
+        2,
+        type=int,
+        help="number of links (lagrange); n != 2 uses Mbar = 0.05, KD = 80, KP = 200 per joint",
+    )
+    measurement: str = option(
+        "ideal",
+        choices=MEASUREMENTS,
+        help="'ideal': true q, dq and consistent delayed acceleration; "
+        "'difference': backward differences of sampled q",
+    )
+    delay_steps: int = option(1, type=int, help="d in L = d h")
+    friction: str = option(
+        "auto",
+        choices=FRICTIONS,
+        help="friction law; auto = sign for rk, tanh(dq/v_s) for cvodes/idas",
+    )
+    friction_velocity: float = option(1e-3, type=float, help="v_s of the tanh friction (rad/s)")
+    sets: Mapping[str, Sequence[float]] = option(
+        factory=dict,
+        flag="--set",
+        kind="sets",
+        metavar="NAME=VALUES",
+        help="override a gain by its symbol (tdc: Mbar, KD, KP; agsm, age: Mbar, KS, beta, "
+        "alpha, psi, mu; ge: Mbar, KS, beta, KGE; observer: T, L1, L2, chi, k1, k2, k3, "
+        "gamma) or an arm parameter (m, l, lc, I, g, Fc, Fv), e.g. --set KP=100,100; "
+        "repeatable",
+    )
+    reference: str = option(
+        "sin(2*pi*t)",
+        help="q_d(t): one expression for all joints or one per joint separated by ';'",
+    )
+    warm_start: bool = option(
+        True,
+        flag="--cold-start",
+        kind="inverse",
+        help="use the zeroed measurement history as it is on the first step, instead of "
+        "filling it from the first measurement (docs/simulation.md)",
+    )
+    settings: SimSettings = dataclasses.field(default_factory=SimSettings)
+
+    def __init__(self, settings: SimSettings | None = None, **fields: Any) -> None:
+        own = {f.name: f for f in dataclasses.fields(self) if f.name != "settings"}
+        sim = {k: fields.pop(k) for k in list(fields) if k in SETTINGS_NAMES}
+        integ = {INTEGRATOR_NAMES[k]: fields.pop(k) for k in list(fields) if k in INTEGRATOR_NAMES}
+        unknown = sorted(set(fields) - set(own))
+        if unknown:
+            raise TypeError(f"Experiment() got unexpected keyword argument(s) {unknown}")
+        for name, f in own.items():
+            object.__setattr__(self, name, fields[name] if name in fields else default_of(f))
+        settings = SimSettings() if settings is None else settings
+        if integ:
+            sim["integrator"] = dataclasses.replace(settings.integrator, **integ)
+        if sim:
+            settings = dataclasses.replace(settings, **sim)
+        object.__setattr__(self, "settings", settings)
+
+    def __getattr__(self, name: str) -> Any:
+        # only called when the normal lookup fails: the settings' fields read through
+        if name in INTEGRATOR_NAMES:
+            return getattr(self.settings.integrator, INTEGRATOR_NAMES[name])
+        if name in SETTINGS_NAMES:
+            return getattr(self.settings, name)
+        raise AttributeError(f"'Experiment' object has no attribute {name!r}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every field as plain JSON data, the settings' fields beside the experiment's
+        (``integrator`` is the method's name), in the keywords :class:`Experiment` takes."""
+
+        def plain(x: Any) -> Any:
+            if isinstance(x, Mapping):
+                return {str(k): plain(y) for k, y in x.items()}
+            if isinstance(x, (tuple, list)):
+                return [plain(y) for y in x]
+            return x
+
+        out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        del out["settings"]
+        for f in dataclasses.fields(self.settings):
+            if f.name != "integrator":
+                out[f.name] = plain(getattr(self.settings, f.name))
+        for name, attr in INTEGRATOR_NAMES.items():
+            out[name] = getattr(self.settings.integrator, attr)
+        return out
 
     def resolve(self) -> Resolved:
         """Validate every field and build gains, parameters, settings and reference."""
-        for label, value, allowed in (
-            ("controller", self.controller, CONTROLLER_NAMES),
-            ("model", self.model, MODEL_NAMES),
-            ("measurement", self.measurement, MEASUREMENTS),
-            ("integrator", self.integrator, INTEGRATORS),
-            ("friction", self.friction, FRICTIONS),
-            ("velocity", self.velocity or "measured", VELOCITIES),
-            ("observer F", self.observer_f, F_VARIANTS),
-            ("observer estimate", self.observer_estimate, ESTIMATES),
-        ):
-            if value not in allowed:
+        for f, opt in options_of(type(self)):
+            allowed, value = opt.choice_list(), getattr(self, f.name)
+            if allowed is not None and value is not None and value not in allowed:
                 raise UnknownNameError(
-                    f"{label}: unknown name {value!r}; expected one of {list(allowed)}"
+                    f"{f.name.replace('_', ' ')} ({flag_of(f)}): unknown name {value!r}; "
+                    f"expected one of {list(allowed)}"
                 )
         n = v.positive_int("links", self.links)
         if self.model == "printed" and n != 2:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
-        v.scalar("h (--step)", self.h, sign="positive")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
         velocity = self.velocity or ("observer" if self.controller in OBSERVER_ONLY else "measured")
         if self.controller in OBSERVER_ONLY and velocity != "observer":
@@ -262,8 +297,6 @@ class Experiment:
                 raise ParameterError(
                     "observer_gains (--observer-gains): needs the observer (velocity 'observer')"
                 )
-            from symtdc.gains_io import load_observer_gains
-
             og = load_observer_gains(self.observer_gains)
             if og.n != n:
                 raise ParameterError(
@@ -271,36 +304,24 @@ class Experiment:
                     f"the arm has {n}"
                 )
             gains = gains.replace(**og.values())
-        params = ArmParams.default(n)
-        g_changes, params = apply_sets(self.sets, params, gains, owner=repr(self.controller))
-        gains = gains.replace(**g_changes) if g_changes else gains
+        applied = apply_overrides(
+            self.sets, gains=gains, params=ArmParams.default(n), owner=repr(self.controller)
+        )
+        gains, params = applied.gains, applied.params
         if self.model == "printed" and (any(params.I) or params.lc != params.l):
             raise ParameterError(
                 "model 'printed' (eq. (48)) has point masses only: lc must equal l and I be 0"
             )
+        settings = self.settings
+        method = settings.integrator.name
         friction = self.friction
         if friction == "auto":
-            friction = "sign" if self.integrator == "rk" else "tanh"
-        if friction == "sign" and self.integrator != "rk":
+            friction = "sign" if method == "rk" else "tanh"
+        if friction == "sign" and method != "rk":
             raise ParameterError(
-                f"friction: {self.integrator!r} cannot step through sign(dq); "
-                "use friction 'tanh' or 'auto'"
+                f"friction: {method!r} cannot step through sign(dq); use friction 'tanh' or 'auto'"
             )
         v.scalar("friction_velocity", self.friction_velocity, sign="positive")
-        settings = SimSettings(
-            time=self.time,
-            h=self.h,
-            integrator=IntegratorOptions(self.integrator, self.substeps),  # type: ignore[arg-type]
-            q0=None if self.q0 is None else tuple(self.q0),
-            dq0=None if self.dq0 is None else tuple(self.dq0),
-            noise_std=self.noise_std,
-            encoder_counts=self.encoder_counts,
-            seed=self.seed,
-            divergence_limit=self.divergence_limit,
-            jit=self.jit,
-            compiled=self.compiled,
-            log_every=self.log_every,
-        )
         for label, vec in (("q0", settings.q0), ("dq0", settings.dq0)):
             if vec is not None and len(vec) != n:
                 raise ParameterError(
@@ -325,7 +346,7 @@ class Experiment:
         ctrl = build_controller(
             self.controller,
             n=res.params.n,
-            h=self.h,
+            h=self.settings.h,
             gains=res.gains,
             measurement=self.measurement,
             delay_steps=self.delay_steps,
@@ -343,13 +364,17 @@ class Experiment:
         return ctrl, model, res
 
     def run(
-        self, progress: Callable[[str], None] | None = None, cache: str | None = None
+        self,
+        progress: Callable[[str], None] | None = None,
+        cache: str | None = None,
+        resolved: Resolved | None = None,
     ) -> SimulationResult:
         """Resolve, build and simulate; raises DivergenceError with the partial result.
 
-        ``cache`` is the directory of compiled code (``compiled=True``).
+        ``cache`` is the directory of compiled code (``compiled=True``); ``resolved`` an
+        earlier :meth:`resolve` of this experiment, to skip doing it again.
         """
-        ctrl, model, res = self.build()
+        ctrl, model, res = self.build(resolved)
         return simulate(
             ctrl, model, res.params, res.settings, res.reference, progress=progress, cache=cache
         )

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,30 +23,6 @@ def preset_gains(name: str, n: int) -> ObserverGains:
             raise DimensionError(f"preset 'paper' is for 2 joints, got links={n}")
         return ObserverGains.paper()
     return ObserverGains.default(n)
-
-
-def apply_observer_sets(gains: ObserverGains, sets: Mapping[str, Sequence[float]]) -> ObserverGains:
-    """Override observer gains by name: per-joint gains take n values, scalars one.
-
-    Raises
-    ------
-    UnknownNameError, ParameterError
-        For a name that is not an observer gain or a wrong number of values.
-    """
-    lay = gains.layout()
-    changes: dict[str, Any] = {}
-    for name, values in sets.items():
-        if name not in lay.names:
-            raise UnknownNameError(
-                f"--set: unknown observer gain {name!r}; expected one of {list(lay.names)}"
-            )
-        want = lay.field(name).size
-        vals = tuple(float(x) for x in values)
-        if len(vals) != want:
-            what = "one value" if want == 1 else f"{want} values (one per joint)"
-            raise ParameterError(f"--set {name}: expected {what}, got {len(vals)}")
-        changes[name] = vals[0] if isinstance(getattr(gains, name), float) else vals
-    return gains.replace(**changes) if changes else gains  # type: ignore[return-value]
 
 
 def gains_from_dict(d: Mapping[str, Any]) -> ObserverGains:

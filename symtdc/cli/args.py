@@ -1,8 +1,19 @@
-"""argparse value types shared by the ``symtdc`` subcommands."""
+"""Arguments shared by the ``symtdc`` subcommands: value types, and the experiment's
+options generated from its dataclass fields (:mod:`symtdc.options`)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
+from collections.abc import Iterator
+from typing import Any
+
+from symtdc.errors import SymtdcInputError
+from symtdc.experiment import Experiment
+from symtdc.options import default_of, flag_of, options_of
+from symtdc.overrides import parse_sets
+from symtdc.simulation import IntegratorOptions, SimSettings
 
 
 def floats(text: str) -> list[float]:
@@ -13,3 +24,81 @@ def floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated numbers, got {text!r}"
         ) from None
+
+
+def _dest(f: dataclasses.Field[Any]) -> str:
+    return flag_of(f).lstrip("-").replace("-", "_")
+
+
+def add_options(p: argparse.ArgumentParser, cls: type) -> None:
+    """Add an argparse option for every field of dataclass ``cls`` that has an
+    :class:`~symtdc.options.Option`, with the field's default."""
+    for f, opt in options_of(cls):
+        kw: dict[str, Any] = {"dest": _dest(f), "help": opt.help}
+        if opt.kind in ("switch", "inverse"):
+            kw["action"] = "store_true"
+        elif opt.kind == "sets":
+            kw.update(action="append", default=None, metavar=opt.metavar)
+        else:
+            default = default_of(f)
+            kw.update(
+                default=list(default) if isinstance(default, tuple) else default,
+                type=floats if opt.kind == "floats" else opt.type,
+            )
+            if opt.choice_list() is not None:
+                kw["choices"] = opt.choice_list()
+            if opt.metavar:
+                kw["metavar"] = opt.metavar
+        p.add_argument(flag_of(f), **kw)
+
+
+def read_options(args: argparse.Namespace, cls: type) -> dict[str, Any]:
+    """The field values of ``cls`` that the options of :func:`add_options` carry."""
+    out: dict[str, Any] = {}
+    for f, opt in options_of(cls):
+        value = getattr(args, _dest(f))
+        if opt.kind == "inverse":
+            value = not value
+        elif opt.kind == "sets":
+            value = parse_sets(value or [])
+        elif opt.kind == "floats" and value is not None:
+            value = tuple(value)
+        out[f.name] = value
+    return out
+
+
+def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that describe one closed-loop experiment (simulate, sweep): the fields
+    of :class:`Experiment`, :class:`SimSettings` and :class:`IntegratorOptions`."""
+    add_options(p, Experiment)
+    add_options(p, SimSettings)
+    add_options(p, IntegratorOptions)
+    p.add_argument(
+        "--cache-dir",
+        default=None,
+        help="cache of compiled code; default $SYMTDC_CACHE_DIR or the platform's cache "
+        "(~/.cache/symtdc on Linux)",
+    )
+
+
+def experiment_from_args(args: argparse.Namespace) -> Experiment:
+    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe."""
+    with _flags_in_messages(SimSettings, IntegratorOptions):
+        integrator = IntegratorOptions(**read_options(args, IntegratorOptions))
+        settings = SimSettings(integrator=integrator, **read_options(args, SimSettings))
+    return Experiment(settings=settings, **read_options(args, Experiment))
+
+
+@contextlib.contextmanager
+def _flags_in_messages(*classes: type) -> Iterator[None]:
+    """Name the option beside the field where their spellings differ (``h (--step)``)."""
+    try:
+        yield
+    except SymtdcInputError as exc:
+        text = str(exc)
+        for cls in classes:
+            for f, _ in options_of(cls):
+                flag = flag_of(f)
+                if flag != "--" + f.name.replace("_", "-") and text.startswith(f"{f.name}:"):
+                    raise type(exc)(f"{f.name} ({flag}):{text[len(f.name) + 1 :]}") from None
+        raise

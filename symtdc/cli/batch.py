@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from symtdc.cli.args import add_experiment_arguments, experiment_from_args
 from symtdc.errors import SymtdcInputError
 
 SWEEP_EPILOG = (
@@ -17,7 +18,7 @@ SWEEP_EPILOG = (
 )
 
 
-def add_parsers(sub: argparse._SubParsersAction, add_experiment_arguments) -> None:  # type: ignore[type-arg, no-untyped-def]
+def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Register ``sweep`` and ``bench`` on the top-level parser."""
     sw = sub.add_parser(
         "sweep",
@@ -68,7 +69,7 @@ def add_parsers(sub: argparse._SubParsersAction, add_experiment_arguments) -> No
     b.add_argument("--cache-dir", default=None, help="cache of compiled code")
 
 
-def run_sweep_command(args: argparse.Namespace, experiment_from_args) -> int:  # type: ignore[no-untyped-def]
+def run_sweep_command(args: argparse.Namespace) -> int:
     """``symtdc sweep``."""
     from symtdc.sweep import run_sweep
     from symtdc.sweep.apply import nominal_values

@@ -196,8 +196,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _gains(args: argparse.Namespace) -> Any:
     from symtdc import _validate as v
-    from symtdc.experiment import parse_sets
-    from symtdc.gains_io import apply_observer_sets, load_observer_gains, preset_gains
+    from symtdc.gains_io import load_observer_gains, preset_gains
+    from symtdc.overrides import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
     if args.observer_gains is not None:
@@ -210,7 +210,7 @@ def _gains(args: argparse.Namespace) -> Any:
             )
     else:
         g = preset_gains(args.preset, 2 if n is None else n)
-    return apply_observer_sets(g, parse_sets(args.sets or []))
+    return apply_overrides(parse_sets(args.sets or []), gains=g).gains
 
 
 def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:

@@ -15,162 +15,18 @@ from pathlib import Path
 
 from symtdc import __version__
 from symtdc._outputs import check_output_path, plot_formats
-from symtdc.cli.args import floats
-from symtdc.controllers import (
-    ADAPTIVE_LAWS,
-    CONTROLLER_NAMES,
-    ESTIMATES,
-    F_VARIANTS,
-    MEASUREMENTS,
-    VELOCITIES,
-)
+from symtdc.cli.args import add_experiment_arguments, experiment_from_args
 from symtdc.errors import DivergenceError, SymtdcInputError
-from symtdc.experiment import FRICTIONS, Experiment, apply_sets, parse_sets
 from symtdc.models import MODEL_NAMES
 from symtdc.models.checks import Box
-from symtdc.simulation import INTEGRATORS, METRIC_DOCS, SimulationResult
+from symtdc.overrides import apply_overrides, parse_sets
+from symtdc.simulation import METRIC_DOCS, SimulationResult
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EPILOG = (
     "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
     "2 bad input, 3 check found violations (--strict, --require-lmi)."
 )
-
-
-def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
-    """The options that describe one closed-loop experiment (simulate, sweep)."""
-    p.add_argument(
-        "--controller",
-        choices=CONTROLLER_NAMES,
-        default="tdc",
-        help="tdc: conventional TDC (6); agsm: adaptive-gain sliding-mode TDC of ref. [9]; "
-        "ge: TDC with gradient estimator (13); age: with adaptive gradient estimator (15); "
-        "velocity-free: the proposed control (21), age on the observer",
-    )
-    p.add_argument(
-        "--velocity",
-        choices=VELOCITIES,
-        default=None,
-        help="where dq and the delayed acceleration come from: 'measured' (see --measurement) "
-        "or the 'observer' (18), which measures q only; default: observer for "
-        "velocity-free, measured otherwise",
-    )
-    p.add_argument(
-        "--observer-f",
-        choices=F_VARIANTS,
-        default="paper",
-        help="F of the observer (18): 'paper' the delayed acceleration, 'tde' the TDE "
-        "prediction with the current torque, 'model' the symbolic model at the estimates",
-    )
-    p.add_argument(
-        "--observer-substeps", type=int, default=1, help="explicit Euler observer steps per sample"
-    )
-    p.add_argument(
-        "--observer-estimate",
-        choices=ESTIMATES,
-        default="state",
-        help="velocity estimate: 'state' x2 + T x1, or 'derivative' dx1/dt as eq. (21) writes it",
-    )
-    p.add_argument(
-        "--observer-gains",
-        default=None,
-        metavar="FILE",
-        help="observer gains from a JSON file, e.g. from 'symtdc lmi design --json FILE'",
-    )
-    p.add_argument(
-        "--adaptive",
-        choices=tuple(ADAPTIVE_LAWS),
-        default=None,
-        help="adaptive law: 'printed' eq. (14) with eps = dDelta/dt (age, velocity-free "
-        "default), 's-only' eq. (14) without its '- eps', 'plestan' the law of ref. [9]'s "
-        "family (agsm default, and the only one agsm takes)",
-    )
-    p.add_argument(
-        "--model",
-        choices=MODEL_NAMES,
-        default="printed",
-        help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm",
-    )
-    p.add_argument(
-        "--links",
-        type=int,
-        default=2,
-        help="number of links (lagrange); n != 2 uses Mbar = 0.05, KD = 80, KP = 200 per joint",
-    )
-    p.add_argument(
-        "--measurement",
-        choices=MEASUREMENTS,
-        default="ideal",
-        help="'ideal': true q, dq and consistent delayed acceleration; "
-        "'difference': backward differences of sampled q",
-    )
-    p.add_argument(
-        "--time", type=float, default=10.0, help="horizon (s); a whole number of samples"
-    )
-    p.add_argument("--step", type=float, default=1e-3, help="sample time h (s)")
-    p.add_argument("--delay-steps", type=int, default=1, help="d in L = d h")
-    p.add_argument("--substeps", type=int, default=4, help="RK4 steps per sample (rk only)")
-    p.add_argument("--integrator", choices=INTEGRATORS, default="rk", help="plant integrator")
-    p.add_argument(
-        "--friction",
-        choices=FRICTIONS,
-        default="auto",
-        help="friction law; auto = sign for rk, tanh(dq/v_s) for cvodes/idas",
-    )
-    p.add_argument(
-        "--friction-velocity", type=float, default=1e-3, help="v_s of the tanh friction (rad/s)"
-    )
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=None,
-        metavar="NAME=VALUES",
-        help="override a gain by its symbol (tdc: Mbar, KD, KP; agsm, age: Mbar, KS, beta, "
-        "alpha, psi, mu; ge: Mbar, KS, beta, KGE; observer: T, L1, L2, chi, k1, k2, k3, gamma) "
-        "or an arm parameter (m, l, lc, I, g, Fc, Fv), e.g. --set KP=100,100; repeatable",
-    )
-    p.add_argument(
-        "--reference",
-        default="sin(2*pi*t)",
-        help="q_d(t): one expression for all joints or one per joint separated by ';'",
-    )
-    p.add_argument("--q0", type=floats, default=None, help="initial q (rad); default q_d(0)")
-    p.add_argument("--dq0", type=floats, default=None, help="initial dq (rad/s); default 0")
-    p.add_argument("--noise-std", type=float, default=0.0, help="Gaussian noise on q (rad)")
-    p.add_argument(
-        "--encoder-counts", type=int, default=0, help="quantize q to 2 pi / counts (0: off)"
-    )
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
-    p.add_argument(
-        "--cold-start",
-        action="store_true",
-        help="use the zeroed measurement history as it is on the first step, instead of "
-        "filling it from the first measurement (docs/simulation.md)",
-    )
-    p.add_argument(
-        "--jit",
-        action="store_true",
-        help="compile with CasADi's JIT, gcc -O2, not cached (rk only)",
-    )
-    p.add_argument(
-        "--compiled",
-        action="store_true",
-        help="compile with gcc -O3 into a cached library; a second run with the same structure "
-        "and other gains, parameters, references or initial state compiles nothing (rk only)",
-    )
-    p.add_argument(
-        "--cache-dir",
-        default=None,
-        help="cache of compiled code; default $SYMTDC_CACHE_DIR or the platform's cache "
-        "(~/.cache/symtdc on Linux)",
-    )
-    p.add_argument(
-        "--log-every",
-        type=int,
-        default=1,
-        help="keep every m-th sample in the outputs (metrics still use every sample)",
-    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -284,7 +140,7 @@ def _parser() -> argparse.ArgumentParser:
     add_codegen_parser(sub)
     from symtdc.cli.batch import add_parsers as add_batch_parsers
 
-    add_batch_parsers(sub, add_experiment_arguments)
+    add_batch_parsers(sub)
     return top
 
 
@@ -307,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "sweep":
             from symtdc.cli.batch import run_sweep_command
 
-            return run_sweep_command(args, experiment_from_args)
+            return run_sweep_command(args)
         if args.command == "bench":
             from symtdc.cli.batch import run_bench_command
 
@@ -316,41 +172,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-
-
-def experiment_from_args(args: argparse.Namespace) -> Experiment:
-    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe."""
-    sets = parse_sets(args.sets or [])
-    return Experiment(
-        controller=args.controller,
-        model=args.model,
-        links=args.links,
-        measurement=args.measurement,
-        time=args.time,
-        h=args.step,
-        delay_steps=args.delay_steps,
-        substeps=args.substeps,
-        integrator=args.integrator,
-        friction=args.friction,
-        friction_velocity=args.friction_velocity,
-        sets=sets,
-        reference=args.reference,
-        q0=args.q0,
-        dq0=args.dq0,
-        noise_std=args.noise_std,
-        encoder_counts=args.encoder_counts,
-        seed=args.seed,
-        jit=args.jit,
-        compiled=args.compiled,
-        log_every=args.log_every,
-        warm_start=not args.cold_start,
-        velocity=args.velocity,
-        observer_f=args.observer_f,
-        observer_substeps=args.observer_substeps,
-        observer_estimate=args.observer_estimate,
-        adaptive=args.adaptive,
-        observer_gains=args.observer_gains,
-    )
 
 
 def _require_lmi(resolved: object) -> str | None:
@@ -391,20 +212,9 @@ def _simulate(args: argparse.Namespace) -> int:
         f"building {exp.controller} ({resolved.velocity} velocity, {exp.measurement}) and "
         f"model '{exp.model}' (n={resolved.params.n})"
     )
-    from symtdc.simulation import simulate
-
-    ctrl, mdl, _ = exp.build(resolved)
     status = EXIT_OK
     try:
-        result = simulate(
-            ctrl,
-            mdl,
-            resolved.params,
-            resolved.settings,
-            resolved.reference,
-            progress=say,
-            cache=args.cache_dir,
-        )
+        result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED
@@ -468,8 +278,8 @@ def _model_check(args: argparse.Namespace) -> int:
     if args.json not in (None, "-"):
         check_output_path("--json", args.json)
     box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
-    params = ArmParams.default(args.links)
-    _, params = apply_sets(parse_sets(args.sets or []), params)
+    sets = parse_sets(args.sets or [])
+    params = apply_overrides(sets, params=ArmParams.default(args.links)).params
     other = build_model(args.against, args.links) if args.against else None
     report = check_report(build_model(args.model, args.links), params, box, other)
     data = report.as_dict()

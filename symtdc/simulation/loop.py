@@ -30,6 +30,7 @@ from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.layout import Field, Layout
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.simulation.plant import IntegratorOptions, plant_step
@@ -80,19 +81,35 @@ class SimSettings:
         Keep every m-th sample in the result (the metrics use all of them).
     """
 
-    time: float = 10.0
-    h: float = 1e-3
+    time: float = option(10.0, help="horizon (s); a whole number of samples", type=float)
+    h: float = option(1e-3, flag="--step", help="sample time h (s)", type=float)
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
-    q0: tuple[float, ...] | None = None
-    dq0: tuple[float, ...] | None = None
-    noise_std: float = 0.0
-    encoder_counts: int = 0
-    seed: int = 0
+    q0: tuple[float, ...] | None = option(
+        None, kind="floats", help="initial q (rad); default q_d(0)"
+    )
+    dq0: tuple[float, ...] | None = option(
+        None, kind="floats", help="initial dq (rad/s); default 0"
+    )
+    noise_std: float = option(0.0, help="Gaussian noise on q (rad)", type=float)
+    encoder_counts: int = option(0, help="quantize q to 2 pi / counts (0: off)", type=int)
+    seed: int = option(0, help="noise seed", type=int)
     divergence_limit: float = 1e3
-    jit: bool = False
-    compiled: bool = False
+    jit: bool = option(
+        False, kind="switch", help="compile with CasADi's JIT, gcc -O2, not cached (rk only)"
+    )
+    compiled: bool = option(
+        False,
+        kind="switch",
+        help="compile with gcc -O3 into a cached library; a second run with the same "
+        "structure and other gains, parameters, references or initial state compiles "
+        "nothing (rk only)",
+    )
     chunk: int = 1000
-    log_every: int = 1
+    log_every: int = option(
+        1,
+        type=int,
+        help="keep every m-th sample in the outputs (metrics still use every sample)",
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))

@@ -25,6 +25,7 @@ import casadi as ca
 from symtdc import _validate as v
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 
 IntegratorName = Literal["rk", "cvodes", "idas"]
 INTEGRATORS: tuple[str, ...] = get_args(IntegratorName)
@@ -44,8 +45,10 @@ class IntegratorOptions:
         Tolerances of the variable-step solvers.
     """
 
-    name: IntegratorName = "rk"
-    substeps: int = 4
+    name: IntegratorName = option(
+        "rk", flag="--integrator", choices=INTEGRATORS, help="plant integrator"
+    )
+    substeps: int = option(4, type=int, help="RK4 steps per sample (rk only)")
     abstol: float = 1e-10
     reltol: float = 1e-9
 

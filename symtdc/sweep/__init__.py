@@ -28,7 +28,6 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
@@ -197,7 +196,7 @@ def run_sweep(
         files += summary_plots(table, outdir, n)
     secs = time.perf_counter() - t0
     meta = {
-        "experiment": {k: _jsonable(v) for k, v in vars(base).items()},
+        "experiment": base.as_dict(),
         "cases": len(cases),
         "ran": len(todo),
         "skipped_as_finished": len(done),
@@ -213,14 +212,6 @@ def run_sweep(
     return SweepResult(
         table, len(todo), len(done), counts["diverged"], counts["invalid"], secs, backend, files
     )
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (tuple, list)):
-        return [_jsonable(x) for x in v]
-    return v
 
 
 __all__ = ["BACKENDS", "Case", "Row", "SweepResult", "run_batch", "run_sweep"]

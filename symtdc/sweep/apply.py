@@ -11,9 +11,10 @@ import numpy as np
 
 from symtdc.controllers.base import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
+from symtdc.overrides import apply_overrides, split_joint
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.sweep.spec import ARM_NAMES, SCALAR_NAMES, Case, check_name
+from symtdc.sweep.spec import EXTRA_NAMES, Case
 
 
 @dataclass(frozen=True)
@@ -93,25 +94,22 @@ def _apply(
     q0: tuple[float, ...] | None,
     dq0: tuple[float, ...] | None,
 ) -> CaseInputs:
-    gain_names = gains.layout().names
-    arm: dict[str, Any] = {}
-    gain_changes: dict[str, Any] = {}
+    applied = apply_overrides(
+        changes,
+        gains=gains,
+        params=params,
+        n=n,
+        extra_names=EXTRA_NAMES,
+        per_joint=True,
+        broadcast=True,
+        label="sweep",
+    )
     extra: dict[str, Any] = {"q0": q0, "dq0": dq0, "payload": 0.0}
-    gain_values = gains.values()
-    for name, value in changes.items():
-        base, index = check_name(name, gain_names, n)
-        if base in ARM_NAMES:
-            if base in SCALAR_NAMES:
-                arm[base] = float(value)
-            else:
-                arm[base] = _vector(arm.get(base, getattr(params, base)), value, index, n, name)
-        elif base in gain_names:
-            current = gain_changes.get(base, gain_values[base])
-            if isinstance(current, tuple):
-                gain_changes[base] = _vector(current, value, index, n, name)
-            else:
-                gain_changes[base] = float(value)
-        elif base in ("q0", "dq0"):
+    for name, value in applied.extra.items():
+        base, index = split_joint(name)
+        if base not in EXTRA_NAMES:
+            base, index = name, None
+        if base in ("q0", "dq0"):
             start = extra[base] if extra[base] is not None else (0.0,) * n
             extra[base] = _vector(start, value, index, n, name)
         elif base == "reference":
@@ -132,13 +130,12 @@ def _apply(
             extra["noise_std"] = float(value)
         else:  # payload
             extra["payload"] = float(value)
-    new_params = params.replace(**arm) if arm else params
+    new_params: ArmParams = applied.params  # type: ignore[assignment]  # params were given
     if extra["payload"]:
         new_params = add_payload(new_params, extra["payload"])
-    new_gains = gains.replace(**gain_changes) if gain_changes else gains
     return CaseInputs(
         new_params,
-        new_gains,
+        applied.gains,
         extra["q0"],
         extra["dq0"],
         extra.get("reference"),

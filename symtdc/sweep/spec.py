@@ -40,13 +40,13 @@ from typing import Any
 import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.overrides import ARM_NAMES, ARM_SCALARS
 
 #: names that are not gains or arm parameters
 EXTRA_NAMES: tuple[str, ...] = (
     "q0", "dq0", "payload", "reference", "seed", "noise_std", "encoder_counts",
 )  # fmt: skip
-ARM_NAMES: tuple[str, ...] = ("m", "l", "lc", "I", "g", "Fc", "Fv")
-SCALAR_NAMES: frozenset[str] = frozenset({"g", "payload", "seed", "noise_std", "encoder_counts"})
+SCALAR_NAMES: frozenset[str] = ARM_SCALARS | {"payload", "seed", "noise_std", "encoder_counts"}
 
 
 @dataclass(frozen=True)

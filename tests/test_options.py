@@ -1,0 +1,128 @@
+"""Experiment options declared once (symtdc/options.py) and the one override applier."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from symtdc.cli.args import experiment_from_args
+from symtdc.cli.main import _parser
+from symtdc.controllers import default_gains
+from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.experiment import Experiment
+from symtdc.options import default_of, flag_of, options_of
+from symtdc.overrides import ARM_NAMES, apply_overrides
+from symtdc.params import ArmParams
+from symtdc.simulation import IntegratorOptions, SimSettings
+
+CLASSES = (Experiment, SimSettings, IntegratorOptions)
+
+
+def _parse(*argv: str):
+    return _parser().parse_args(["simulate", *argv])
+
+
+def test_no_options_give_the_default_experiment() -> None:
+    assert experiment_from_args(_parse()) == Experiment()
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+def test_every_declared_option_is_on_the_command_line(command: str) -> None:
+    parser = _parser()
+    sub = parser._subparsers._group_actions[0].choices[command]
+    flags = {s for a in sub._actions for s in a.option_strings}
+    declared = {flag_of(f) for cls in CLASSES for f, _ in options_of(cls)}
+    assert declared <= flags
+    assert len(declared) == sum(1 for cls in CLASSES for _ in options_of(cls))  # no clash
+
+
+def test_the_command_line_defaults_are_the_fields_defaults() -> None:
+    args = vars(_parse())
+    for cls in CLASSES:
+        for f, opt in options_of(cls):
+            if opt.kind in ("value", "floats"):
+                dest = flag_of(f).lstrip("-").replace("-", "_")
+                default = default_of(f)
+                assert args[dest] == (list(default) if isinstance(default, tuple) else default)
+
+
+def test_options_read_back_into_each_layer() -> None:
+    exp = experiment_from_args(
+        _parse(
+            "--step",
+            "0.002",
+            "--time",
+            "0.5",
+            "--substeps",
+            "2",
+            "--cold-start",
+            "--set",
+            "KP=1,2",
+            "--q0",
+            "0.1,0.2",
+            "--integrator",
+            "rk",
+        )
+    )
+    assert exp.settings.h == 0.002 and exp.h == 0.002
+    assert exp.settings.time == 0.5
+    assert exp.settings.integrator == IntegratorOptions("rk", 2)
+    assert exp.warm_start is False
+    assert exp.sets == {"KP": (1.0, 2.0)}
+    assert exp.settings.q0 == (0.1, 0.2)
+
+
+def test_settings_keywords_and_replace() -> None:
+    exp = Experiment(controller="tdc", time=2.0, substeps=8, seed=3)
+    assert exp.settings == SimSettings(time=2.0, seed=3, integrator=IntegratorOptions(substeps=8))
+    moved = dataclasses.replace(exp, dq0=(1.0, 1.0), controller="age")
+    assert moved.settings.dq0 == (1.0, 1.0) and moved.settings.time == 2.0
+    assert moved.controller == "age"
+    with pytest.raises(TypeError, match="nope"):
+        Experiment(nope=1)
+    d = exp.as_dict()
+    assert d["time"] == 2.0 and d["substeps"] == 8 and d["integrator"] == "rk"
+    assert Experiment(**d) == exp  # the dict is the keywords
+
+
+def test_bad_choice_names_the_flag() -> None:
+    with pytest.raises(UnknownNameError, match=r"observer f \(--observer-f\): unknown name 'x'"):
+        Experiment(observer_f="x").resolve()
+
+
+def test_one_applier_for_gains_and_arm() -> None:
+    gains, params = default_gains("tdc", 2), ArmParams.paper()
+    out = apply_overrides({"KP": (1.0, 2.0), "g": (9.0,)}, gains=gains, params=params)
+    assert out.gains.KP == (1.0, 2.0) and out.params.g == 9.0
+    assert out.gains.KD == gains.KD and out.params.m == params.m
+    # sweep spelling: one joint's entry, a broadcast scalar, and the caller's extras
+    out = apply_overrides(
+        {"KP_2": 7.0, "m": 3.0, "q0_1": 0.5},
+        gains=gains,
+        params=params,
+        extra_names=("q0",),
+        per_joint=True,
+        broadcast=True,
+    )
+    assert out.gains.KP == (gains.KP[0], 7.0)
+    assert out.params.m == (3.0, 3.0)
+    assert out.extra == {"q0_1": 0.5}
+    with pytest.raises(ParameterError, match="--set KP: expected 2 values"):
+        apply_overrides({"KP": (1.0,)}, gains=gains, params=params)
+    with pytest.raises(ParameterError, match="names joint 3"):
+        apply_overrides({"KP_3": 1.0}, gains=gains, params=params, per_joint=True)
+    with pytest.raises(ParameterError, match="no per-joint entries"):
+        apply_overrides({"g_1": 1.0}, gains=gains, params=params, per_joint=True)
+    with pytest.raises(UnknownNameError, match="unknown name 'Kx'"):
+        apply_overrides({"Kx": (1.0,)}, gains=gains, params=params)
+
+
+def test_observer_gains_alone() -> None:
+    obs = default_gains("velocity-free", 2)
+    out = apply_overrides({"k1": (0.5,), "T": (3.0, 4.0)}, gains=obs)
+    assert out.gains.values()["k1"] == 0.5 and out.gains.values()["T"] == (3.0, 4.0)
+
+
+def test_arm_names_come_from_the_dataclass() -> None:
+    assert ARM_NAMES == tuple(f.name for f in dataclasses.fields(ArmParams))
