@@ -161,7 +161,9 @@ def compile_controller(
 ) -> ControllerObject:
     """Compile an export's C files for the Cortex-M4F and measure the result."""
     tc = toolchain or ArmToolchain.find(need_newlib=False)
+    build_dir = build_dir.resolve()  # gcc runs in build_dir: relative paths would break
     build_dir.mkdir(parents=True, exist_ok=True)
+    sources = [s.resolve() for s in sources]
     objs = []
     for src in sources:
         obj = build_dir / (src.stem + ".o")

@@ -14,19 +14,19 @@ from typing import Any, Literal
 
 from symtdc import _validate as v
 from symtdc.controllers import (
-    ADAPTIVE_CHOICES,
     ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
-    DEFAULT_ADAPTIVE,
+    CONTROLLERS,
     ESTIMATES,
     F_VARIANTS,
     MEASUREMENTS,
-    OBSERVER_ONLY,
     VELOCITIES,
     Controller,
     Gains,
+    ObserverGains,
     ObserverOptions,
     build_controller,
+    controller_spec,
     gains_class,
 )
 from symtdc.errors import ParameterError, UnknownNameError
@@ -123,16 +123,16 @@ class Experiment:
     controller: str = option(
         "tdc",
         choices=CONTROLLER_NAMES,
-        help="tdc: conventional TDC (6); agsm: adaptive-gain sliding-mode TDC of ref. [9]; "
-        "ge: TDC with gradient estimator (13); age: with adaptive gradient estimator (15); "
-        "velocity-free: the proposed control (21), age on the observer",
+        help="; ".join(f"{name}: {row.summary}" for name, row in CONTROLLERS.items()),
     )
     velocity: str | None = option(
         None,
         choices=VELOCITIES,
         help="where dq and the delayed acceleration come from: 'measured' (see "
-        "--measurement) or the 'observer' (18), which measures q only; default: observer "
-        "for velocity-free, measured otherwise",
+        "--measurement) or the 'observer' (18), which measures q only; default: the "
+        "controller's first allowed source ("
+        + "; ".join(f"{name}: {'/'.join(row.velocities)}" for name, row in CONTROLLERS.items())
+        + ")",
     )
     observer_f: str = option(
         "paper",
@@ -154,9 +154,15 @@ class Experiment:
     adaptive: str | None = option(
         None,
         choices=tuple(ADAPTIVE_LAWS),
-        help="adaptive law: 'printed' eq. (14) with eps = dDelta/dt (age, velocity-free "
-        "default), 's-only' eq. (14) without its '- eps', 'plestan' the law of ref. [9]'s "
-        "family (agsm default, and the only one agsm takes)",
+        help="adaptive law: 'printed' eq. (14) with eps = dDelta/dt, 's-only' eq. (14) "
+        "without its '- eps', 'plestan' the law of ref. [9]'s family; default: the "
+        "controller's first ("
+        + "; ".join(
+            f"{name}: {'/'.join(row.adaptive_laws)}"
+            for name, row in CONTROLLERS.items()
+            if row.adaptive_laws
+        )
+        + ")",
     )
     model: str = option(
         "printed",
@@ -186,10 +192,14 @@ class Experiment:
         flag="--set",
         kind="sets",
         metavar="NAME=VALUES",
-        help="override a gain by its symbol (tdc: Mbar, KD, KP; agsm, age: Mbar, KS, beta, "
-        "alpha, psi, mu; ge: Mbar, KS, beta, KGE; observer: T, L1, L2, chi, k1, k2, k3, "
-        "gamma) or an arm parameter (m, l, lc, I, g, Fc, Fv), e.g. --set KP=100,100; "
-        "repeatable",
+        help="override a gain by its symbol ("
+        + "; ".join(
+            f"{name}: {', '.join(f.name for f in dataclasses.fields(row.gains))}"
+            for name, row in CONTROLLERS.items()
+        )
+        + f"; observer: {', '.join(f.name for f in dataclasses.fields(ObserverGains))}) "
+        f"or an arm parameter ({', '.join(f.name for f in dataclasses.fields(ArmParams))}), "
+        "e.g. --set KP=100,100; repeatable",
     )
     reference: str = option(
         "sin(2*pi*t)",
@@ -261,21 +271,7 @@ class Experiment:
         if self.model == "printed" and n != 2:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
-        velocity = self.velocity or ("observer" if self.controller in OBSERVER_ONLY else "measured")
-        if self.controller in OBSERVER_ONLY and velocity != "observer":
-            raise ParameterError(
-                f"velocity: {self.controller!r} takes its velocity from the observer; "
-                "use controller 'age' with velocity 'measured'"
-            )
-        laws = ADAPTIVE_CHOICES[self.controller]
-        adaptive = self.adaptive
-        if adaptive is not None and adaptive not in laws:
-            what = f"one of {list(laws)}" if laws else "none (it has no adaptive law)"
-            raise UnknownNameError(
-                f"adaptive law: {adaptive!r} is not a law of {self.controller!r}; expected {what}"
-            )
-        if adaptive is None and laws:
-            adaptive = DEFAULT_ADAPTIVE[self.controller]
+        velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
         observer = ObserverOptions(
             self.observer_f,  # type: ignore[arg-type]
             v.positive_int("observer_substeps (--observer-substeps)", self.observer_substeps),
@@ -353,6 +349,7 @@ class Experiment:
             warm_start=self.warm_start,
             velocity=res.velocity,
             observer=res.observer,
+            model=self.model,
             **extra,
         )
         model = build_model(

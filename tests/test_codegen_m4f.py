@@ -13,6 +13,7 @@ from codegen_support import require_arm, require_host_gcc, require_qemu
 
 from symtdc.codegen.cortexm import compile_controller, double_symbols
 from symtdc.codegen.export import export_controller
+from symtdc.codegen.floatify import APPROX_FUNCTIONS
 from symtdc.codegen.footprint import measure
 from symtdc.codegen.host import HostController
 from symtdc.codegen.options import ExportOptions
@@ -86,7 +87,12 @@ def test_replay_on_the_mcu_is_bit_exact(tmp_path, printed, name, real):
     ex = export_controller(c, tmp_path / "src", ExportOptions(real=real))
     rec = record(c, printed, samples=300)
     res = replay(ex, rec, tmp_path / "replay")
-    assert res.identical, f"first difference at step {res.first_difference}"
+    # Bit for bit unless the kernel calls a libm function whose result the C standard
+    # leaves to the library: in double that is the platform libm (glibc on the host,
+    # newlib on the MCU), e.g. pd-gravity's cos, and the two may differ in the last bit.
+    # pow stays exact here: with gamma = 1/2 both return the correctly rounded sqrt.
+    libm = real == "double" and bool(ex.kernel.math_functions & APPROX_FUNCTIONS - {"pow"})
+    assert res.identical or libm, f"first difference at step {res.first_difference}"
     assert len(res.mcu.tau_hex) == rec.samples and (res.mcu.codes == 0).all()
     # a third path: the same inputs through the ctypes host build, stepped from Python
     host = HostController(ex, tmp_path / "lib")
@@ -94,8 +100,14 @@ def test_replay_on_the_mcu_is_bit_exact(tmp_path, printed, name, real):
     codes, taus, zs = host.run(host.init(), Y, R)
     np.testing.assert_array_equal(codes, res.mcu.codes)
     mcu_tau = np.array([decode(t, real) for t in res.mcu.tau_hex]).T
-    np.testing.assert_array_equal(mcu_tau, taus)
-    np.testing.assert_array_equal(decode(res.mcu.z_hex, real), zs[:, -1])
+    mcu_z = decode(res.mcu.z_hex, real)
+    if libm:  # a few ulp of the largest torque: one last-bit difference in cos, scaled
+        ulp = np.spacing(np.abs(taus).max())
+        np.testing.assert_allclose(mcu_tau, taus, rtol=0, atol=4 * ulp)
+        np.testing.assert_allclose(mcu_z, zs[:, -1], rtol=0, atol=4 * ulp)
+    else:
+        np.testing.assert_array_equal(mcu_tau, taus)
+        np.testing.assert_array_equal(mcu_z, zs[:, -1])
     # the instruction counter measures a function of exactly 100 instructions as 100
     assert res.mcu.known_instructions() == 100
     assert res.instructions()["min"] > 50

@@ -244,6 +244,7 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
 
 
 def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
+    from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
     from symtdc.models import build_model
@@ -258,6 +259,12 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
         rep = replay(export, rec, export.directory / "build-replay")
         ins = rep.instructions()
         same = "bit-identical" if rep.identical else f"DIFFERENT from step {rep.first_difference}"
+        libm = sorted(export.kernel.math_functions & APPROX_FUNCTIONS)
+        if not rep.identical and libm and not export.options.is_float:
+            same += (
+                f" (the double kernel calls libm {', '.join(libm)}, whose last bit glibc and "
+                "newlib need not agree on; --real float uses portable math)"
+            )
         print(
             f"replay of {rec.samples} recorded steps, MCU vs host build: {same}"
             f"; instructions per step on the M4 min/mean/max {ins['min']}/{ins['mean']:.1f}/"

@@ -17,12 +17,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from symtdc.controllers.adaptive import AdaptiveInputs, adaptive_law
-from symtdc.controllers.base import Controller
+from symtdc.controllers.base import Controller, Gains
 from symtdc.controllers.family import build_family, errors, pole_placement, tdc_torque
 from symtdc.controllers.ge import integral_field
-from symtdc.controllers.observer import ObserverOptions
+from symtdc.controllers.options import BuildOptions
 from symtdc.controllers.pole_gains import PROPOSED, PolePlacementGains, per_joint
-from symtdc.controllers.tde import Measurement
 from symtdc.layout import Field
 
 
@@ -69,27 +68,19 @@ def adaptive_fields(n: int) -> tuple[Field, ...]:
     )
 
 
-def build_age(
-    n: int = 2,
-    h: float = 1e-3,
-    gains: AGEGains | None = None,
-    measurement: Measurement = "ideal",
-    delay_steps: int = 1,
-    warm_start: bool = True,
-    velocity: str = "measured",
-    observer: ObserverOptions | None = None,
-    adaptive: str = "printed",
-    name: str = "age",
-) -> Controller:
-    """Build the TDC with adaptive gradient estimator (15) with law ``adaptive``.
+def build(options: BuildOptions, gains: Gains) -> Controller:
+    """Build the TDC with adaptive gradient estimator (15) with law ``options.adaptive``.
 
-    Other arguments as :func:`~symtdc.controllers.tdc.build_tdc`; ``velocity`` and
-    ``observer`` choose the signal source (:mod:`symtdc.controllers.family`).
+    ``velocity`` and ``observer`` of ``options`` choose the signal source
+    (:mod:`symtdc.controllers.family`).
     """
-    from symtdc.controllers import default_gains
+    return build_named("age", options, gains)
 
-    update = adaptive_law(adaptive)
-    gains = gains if gains is not None else default_gains(name, n, velocity)
+
+def build_named(name: str, options: BuildOptions, gains: Gains) -> Controller:
+    """:func:`build` under another controller name (velocity-free, eq. (21))."""
+    h, n = options.h, options.n
+    update = adaptive_law(str(options.adaptive))
 
     def law(sig, z, r, p):  # type: ignore[no-untyped-def]
         KP, KD = pole_placement(p)
@@ -103,7 +94,6 @@ def build_age(
         return tau, {"int_e": int_e, "KGE": K, "Delta_prev": delta, "started": ca.SX(1)}
 
     return build_family(
-        name, n, h, gains, measurement=measurement, delay_steps=delay_steps,
-        warm_start=warm_start, velocity=velocity, observer=observer,
-        law_fields=adaptive_fields(n), law=law, options={"adaptive": adaptive},
+        name, options, gains, law_fields=adaptive_fields(n), law=law,
+        extra={"adaptive": options.adaptive},
     )  # fmt: skip

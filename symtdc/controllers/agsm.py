@@ -4,7 +4,8 @@
 
 with K_P = β K_S, K_D = K_S + β I, so that the ideal closed loop is Ṡ = −β S − K̂ sgn(S).
 Ref. [9]'s own adaptive law could not be found (docs/controllers.md); the default is the
-Plestan-type law of NOTES.md §5 with K̄ = 1/α, and the law is swappable by name.
+Plestan-type law of docs/choices.md ("The comparison controller of ref. [9]") with
+K̄ = 1/α, and the law is swappable by name.
 """
 
 from __future__ import annotations
@@ -14,11 +15,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 
 from symtdc.controllers.adaptive import AdaptiveInputs, adaptive_law
-from symtdc.controllers.base import Controller
+from symtdc.controllers.base import Controller, Gains
 from symtdc.controllers.family import build_family, errors, pole_placement, tdc_torque
-from symtdc.controllers.observer import ObserverOptions
+from symtdc.controllers.options import BuildOptions
 from symtdc.controllers.pole_gains import PolePlacementGains, per_joint
-from symtdc.controllers.tde import Measurement
 from symtdc.layout import Field
 
 #: laws that need no gradient-estimator signal
@@ -52,22 +52,10 @@ class AGSMGains(PolePlacementGains):
         return cls(**{**per_joint(cls.paper().values(), n), "Mbar": (0.05,) * n})  # type: ignore[arg-type]
 
 
-def build_agsm(
-    n: int = 2,
-    h: float = 1e-3,
-    gains: AGSMGains | None = None,
-    measurement: Measurement = "ideal",
-    delay_steps: int = 1,
-    warm_start: bool = True,
-    velocity: str = "measured",
-    observer: ObserverOptions | None = None,
-    adaptive: str = "plestan",
-) -> Controller:
-    """Build the adaptive-gain sliding-mode TDC; arguments as :func:`build_age`."""
-    from symtdc.controllers import default_gains
-
-    update = adaptive_law(adaptive, AGSM_LAWS)
-    gains = gains if gains is not None else default_gains("agsm", n, velocity)
+def build(options: BuildOptions, gains: Gains) -> Controller:
+    """Build the adaptive-gain sliding-mode TDC with law ``options.adaptive``."""
+    h, n = options.h, options.n
+    update = adaptive_law(str(options.adaptive), AGSM_LAWS)
 
     def law(sig, z, r, p):  # type: ignore[no-untyped-def]
         KP, KD = pole_placement(p)
@@ -77,8 +65,7 @@ def build_agsm(
         return tdc_torque(sig, r, p, KD, KP, K * ca.sign(S)), {"K": K}
 
     return build_family(
-        "agsm", n, h, gains, measurement=measurement, delay_steps=delay_steps,
-        warm_start=warm_start, velocity=velocity, observer=observer,
+        "agsm", options, gains,
         law_fields=(Field("K", n, description="adaptive switching gain K̂_i (>= 0)"),),
-        law=law, options={"adaptive": adaptive},
+        law=law, extra={"adaptive": options.adaptive},
     )  # fmt: skip

@@ -14,6 +14,7 @@ take either, so the observer's effect can be tested like for like.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal, get_args
@@ -23,7 +24,8 @@ import numpy as np
 
 from symtdc.controllers.base import Controller, Gains, make_controller
 from symtdc.controllers.observer import ObserverFrontEnd, ObserverGains, ObserverOptions
-from symtdc.controllers.tde import Measurement, TDEFrontEnd, TDESignals
+from symtdc.controllers.options import BuildOptions
+from symtdc.controllers.tde import TDEFrontEnd, TDESignals
 from symtdc.errors import DimensionError, ParameterError, UnknownNameError
 from symtdc.layout import Field, Layout
 
@@ -61,24 +63,17 @@ class MeasuredSource:
 Source = MeasuredSource | ObserverFrontEnd
 
 
-def make_source(
-    n: int,
-    h: float,
-    delay_steps: int,
-    measurement: Measurement,
-    warm_start: bool,
-    velocity: str,
-    observer: ObserverOptions | None,
-) -> Source:
-    """Signal source for a TDC-family law (module docstring)."""
-    if velocity not in VELOCITIES:
+def make_source(options: BuildOptions) -> Source:
+    """Signal source for a TDC-family law (module docstring), from resolved options."""
+    n, h, d = options.n, options.h, options.delay_steps
+    if options.velocity not in VELOCITIES:
         raise UnknownNameError(
-            f"velocity: unknown {velocity!r}; expected one of {list(VELOCITIES)}"
+            f"velocity: unknown {options.velocity!r}; expected one of {list(VELOCITIES)}"
         )
-    if velocity == "measured":
-        return MeasuredSource(TDEFrontEnd(n, h, delay_steps, measurement, warm_start))
-    opts = observer if observer is not None else ObserverOptions()
-    return ObserverFrontEnd.build(n, h, delay_steps, measurement, warm_start, opts)
+    if options.velocity == "measured":
+        return MeasuredSource(TDEFrontEnd(n, h, d, options.measurement, options.warm_start))
+    opts = options.observer if options.observer is not None else ObserverOptions()
+    return ObserverFrontEnd.build(n, h, d, options.measurement, options.warm_start, opts)
 
 
 @dataclass(frozen=True)
@@ -147,8 +142,12 @@ class ObservedGains(Gains):
         return {**self.law.as_dict(), **self.observer.as_dict()}
 
 
+@functools.cache
 def observed(law_cls: type[Gains]) -> type[ObservedGains]:
-    """The gains class of ``law_cls`` run on the observer (its ``default`` included)."""
+    """The gains class of ``law_cls`` run on the observer (its ``default`` included).
+
+    Cached: one class per law, so gains of one controller compare equal.
+    """
 
     def default(cls: type[ObservedGains], n: int) -> ObservedGains:
         return cls(law_cls.default(n), ObserverGains.default(n))
@@ -165,7 +164,8 @@ def observed(law_cls: type[Gains]) -> type[ObservedGains]:
 
 
 def pole_placement(p: Blocks) -> tuple[SX, SX]:
-    """K_P = β K_S and K_D = K_S + β I (NOTES.md §3), per joint."""
+    """K_P = β K_S and K_D = K_S + β I per joint (docs/choices.md, "Gradient estimator and
+    pole-placement gains")."""
     return p["beta"] * p["KS"], p["KS"] + p["beta"]
 
 
@@ -185,29 +185,24 @@ def errors(sig: TDESignals, r: Blocks) -> tuple[SX, SX]:
 
 def build_family(
     name: str,
-    n: int,
-    h: float,
+    options: BuildOptions,
     gains: Gains,
     *,
-    measurement: Measurement,
-    delay_steps: int,
-    warm_start: bool,
-    velocity: str,
-    observer: ObserverOptions | None,
     law_fields: tuple[Field, ...],
     law: CoreLaw,
-    options: dict[str, Any] | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> Controller:
     """Assemble a TDC-family controller from its torque law and its own memory.
 
-    ``law(signals, z, r, p)`` returns tau and the next value of each of ``law_fields``.
+    ``law(signals, z, r, p)`` returns tau and the next value of each of ``law_fields``;
+    ``extra`` joins the controller's reported options.
     """
-    source = make_source(n, h, delay_steps, measurement, warm_start, velocity, observer)
-    wants_observer = velocity == "observer"
+    source = make_source(options)
+    wants_observer = options.velocity == "observer"
     if wants_observer != isinstance(gains, ObservedGains):
         need = "observer gains (ObservedGains)" if wants_observer else "no observer gains"
         raise ParameterError(
-            f"{name}: velocity={velocity!r} needs {need}, got {type(gains).__name__}"
+            f"{name}: velocity={options.velocity!r} needs {need}, got {type(gains).__name__}"
         )
 
     def step_law(z: Blocks, y: Blocks, r: Blocks, p: Blocks) -> tuple[SX, Blocks]:
@@ -216,10 +211,11 @@ def build_family(
         return tau, {**source.update(z, y, tau, p), **z_law}
 
     z_fields = source.z_fields() + law_fields
-    opts = {**source.describe(), **(options or {})}
+    opts = {**source.describe(), **(extra or {})}
     return make_controller(
-        name, n, h, delay_steps, gains, z_fields, source.y_fields(), step_law, opts
-    )
+        name, options.n, options.h, options.delay_steps, gains, z_fields, source.y_fields(),
+        step_law, opts,
+    )  # fmt: skip
 
 
 __all__ = [

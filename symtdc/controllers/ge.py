@@ -2,19 +2,19 @@
 
     tau = TDE + Mbar [ddq_d + K_D ė + K_P e] + Mbar K_GE Δ,   Δ = ė + K_D e + K_P ∫e dt
 
-Eq. (12) integrates to ε̂ = K_GE Δ (NOTES.md §3); the fragments of (13) garbled by OCR
-are read that way. ∫e is accumulated as ∫e_k = ∫e_{k−1} + h e_k.
+Eq. (12) integrates to ε̂ = K_GE Δ; the fragments of (13) garbled by OCR are read that
+way (docs/choices.md, "Gradient estimator and pole-placement gains"). ∫e is accumulated
+as ∫e_k = ∫e_{k−1} + h e_k.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from symtdc.controllers.base import Controller
+from symtdc.controllers.base import Controller, Gains
 from symtdc.controllers.family import build_family, errors, pole_placement, tdc_torque
-from symtdc.controllers.observer import ObserverOptions
+from symtdc.controllers.options import BuildOptions
 from symtdc.controllers.pole_gains import PROPOSED, PolePlacementGains, Vector, per_joint
-from symtdc.controllers.tde import Measurement
 from symtdc.layout import Field
 
 
@@ -44,20 +44,10 @@ def integral_field(n: int) -> Field:
     return Field("int_e", n, description="integral of e = q_d - q (rad s)")
 
 
-def build_ge(
-    n: int = 2,
-    h: float = 1e-3,
-    gains: GEGains | None = None,
-    measurement: Measurement = "ideal",
-    delay_steps: int = 1,
-    warm_start: bool = True,
-    velocity: str = "measured",
-    observer: ObserverOptions | None = None,
-) -> Controller:
-    """Build the TDC with gradient estimator (13); arguments as :func:`build_tdc`."""
-    from symtdc.controllers import default_gains
-
-    gains = gains if gains is not None else default_gains("ge", n, velocity)
+def build(options: BuildOptions, gains: Gains) -> Controller:
+    """Build the TDC with gradient estimator (13); ``options`` as
+    :func:`symtdc.controllers.tdc.build`."""
+    h = options.h
 
     def law(sig, z, r, p):  # type: ignore[no-untyped-def]
         KP, KD = pole_placement(p)
@@ -66,8 +56,4 @@ def build_ge(
         delta = de + KD * e + KP * int_e
         return tdc_torque(sig, r, p, KD, KP, p["KGE"] * delta), {"int_e": int_e}
 
-    return build_family(
-        "ge", n, h, gains, measurement=measurement, delay_steps=delay_steps,
-        warm_start=warm_start, velocity=velocity, observer=observer,
-        law_fields=(integral_field(n),), law=law,
-    )  # fmt: skip
+    return build_family("ge", options, gains, law_fields=(integral_field(options.n),), law=law)

@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 from symtdc import _validate as v
 from symtdc.controllers.base import Controller, Gains
 from symtdc.controllers.family import build_family, tdc_torque
-from symtdc.controllers.observer import ObserverOptions
-from symtdc.controllers.tde import Measurement
+from symtdc.controllers.options import BuildOptions
 
 Vector = tuple[float, ...]
 
@@ -62,50 +61,18 @@ class TDCGains(Gains):
         return cls(Mbar=(0.05,) * n, KD=(80.0,) * n, KP=(200.0,) * n)
 
 
-def build_tdc(
-    n: int = 2,
-    h: float = 1e-3,
-    gains: Gains | None = None,
-    measurement: Measurement = "ideal",
-    delay_steps: int = 1,
-    warm_start: bool = True,
-    velocity: str = "measured",
-    observer: ObserverOptions | None = None,
-) -> Controller:
+def build(options: BuildOptions, gains: Gains) -> Controller:
     """Build conventional TDC, eq. (6), as a contract :class:`Controller`.
 
-    Parameters
-    ----------
-    n
-        Number of joints.
-    h
-        Sample time (s).
-    gains
-        Gains; the paper's preset when ``None`` (n = 2).
-    measurement
-        ``"ideal"`` or ``"difference"``, see :mod:`symtdc.controllers.tde`.
-    delay_steps
-        d in L = d h.
-    warm_start
-        Fill the measurement history from the first measurement
-        (:mod:`symtdc.controllers.tde`).
-    velocity
-        ``"measured"`` or ``"observer"`` (q̇ and q̈_{t−L} from the observer (18); the
-        gains then include the observer's, :mod:`symtdc.controllers.family`).
-    observer
-        Observer options when ``velocity="observer"``.
+    ``options`` as resolved by the controller table (:mod:`symtdc.controllers.table`):
+    ``velocity="observer"`` takes q̇ and q̈_{t−L} from the observer (18), and ``gains``
+    then include the observer's (:mod:`symtdc.controllers.family`).
     """
-    from symtdc.controllers import default_gains
-
-    gains = gains if gains is not None else default_gains("tdc", n, velocity)
 
     def law(sig, z, r, p):  # type: ignore[no-untyped-def]
         return tdc_torque(sig, r, p, p["KD"], p["KP"], 0), {}
 
-    return build_family(
-        "tdc", n, h, gains, measurement=measurement, delay_steps=delay_steps,
-        warm_start=warm_start, velocity=velocity, observer=observer, law_fields=(), law=law,
-    )  # fmt: skip
+    return build_family("tdc", options, gains, law_fields=(), law=law)
 
 
-__all__ = ["TDCGains", "build_tdc"]
+__all__ = ["TDCGains", "build"]
