@@ -2,8 +2,8 @@
 
 Everything here is exact arithmetic on the gains; no solver is involved.
 
-With x1 = q, x2 = q̇ − T q (eq. (17)) and the −L2 e_x1 reading of eq. (18) (NOTES.md §4),
-the error dynamics (22) have::
+With x1 = q, x2 = q̇ − T q (eq. (17)) and the −L2 e_x1 reading of eq. (18)
+(docs/choices.md, "The observer"), the error dynamics (22) have::
 
     A = [[T − L1, I], [−T² − L2, −T]]
 

@@ -11,7 +11,8 @@ import numpy as np
 
 
 def two_link_consistent(q, dq, m=(0.5, 0.5), l=(1.0, 0.8), g=9.8, Fc=(0.02, 0.02)):
-    """NOTES.md section 1, 'physically consistent' column."""
+    """The Euler–Lagrange 2-link point-mass arm: the consistent column of docs/models.md,
+    "Errata of eq. (48)"."""
     m1, m2 = m
     l1, l2 = l
     c2, s2 = np.cos(q[1]), np.sin(q[1])

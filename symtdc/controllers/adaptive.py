@@ -12,7 +12,8 @@ step of h.
     K̂̇_i = (ψ/α) |S_i|: eq. (14) with the "− ε" read as OCR debris. K̂ then only grows,
     at ψ/α = 5e-5 per unit of |S| and second with the paper's values.
 ``plestan``
-    The law of ref. [9]'s family (Plestan et al. 2010, NOTES.md §5), per joint:
+    The law of ref. [9]'s family (Plestan et al. 2010; docs/choices.md, "The comparison
+    controller of ref. [9]"), per joint:
     K̂̇_i = (1/α) |S_i| sgn(|S_i| − ψ) while K̂_i > μ, and K̂̇_i = μ otherwise.
 
 Ref. [9]'s own law (Baek, Jin and Han 2016) could not be found; see docs/controllers.md.
@@ -54,7 +55,7 @@ def s_only(a: AdaptiveInputs, p: dict[str, ca.SX]) -> ca.SX:
 
 
 def plestan(a: AdaptiveInputs, p: dict[str, ca.SX]) -> ca.SX:
-    """Plestan-type law of NOTES.md §5 (module docstring)."""
+    """Plestan-type law of ref. [9]'s family (module docstring)."""
     s = ca.fabs(a.S)
     rate = ca.if_else(a.K > p["mu"], s * ca.sign(s - p["psi"]) / p["alpha"], p["mu"])
     return ca.fmax(0, a.K + a.h * rate)

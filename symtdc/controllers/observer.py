@@ -1,4 +1,6 @@
-"""The velocity and acceleration observer, eq. (18), with the correction of NOTES.md §4.
+"""The velocity and acceleration observer, eq. (18), with −L2 e_x1 for −L2 e_x2.
+
+Our readings of (18) are argued in docs/choices.md, "The observer".
 
 With x1 = q and x2 = q̇ − T q (eq. (17)), and e_x1 = x̂1 − x1 (eq. (19))::
 
@@ -16,7 +18,7 @@ rate of q̇̂ over the last sample interval, (q̇̂_k − q̇̂_{k−1}) / h und
 ``ddq_prev``, paired with τ_{k−1} in the same way. (``"derivative"`` uses x̂̇2 alone, as
 Remark 2 reads it.)
 
-F, selectable (NOTES.md §4):
+F, selectable (docs/choices.md, "The observer"):
 
 ``paper``
     F = q̈_{t−L}: the delayed acceleration as the time delay estimate sees it at t_k (the

@@ -1,4 +1,7 @@
-"""Gains of the pole-placement TDC laws: K_P = β K_S, K_D = K_S + β I (NOTES.md §3).
+"""Gains of the pole-placement TDC laws: K_P = β K_S, K_D = K_S + β I.
+
+The pole placement is our reading of eqs. (9)–(15) (docs/choices.md, "Gradient estimator
+and pole-placement gains").
 
 The adaptive-gain sliding-mode TDC of ref. [9], the gradient-estimator TDC (13) and the
 adaptive one (14)–(15) all take M̄, K_S and β, plus their own gains.

@@ -6,7 +6,8 @@ sampled measurements into the signals a TDC law needs at sample k (t = t_k, L = 
 ``ideal``
     q and dq are the true sampled values; ddq_{t-L} is the plant's acceleration at the
     end of interval [t_{k-d}, t_{k-d+1}) under tau_{k-d}, the torque applied over it
-    (NOTES.md 2), so tau_{t-L} and ddq_{t-L} are a consistent pair.
+    (docs/choices.md, "The acceleration paired with τ_{t−L}"), so tau_{t-L} and
+    ddq_{t-L} are a consistent pair.
 ``difference``
     dq_k = (q_k - q_{k-1}) / h and ddq_{t-L} = (q_{k-d+1} - 2 q_{k-d} + q_{k-d-1}) / h^2,
     the central second difference at t - L = t_{k-d}.

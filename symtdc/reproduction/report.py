@@ -13,7 +13,7 @@ from symtdc.reproduction.tables import markdown
 
 #: every interpretation choice the reproduction makes, by equation
 CHOICES: tuple[tuple[str, str, str], ...] = (
-    ("(48)", "plant", "eq. (48) exactly as printed (`printed`): the paper's gains diverge on the consistent model (NOTES.md §1); `lagrange` is in the ablation"),
+    ("(48)", "plant", "eq. (48) exactly as printed (`printed`): the paper's gains diverge on the consistent model (docs/models.md); `lagrange` is in the ablation"),
     ("(48)", "friction", "f = 0.02 sign(q̇), sign(0) = 0, integrated by RK4 with 4 steps per sample"),
     ("§5", "horizon and start", "10 s; q(0) = q_d(0), q̇(0) = 0 (the paper states neither); q̇(0) = q̇_d(0) is in the ablation"),
     ("(3), (4)", "q̈_{t−L}", "`ideal`: the plant's acceleration at the end of the interval over which τ_{t−L} was applied; L = h = 1 ms"),
@@ -22,7 +22,7 @@ CHOICES: tuple[tuple[str, str, str], ...] = (
     ("(13)", "K_P, K_D", "K_P = β K_S, K_D = K_S + β I"),
     ("(14)", "adaptive law", "`printed`: K̂̇_GE,i = (ψ/α)|S_i| − ε_i with ε = Δ̇ (the law that makes (42) give (43)); K̂_GE ≥ 0 by projection; `plestan` in the ablation"),
     ("[9]", "comparison controller", "Baek et al.'s law could not be found; Plestan-type law K̇_i = |S_i| sgn(|S_i| − ψ)/α while K_i > μ, else μ, with μ = 0.01 (ours), K(0) = 0, per joint"),
-    ("(18)", "observer correction", "−L2 e_x1 instead of the printed −L2 e_x2 (NOTES.md §4)"),
+    ("(18)", "observer correction", "−L2 e_x1 instead of the printed −L2 e_x2 (docs/choices.md)"),
     ("(18)", "F", "`paper`: F = q̈_{t−L}, the TDE's delayed acceleration, held over the sample; `tde` and `model` in the ablation"),
     ("(18)", "discretization", "explicit Euler over [t_k, t_{k+1}) with q_k and τ_k held, 1 step per sample; x̂(0) = (q(0), −T q(0))"),
     ("(21)", "estimates", "q̇̂ = x̂2 + T x̂1; q̈̂_{t−L} = mean rate of q̇̂ over the sample before, paired with τ_{t−L}; position term uses the measured q"),
@@ -116,7 +116,7 @@ Reading the numbers:
   controller diverges within milliseconds, whatever its other gains. With M̄ = diag{{1, 0.9}}
   the comparison controller's second entry is above 2 M22 = 0.64 on both models, so the
   norm exceeds 1 at every configuration. The same test explains why the paper's
-  conventional TDC runs on `printed` and not on `lagrange` (NOTES.md §1).
+  conventional TDC runs on `printed` and not on `lagrange` (docs/models.md).
 - With M̄ ≪ M (the proposed M̄ = diag{{0.05, 0.04}}) the norm is close to 1: the TDE loop is
   stable but slow, q̈_k ≈ (I − M⁻¹M̄) q̈_{{k−1}} + M⁻¹M̄ u, so the acceleration follows its
   demand with a time constant of h/(1 − ‖·‖), tens of milliseconds; the gradient term
