@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from symtdc.cli.args import floats
+from symtdc.controllers import F_VARIANTS
+from symtdc.models import MODEL_NAMES
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
@@ -62,13 +64,13 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
         src.add_argument(
             "--F",
             dest="F",
-            choices=("paper", "tde", "model"),
+            choices=F_VARIANTS,
             default=None,
             help="estimate Cbar for this F variant of the observer (default: paper, Cbar = 0)",
         )
     p.add_argument(
         "--model",
-        choices=("printed", "lagrange"),
+        choices=MODEL_NAMES,
         default=None,
         help="model inside F = model (default: printed for n = 2, lagrange otherwise)",
     )
@@ -133,7 +135,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog="Exit codes: 0 ok, 2 bad input.",
         formatter_class=fmt,
     )
-    lip.add_argument("--F", dest="F", choices=("paper", "tde", "model"), default="model")
+    lip.add_argument("--F", dest="F", choices=F_VARIANTS, default="model")
     lip.add_argument("--links", type=int, default=2, help="number of joints n")
     _box_args(lip, with_f=False)
     lip.add_argument(
