@@ -72,7 +72,6 @@ class HostController:
         build_dir.mkdir(parents=True, exist_ok=True)
         lib_path = build_dir / f"lib{self.spec.prefix}.so"
         build_shared(export.c_sources, lib_path, export.options.is_float)
-        self.library_path = lib_path
         self._lib = ctypes.CDLL(str(lib_path))
         P = self.spec.prefix
         ptr = ctypes.POINTER(self._ct)

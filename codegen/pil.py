@@ -70,11 +70,6 @@ class PilRun:
     e_sq_sum: np.ndarray
     raw: dict[str, str] = field(default_factory=dict)
 
-    @property
-    def e_rms(self) -> np.ndarray:
-        """sqrt(mean e^2) per joint."""
-        return np.sqrt(self.e_sq_sum / max(self.samples, 1))
-
 
 @dataclass(frozen=True)
 class SimulationMetrics:

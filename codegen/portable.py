@@ -58,15 +58,6 @@ PORTABLE_BOUNDS: dict[str, ErrorBound] = {
 #: Assumed bound of a platform libm (glibc, newlib) for any non-exact function.
 LIBM_BOUND = ErrorBound(4.0, growth=0.0, absolute=0.5)
 
-#: Domains on which PORTABLE_BOUNDS hold (sin/cos: exact reduction for |x| < 6434).
-PORTABLE_DOMAINS: dict[str, str] = {
-    "exp": "all floats",
-    "log": "all floats",
-    "pow": "x > 0, or x < 0 with integer y",
-    "sin": "|x| <= 6000",
-    "cos": "|x| <= 6000",
-}
-
 
 @cache
 def _sections() -> dict[str, tuple[tuple[str, ...], str]]:

@@ -38,7 +38,6 @@ from symtdc.reference import Reference
 from symtdc.simulation import SimSettings, build_closed_loop
 
 ICOUNT_SHIFT = 10
-KNOWN_INSTRUCTIONS = 100
 EMPTY_INSTRUCTIONS = 2
 SPIN_DIFFERENCE = 2 * 10000  # symtdc_spin(20000) - symtdc_spin(10000) instructions
 

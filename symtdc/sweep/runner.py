@@ -10,7 +10,6 @@ reference and noise.
 from __future__ import annotations
 
 import dataclasses
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -447,9 +446,3 @@ def _inputs(
         U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
     return U
 
-
-def timed_batch(base: Experiment, cases: Sequence[Case], **kw: Any) -> tuple[list[Row], float]:
-    """:func:`run_batch` and its wall time (for workers)."""
-    t0 = time.perf_counter()
-    rows = run_batch(base, cases, **kw)
-    return rows, time.perf_counter() - t0

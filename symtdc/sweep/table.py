@@ -8,8 +8,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from symtdc.errors import ParameterError
 from symtdc.sweep.runner import Row
 
@@ -103,8 +101,3 @@ def summary_plots(path: Path, out: Path, n: int, worst: int = 10) -> list[Path]:
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
     return files
-
-
-def column(rows: Sequence[dict[str, Any]], name: str) -> np.ndarray:
-    """One numeric column of the table."""
-    return np.array([float(r[name]) if r[name] != "" else np.nan for r in rows])
