@@ -445,4 +445,3 @@ def _inputs(
     if m < K:  # pad; the padded samples are dropped
         U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
     return U
-
