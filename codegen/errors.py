@@ -6,18 +6,19 @@ catches bad input and ``except FileNotFoundError`` a missing tool.
 
 from __future__ import annotations
 
-from symtdc.errors import SymtdcInputError
+from symtdc.errors import SymtdcInputError, ToolchainNotFoundError
+
+__all__ = [
+    "BuildError",
+    "CodegenError",
+    "TargetRunError",
+    "ToolchainNotFoundError",
+    "VerificationError",
+]
 
 
 class CodegenError(SymtdcInputError):
     """A controller, option or name the generator cannot turn into C (bad input)."""
-
-
-class ToolchainNotFoundError(FileNotFoundError):
-    """A compiler, binutils program, library or emulator is missing.
-
-    The message names the Debian package that provides it.
-    """
 
 
 class BuildError(RuntimeError):

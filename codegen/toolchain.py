@@ -1,8 +1,11 @@
-"""Finding the external tools, and running them with errors that say what to install."""
+"""The cross toolchain and QEMU, and running them with errors that say what to install.
+
+Programs are found by the one lookup of the project, :func:`symtdc.toolchain.find_tool`
+(re-exported here).
+"""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -10,36 +13,9 @@ from pathlib import Path
 
 from symtdc.codegen import flags
 from symtdc.codegen.errors import BuildError, ToolchainNotFoundError
+from symtdc.toolchain import find_tool
 
-#: program -> Debian package that provides it
-DEBIAN_PACKAGES: dict[str, str] = {
-    "gcc": "gcc",
-    "arm-none-eabi-gcc": "gcc-arm-none-eabi",
-    "arm-none-eabi-size": "binutils-arm-none-eabi (installed with gcc-arm-none-eabi)",
-    "arm-none-eabi-nm": "binutils-arm-none-eabi (installed with gcc-arm-none-eabi)",
-    "arm-none-eabi-ld": "binutils-arm-none-eabi (installed with gcc-arm-none-eabi)",
-    "qemu-system-arm": "qemu-system-arm",
-    "newlib": "libnewlib-arm-none-eabi",
-}
-
-
-def find_tool(program: str) -> str:
-    """Path of ``program`` on PATH.
-
-    Raises
-    ------
-    ToolchainNotFoundError
-        Naming the Debian package to install.
-    """
-    path = shutil.which(program)
-    if path is None:
-        pkg = DEBIAN_PACKAGES.get(program, program)
-        first = pkg.split()[0] if " " not in pkg else "gcc-arm-none-eabi"
-        raise ToolchainNotFoundError(
-            f"{program} not found on PATH; install the Debian package {pkg} "
-            f"(apt-get install {first})"
-        )
-    return path
+__all__ = ["ArmToolchain", "find_tool", "host_gcc", "qemu_arm", "run"]
 
 
 def run(cmd: Sequence[str], what: str, cwd: Path | None = None, timeout: float = 300) -> str:

@@ -29,6 +29,13 @@ class UnknownNameError(SymtdcInputError, KeyError):
         return str(self.args[0]) if self.args else ""
 
 
+class ToolchainNotFoundError(FileNotFoundError):
+    """A compiler, binutils program, library or emulator is missing.
+
+    The message names the Debian package that provides it.
+    """
+
+
 class DivergenceError(RuntimeError):
     """A closed-loop run went non-finite or exploded.
 

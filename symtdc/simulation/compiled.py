@@ -35,7 +35,8 @@ from typing import Any
 
 import casadi as ca
 
-from symtdc.errors import SymtdcInputError
+from symtdc.errors import SymtdcInputError, ToolchainNotFoundError
+from symtdc.toolchain import find_tool
 
 
 class CompilerError(RuntimeError):
@@ -103,11 +104,10 @@ def default_cache_dir() -> Path:
 
 @functools.cache
 def _compiler_version(compiler: str) -> str:
-    exe = shutil.which(compiler)
-    if exe is None:
-        raise CompilerError(
-            f"compiler {compiler!r} not found on PATH; install it (Debian package 'gcc')"
-        )
+    try:
+        exe = find_tool(compiler)
+    except ToolchainNotFoundError as exc:
+        raise CompilerError(str(exc)) from None
     out = subprocess.run([exe, "--version"], capture_output=True, text=True, check=False)
     return out.stdout.splitlines()[0] if out.stdout else exe
 

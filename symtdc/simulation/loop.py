@@ -18,7 +18,6 @@ step serves a whole sweep over gains, parameters, references and sensors.
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +33,7 @@ from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.simulation.plant import IntegratorOptions, plant_step
+from symtdc.toolchain import have_tool
 
 #: Flags for CasADi's JIT through the shell compiler (gcc).
 JIT_OPTIONS: dict[str, object] = {
@@ -142,7 +142,7 @@ class SimSettings:
                     f"{flag}: only the 'rk' integrator can be compiled, "
                     f"got {self.integrator.name!r}"
                 )
-            if getattr(self, flag) and shutil.which("gcc") is None:
+            if getattr(self, flag) and not have_tool("gcc"):
                 raise ParameterError(f"{flag}: needs gcc on PATH (Debian package 'gcc')")
         if self.jit and self.compiled:
             raise ParameterError("jit and compiled: choose one")
