@@ -24,16 +24,7 @@ import numpy as np
 
 from symtdc.errors import DimensionError, UnknownNameError
 from symtdc.layout import Field, Layout
-
-#: Signals a simulator (or a firmware's sensor layer) can put in y, by name.
-SENSOR_SIGNALS: dict[str, str] = {
-    "q": "sampled joint positions q_k (rad), after optional noise and quantization",
-    "dq": "true joint velocities at t_k (rad/s); 'ideal' measurement only",
-    "ddq_prev": (
-        "true plant acceleration at the end of the previous sample interval, under the "
-        "torque applied over it (rad/s^2); 'ideal' measurement only"
-    ),
-}
+from symtdc.signals import SENSOR_SIGNALS
 
 
 def reference_layout(n: int) -> Layout:

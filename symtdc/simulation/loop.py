@@ -3,11 +3,12 @@
 At sample k (t_k = k h) the sensor reads the plant, the controller's step computes
 tau_k, and the plant is integrated over [t_k, t_{k+1}) with tau_k held (ZOH). The
 closed-loop state is s = (x, a_prev, z): plant state x = (q, dq), the acceleration
-reading a_prev for the next sample, and the controller memory z. ``Function.mapaccum``
+reading a_prev for the next sample, and the controller memory z; its layout, those of
+the inputs and the trace, and the sensor table are in :mod:`symtdc.signals`. ``Function.mapaccum``
 chains N such steps into one Function, so a 10 s run is one call into CasADi.
 
 The simulator consumes the controller contract only: it fills y from the sensor
-vocabulary by the names in the controller's y layout.
+table by the names in the controller's y layout.
 
 Everything that differs between runs of one structure is an input of the step, not part
 of it: gains p, parameters theta, the initial state, and, per sample in u, the time, the
@@ -27,11 +28,12 @@ import numpy as np
 from symtdc import _validate as v
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError
-from symtdc.layout import Field, Layout
+from symtdc.layout import Layout
 from symtdc.models.base import RobotModel
 from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
+from symtdc.signals import input_layout, read_sensors, state_layout, trace_layout
 from symtdc.simulation.plant import IntegratorOptions, plant_step
 from symtdc.toolchain import have_tool
 
@@ -177,21 +179,6 @@ class SimSettings:
         }
 
 
-def trace_layout(controller: Controller) -> Layout:
-    """Layout of the per-sample output column of the closed-loop step."""
-    n = controller.n
-    return Layout(
-        (
-            Field("q", n, description="plant position at t_k (rad)"),
-            Field("dq", n, description="plant velocity at t_k (rad/s)"),
-            Field("tau", n, description="torque applied over [t_k, t_k+h) (N m)"),
-            Field("qd", n, description="desired position (rad)"),
-            Field("q_meas", n, description="position as the controller saw it (rad)"),
-            Field("z", controller.z_layout.size, description="controller memory entering step k"),
-        )
-    )
-
-
 @dataclass(frozen=True)
 class ClosedLoop:
     """A controller, a plant and a reference wired into one sampled-data step.
@@ -212,6 +199,16 @@ class ClosedLoop:
     def trace(self) -> Layout:
         """Layout of the trace column."""
         return trace_layout(self.controller)
+
+    @property
+    def state(self) -> Layout:
+        """Layout of the closed-loop state s."""
+        return state_layout(self.controller.n, self.controller.z_layout.size)
+
+    def plant_state(self, s: np.ndarray) -> np.ndarray:
+        """x = (q, dq) of a state s, or of each column of a (size, B) array of states."""
+        sl = self.state
+        return np.concatenate([s[sl.slice("q")], s[sl.slice("dq")]])
 
     def horizon(self, samples: int | None = None, jit: bool | None = None) -> ca.Function:
         """``mapaccum`` of the step over N samples, JIT-compiled if asked."""
@@ -271,7 +268,7 @@ class ClosedLoop:
             raise DimensionError(
                 f"z0: expected {self.controller.z_layout.size} values, got {z.size}"
             )
-        return np.concatenate([q0, dq0, a0, z])
+        return state_layout(n, z.size).pack({"q": q0, "dq": dq0, "a_prev": a0, "z": z})
 
     def inputs(
         self,
@@ -311,20 +308,6 @@ class ClosedLoop:
         return np.vstack([t, noise, rv, quantum])
 
 
-def input_layout(n: int) -> Layout:
-    """Layout of the per-sample input column u_k of the closed-loop step."""
-    return Layout(
-        (
-            Field("t", 1, description="sample time t_k (s)"),
-            Field("noise", n, description="noise added to the sampled q (rad)"),
-            Field("qd", n, description="desired position at t_k (rad)"),
-            Field("dqd", n, description="desired velocity at t_k (rad/s)"),
-            Field("ddqd", n, description="desired acceleration at t_k (rad/s^2)"),
-            Field("quantum", 1, description="encoder step 2 pi / counts (rad), 0 for none"),
-        )
-    )
-
-
 def reference_samples(reference: Reference, t: np.ndarray) -> np.ndarray:
     """(3 n, N) array of q_d, q̇_d, q̈_d at the times t."""
     F = reference.fn.map(t.size)
@@ -357,27 +340,31 @@ def build_closed_loop(
             f"settings ask for h={settings.h}"
         )
     plant = plant_step(model, settings.h, settings.integrator)
-    nz = controller.z_layout.size
-    s = ca.MX.sym("s", 3 * n + nz)
+    sl = state_layout(n, controller.z_layout.size)
+    s = ca.MX.sym("s", sl.size)
     ul = input_layout(n)
     u = ca.MX.sym("u", ul.size)
     p = ca.MX.sym("p", controller.p_layout.size)
     th = ca.MX.sym("theta", model.theta_layout.size)
-    x, a_prev, z = s[: 2 * n], s[2 * n : 3 * n], s[3 * n :]
-    q, dq = x[:n], x[n:]
+    q, dq, a_prev, z = (s[sl.slice(k)] for k in ("q", "dq", "a_prev", "z"))
+    x = ca.vertcat(q, dq)
     qd, dqd, ddqd = (u[ul.slice(k)] for k in ("qd", "dqd", "ddqd"))
     q_noisy = q + u[ul.slice("noise")]
     quantum = u[ul.slice("quantum")]
     safe = ca.if_else(quantum > 0, quantum, 1.0)
     q_meas = ca.if_else(quantum > 0, safe * ca.floor(q_noisy / safe + 0.5), q_noisy)
-    sensors = {"q": q_meas, "dq": dq, "ddq_prev": a_prev}
-    y = ca.vertcat(*[sensors[f.name] for f in controller.y_layout.fields])
+    measured = {"q": q_meas, "dq": dq, "a_prev": a_prev}
+    y = ca.vertcat(*read_sensors(controller.y_layout, measured))
     tau, zn = controller.step(z, y, ca.vertcat(qd, dqd, ddqd), p)
     xn, a_end = plant(x, tau, th)
+    traced = {"q": q, "dq": dq, "tau": tau, "qd": qd, "q_meas": q_meas, "z": z}
     step = ca.Function(
         "closed_loop_step",
         [s, u, p, th],
-        [ca.vertcat(xn, a_end, zn), ca.vertcat(q, dq, tau, qd, q_meas, z)],
+        [
+            ca.vertcat(xn, a_end, zn),
+            ca.vertcat(*(traced[k] for k in trace_layout(controller).names)),
+        ],
         ["s", "u", "p", "theta"],
         ["s_next", "trace"],
     )

@@ -22,7 +22,8 @@ from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop
-from symtdc.simulation.result import MetricAccumulator, SimulationResult
+from symtdc.simulation.metrics import MetricAccumulator
+from symtdc.simulation.result import SimulationResult
 
 
 def simulate(
@@ -111,7 +112,7 @@ def simulate(
         if time.perf_counter() - last_say > 1.0:  # at most one line a second
             say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
             last_say = time.perf_counter()
-    if k_bad is None and not _finite_within(s[: 2 * controller.n], settings.divergence_limit):
+    if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     return _finish(loop, settings, params, reference, log, k_bad, failure)
 

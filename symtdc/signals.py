@@ -1,0 +1,143 @@
+"""The closed loop's named vectors, and the sensor table, declared once.
+
+At sample k the closed-loop step maps the state s_k and the inputs u_k to s_{k+1} and
+one trace column (:mod:`symtdc.simulation.loop`):
+
+* :func:`state_layout`: s = (q, dq, a_prev, z): the plant state x = (q, dq), the
+  acceleration reading a_prev for the next sample, and the controller memory z;
+* :func:`input_layout`: u_k = (t_k, noise, q_d, q̇_d, q̈_d, quantum);
+* :func:`trace_layout`: what is kept of each sample;
+* :data:`SENSORS`: each signal a controller may put in y, the field of s it reads and
+  what it means.
+
+The simulator, the sweep runner, the benchmarks and the C generator's replay and
+processor-in-the-loop programs all read these, so a new sensor or state field is one
+row here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from symtdc.errors import UnknownNameError
+from symtdc.layout import Field, Layout
+
+if TYPE_CHECKING:
+    from symtdc.controllers.base import Controller
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """One signal a controller can ask for in its y layout.
+
+    Parameters
+    ----------
+    name
+        The y field name.
+    state
+        The field of the closed-loop state (:func:`state_layout`) it reads. ``q`` is
+        read through the noise and encoder model of the sampled position.
+    description
+        What it is, as the simulator defines it (also in generated C headers).
+    """
+
+    name: str
+    state: str
+    description: str
+
+
+#: The sensor table: y field name -> where it reads from and what it means.
+SENSORS: dict[str, Sensor] = {
+    s.name: s
+    for s in (
+        Sensor(
+            "q",
+            "q",
+            "sampled joint positions q_k (rad), after optional noise and quantization",
+        ),
+        Sensor("dq", "dq", "true joint velocities at t_k (rad/s); 'ideal' measurement only"),
+        Sensor(
+            "ddq_prev",
+            "a_prev",
+            "true plant acceleration at the end of the previous sample interval, under the "
+            "torque applied over it (rad/s^2); 'ideal' measurement only",
+        ),
+    )
+}
+
+#: Sensor name -> its meaning (the vocabulary of the controller contract).
+SENSOR_SIGNALS: dict[str, str] = {name: s.description for name, s in SENSORS.items()}
+
+
+def plant_layout(n: int) -> Layout:
+    """Layout of the plant state x = (q, dq), the first fields of s."""
+    return Layout(
+        (
+            Field("q", n, description="plant position at t_k (rad)"),
+            Field("dq", n, description="plant velocity at t_k (rad/s)"),
+        )
+    )
+
+
+def state_layout(n: int, nz: int) -> Layout:
+    """Layout of the closed-loop state s = (q, dq, a_prev, z) for n joints and |z| = nz."""
+    return Layout(
+        (
+            *plant_layout(n).fields,
+            Field(
+                "a_prev",
+                n,
+                description="plant acceleration at the end of the last interval (rad/s^2)",
+            ),
+            Field("z", nz, description="controller memory"),
+        )
+    )
+
+
+def input_layout(n: int) -> Layout:
+    """Layout of the per-sample input column u_k of the closed-loop step."""
+    return Layout(
+        (
+            Field("t", 1, description="sample time t_k (s)"),
+            Field("noise", n, description="noise added to the sampled q (rad)"),
+            Field("qd", n, description="desired position at t_k (rad)"),
+            Field("dqd", n, description="desired velocity at t_k (rad/s)"),
+            Field("ddqd", n, description="desired acceleration at t_k (rad/s^2)"),
+            Field("quantum", 1, description="encoder step 2 pi / counts (rad), 0 for none"),
+        )
+    )
+
+
+def trace_layout(controller: Controller) -> Layout:
+    """Layout of the per-sample output column of the closed-loop step."""
+    n = controller.n
+    return Layout(
+        (
+            *plant_layout(n).fields,
+            Field("tau", n, description="torque applied over [t_k, t_k+h) (N m)"),
+            Field("qd", n, description="desired position (rad)"),
+            Field("q_meas", n, description="position as the controller saw it (rad)"),
+            Field("z", controller.z_layout.size, description="controller memory entering step k"),
+        )
+    )
+
+
+def read_sensors(y_layout: Layout, state: Mapping[str, Any]) -> list[Any]:
+    """The blocks of y in order, each read from ``state`` (state field name -> value).
+
+    ``state`` holds the fields of :func:`state_layout` the sensors read, with ``q`` the
+    position as measured; values may be numpy arrays or CasADi expressions.
+
+    Raises
+    ------
+    UnknownNameError
+        For a y field that is not in :data:`SENSORS`.
+    """
+    blocks = []
+    for f in y_layout.fields:
+        if f.name not in SENSORS:
+            raise UnknownNameError(f"y field {f.name!r} is not a sensor; known: {list(SENSORS)}")
+        blocks.append(state[SENSORS[f.name].state])
+    return blocks
