@@ -10,85 +10,9 @@ from typing import Any
 
 import numpy as np
 
-METRIC_DOCS: dict[str, str] = {
-    "e_abs_min": "min_k |e_i(t_k)| (rad), the lower end of the paper's e_r",
-    "e_abs_max": "max_k |e_i(t_k)| (rad), the upper end of the paper's e_r",
-    "e_rms": "sqrt(mean_k e_i(t_k)^2) (rad)",
-    "tau_abs_max": "max_k |tau_i(t_k)| (N m)",
-    "tau_tv": "total variation sum_k |tau_i(t_{k+1}) - tau_i(t_k)| (N m)",
-    "tau_chatter": "RMS of the sample-to-sample change tau_i(t_{k+1}) - tau_i(t_k) (N m)",
-}
+from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 
-
-def compute_metrics(e: np.ndarray, tau: np.ndarray) -> dict[str, list[float]]:
-    """Per-joint metrics of :data:`METRIC_DOCS` from (N, n) arrays of e and tau."""
-    if e.shape[0] == 0:
-        nan = [float("nan")] * e.shape[1]
-        return {k: list(nan) for k in METRIC_DOCS}
-    ae = np.abs(e)
-    return {
-        "e_abs_min": ae.min(axis=0).tolist(),
-        "e_abs_max": ae.max(axis=0).tolist(),
-        "e_rms": np.sqrt(np.mean(e**2, axis=0)).tolist(),
-        "tau_abs_max": np.abs(tau).max(axis=0).tolist(),
-        "tau_tv": np.abs(np.diff(tau, axis=0)).sum(axis=0).tolist(),
-        "tau_chatter": (
-            np.sqrt(np.mean(np.diff(tau, axis=0) ** 2, axis=0))
-            if tau.shape[0] > 1
-            else np.full(tau.shape[1], np.nan)
-        ).tolist(),
-    }
-
-
-class MetricAccumulator:
-    """The metrics of :data:`METRIC_DOCS`, accumulated chunk by chunk.
-
-    Equal to :func:`compute_metrics` on the concatenated arrays; used so that a long run
-    can keep only some samples while its metrics see every one.
-    """
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-        self.count = 0
-        self._min = np.full(n, np.inf)
-        self._max = np.zeros(n)
-        self._sumsq = np.zeros(n)
-        self._tau_max = np.zeros(n)
-        self._tv = np.zeros(n)
-        self._dsq = np.zeros(n)
-        self._last_tau: np.ndarray | None = None
-
-    def add(self, e: np.ndarray, tau: np.ndarray) -> None:
-        """Add (m, n) arrays of e and tau for the next m samples."""
-        if e.shape[0] == 0:
-            return
-        ae = np.abs(e)
-        self._min = np.minimum(self._min, ae.min(axis=0))
-        self._max = np.maximum(self._max, ae.max(axis=0))
-        self._sumsq += np.sum(e**2, axis=0)
-        self._tau_max = np.maximum(self._tau_max, np.abs(tau).max(axis=0))
-        joined = tau if self._last_tau is None else np.vstack([self._last_tau, tau])
-        d = np.diff(joined, axis=0)
-        self._tv += np.abs(d).sum(axis=0)
-        self._dsq += np.sum(d**2, axis=0)
-        self._last_tau = tau[-1:]
-        self.count += e.shape[0]
-
-    def metrics(self) -> dict[str, list[float]]:
-        """Per-joint metrics so far (NaN before any sample)."""
-        if self.count == 0:
-            nan = [float("nan")] * self.n
-            return {k: list(nan) for k in METRIC_DOCS}
-        return {
-            "e_abs_min": self._min.tolist(),
-            "e_abs_max": self._max.tolist(),
-            "e_rms": np.sqrt(self._sumsq / self.count).tolist(),
-            "tau_abs_max": self._tau_max.tolist(),
-            "tau_tv": self._tv.tolist(),
-            "tau_chatter": (
-                np.sqrt(self._dsq / (self.count - 1)) if self.count > 1 else np.full(self.n, np.nan)
-            ).tolist(),
-        }
+__all__ = ["METRIC_DOCS", "MetricAccumulator", "SimulationResult", "compute_metrics"]
 
 
 def _finite_or_null(obj: Any) -> Any:

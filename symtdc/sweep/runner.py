@@ -19,8 +19,15 @@ import numpy as np
 
 from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
+from symtdc.layout import Field, Layout
 from symtdc.simulation.loop import ClosedLoop, build_closed_loop
-from symtdc.simulation.result import METRIC_DOCS, MetricAccumulator
+from symtdc.simulation.metrics import (
+    MetricAccumulator,
+    accumulate,
+    finalise,
+    initial,
+    metric_layout,
+)
 from symtdc.simulation.run import _first_bad
 from symtdc.sweep.apply import CaseInputs, apply_case
 from symtdc.sweep.spec import Case
@@ -139,60 +146,64 @@ def run_batch(
 
 
 def _nan_metrics(n: int) -> dict[str, list[float]]:
-    return {k: [float("nan")] * n for k in METRIC_DOCS}
+    return finalise(initial(n), n)
 
 
-#: accumulator fields of the metrics-only step, each n long except the last three
-ACC_FIELDS = ("amin", "amax", "sumsq", "taumax", "tv", "dsq", "taulast")
+def fold_layout(loop: ClosedLoop) -> Layout:
+    """Layout of the state of :func:`metrics_step`: the closed-loop state s, the metrics'
+    running state (:func:`symtdc.simulation.metrics.metric_layout`), whether the case is
+    still alive, and the index of its first bad sample (-1 while alive)."""
+    return Layout(
+        (
+            Field("s", loop.state.size, description="closed-loop state"),
+            Field("metrics", metric_layout(loop.controller.n).size, description="running state"),
+            Field("alive", 1, description="1 until the first bad sample, then 0"),
+            Field("k_bad", 1, description="index of the first bad sample, -1 while alive"),
+        )
+    )
+
+
+def fold_initial(loop: ClosedLoop, S0: np.ndarray) -> np.ndarray:
+    """Initial fold states, a column per case, from the initial closed-loop states S0."""
+    lay = fold_layout(loop)
+    out = np.zeros((lay.size, S0.shape[1]))
+    out[lay.slice("s")] = S0
+    out[lay.slice("metrics")] = initial(loop.controller.n)[:, None]
+    out[lay.slice("alive")] = 1.0
+    out[lay.slice("k_bad")] = -1.0
+    return out
 
 
 def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
     """The closed-loop step with the metrics accumulated in its state, and no trace.
 
-    State (s, amin, amax, sumsq, taumax, tv, dsq, taulast, count, alive, k_bad): while
-    ``alive``, each sample updates the accumulators of :class:`MetricAccumulator`; the
-    first sample whose state is non-finite or beyond ``limit``, or whose torque is not
-    finite, clears ``alive`` and records its index. ``fold`` of it returns only the
-    final state, so a sweep moves n-sized metrics, not trajectories, out of CasADi.
+    State :func:`fold_layout`: while ``alive``, each sample updates the metrics' running
+    state (:func:`symtdc.simulation.metrics.accumulate`); the first sample whose state
+    is non-finite or beyond ``limit``, or whose torque is not finite, clears ``alive``
+    and records its index. ``fold`` of it returns only the final state, so a sweep moves
+    n-sized metrics, not trajectories, out of CasADi.
     """
-    n = loop.controller.n
     st = loop.step
-    ns = st.sparsity_in(0).numel()
-    sa = ca.SX.sym("sa", ns + 7 * n + 3)
+    lay = fold_layout(loop)
+    sa = ca.SX.sym("sa", lay.size)
     u = ca.SX.sym("u", st.sparsity_in(1).numel())
     p = ca.SX.sym("p", st.sparsity_in(2).numel())
     th = ca.SX.sym("theta", st.sparsity_in(3).numel())
-    s = sa[:ns]
-    acc = {f: sa[ns + i * n : ns + (i + 1) * n] for i, f in enumerate(ACC_FIELDS)}
-    count, alive, k_bad = sa[ns + 7 * n], sa[ns + 7 * n + 1], sa[ns + 7 * n + 2]
-    s_next, trace = st(s, u, p, th)
+    acc, alive, k_bad = (sa[lay.slice(k)] for k in ("metrics", "alive", "k_bad"))
+    s_next, trace = st(sa[lay.slice("s")], u, p, th)
     tr = loop.trace
     q, dq, tau = trace[tr.slice("q")], trace[tr.slice("dq")], trace[tr.slice("tau")]
-    e = trace[tr.slice("qd")] - q
     good = ca.SX(1)
     for x in ca.vertsplit(ca.vertcat(q, dq)):
         good = ca.logic_and(good, ca.fabs(x) <= limit)
     for x in ca.vertsplit(tau):
         good = ca.logic_and(good, ca.fabs(x) < ca.inf)
     ok = ca.logic_and(alive > 0.5, good)
-    ae = ca.fabs(e)
-    d = tau - acc["taulast"]
-    first = count < 0.5
-    new = {
-        "amin": ca.if_else(first, ae, ca.fmin(acc["amin"], ae)),
-        "amax": ca.fmax(acc["amax"], ae),
-        "sumsq": acc["sumsq"] + e**2,
-        "taumax": ca.fmax(acc["taumax"], ca.fabs(tau)),
-        "tv": acc["tv"] + ca.if_else(first, 0 * d, ca.fabs(d)),
-        "dsq": acc["dsq"] + ca.if_else(first, 0 * d, d**2),
-        "taulast": tau,
-    }
-    out = [ca.if_else(ok, new[f], acc[f]) for f in ACC_FIELDS]
+    acc_next = accumulate(acc, trace[tr.slice("qd")] - q, tau)
     became_bad = ca.logic_and(alive > 0.5, ca.logic_not(good))
     sa_next = ca.vertcat(
         s_next,
-        *out,
-        count + ca.if_else(ok, 1, 0),
+        ca.if_else(ok, acc_next, acc),
         ca.if_else(ok, 1, 0),
         ca.if_else(became_bad, u[0] / loop.settings.h, k_bad),
     )
@@ -201,22 +212,11 @@ def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
     )
 
 
-def _metrics_from(sa: np.ndarray, ns: int, n: int) -> tuple[dict[str, list[float]], int | None]:
-    acc = {f: sa[ns + i * n : ns + (i + 1) * n] for i, f in enumerate(ACC_FIELDS)}
-    count, alive, k_bad = sa[ns + 7 * n], sa[ns + 7 * n + 1], sa[ns + 7 * n + 2]
-    if count < 1:
-        metrics = _nan_metrics(n)
-    else:
-        metrics = {
-            "e_abs_min": acc["amin"].tolist(),
-            "e_abs_max": acc["amax"].tolist(),
-            "e_rms": np.sqrt(acc["sumsq"] / count).tolist(),
-            "tau_abs_max": acc["taumax"].tolist(),
-            "tau_tv": acc["tv"].tolist(),
-            "tau_chatter": (
-                np.sqrt(acc["dsq"] / (count - 1)) if count > 1 else np.full(n, np.nan)
-            ).tolist(),
-        }
+def _metrics_from(loop: ClosedLoop, sa: np.ndarray) -> tuple[dict[str, list[float]], int | None]:
+    """Metrics and first bad sample (None if none) of one final fold state."""
+    parts = fold_layout(loop).unpack(sa)
+    alive, k_bad = parts["alive"][0], parts["k_bad"][0]
+    metrics = finalise(parts["metrics"], loop.controller.n)
     return metrics, (None if alive > 0.5 else round(float(k_bad)))
 
 
@@ -281,15 +281,13 @@ def _run_metrics(
     threads: int,
 ) -> list[Row]:
     """Metrics-only batch: a fold per chunk, mapped over the cases."""
-    n = loop.controller.n
     N = settings.samples
     K = min(settings.chunk, N)
     B = len(valid)
     F = _mapped(_metrics_chunk(loop, settings, K, cache), B, threads)
     S0, P, TH = _stacked(valid)
-    ns = S0.shape[0]
-    extra = np.concatenate([np.zeros(7 * n), [0.0, 1.0, -1.0]])
-    SA = np.vstack([S0, np.tile(extra[:, None], (1, B))])
+    lay = fold_layout(loop)
+    SA = fold_initial(loop, S0)
     k = 0
     while k < N:
         m = min(K, N - k)
@@ -299,12 +297,13 @@ def _run_metrics(
         U = np.hstack([_inputs(loop, ci, k, m, m, memo) for _, ci in valid])
         SA = np.asarray(F(SA, U, P, TH))
         k += m
-        if not np.any(SA[ns + 7 * n + 1] > 0.5):
+        if not np.any(SA[lay.slice("alive")] > 0.5):
             break  # every case diverged
     rows = []
     for j, (case, _) in enumerate(valid):
-        metrics, k_bad = _metrics_from(SA[:, j], ns, n)
-        if k_bad is None and not np.all(np.isfinite(SA[: 2 * n, j])) and k >= N:
+        metrics, k_bad = _metrics_from(loop, SA[:, j])
+        x_end = loop.plant_state(SA[lay.slice("s"), j])
+        if k_bad is None and not np.all(np.isfinite(x_end)) and k >= N:
             k_bad = N
         t_bad = None if k_bad is None else k_bad * settings.h
         status = "ok" if t_bad is None else "diverged"
@@ -356,7 +355,7 @@ def _run(
         S = Sn[:, K - 1 :: K] if m == K else Sn[:, m - 1 :: K]
         k += m
     for j in range(B):  # the state after the last sample
-        if alive[j] and not np.all(np.isfinite(S[: 2 * n, j])):
+        if alive[j] and not np.all(np.isfinite(loop.plant_state(S[:, j]))):
             done[j] = N * settings.h
     rows = []
     for j, (case, _) in enumerate(valid):

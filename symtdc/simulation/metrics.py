@@ -1,0 +1,186 @@
+"""The run metrics, defined once: an accumulator table, its update and one finaliser.
+
+Every metric of :data:`METRIC_DOCS` is a function of a few running reductions over the
+samples (a min, a max or a sum of a term of e, tau or the change of tau). Each reduction
+is one row of :data:`ACCUMULATORS`, and the running state is a flat vector with the
+named layout :func:`metric_layout`. From that one table come:
+
+* :func:`accumulate`: one sample, in CasADi, for the sweep's ``fold`` (no trajectory
+  leaves CasADi);
+* :func:`accumulate_chunk`: m samples at once, in numpy, for the single run and the
+  sweep's trace path (:class:`MetricAccumulator`, :func:`compute_metrics`);
+* :func:`finalise`: the metrics from the running state, for all three.
+"""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+
+from symtdc.layout import Field, Layout
+
+METRIC_DOCS: dict[str, str] = {
+    "e_abs_min": "min_k |e_i(t_k)| (rad), the lower end of the paper's e_r",
+    "e_abs_max": "max_k |e_i(t_k)| (rad), the upper end of the paper's e_r",
+    "e_rms": "sqrt(mean_k e_i(t_k)^2) (rad)",
+    "tau_abs_max": "max_k |tau_i(t_k)| (N m)",
+    "tau_tv": "total variation sum_k |tau_i(t_{k+1}) - tau_i(t_k)| (N m)",
+    "tau_chatter": "RMS of the sample-to-sample change tau_i(t_{k+1}) - tau_i(t_k) (N m)",
+}
+
+
+@dataclass(frozen=True)
+class Accumulator:
+    """One running reduction over the samples, per joint.
+
+    Parameters
+    ----------
+    name
+        Field name in :func:`metric_layout`.
+    signal
+        ``e``, ``tau``, or ``dtau`` (tau_k - tau_{k-1}, from the second sample on).
+    term
+        ``abs`` (|x|) or ``sq`` (x^2) of the signal.
+    reduce
+        ``min``, ``max`` or ``sum`` over the samples.
+    """
+
+    name: str
+    signal: Literal["e", "tau", "dtau"]
+    term: Literal["abs", "sq"]
+    reduce: Literal["min", "max", "sum"]
+
+
+#: The running reductions the metrics are computed from.
+ACCUMULATORS: tuple[Accumulator, ...] = (
+    Accumulator("e_abs_min", "e", "abs", "min"),
+    Accumulator("e_abs_max", "e", "abs", "max"),
+    Accumulator("e_sq_sum", "e", "sq", "sum"),
+    Accumulator("tau_abs_max", "tau", "abs", "max"),
+    Accumulator("dtau_abs_sum", "dtau", "abs", "sum"),
+    Accumulator("dtau_sq_sum", "dtau", "sq", "sum"),
+)
+
+_TERMS: dict[str, Callable[[Any], Any]] = {"abs": abs, "sq": lambda x: x**2}
+#: reduce -> (combine two values in CasADi, combine in numpy, reduce over numpy rows)
+_REDUCE: dict[str, tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]] = {
+    "min": (ca.fmin, np.minimum, np.min),
+    "max": (ca.fmax, np.maximum, np.max),
+    "sum": (operator.add, operator.add, np.sum),
+}
+
+
+def metric_layout(n: int) -> Layout:
+    """Layout of the running state: each accumulator, the last torque, the sample count."""
+    return Layout(
+        (
+            *(
+                Field(a.name, n, description=f"{a.reduce} of {a.term}({a.signal})")
+                for a in ACCUMULATORS
+            ),
+            Field("tau_last", n, description="torque of the last sample (N m)"),
+            Field("count", 1, description="samples accumulated"),
+        )
+    )
+
+
+def initial(n: int) -> np.ndarray:
+    """The running state before any sample."""
+    return np.zeros(metric_layout(n).size)
+
+
+def accumulate(acc: Any, e: Any, tau: Any) -> Any:
+    """The running state after one more sample (CasADi expressions, n-vectors e, tau)."""
+    lay = metric_layout(e.numel())
+    old = {f: acc[lay.slice(f)] for f in lay.names}
+    count = old["count"]
+    first = count < 0.5
+    signals = {"e": e, "tau": tau, "dtau": tau - old["tau_last"]}
+    new = {}
+    for a in ACCUMULATORS:
+        term = _TERMS[a.term](signals[a.signal])
+        combined = _REDUCE[a.reduce][0](old[a.name], term)
+        # the first sample starts each reduction; it has no change of tau
+        new[a.name] = ca.if_else(first, old[a.name] if a.signal == "dtau" else term, combined)
+    new["tau_last"] = tau
+    new["count"] = count + 1
+    return ca.vertcat(*(new[f] for f in lay.names))
+
+
+def accumulate_chunk(acc: np.ndarray, e: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The running state after m more samples, given as (m, n) arrays of e and tau."""
+    m, n = e.shape
+    lay = metric_layout(n)
+    if m == 0:
+        return acc
+    old = lay.unpack(acc)
+    first = old["count"][0] < 0.5
+    joined = tau if first else np.vstack([old["tau_last"][None, :], tau])
+    signals = {"e": e, "tau": tau, "dtau": np.diff(joined, axis=0)}
+    new = {}
+    for a in ACCUMULATORS:
+        _, combine, over = _REDUCE[a.reduce]
+        rows = _TERMS[a.term](signals[a.signal])
+        if rows.shape[0] == 0:  # one sample so far: no change of tau yet
+            new[a.name] = old[a.name]
+            continue
+        part = over(rows, axis=0)
+        new[a.name] = part if first else combine(old[a.name], part)
+    new["tau_last"] = tau[-1]
+    new["count"] = old["count"] + m
+    return lay.pack(new)
+
+
+def finalise(acc: np.ndarray, n: int) -> dict[str, list[float]]:
+    """Per-joint metrics of :data:`METRIC_DOCS` from the running state (NaN before any
+    sample; ``tau_chatter`` needs two)."""
+    a = metric_layout(n).unpack(np.asarray(acc, dtype=float).ravel())
+    count = float(a["count"][0])
+    if count < 1:
+        return {k: [float("nan")] * n for k in METRIC_DOCS}
+    return {
+        "e_abs_min": a["e_abs_min"].tolist(),
+        "e_abs_max": a["e_abs_max"].tolist(),
+        "e_rms": np.sqrt(a["e_sq_sum"] / count).tolist(),
+        "tau_abs_max": a["tau_abs_max"].tolist(),
+        "tau_tv": a["dtau_abs_sum"].tolist(),
+        "tau_chatter": (
+            np.sqrt(a["dtau_sq_sum"] / (count - 1)) if count > 1 else np.full(n, np.nan)
+        ).tolist(),
+    }
+
+
+def compute_metrics(e: np.ndarray, tau: np.ndarray) -> dict[str, list[float]]:
+    """Per-joint metrics of :data:`METRIC_DOCS` from (N, n) arrays of e and tau."""
+    n = e.shape[1]
+    return finalise(accumulate_chunk(initial(n), e, tau), n)
+
+
+class MetricAccumulator:
+    """The metrics of :data:`METRIC_DOCS`, accumulated chunk by chunk.
+
+    Equal to :func:`compute_metrics` on the concatenated arrays; used so that a long run
+    can keep only some samples while its metrics see every one.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.state = initial(n)
+
+    @property
+    def count(self) -> int:
+        """Samples added so far."""
+        return round(float(self.state[metric_layout(self.n).slice("count")][0]))
+
+    def add(self, e: np.ndarray, tau: np.ndarray) -> None:
+        """Add (m, n) arrays of e and tau for the next m samples."""
+        self.state = accumulate_chunk(self.state, e, tau)
+
+    def metrics(self) -> dict[str, list[float]]:
+        """Per-joint metrics so far (NaN before any sample)."""
+        return finalise(self.state, self.n)
