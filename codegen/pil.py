@@ -26,12 +26,13 @@ from symtdc.codegen.export import Export
 from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
 from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.codegen.replay import decode
-from symtdc.codegen.sensors import sensor_plan
+from symtdc.codegen.sensors import C_ARRAYS, sensor_plan
 from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.errors import DivergenceError
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
+from symtdc.signals import state_layout
 from symtdc.simulation import IntegratorOptions, SimSettings, build_closed_loop, plant_step
 from symtdc.simulation import simulate as host_simulate
 
@@ -196,6 +197,8 @@ def pil_config(
     c, P, real = export.controller, export.prefix, export.options.real
     n = c.n
     fill = " ".join(f"(y)[{iy}] = ({src})[{isrc}];" for iy, src, isrc in sensor_plan(c))
+    st = state_layout(n, c.z_layout.size).unpack(s0)
+    x0, a0 = (np.concatenate([st[f] for f in C_ARRAYS[arr]]) for arr in ("x", "a"))
 
     def nums(values: object) -> str:
         return ", ".join(c_number(x, real) for x in np.asarray(values, dtype=float).ravel())
@@ -215,8 +218,8 @@ def pil_config(
             f"#define PIL_RES {max(kernels[0].sizes.res, kernels[1].sizes.res, 3)}",
             f"#define PIL_FILL_MEAS(y, x, a) do {{ {fill} }} while (0)",
             f"static const {P}_real pil_p[{max(c.p.size, 1)}] = {{{nums(c.p) or nums([0.0])}}};",
-            f"static const {P}_real pil_x0[{2 * n}] = {{{nums(s0[: 2 * n])}}};",
-            f"static const {P}_real pil_a0[{n}] = {{{nums(s0[2 * n : 3 * n])}}};",
+            f"static const {P}_real pil_x0[{x0.size}] = {{{nums(x0)}}};",
+            f"static const {P}_real pil_a0[{a0.size}] = {{{nums(a0)}}};",
             "",
         ]
     )

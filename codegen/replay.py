@@ -29,12 +29,12 @@ from symtdc.codegen.cortexm import link_firmware, template
 from symtdc.codegen.errors import TargetRunError
 from symtdc.codegen.export import Export
 from symtdc.codegen.qemu import run_firmware, run_host
-from symtdc.codegen.sensors import sensor_plan
 from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
+from symtdc.signals import read_sensors
 from symtdc.simulation import SimSettings, build_closed_loop
 
 ICOUNT_SHIFT = 10
@@ -79,19 +79,15 @@ def record(
         np.asarray(a)
         for a in loop.step.mapaccum("rec", U.shape[1])(s0, U, controller.p, params.pack())
     )
-    n = controller.n
     states = np.hstack([s0[:, None], S[:, :-1]])
     tr = loop.trace.unpack(T)
-    x = np.vstack([tr["q_meas"].T, tr["dq"].T])
-    a = states[2 * n : 3 * n]
-    Y = np.zeros((controller.y_layout.size, U.shape[1]))
-    for iy, src, isrc in sensor_plan(controller):
-        Y[iy] = (x if src == "x" else a)[isrc]
+    measured = {"q": tr["q_meas"].T, "dq": tr["dq"].T, "a_prev": states[loop.state.slice("a_prev")]}
+    blocks = read_sensors(controller.y_layout, measured)
+    Y = np.vstack(blocks) if blocks else np.zeros((0, U.shape[1]))
     R = np.vstack([np.asarray(v) for v in reference.fn.map(U.shape[1])(U[0])])
     # keep the samples before the loop diverged (the inputs after it are not a trajectory)
-    ok = np.isfinite(Y).all(axis=0) & (np.abs(states[: 2 * n]) <= settings.divergence_limit).all(
-        axis=0
-    )
+    x = loop.plant_state(states)
+    ok = np.isfinite(Y).all(axis=0) & (np.abs(x) <= settings.divergence_limit).all(axis=0)
     keep = int(np.argmin(ok)) if not ok.all() else ok.size
     return Recording(Y[:, :keep], R[:, :keep], controller.h)
 

@@ -1,41 +1,43 @@
-"""Where each sensor signal of the contract's vocabulary comes from in a closed loop.
+"""How the C programs of the generator fill y, from the sensor table.
 
-The simulator (``symtdc.simulation.loop``) fills y by name from the plant; the replay
-recorder and the processor-in-the-loop program do the same, from this one table: the
-closed-loop state is s = (x, a_prev, z) with x = (q, dq).
+The sensor table (:data:`symtdc.signals.SENSORS`) says which field of the closed-loop
+state each sensor reads. The replay and processor-in-the-loop programs keep the plant
+part of that state in two C arrays: ``x`` holds the plant state (:func:`plant_layout`,
+x = (q, dq)) and ``a`` the acceleration reading a_prev.
 """
 
 from __future__ import annotations
 
 from symtdc.codegen.errors import CodegenError
-from symtdc.controllers.base import SENSOR_SIGNALS, Controller
+from symtdc.controllers.base import Controller
+from symtdc.signals import SENSORS, plant_layout
 
-#: sensor name -> (source, offset in units of n): x = (q, dq), a = the acceleration reading
-SENSOR_SOURCES: dict[str, tuple[str, int]] = {
-    "q": ("x", 0),
-    "dq": ("x", 1),
-    "ddq_prev": ("a", 0),
-}
+#: C array -> the closed-loop state fields it holds, in order
+C_ARRAYS: dict[str, tuple[str, ...]] = {"x": plant_layout(1).names, "a": ("a_prev",)}
 
 
 def sensor_plan(controller: Controller) -> list[tuple[int, str, int]]:
-    """For each entry of y: (index in y, source ``x`` or ``a``, index in the source).
+    """For each entry of y: (index in y, C array ``x`` or ``a``, index in that array).
 
     Raises
     ------
     CodegenError
-        For a sensor this module does not know how to read.
+        For a sensor whose state field no C array holds.
     """
     n = controller.n
     plan = []
     for f in controller.y_layout.fields:
-        if f.name not in SENSOR_SOURCES:
-            known = sorted(set(SENSOR_SIGNALS) & set(SENSOR_SOURCES))
+        state = SENSORS[f.name].state if f.name in SENSORS else None
+        where = [(arr, fields.index(state)) for arr, fields in C_ARRAYS.items() if state in fields]
+        if not where:
+            known = sorted(
+                s.name for s in SENSORS.values() if any(s.state in v for v in C_ARRAYS.values())
+            )
             raise CodegenError(
                 f"{controller.name}: sensor {f.name!r} has no source in codegen.sensors "
                 f"(known: {known})"
             )
-        src, block = SENSOR_SOURCES[f.name]
+        arr, block = where[0]
         start = controller.y_layout.slice(f.name).start
-        plan += [(start + i, src, block * n + i) for i in range(f.size)]
+        plan += [(start + i, arr, block * n + i) for i in range(f.size)]
     return plan
