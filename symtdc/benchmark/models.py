@@ -4,7 +4,7 @@ For n = 2 ... 12: time to derive the model, operation count of the forward dynam
 Function (LDL^T solve, no symbolic inverse) and of M, and the median time of one fd
 evaluation in CasADi's virtual machine.
 
-    python benchmarks/bench_models.py [--max-links 12]
+    python -m symtdc.benchmark.models [--max-links 12]
 """
 
 from __future__ import annotations

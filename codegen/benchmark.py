@@ -11,7 +11,7 @@ processor-in-the-loop run of each against the host double simulation.
 Instruction counts and sizes are deterministic (no timing of the shared machine).
 Writes markdown and JSON into ``--out``.
 
-    python benchmarks/bench_codegen.py [--out out/codegen] [--samples 200]
+    python -m symtdc.codegen.benchmark [--out out/codegen] [--samples 200]
 """
 
 from __future__ import annotations

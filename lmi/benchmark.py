@@ -5,7 +5,7 @@ C̄ = 1, and the check of the designed gains, each as wall time (cvxpy compilati
 included) and as the time the solver reports. The check's per-joint LMIs are also timed
 against the one full 4n × 4n LMI.
 
-    python benchmarks/bench_lmi.py [--max-n 50] [--step 1] [--solver CLARABEL]
+    python -m symtdc.lmi.benchmark [--max-n 50] [--step 1] [--solver CLARABEL]
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ def main() -> None:
         res = design_gains(base, DesignSpec(lipschitz=1.0, eta_min=0.01), T=(10.0,) * n,
                            solver=args.solver)  # fmt: skip
         d_wall = time.perf_counter() - t0
-        assert res.gains is not None, res.reason
+        if res.gains is None:
+            raise RuntimeError(f"design failed at n = {n}: {res.reason}")
         t0 = time.perf_counter()
         rep = check_lemma1(res.gains, 1.0, solver=args.solver)
         c_wall = time.perf_counter() - t0
