@@ -18,6 +18,7 @@ import numpy as np
 from symtdc.controllers import default_gains
 from symtdc.experiment import Experiment
 from symtdc.reproduction.runs import Case, Outcome
+from symtdc.reproduction.tables import markdown
 
 #: the parameters of Remark 4, and whether each belongs to the law or the observer
 REMARK4: tuple[str, ...] = ("alpha", "beta", "psi", "k1", "k2", "k3", "gamma")
@@ -162,3 +163,37 @@ def noise_figures(outcomes: list[Outcome], out: Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def sensitivity_section(nominal: Outcome, sens: list[Outcome]) -> str:
+    """The report's section on Remark 4's study: a table against nominal, the verdict."""
+    base = nominal.e_max()
+    rows: list[list[object]] = [["nominal", "", nominal.status, base[0], base[1], ""]]
+    for o in sens:
+        if o.invalid is not None:
+            rows.append([o.label, o.case.note, o.status, "", "", ""])
+            continue
+        e = o.e_max()
+        rows.append([o.label, o.case.note, o.status, e[0], e[1], classify(base, o)])
+    table = markdown(
+        ["change", "value", "status", "e_max1 (rad)", "e_max2 (rad)", "against nominal"], rows
+    )
+    _, _, verdict = remark4_verdict(nominal, sens)
+    return table + "\n" + verdict + "\n"
+
+
+def noise_section(outs: list[Outcome]) -> str:
+    """The report's section on the sensor study."""
+    rows = []
+    for o in outs:
+        ctrl, sensor = o.label.split(" | ")
+        e, ch = o.e_max(), o.metrics["tau_chatter"]
+        rows.append([sensor, ctrl, o.status, e[0], e[1], o.metrics["e_rms"][0], ch[0], ch[1]])
+    table = markdown(
+        ["sensor", "controller", "status", "e_max1 (rad)", "e_max2 (rad)", "e_rms1 (rad)",
+         "chatter1 (N m)", "chatter2 (N m)"], rows,
+    )  # fmt: skip
+    return (
+        table + "\nChatter is the RMS of the sample-to-sample torque change. Figures: "
+        "`noise_error.png`, `noise_torque.png`.\n"
+    )

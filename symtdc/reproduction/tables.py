@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -76,3 +77,34 @@ def write_table1(outcomes: dict[str, Outcome], out: Path) -> str:
         "# Table 1: position tracking error e_r = |e|min–|e|max, ours beside the paper's\n\n" + md
     )
     return md
+
+
+ROW_HEADER = ["case", "status", "diverged_at", "e_max1", "e_max2", "e_rms1", "e_rms2",
+              "tau_abs_max1", "tau_abs_max2", "tau_tv1", "tau_tv2", "wall_s"]  # fmt: skip
+
+
+def _row(o: Outcome) -> list[object]:
+    m = o.metrics
+    return [
+        o.label, "ok" if o.diverged_at is None else "diverged",
+        "" if o.diverged_at is None else o.diverged_at,
+        *m["e_abs_max"], *m["e_rms"], *m["tau_abs_max"], *m["tau_tv"], round(o.seconds, 3),
+    ]  # fmt: skip
+
+
+def write_rows(path: Path, outcomes: list[Outcome], chatter: bool = False) -> Path:
+    """One CSV row per outcome (:data:`ROW_HEADER`, with the chatter if asked)."""
+    header = ROW_HEADER + (["chatter1", "chatter2"] if chatter else [])
+    rows = [_row(o) + (o.metrics["tau_chatter"] if chatter else []) for o in outcomes]
+    return write_csv(path, header, rows)
+
+
+def write_json(path: Path, outcomes: object) -> Path:
+    """Every outcome with its status and summary, as JSON."""
+    data = [
+        {"case": o.label, "status": o.status, "diverged_at": o.diverged_at,
+         "metrics": o.result.summary() if o.result is not None else o.metrics}
+        for o in outcomes  # type: ignore[attr-defined]
+    ]  # fmt: skip
+    path.write_text(json.dumps(data, indent=2, allow_nan=False, default=str) + "\n")
+    return path

@@ -1,0 +1,174 @@
+"""``symtdc paper``: Table 1, Figures 2–13, the ablation, Remark 4 and a noise study.
+
+:func:`reproduce` runs everything deterministically and writes into one directory. Each
+artefact is written as soon as its runs are done (and report.md rewritten), so a failure
+late in the run keeps what was written before it.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi
+import numpy as np
+
+from symtdc import __version__
+from symtdc import _validate as v
+from symtdc.controllers import default_gains
+from symtdc.errors import ParameterError
+from symtdc.experiment import Experiment
+from symtdc.models import build_model
+from symtdc.params import ArmParams
+from symtdc.reproduction import studies
+from symtdc.reproduction.figures import write_figures
+from symtdc.reproduction.lemma2 import lemma2_norms
+from symtdc.reproduction.paper_values import TABLE1
+from symtdc.reproduction.report import ReportParts, render
+from symtdc.reproduction.runs import Case, Outcome, run_case, run_study
+from symtdc.reproduction.tables import write_json, write_rows, write_table1
+
+#: the three controllers of Table 1, with the paper's presets
+MAIN: tuple[str, ...] = tuple(TABLE1)
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    """What :func:`reproduce` wrote and found."""
+
+    out: Path
+    main: dict[str, Outcome]
+    ablation: list[Outcome]
+    sensitivity: list[Outcome]
+    noise: list[Outcome]
+    files: list[Path]
+    seconds: float
+
+
+def _check_out(out: Path) -> Path:
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out: {out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".symtdc-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ParameterError(f"--out: cannot write to {out} ({exc.strerror})") from None
+    return out
+
+
+def reproduce(
+    out: str | Path,
+    *,
+    time_s: float = 10.0,
+    sensitivity: bool = False,
+    noise: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> Reproduction:
+    """Run the paper's scenario and write the reproduction into ``out``.
+
+    Parameters
+    ----------
+    out
+        Output directory (created).
+    time_s
+        Horizon (s) of every run; the paper's figures suggest 10 s.
+    sensitivity, noise
+        Add Remark 4's study and the sensor study.
+    progress
+        Called with one line per run.
+    """
+    t_start = time.perf_counter()
+    v.scalar("time", time_s, sign="positive")
+    Experiment(time=time_s).resolve()  # horizon checks before any run
+    outdir = _check_out(Path(out))
+    say = progress or (lambda _m: None)
+    files: list[Path] = []
+    plan = (
+        len(MAIN)
+        + len(studies.ablation_cases(Experiment()))
+        + (15 if sensitivity else 0)
+        + (12 if noise else 0)
+    )
+    done = [0]
+
+    def report(o: Outcome) -> Outcome:
+        done[0] += 1
+        say(f"[{done[0]:2d}/{plan}] {o.label}: {o.status} ({o.seconds:.1f} s)")
+        return o
+
+    def run(case: Case) -> Outcome:
+        return report(run_case(case))
+
+    def study(cases: list[Case], traces: bool = False) -> list[Outcome]:
+        return [report(o) for o in run_study(cases, traces)]
+
+    main = {name: run(Case(name, Experiment(controller=name, time=time_s))) for name in MAIN}
+    model = build_model("printed")
+    lagrange = build_model("lagrange", 2)
+    params = ArmParams.paper()
+    lemma2 = {
+        name: {
+            "printed": lemma2_norms(model, params, _mbar(name)),
+            "lagrange": lemma2_norms(lagrange, params, _mbar(name)),
+        }
+        for name in MAIN
+    }
+    files.append(outdir / "table1.csv")
+    files.append(outdir / "table1.md")
+    t1 = write_table1(main, outdir)
+    files += write_figures(main, outdir)
+    header = _header(time_s)
+    parts = ReportParts(header, main, t1, lemma2)
+    files.append(_write_report(outdir, parts))
+    files.append(write_json(outdir / "runs.json", main.values()))
+
+    base = Experiment(controller="velocity-free", time=time_s)
+    ablation = study(studies.ablation_cases(base))
+    parts.ablation = ablation
+    files.append(write_rows(outdir / "ablation.csv", ablation))
+    _write_report(outdir, parts)
+
+    sens: list[Outcome] = []
+    if sensitivity:
+        nominal, *sens = study(studies.sensitivity_cases(base))
+        parts.sensitivity = studies.sensitivity_section(nominal, sens)
+        ran = [o for o in sens if o.invalid is None]
+        files.append(write_rows(outdir / "sensitivity.csv", [nominal, *ran]))
+        _write_report(outdir, parts)
+
+    noise_out: list[Outcome] = []
+    if noise:
+        noise_out = study(studies.noise_cases(time_s), traces=True)
+        files += studies.noise_figures(noise_out, outdir)
+        files.append(write_rows(outdir / "noise.csv", noise_out, chatter=True))
+        parts.noise = studies.noise_section(noise_out)
+        _write_report(outdir, parts)
+    secs = time.perf_counter() - t_start
+    parts.notes.append(f"wall time {secs:.1f} s for {done[0]} runs")
+    _write_report(outdir, parts)
+    return Reproduction(outdir, main, ablation, sens, noise_out, sorted(set(files)), secs)
+
+
+def _mbar(name: str) -> tuple[float, ...]:
+    return default_gains(name, 2).values()["Mbar"]
+
+
+def _header(time_s: float) -> str:
+    return (
+        f"symtdc {__version__}, CasADi {casadi.__version__}, numpy {np.__version__}, "
+        f"Python {platform.python_version()}. Scenario: q_d = sin 2πt on both joints, "
+        f"{time_s:g} s at h = L = 1 ms, model `printed` (eq. (48) as printed), the paper's "
+        "gains for each controller. Regenerate with `symtdc paper --out DIR`."
+    )
+
+
+def _write_report(outdir: Path, parts: ReportParts) -> Path:
+    path = outdir / "report.md"
+    path.write_text(render(parts))
+    return path
