@@ -1,0 +1,99 @@
+"""The metrics, defined once: the per-sample CasADi update (the sweep's fold), the numpy
+chunk update (the single run) and the finaliser agree with the formulas of METRIC_DOCS,
+and a sweep row carries the single run's metrics, also for a run that diverged."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from symtdc.errors import DivergenceError
+from symtdc.experiment import Experiment
+from symtdc.signals import SENSOR_SIGNALS, SENSORS, state_layout
+from symtdc.simulation.metrics import (
+    METRIC_DOCS,
+    MetricAccumulator,
+    accumulate,
+    finalise,
+    initial,
+    metric_layout,
+)
+from symtdc.sweep import run_batch
+from symtdc.sweep.spec import Case
+
+
+def _by_hand(e: np.ndarray, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """METRIC_DOCS written out, over whole (N, n) arrays."""
+    d = np.diff(tau, axis=0)
+    return {
+        "e_abs_min": np.abs(e).min(axis=0),
+        "e_abs_max": np.abs(e).max(axis=0),
+        "e_rms": np.sqrt((e**2).mean(axis=0)),
+        "tau_abs_max": np.abs(tau).max(axis=0),
+        "tau_tv": np.abs(d).sum(axis=0),
+        "tau_chatter": np.sqrt((d**2).mean(axis=0)),
+    }
+
+
+def _fold(e: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The running state after a CasADi fold of the per-sample update."""
+    n = e.shape[1]
+    acc, es, ts = (ca.SX.sym(k, s) for k, s in (("acc", metric_layout(n).size), ("e", n), ("t", n)))
+    step = ca.Function("update", [acc, es, ts], [accumulate(acc, es, ts)])
+    return np.asarray(step.fold(e.shape[0])(initial(n), e.T, tau.T)).ravel()
+
+
+@pytest.fixture
+def samples():
+    rng = np.random.default_rng(7)
+    return rng.normal(size=(157, 3)), 5.0 * rng.normal(size=(157, 3))
+
+
+def test_the_fold_equals_the_formulas(samples):
+    e, tau = samples
+    got = finalise(_fold(e, tau), 3)
+    assert set(got) == set(METRIC_DOCS)
+    # sequential sums against numpy's pairwise ones: a few ulps of 157 terms
+    for k, v in _by_hand(e, tau).items():
+        np.testing.assert_allclose(got[k], v, rtol=1e-13, err_msg=k)
+
+
+def test_chunks_of_any_size_equal_the_fold(samples):
+    e, tau = samples
+    acc = MetricAccumulator(3)
+    for a, b in ((0, 1), (1, 1), (1, 40), (40, 41), (41, 157)):  # one, empty, many
+        acc.add(e[a:b], tau[a:b])
+    assert acc.count == 157
+    folded = finalise(_fold(e, tau), 3)
+    for k, v in acc.metrics().items():
+        np.testing.assert_allclose(v, folded[k], rtol=1e-13, err_msg=k)
+
+
+def test_no_sample_gives_nan_and_one_sample_has_no_chatter(samples):
+    e, tau = samples
+    assert all(np.isnan(v).all() for v in finalise(initial(3), 3).values())
+    one = finalise(_fold(e[:1], tau[:1]), 3)
+    np.testing.assert_array_equal(one["e_abs_max"], np.abs(e[0]))
+    np.testing.assert_array_equal(one["tau_tv"], np.zeros(3))
+    assert np.isnan(one["tau_chatter"]).all()
+
+
+def test_a_diverging_sweep_case_has_the_single_runs_partial_metrics():
+    # M̄ = 3 on joint 2 breaks Lemma 2 (tests/test_sweep.py): the fold stops at the
+    # first bad sample, as the single run does
+    sets = {"Mbar": (0.5, 3.0)}
+    with pytest.raises(DivergenceError) as err:
+        Experiment(controller="tdc", time=0.3, sets=sets).run()
+    (row,) = run_batch(Experiment(controller="tdc", time=0.3), [Case(0, {"Mbar_2": 3.0})])
+    assert row.status == "diverged"
+    assert row.diverged_at == pytest.approx(err.value.time)
+    for k, v in err.value.result.metrics.items():
+        np.testing.assert_allclose(row.metrics[k], v, rtol=1e-12, err_msg=k)
+
+
+def test_every_sensor_reads_a_field_of_the_closed_loop_state():
+    fields = state_layout(2, 5).names
+    assert fields == ("q", "dq", "a_prev", "z")
+    assert {s.state for s in SENSORS.values()} <= set(fields)
+    assert list(SENSOR_SIGNALS) == list(SENSORS)
