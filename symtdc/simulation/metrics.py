@@ -14,6 +14,7 @@ named layout :func:`metric_layout`. From that one table come:
 
 from __future__ import annotations
 
+import functools
 import operator
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -67,14 +68,15 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
 )
 
 _TERMS: dict[str, Callable[[Any], Any]] = {"abs": abs, "sq": lambda x: x**2}
-#: reduce -> (combine two values in CasADi, combine in numpy, reduce over numpy rows)
-_REDUCE: dict[str, tuple[Callable[..., Any], Callable[..., Any], Callable[..., Any]]] = {
-    "min": (ca.fmin, np.minimum, np.min),
-    "max": (ca.fmax, np.maximum, np.max),
-    "sum": (operator.add, operator.add, np.sum),
+#: reduce -> (combine two values in CasADi, the numpy ufunc that combines and reduces)
+_REDUCE: dict[str, tuple[Callable[..., Any], np.ufunc]] = {
+    "min": (ca.fmin, np.minimum),
+    "max": (ca.fmax, np.maximum),
+    "sum": (operator.add, np.add),
 }
 
 
+@functools.cache
 def metric_layout(n: int) -> Layout:
     """Layout of the running state: each accumulator, the last torque, the sample count."""
     return Layout(
@@ -87,6 +89,12 @@ def metric_layout(n: int) -> Layout:
             Field("count", 1, description="samples accumulated"),
         )
     )
+
+
+@functools.cache
+def _slices(n: int) -> dict[str, slice]:
+    lay = metric_layout(n)
+    return {f: lay.slice(f) for f in lay.names}
 
 
 def initial(n: int) -> np.ndarray:
@@ -115,25 +123,29 @@ def accumulate(acc: Any, e: Any, tau: Any) -> Any:
 def accumulate_chunk(acc: np.ndarray, e: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """The running state after m more samples, given as (m, n) arrays of e and tau."""
     m, n = e.shape
-    lay = metric_layout(n)
     if m == 0:
         return acc
-    old = lay.unpack(acc)
+    at = _slices(n)
+    old = {k: acc[s] for k, s in at.items()}
     first = old["count"][0] < 0.5
     joined = tau if first else np.vstack([old["tau_last"][None, :], tau])
     signals = {"e": e, "tau": tau, "dtau": np.diff(joined, axis=0)}
-    new = {}
+    out = np.empty_like(acc)
+    terms: dict[tuple[str, str], np.ndarray] = {}
     for a in ACCUMULATORS:
-        _, combine, over = _REDUCE[a.reduce]
-        rows = _TERMS[a.term](signals[a.signal])
+        ufunc = _REDUCE[a.reduce][1]
+        key = (a.signal, a.term)
+        if key not in terms:  # |e| serves its min and its max
+            terms[key] = _TERMS[a.term](signals[a.signal])
+        rows = terms[key]
         if rows.shape[0] == 0:  # one sample so far: no change of tau yet
-            new[a.name] = old[a.name]
+            out[at[a.name]] = old[a.name]
             continue
-        part = over(rows, axis=0)
-        new[a.name] = part if first else combine(old[a.name], part)
-    new["tau_last"] = tau[-1]
-    new["count"] = old["count"] + m
-    return lay.pack(new)
+        part = ufunc.reduce(rows, axis=0)
+        out[at[a.name]] = part if first else ufunc(old[a.name], part)
+    out[at["tau_last"]] = tau[-1]
+    out[at["count"]] = old["count"] + m
+    return out
 
 
 def finalise(acc: np.ndarray, n: int) -> dict[str, list[float]]:
