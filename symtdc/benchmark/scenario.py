@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.benchmark.common import median_time
-from symtdc.signals import read_sensors
+from symtdc.signals import plant_layout, read_sensors
 
 
 def paper_scenario(controller: str, repeats: int, cache: str) -> dict[str, float]:
@@ -31,19 +31,20 @@ def paper_scenario(controller: str, repeats: int, cache: str) -> dict[str, float
     theta, p, N = res.params.pack(), ctrl.p, s.samples
     s0 = loop.initial_state(res.params)
     ts = np.arange(N) * s.h
-    # where each field of s, each entry of y and the plant state x sit in s
-    at = {f: np.arange(loop.state.size)[loop.state.slice(f)] for f in loop.state.names}
-    iy = np.concatenate([*read_sensors(ctrl.y_layout, at), np.zeros(0, dtype=int)])
-    ix = np.concatenate([at["q"], at["dq"]])
+    st = loop.state.unpack(s0)
+    xq, xdq = (plant_layout(ctrl.n).slice(f) for f in ("q", "dq"))
+    # the state field each block of y reads (the sensor table), in y order
+    reads = read_sensors(ctrl.y_layout, {f: f for f in loop.state.names})
 
     def python_loop() -> None:
-        sk = s0.copy()
+        x, a, z = np.concatenate([st["q"], st["dq"]]), st["a_prev"], st["z"]
         for k in range(N):
             r = np.concatenate([np.asarray(v).ravel() for v in res.reference.fn(ts[k])])
-            tau, z = ctrl.step(sk[at["z"]], sk[iy], r, p)
-            xn, an = plant(sk[ix], tau, theta)
-            sk[ix], sk[at["a_prev"]] = np.asarray(xn).ravel(), np.asarray(an).ravel()
-            sk[at["z"]] = np.asarray(z).ravel()
+            now = {"q": x[xq], "dq": x[xdq], "a_prev": a}
+            y = np.concatenate([now[f] for f in reads])
+            tau, z = ctrl.step(z, y, r, p)
+            xn, an = plant(x, tau, theta)
+            x, a = np.asarray(xn).ravel(), np.asarray(an).ravel()
 
     K = min(s.chunk, N)
     U = loop.inputs()
