@@ -212,7 +212,7 @@ def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
     )
 
 
-def _metrics_from(loop: ClosedLoop, sa: np.ndarray) -> tuple[dict[str, list[float]], int | None]:
+def _fold_result(loop: ClosedLoop, sa: np.ndarray) -> tuple[dict[str, list[float]], int | None]:
     """Metrics and first bad sample (None if none) of one final fold state."""
     parts = fold_layout(loop).unpack(sa)
     alive, k_bad = parts["alive"][0], parts["k_bad"][0]
@@ -301,7 +301,7 @@ def _run_metrics(
             break  # every case diverged
     rows = []
     for j, (case, _) in enumerate(valid):
-        metrics, k_bad = _metrics_from(loop, SA[:, j])
+        metrics, k_bad = _fold_result(loop, SA[:, j])
         x_end = loop.plant_state(SA[lay.slice("s"), j])
         if k_bad is None and not np.all(np.isfinite(x_end)) and k >= N:
             k_bad = N
