@@ -1,7 +1,8 @@
 """Lemma 1 of the paper as convex programs: check, certificates, design, Lipschitz bounds.
 
 - :func:`check_lemma1` decides the four conditions of eq. (23) for observer gains and C̄,
-  on one certificate that minimises R (eq. (29)), re-verified in numpy.
+  on one certificate that minimises R (eq. (29)), re-verified in numpy; with a
+  :class:`Sampling` also condition 5, the sampled-data condition of the observer that runs.
 - :func:`lipschitz_bound` estimates C̄ for an F variant of the observer over a box.
 - :func:`design_gains` finds L1, L2 (by Y = P L) and k1 (or χ) that satisfy all four.
 - :func:`load_observer_gains` reads the ``"gains"`` of a ``symtdc lmi design --json`` file.
@@ -30,6 +31,8 @@ _EXPORTS: dict[str, str] = {
     "LipschitzReport": "symtdc.lmi.lipschitz",
     "lipschitz_bound": "symtdc.lmi.lipschitz",
     "Condition": "symtdc.lmi.report",
+    "Sampling": "symtdc.lmi.sampling",
+    "SampledReport": "symtdc.lmi.sampled",
     "Lemma1Report": "symtdc.lmi.report",
     "DEFAULT_SOLVER": "symtdc.lmi.solvers",
     "SDP_SOLVERS": "symtdc.lmi.solvers",
@@ -59,6 +62,8 @@ __all__ = [
     "DesignSpec",
     "Lemma1Report",
     "LipschitzReport",
+    "SampledReport",
+    "Sampling",
     "SolverError",
     "Verification",
     "available_solvers",

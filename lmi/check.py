@@ -14,6 +14,8 @@ confirms rests on the ``solver optimum`` and says so.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from symtdc.errors import UnknownNameError
@@ -30,6 +32,8 @@ from symtdc.lmi.programs import (
     sigma_for,
 )
 from symtdc.lmi.report import CONDITIONS, Condition, Lemma1Report
+from symtdc.lmi.sampled import sampled_condition
+from symtdc.lmi.sampling import Sampling
 from symtdc.lmi.solvers import DEFAULT_SOLVER, SolveInfo, check_solver
 
 #: relative slack of σ for C̄ = 0: P P / σ ⪯ SIGMA_REL · I
@@ -42,8 +46,10 @@ def check_lemma1(
     *,
     solver: str = DEFAULT_SOLVER,
     form: Form = "joint",
+    sampling: Sampling | None = None,
 ) -> Lemma1Report:
-    """Decide the four conditions of Lemma 1 for observer gains and a Lipschitz bound C̄.
+    """Decide the four conditions of Lemma 1 for observer gains and a Lipschitz bound C̄,
+    and with ``sampling`` the sampled-data condition 5 of the observer that runs.
 
     Parameters
     ----------
@@ -57,6 +63,9 @@ def check_lemma1(
         An installed SDP solver known to cvxpy (``"CLARABEL"``, ``"SCS"``, ...).
     form
         ``"joint"`` (n small LMIs; default) or ``"full"`` (one 4n × 4n LMI, as printed).
+    sampling
+        The observer's discretisation (h, explicit Euler, substeps): adds condition 5
+        (lmi/sampled.py). ``None``: the paper's four conditions only.
 
     Returns
     -------
@@ -88,8 +97,18 @@ def check_lemma1(
             f"that P P / sigma <= {SIGMA_REL:g} I"
         )
     if isinstance(res, Solution):
-        return _with_certificate(data, obs, prog, res, cond2, r_an, notes)
-    return _without_certificate(data, obs, prog, res, solver, cond2, r_an, notes)
+        report = _with_certificate(data, obs, prog, res, cond2, r_an, notes)
+    else:
+        report = _without_certificate(data, obs, prog, res, solver, cond2, r_an, notes)
+    if sampling is None:
+        return report
+    cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver)
+    return dataclasses.replace(
+        report,
+        conditions=(*report.conditions, cond5),
+        sampled=rep5,
+        solves=report.solves + rep5.solves,
+    )
 
 
 def _condition2(data: LemmaData) -> Condition:

@@ -36,12 +36,18 @@ from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.check import SIGMA_REL, check_lemma1
 from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
 from symtdc.lmi.report import Lemma1Report
+from symtdc.lmi.errors import SolverError
+from symtdc.lmi.sampling import Sampling
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
 
 Objective = Literal["R", "decay"]
 OBJECTIVES: tuple[str, ...] = ("R", "decay")
 SolveFor = Literal["k1", "chi"]
 SOLVE_FOR: tuple[str, ...] = ("k1", "chi")
+#: substeps tried, in order, when the design is not told how many
+SUBSTEPS: tuple[int, ...] = (1, 2, 4, 8)
+#: scales of the smallest admissible t searched when no T is given (docs/lmi.md §13)
+T_SEARCH: tuple[float, ...] = (1.5, 2.0, 4.0, 8.0, 16.0)
 
 
 @dataclass(frozen=True)
@@ -66,21 +72,39 @@ class DesignSpec:
         ``"k1"`` (smallest k1) or ``"chi"`` (largest uniform χ for the given k1).
     k1_max
         Largest acceptable k1 (rad/s).
+    h
+        Sample time of the observer that will run (s): adds the sampled-data condition 5
+        on the same P; ``None`` designs for the paper's four conditions only.
+    substeps
+        Explicit Euler substeps per sample; ``None`` tries :data:`SUBSTEPS` in order and
+        keeps the first that admits gains.
+    sampled_decay_min
+        Condition 5 with V(e⁺) <= (1 − dt · sampled_decay_min) V(e) per substep (1/s).
     """
 
     lipschitz: float = 0.0
     eta_min: float = 1e-3
     decay_min: float = 0.0
     l1_margin: float = 0.0
-    l1_max: float = 100.0
+    l1_max: float = 1e4
     l2_min: float = 1e-3
     l2_max: float = 1e4
     objective: Objective = "R"
     solve_for: SolveFor = "k1"
     k1_max: float = 1e6
+    h: float | None = 1e-3
+    substeps: int | None = None
+    sampled_decay_min: float = 0.1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lipschitz", check_lipschitz(self.lipschitz))
+        if self.h is not None:
+            object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
+        if self.substeps is not None:
+            object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps))
+        object.__setattr__(self, "sampled_decay_min",
+                           v.scalar("sampled_decay_min", self.sampled_decay_min,
+                                    sign="nonnegative"))  # fmt: skip
         for name, sign in (
             ("eta_min", "positive"), ("decay_min", "nonnegative"), ("l1_margin", "nonnegative"),
             ("l1_max", "positive"), ("l2_min", "positive"), ("l2_max", "positive"),
@@ -140,6 +164,7 @@ class DesignResult:
     solves: int = 0
     solve_time: float = 0.0
     notes: tuple[str, ...] = field(default=())
+    sampling: Sampling | None = None
 
     def set_args(self) -> list[str]:
         """The gains as ``--set NAME=VALUES`` arguments."""
@@ -169,6 +194,7 @@ class DesignResult:
                 "solves": self.solves,
                 "solve_time_s": self.solve_time,
                 "notes": list(self.notes),
+                "sampling": self.sampling.as_dict() if self.sampling else None,
             }
         )
 
@@ -223,9 +249,11 @@ def design_gains(
     *,
     T: Sequence[float] | None = None,
     T_grid: Sequence[float] | None = None,
+    search_T: bool = False,
     solver: str = DEFAULT_SOLVER,
 ) -> DesignResult:
-    """Design L1, L2 and k1 (or χ) that satisfy Lemma 1 with the margins of ``spec``.
+    """Design L1, L2 and k1 (or χ) that satisfy Lemma 1 with the margins of ``spec``, and
+    the sampled-data condition 5 at ``spec.h`` (unless ``spec.h`` is ``None``).
 
     Parameters
     ----------
@@ -233,12 +261,16 @@ def design_gains(
         Observer gains that supply T (unless ``T`` is given), χ, k1 (for
         ``solve_for="chi"``), k2, k3 and γ.
     spec
-        Margins, bounds, objective; ``DesignSpec()`` by default (C̄ = 0).
+        Margins, bounds, objective, sampling; ``DesignSpec()`` by default (C̄ = 0,
+        h = 1 ms).
     T
         Diagonal of T to design for (overrides ``base.T``).
     T_grid
         Positive scales s: each candidate is T = s · T; the best feasible one is kept
         (objective ``"R"``: smallest k1, or largest χ; ``"decay"``: largest decay rate).
+    search_T
+        Search T = t I over t = t_min · :data:`T_SEARCH`, t_min = C̄ + k2 √n (below it
+        k2 ‖1/(t − C̄)‖ >= 1 and no k1 can satisfy condition 3); ``T``, ``T_grid`` unused.
     solver
         SDP solver.
 
@@ -251,8 +283,19 @@ def design_gains(
         raise ParameterError(f"base: expected ObserverGains, got {type(base).__name__}")
     spec = spec or DesignSpec()
     solver = check_solver(solver)
-    t0 = np.asarray(v.vector("T", base.T if T is None else T, n=base.n, sign="positive"))
-    scales = [1.0] if T_grid is None else list(v.vector("T_grid", T_grid, sign="positive"))
+    notes: list[str] = []
+    if search_T:
+        t_min = spec.lipschitz + base.k2 * float(np.sqrt(base.n))
+        t0 = np.full(base.n, t_min)
+        scales = [x for x in T_SEARCH if t_min * x + spec.l1_margin < spec.l1_max]
+        if not scales:
+            raise ParameterError(
+                f"l1_max: the T search starts at t = {1.5 * t_min:.4g} (t_min = Cbar + k2 sqrt(n)"
+                f" = {t_min:.4g}); l1_max = {spec.l1_max} leaves no room for l1 > t"
+            )
+    else:
+        t0 = np.asarray(v.vector("T", base.T if T is None else T, n=base.n, sign="positive"))
+        scales = [1.0] if T_grid is None else list(v.vector("T_grid", T_grid, sign="positive"))
     if spec.l1_max <= float(np.max(t0)) * max(scales) + spec.l1_margin:
         raise ParameterError(
             f"l1_max: must exceed max(T) + l1_margin = "
@@ -263,33 +306,131 @@ def design_gains(
     else:
         LemmaData.from_gains(base, spec.lipschitz)
     count = _Counter()
-    rows: list[dict[str, Any]] = []
-    results: list[tuple[float, DesignResult]] = []
-    for s in scales:
-        res = _design_one(base, spec, t0 * s, solver, count)
-        row: dict[str, Any] = {"scale": s, "T": list(t0 * s), "ok": res.ok, "reason": res.reason}
-        if res.gains is not None and res.verification is not None:
-            row.update(k1=res.gains.k1, chi=res.gains.chi[0], decay=res.verification.decay_rate)
-            key = (
-                res.verification.decay_rate
-                if spec.objective == "decay"
-                else (res.gains.chi[0] if spec.solve_for == "chi" else -res.gains.k1)
-            )
-            if res.ok:
-                results.append((key, res))
-        rows.append(row)
-    best = max(results, key=lambda kr: kr[0])[1] if results else None
-    grid = tuple(rows) if T_grid is not None else ()
+    subs: tuple[int | None, ...] = (None,)
+    if spec.h is not None:
+        subs = (spec.substeps,) if spec.substeps is not None else SUBSTEPS
+    show_grid = T_grid is not None or search_T
+    failures: list[str] = []
+    for j, sub in enumerate(subs):
+        sampling = None if sub is None or spec.h is None else Sampling(spec.h, sub)
+        best, rows = _search(base, spec, t0, scales, sampling, solver, count)
+        errs = [r for r in rows if r.get("solver_failure")]
+        if len(errs) == len(rows) and j == 0:
+            raise SolverError(errs[0]["reason"], solver, "failed")
+        if errs:
+            failures.append(f"{sub} substeps: solver failure at T scale "
+                            f"{[r['scale'] for r in errs]}")  # fmt: skip
+        if best is not None:
+            break
+    grid = tuple(rows) if show_grid else ()
     if best is None:
         reasons = "; ".join(f"T scale {r['scale']:g}: {r['reason']}" for r in rows)
-        return DesignResult(False, reasons if T_grid is not None else rows[0]["reason"], None,
-                            None, None, None, spec, grid, count.n, count.t)  # fmt: skip
-    chk = check_lemma1(best.gains, spec.lipschitz, solver=solver)
-    count.add(chk.solves[0])
+        reason = reasons if show_grid else rows[0]["reason"]
+        if sampling is not None:
+            reason = _sampled_rules_out(base, spec, t0, scales, subs, solver, count) or reason
+            reason = "; ".join([reason, *failures])
+        return DesignResult(False, reason, None, None, None, None, spec, grid, count.n,
+                            count.t, sampling=sampling)  # fmt: skip
+    if search_T:
+        notes.append(_why_T(spec, base, t0[0], rows, best))
+    if sampling is not None and sampling.substeps > 1:
+        notes.append(
+            f"designed for {sampling.substeps} observer substeps: run with "
+            f"--observer-substeps {sampling.substeps} (1 substep fails condition 5)"
+        )
+    chk = check_lemma1(best.gains, spec.lipschitz, solver=solver, sampling=sampling)
+    for info in chk.solves:
+        count.add(info)
     ok = chk.holds
     reason = "" if ok else "the check on the designed gains fails: " + "; ".join(chk.failing)
     return DesignResult(ok, reason, best.gains, best.certificate, best.verification, chk, spec,
-                        grid, count.n, count.t, best.notes)  # fmt: skip
+                        grid, count.n, count.t, (*best.notes, *notes),
+                        sampling=sampling)  # fmt: skip
+
+
+def _key(spec: DesignSpec, res: DesignResult) -> float:
+    assert res.gains is not None and res.verification is not None
+    if spec.objective == "decay":
+        return res.verification.decay_rate
+    return res.gains.chi[0] if spec.solve_for == "chi" else -res.gains.k1
+
+
+def _search(
+    base: ObserverGains,
+    spec: DesignSpec,
+    t0: np.ndarray,
+    scales: list[float],
+    sampling: Sampling | None,
+    solver: str,
+    count: _Counter,
+) -> tuple[DesignResult | None, list[dict[str, Any]]]:
+    """One design per scale of T; the best by the objective (None if none is feasible)."""
+    rows: list[dict[str, Any]] = []
+    results: list[tuple[float, DesignResult]] = []
+    for s in scales:
+        try:
+            res = _design_one(base, spec, t0 * s, solver, count, sampling)
+        except SolverError as exc:
+            rows.append({"scale": s, "T": list(t0 * s), "ok": False, "reason": str(exc),
+                         "solver_failure": True})  # fmt: skip
+            continue
+        row: dict[str, Any] = {"scale": s, "T": list(t0 * s), "ok": res.ok, "reason": res.reason}
+        if res.gains is not None and res.verification is not None:
+            row.update(k1=res.gains.k1, chi=res.gains.chi[0], decay=res.verification.decay_rate)
+            if res.ok:
+                results.append((_key(spec, res), res))
+        rows.append(row)
+    best = max(results, key=lambda kr: kr[0])[1] if results else None
+    return best, rows
+
+
+def _why_T(
+    spec: DesignSpec, base: ObserverGains, t_min: float, rows: list[dict[str, Any]],
+    best: DesignResult,
+) -> str:  # fmt: skip
+    assert best.gains is not None
+    crit = {
+        "decay": "the largest decay rate of V1",
+        "chi": "the largest chi",
+        "k1": "the smallest k1 (k1 - R >= eta_min)",
+    }["decay" if spec.objective == "decay" else spec.solve_for]
+    ok = sum(1 for r in rows if r["ok"])
+    return (
+        f"T searched over t I, t = t_min x {list(T_SEARCH[: len(rows)])}, t_min = Cbar + "
+        f"k2 sqrt(n) = {t_min:.4g} (below it k2 ||1/(t - Cbar)|| >= 1: no k1 satisfies "
+        f"condition 3); {ok} of {len(rows)} admit gains; chosen T = {best.gains.T[0]:.4g} I: "
+        f"{crit}"
+    )
+
+
+def _sampled_rules_out(
+    base: ObserverGains,
+    spec: DesignSpec,
+    t0: np.ndarray,
+    scales: list[float],
+    subs: tuple[int | None, ...],
+    solver: str,
+    count: _Counter,
+) -> str:
+    """When only the sampled-data condition rules gains out, say so with numbers."""
+    from dataclasses import replace
+
+    from symtdc.lmi.sampling import sample_matrix, spectral_radius
+
+    best, _ = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
+    if best is None or best.gains is None or spec.h is None:
+        return ""
+    g = best.gains
+    A = LemmaData.from_gains(g, spec.lipschitz).A()
+    last = subs[-1] or 1
+    rho = spectral_radius(sample_matrix(A, Sampling(spec.h, last)))
+    dl = spec.h / last * (np.asarray(g.L1) - np.asarray(g.T))
+    return (
+        f"the sampled-data condition (h = {spec.h:g} s, substeps {list(subs)}) rules the gains "
+        f"out: conditions 1-4 alone give T = {g.T[0]:.4g}, L1 = {max(g.L1):.4g} "
+        f"(dt (l1 - t) = {dl.max():.3g} with {last} substeps, rho = {rho:.4g}), and no L1, L2 "
+        f"with a P that proves both exist; lower h, raise the substeps, or lower Cbar"
+    )
 
 
 def _fail(spec: DesignSpec, reason: str) -> DesignResult:
@@ -297,7 +438,12 @@ def _fail(spec: DesignSpec, reason: str) -> DesignResult:
 
 
 def _design_one(
-    base: ObserverGains, spec: DesignSpec, t: np.ndarray, solver: str, count: _Counter
+    base: ObserverGains,
+    spec: DesignSpec,
+    t: np.ndarray,
+    solver: str,
+    count: _Counter,
+    sampling: Sampling | None = None,
 ) -> DesignResult:
     C = spec.lipschitz
     if np.any(t <= C):
@@ -305,7 +451,8 @@ def _design_one(
         return _fail(spec, f"t_{i + 1} = {t[i]:.4g} <= Cbar = {C:.4g}: condition 4 cannot hold "
                      "for any P2, sigma (AM-GM); raise T")  # fmt: skip
     bounds = DesignBounds(spec.l1_margin, spec.l1_max, spec.l2_min, spec.l2_max)
-    dprog = LemmaProgram(t, C, bounds=bounds, decay=spec.decay_min)
+    sampled = None if sampling is None else (sampling, spec.sampled_decay_min)
+    dprog = LemmaProgram(t, C, bounds=bounds, decay=spec.decay_min, sampled=sampled)
     notes: list[str] = []
     if spec.objective == "decay":
         mm = count.add(dprog.max_margin("box").solve(solver))

@@ -22,7 +22,7 @@ min over certificates of the numerator of (29) subject to Q ⪯ −I is min R.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
@@ -118,6 +118,9 @@ class LemmaProgram:
         min R keeps its meaning.
     bounds
         Design bounds on L1, L2.
+    sampled
+        ``(Sampling, rate)`` (design only): adds condition 5 on the same P and Y,
+        V(e⁺) <= (1 − dt rate) V(e) per substep (lmi/sampled.py).
     form
         ``"joint"``: n LMIs of size 4 (2 when C̄ = 0); ``"full"``: the one 4n × 4n LMI
         [[P A + Aᵀ P + C̄ σ̃ E + r I, √C̄ P], [√C̄ P, −σ̃ I]] ⪯ 0 as printed (check only; a
@@ -134,6 +137,7 @@ class LemmaProgram:
         decay: float = 0.0,
         bounds: DesignBounds | None = None,
         form: Form = "joint",
+        sampled: tuple[Any, float] | None = None,
     ) -> None:
         self.t = np.asarray(t, dtype=float)
         self.n = n = self.t.size
@@ -155,6 +159,7 @@ class LemmaProgram:
         self.y1 = cp.Variable(n, name="y1") if self.design else None
         self.y2 = cp.Variable(n, name="y2") if self.design else None
         self.bounds = bounds
+        self.sampled = sampled
 
     def _joint(self, i: int, decay: float) -> JointBlocks:
         return joint_blocks(
@@ -206,12 +211,17 @@ class LemmaProgram:
         return big << 0
 
     def design_constraints(self) -> list[cp.Constraint]:
-        """Linear bounds on y1, y2 (design only)."""
+        """Linear bounds on y1, y2, and condition 5 when asked for (design only)."""
         if not self.design:
             return []
         b = self.bounds
         assert b is not None and self.y1 is not None and self.y2 is not None
-        return [
+        extra: list[cp.Constraint] = []
+        if self.sampled is not None:
+            from symtdc.lmi.sampled import sampled_constraints
+
+            extra = sampled_constraints(self, self.sampled[0], self.sampled[1])[0]
+        return extra + [
             self.y1 >= cp.multiply(self.t + b.l1_margin, self.p1),
             self.y1 <= b.l1_max * self.p1,
             self.y2 >= b.l2_min * self.p2,

@@ -5,8 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from typing import TYPE_CHECKING
+
 from symtdc.lmi.certificate import TOLERANCES, Certificate, Verification
 from symtdc.lmi.solvers import SolveInfo
+
+if TYPE_CHECKING:
+    from symtdc.lmi.sampled import SampledReport
 
 Verdict = Literal["holds", "fails"]
 
@@ -22,6 +27,11 @@ CONDITIONS: dict[str, tuple[str, str]] = {
     "4": (
         "-2 P2 T + P2 P2 / sigma + sigma Cbar^2 I < 0",
         "min_i (2 t_i - p2_i / sigma - sigma Cbar^2 / p2_i) (1/s)",
+    ),
+    "5": (
+        "sampled-data: (I + dt A)^T P (I + dt A) - P < 0, Delta F by the S-procedure",
+        "decay rate -ln(kappa)/dt of V = e^T P e over the sampled linear part (1/s); "
+        "when rho(Phi) >= 1, -ln(rho)/h (< 0)",
     ),
 }
 
@@ -101,6 +111,9 @@ class Lemma1Report:
         The solver calls made.
     notes
         Remarks (which certificate, which bound, inaccuracies).
+    sampled
+        Condition 5 in full (the sampled linear part and its certificate), or ``None``
+        when only the paper's four conditions were checked.
     """
 
     conditions: tuple[Condition, ...]
@@ -112,10 +125,11 @@ class Lemma1Report:
     R_lower_evidence: str
     solves: tuple[SolveInfo, ...]
     notes: tuple[str, ...] = field(default=())
+    sampled: SampledReport | None = None
 
     @property
     def holds(self) -> bool:
-        """True when all four conditions hold."""
+        """True when every condition checked holds (four, or five with condition 5)."""
         return all(c.holds for c in self.conditions)
 
     @property
@@ -130,17 +144,19 @@ class Lemma1Report:
         return self.solves[0].solver if self.solves else ""
 
     def condition(self, name: str | int) -> Condition:
-        """Condition ``name`` (1 ... 4)."""
+        """Condition ``name`` (1 ... 4, and 5 when the sampled-data condition was checked)."""
         for c in self.conditions:
             if c.name == str(name):
                 return c
-        raise KeyError(f"no condition {name!r}; expected 1, 2, 3 or 4")
+        names = ", ".join(c.name for c in self.conditions)
+        raise KeyError(f"no condition {name!r}; expected one of {names}")
 
     def summary(self) -> str:
         """One line: the verdict and the failing conditions."""
+        what = "Lemma 1" if self.sampled is None else "Lemma 1 with the sampled-data condition"
         if self.holds:
-            return f"Lemma 1 holds (Cbar = {self.lipschitz:.6g})"
-        return f"Lemma 1 fails (Cbar = {self.lipschitz:.6g}): " + "; ".join(self.failing)
+            return f"{what} holds (Cbar = {self.lipschitz:.6g})"
+        return f"{what} fails (Cbar = {self.lipschitz:.6g}): " + "; ".join(self.failing)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (no infinities or NaNs)."""
@@ -171,6 +187,7 @@ class Lemma1Report:
                 "solve_time_s": sum(s.solve_time for s in self.solves),
                 "tolerances": TOLERANCES,
                 "notes": list(self.notes),
+                "sampled_data": self.sampled.as_dict() if self.sampled else None,
             }
         )
 
@@ -193,6 +210,8 @@ class Lemma1Report:
             )
             r = "n/a" if v.R is None else f"{v.R:.6g}"
             lines.append(f"  Lambda = {v.Lambda:.6g}, R = {r}, decay rate = {v.decay_rate:.6g} 1/s")
+        if self.sampled is not None:
+            lines.append("  " + self.sampled.format())
         if self.R_lower is not None:
             lines.append(f"  proven lower bound on R: {self.R_lower:.6g} ({self.R_lower_evidence})")
         for s in self.solves:

@@ -100,6 +100,24 @@ def _solver_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default="CLARABEL", help="SDP solver known to cvxpy")
 
 
+def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
+    p.add_argument(
+        "--h", type=float, default=1e-3, help="sample time of the observer that runs (s)"
+    )
+    p.add_argument(
+        "--substeps",
+        type=int,
+        default=None if design else 1,
+        help="explicit Euler substeps per sample (the run's --observer-substeps)"
+        + ("; default: the fewest of 1, 2, 4, 8 that admit gains" if design else ""),
+    )
+    p.add_argument(
+        "--continuous-only",
+        action="store_true",
+        help="the paper's four conditions only, without the sampled-data condition 5",
+    )
+
+
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``lmi`` and its subcommands to the ``symtdc`` subparsers ``sub``."""
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -112,16 +130,19 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ls = lmi.add_subparsers(dest="lmi_command", required=True, metavar="SUBCOMMAND")
     chk = ls.add_parser(
         "check",
-        help="decide the four conditions of Lemma 1 with their margins",
+        help="decide the four conditions of Lemma 1 and the sampled-data condition",
         description="Decide every condition of eq. (23) on one certificate (P, sigma) that "
-        "minimises R of eq. (29), re-verified in numpy. Cbar from --lipschitz, or estimated "
-        "for --F (paper and tde do not depend on x2: Cbar = 0).",
+        "minimises R of eq. (29), re-verified in numpy, and condition 5: the observer as it "
+        "runs (explicit Euler at --h with --substeps) has a discrete Lyapunov certificate. "
+        "Cbar from --lipschitz, or estimated for --F (paper and tde do not depend on x2: "
+        "Cbar = 0).",
         epilog=EPILOG,
         formatter_class=fmt,
     )
     _gains_args(chk)
     _box_args(chk, with_f=True)
     _solver_arg(chk)
+    _sampling_args(chk, design=False)
     chk.add_argument(
         "--form", choices=("joint", "full"), default="joint", help="n small LMIs or one big one"
     )
@@ -149,8 +170,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     des = ls.add_parser(
         "design",
         help="design L1, L2 and k1 (or chi) that satisfy Lemma 1 with margins",
-        description="For T (or each T of a grid), L1 and L2 by Y = P L, then the smallest k1 "
-        "with k1 - R(k1) >= eta_min (or the largest chi for the given k1), then a check. "
+        description="For T (or each T of a grid, or a search of T), L1 and L2 by Y = P L "
+        "under conditions 1-4 and the sampled-data condition 5 on the same P, then the "
+        "smallest k1 with k1 - R(k1) >= eta_min (or the largest chi for the given k1), then "
+        "a check of all five. "
         'Prints --set arguments; --json FILE holds them under "gains" for '
         "'symtdc simulate --observer-gains FILE'.",
         epilog="Exit codes: 0 designed gains pass the check, 3 no gains meet the requirements, "
@@ -160,19 +183,32 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     _gains_args(des)
     _box_args(des, with_f=True)
     _solver_arg(des)
-    des.add_argument("--T", type=floats, default=None, help="diagonal of T to design for")
+    _sampling_args(des, design=True)
+    des.add_argument(
+        "--T",
+        type=floats,
+        default=None,
+        help="diagonal of T to design for; default: search T = t I from t_min = Cbar + "
+        "k2 sqrt(n) upward (unless --T-grid, --set T= or --observer-gains gives T)",
+    )
     des.add_argument(
         "--T-grid", type=floats, default=None, metavar="S1,S2,...", help="search T = s T"
     )
     des.add_argument("--eta-min", type=float, default=1e-3, help="k1 - R >= ETA_MIN (rad/s)")
     des.add_argument("--decay-min", type=float, default=0.0, help="Q + DECAY_MIN P <= 0 (1/s)")
     des.add_argument("--l1-margin", type=float, default=0.0, help="l1_i >= t_i + L1_MARGIN")
-    des.add_argument("--l1-max", type=float, default=100.0, help="l1_i <= L1_MAX")
+    des.add_argument("--l1-max", type=float, default=1e4, help="l1_i <= L1_MAX")
     des.add_argument("--l2-min", type=float, default=1e-3, help="l2_i >= L2_MIN")
     des.add_argument("--l2-max", type=float, default=1e4, help="l2_i <= L2_MAX")
     des.add_argument("--objective", choices=("R", "decay"), default="R")
     des.add_argument("--solve-for", choices=("k1", "chi"), default="k1")
     des.add_argument("--k1-max", type=float, default=1e6, help="largest acceptable k1")
+    des.add_argument(
+        "--sampled-decay-min",
+        type=float,
+        default=0.1,
+        help="condition 5 with V(e+) <= (1 - dt SAMPLED_DECAY_MIN) V(e) per substep (1/s)",
+    )
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     return lmi
 
@@ -258,6 +294,15 @@ def _check_paths(args: argparse.Namespace) -> None:
         check_output_path("--json", args.json)
 
 
+def _sampling(args: argparse.Namespace, substeps: int | None = None) -> Any:
+    """The Sampling of --h and --substeps, or None with --continuous-only."""
+    from symtdc.lmi.sampling import Sampling
+
+    if args.continuous_only:
+        return None
+    return Sampling(args.h, args.substeps if substeps is None else substeps)
+
+
 def _check(args: argparse.Namespace) -> int:
     from symtdc.lmi.check import check_lemma1
     from symtdc.lmi.solvers import check_solver
@@ -265,8 +310,9 @@ def _check(args: argparse.Namespace) -> int:
     g = _gains(args)
     solver = check_solver(args.solver)
     _check_paths(args)
+    sampling = _sampling(args)
     C, lip, how = _cbar(args, g.n)
-    report = check_lemma1(g, C, solver=solver, form=args.form)
+    report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
     data = report.as_dict()
     data["lipschitz_source"] = how
     if lip is not None:
@@ -292,6 +338,13 @@ def _lipschitz(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _t_given(args: argparse.Namespace) -> bool:
+    """True when --set T=... or --observer-gains supplies T."""
+    from symtdc.experiment import parse_sets
+
+    return args.observer_gains is not None or "T" in parse_sets(args.sets or [])
+
+
 def _design(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_path
     from symtdc.lmi.design import DesignSpec, design_gains
@@ -306,8 +359,11 @@ def _design(args: argparse.Namespace) -> int:
         lipschitz=C, eta_min=args.eta_min, decay_min=args.decay_min, l1_margin=args.l1_margin,
         l1_max=args.l1_max, l2_min=args.l2_min, l2_max=args.l2_max, objective=args.objective,
         solve_for=args.solve_for, k1_max=args.k1_max,
+        h=None if args.continuous_only else args.h, substeps=args.substeps,
+        sampled_decay_min=args.sampled_decay_min,
     )  # fmt: skip
-    res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, solver=solver)
+    search = args.T is None and args.T_grid is None and not _t_given(args)
+    res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
     print(how)
     print(res.format())
     if args.json is not None:

@@ -175,13 +175,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _require_lmi(resolved: object) -> str | None:
-    """The failing conditions of Lemma 1 for the run's observer, or None when they hold."""
-    from symtdc.lmi import check_lemma1, lipschitz_bound
+    """The failing conditions of Lemma 1 and of the sampled-data condition at the run's h
+    and observer substeps, or None when they all hold."""
+    from symtdc.lmi import Sampling, check_lemma1, lipschitz_bound
 
     obs = resolved.observer  # type: ignore[attr-defined]
     n = resolved.params.n  # type: ignore[attr-defined]
     cbar = lipschitz_bound(obs.F, n, model=obs.model).used
-    report = check_lemma1(resolved.gains, cbar)  # type: ignore[attr-defined]
+    sampling = Sampling(resolved.settings.h, obs.substeps)  # type: ignore[attr-defined]
+    report = check_lemma1(resolved.gains, cbar, sampling=sampling)  # type: ignore[attr-defined]
     return None if report.holds else report.summary()
 
 

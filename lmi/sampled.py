@@ -1,0 +1,385 @@
+"""The sampled-data condition (condition 5): a discrete Lyapunov certificate per substep.
+
+For the observer as it runs (lmi/sampling.py), one substep of the error is
+e⁺ = Φ1 e + dt B ΔF + dt v̄ + d, with ‖ΔF‖ <= C̄ ‖e_x2‖. Condition 5 asks for a diagonal
+P = diag{P1, P2} > 0 and τ >= 0 (τ only when C̄ > 0) with, for every e and every ΔF with
+‖ΔF‖ <= C̄ ‖e_x2‖ (S-procedure, lossless for one quadratic constraint),
+
+    M = [[Φ1ᵀ P Φ1 − P + τ C̄² E2,   dt Φ1ᵀ P B],
+         [dt Bᵀ P Φ1,                dt² Bᵀ P B − τ I]]  < 0              (E2 = diag{0, I})
+
+so that V(e) = eᵀ P e shrinks over every substep of the linear part, ΔF included:
+V(Φ1 e + dt B ΔF) <= κ V(e) with κ < 1 computed from M (below). Everything is diagonal, so
+after ordering the states joint by joint M splits into one 3 × 3 block per joint (2 × 2 for
+C̄ = 0) sharing τ.
+
+Which P. The verdict tries the certificate of conditions 1–4 first (same V1, τ = dt σ);
+when it does not contract at this dt, a second certificate is solved for (max λ with
+−M ⪰ dt λ diag{I, 0}, tr P = 1). Either way the numbers below come from numpy only:
+
+- S = X − Y Z⁻¹ Yᵀ for M = [[X, Y], [Yᵀ, Z]] (Z < 0), so V(Φ1 e + dt B ΔF) − V(e) <= eᵀ S e
+  for every admissible ΔF; κ = 1 − λmin(−P^−½ S P^−½), λ_d = λmin(−S).
+- M < 0: λmax(M) < −EIG_RTOL · scale(M), scale = ‖Φ1‖² ‖P‖ + ‖P‖ + τ (C̄² + 1).
+- The largest h of the certificate (P and σ' = τ/dt fixed): M = dt (M1 + σ' N + dt M2) with
+  M1 = [[P A + Aᵀ P, P B], [Bᵀ P, 0]], N = diag{C̄² E2, −I}, M2 = [A B]ᵀ P [A B] ⪰ 0, so
+  M < 0 iff dt < 1 / λmax((−(M1 + σ' N))^−½ M2 (−(M1 + σ' N))^−½), an interval in h.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from symtdc.lmi._data import LemmaData
+from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
+from symtdc.lmi.report import CONDITIONS, Condition
+from symtdc.lmi.sampling import (
+    Sampling,
+    b_matrix,
+    finite_or_none,
+    h_rho_max,
+    sample_matrix,
+    spectral_radius,
+    step_matrix,
+)
+from symtdc.lmi.solvers import SolveInfo, solve
+
+
+@dataclass(frozen=True)
+class SampledCertificate:
+    """(P, σ') of condition 5: diagonals of P1, P2 and σ' = τ / dt (0 when C̄ = 0)."""
+
+    p1: tuple[float, ...]
+    p2: tuple[float, ...]
+    sigma: float
+    source: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON view."""
+        return {"P1": list(self.p1), "P2": list(self.p2), "sigma": self.sigma,
+                "source": self.source}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SampledVerification:
+    """What numpy finds about a certificate of condition 5 at one sampling.
+
+    Attributes
+    ----------
+    holds
+        M < 0 within tolerance and P > 0.
+    lambda_max_M, M_scale
+        λmax(M) and the scale of the test.
+    kappa, kappa_sample
+        V(Φ1 e + dt B ΔF) <= κ V(e) per substep; κ^substeps per sample.
+    lambda_d
+        V(Φ1 e + dt B ΔF) − V(e) <= −λ_d ‖e‖² per substep.
+    decay_rate
+        −ln κ / dt (1/s): the rate of V per second of the sampled linear part.
+    h_max
+        Largest h (same substeps) for which this certificate holds.
+    """
+
+    holds: bool
+    lambda_max_M: float
+    M_scale: float
+    kappa: float
+    kappa_sample: float
+    lambda_d: float
+    decay_rate: float
+    h_max: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON view."""
+        return {k: finite_or_none(float(getattr(self, k))) if k != "holds" else self.holds
+                for k in self.__dataclass_fields__}  # fmt: skip
+
+
+def m_matrix(data: LemmaData, P: np.ndarray, tau: float, dt: float) -> np.ndarray:
+    """M of the module docstring, formed densely (2n × 2n when C̄ = 0, else 3n × 3n)."""
+    n = data.n
+    Phi = step_matrix(data.A(), dt)
+    X = Phi.T @ P @ Phi - P
+    if data.C == 0:
+        return X
+    B = b_matrix(n)
+    E2 = np.diag(np.r_[np.zeros(n), np.ones(n)])
+    X = X + tau * data.C**2 * E2
+    Y = dt * Phi.T @ P @ B
+    Z = dt**2 * B.T @ P @ B - tau * np.eye(n)
+    return np.block([[X, Y], [Y.T, Z]])
+
+
+def _schur(M: np.ndarray, n2: int) -> np.ndarray | None:
+    """S = X − Y Z⁻¹ Yᵀ (None when Z is not negative definite)."""
+    if M.shape[0] == n2:
+        return M
+    X, Y, Z = M[:n2, :n2], M[:n2, n2:], M[n2:, n2:]
+    if np.linalg.eigvalsh(0.5 * (Z + Z.T)).max() >= 0:
+        return None
+    return X - Y @ np.linalg.solve(Z, Y.T)
+
+
+def h_max_of(data: LemmaData, P: np.ndarray, sigma: float, substeps: int) -> float:
+    """Largest h for which (P, σ' = sigma) satisfies M < 0 (0 if M1 + σ' N is not < 0)."""
+    n, A = data.n, data.A()
+    if data.C == 0:
+        M1, M2 = P @ A + A.T @ P, A.T @ P @ A
+    else:
+        B = b_matrix(n)
+        AB = np.hstack([A, B])
+        M1 = np.block([[P @ A + A.T @ P, P @ B], [B.T @ P, np.zeros((n, n))]])
+        N = np.diag(np.r_[np.zeros(n), np.full(n, data.C**2), -np.ones(n)])
+        M1 = M1 + sigma * N
+        M2 = AB.T @ P @ AB
+    M1 = -0.5 * (M1 + M1.T)
+    lam, V = np.linalg.eigh(M1)
+    if lam.min() <= 0:
+        return 0.0
+    W = V / np.sqrt(lam)  # W^T M1 W = I
+    top = float(np.linalg.eigvalsh(W.T @ M2 @ W).max())
+    return math.inf if top <= 0 else substeps / top
+
+
+def verify_sampled(
+    data: LemmaData, sampling: Sampling, p1: np.ndarray, p2: np.ndarray, sigma: float
+) -> SampledVerification:
+    """Re-verify a certificate of condition 5 in numpy (module docstring)."""
+    dt, n2 = sampling.dt, 2 * data.n
+    p = np.r_[p1, p2]
+    P = np.diag(p)
+    tau = dt * sigma
+    p_ok = bool(p.min() > 0 and p.max() / p.min() <= P_COND_MAX)
+    M = m_matrix(data, P, tau, dt)
+    M = 0.5 * (M + M.T)
+    lam = float(np.linalg.eigvalsh(M).max())
+    Phi = step_matrix(data.A(), dt)
+    scale = float(np.linalg.norm(Phi, 2) ** 2 * p.max() + p.max() + tau * (data.C**2 + 1))
+    S = _schur(M, n2) if p_ok else None
+    kappa = lam_d = math.inf
+    if S is not None:
+        d = 1 / np.sqrt(p)
+        kappa = float(1 - np.linalg.eigvalsh(-(d[:, None] * S * d[None, :])).min())
+        lam_d = float(np.linalg.eigvalsh(-S).min())
+    holds = p_ok and lam < -EIG_RTOL * scale and kappa < 1
+    rate = -math.log(kappa) / dt if 0 < kappa < 1 else (math.inf if kappa <= 0 else -math.inf)
+    return SampledVerification(
+        holds=holds,
+        lambda_max_M=lam,
+        M_scale=scale,
+        kappa=kappa,
+        kappa_sample=kappa**sampling.substeps if math.isfinite(kappa) else math.inf,
+        lambda_d=lam_d,
+        decay_rate=rate,
+        h_max=h_max_of(data, P, sigma, sampling.substeps) if p_ok else 0.0,
+    )
+
+
+# -- convex programs (cvxpy) ------------------------------------------------------------
+def joint_sampled_lmi(
+    t: float,
+    C: float,
+    dt: float,
+    p1: cp.Expression,
+    p2: cp.Expression,
+    y1: cp.Expression,
+    y2: cp.Expression,
+    tau: cp.Expression | None,
+    rate: float | cp.Expression,
+    lam: float | cp.Expression = 0.0,
+) -> cp.Constraint:
+    """One joint's condition 5 in Schur form, linear in (p, y = p l, τ):
+
+    [[P − dt rate P − dt lam I − τ C̄² E2, 0, Gᵀ], [0, τ, dt (P b)ᵀ], [G, dt P b, P]] ⪰ 0
+    with G = P Φ1 = P + dt [[t p1 − y1, p1], [−t² p2 − y2, −t p2]] (2 × 2 blocks; the τ
+    row and column only when C̄ > 0). It says V(Φ1 e + dt b f) <= (1 − dt rate) V(e)
+    − dt lam ‖e‖² + τ (f² − C̄² e2²). The variable passed as ``tau`` is ν = τ / dt² (of
+    the order of P; the τ row and column are scaled by 1/dt).
+    """
+    g11 = p1 + dt * (t * p1 - y1)
+    g12 = dt * p1
+    g21 = dt * (-(t**2) * p2 - y2)
+    g22 = p2 - dt * t * p2
+    k = 1 - dt * rate
+    a11 = k * p1 - dt * lam
+    a22 = k * p2 - dt * lam
+    z = 0 * p1
+    if C > 0:  # the f row and column scaled by 1/dt (a congruence): tau = dt² nu
+        assert tau is not None
+        a22 = a22 - tau * dt**2 * C**2
+        rows = [
+            [a11, z, z, g11, g21],
+            [z, a22, z, g12, g22],
+            [z, z, tau, z, p2],
+            [g11, g12, z, p1, z],
+            [g21, g22, dt * p2, z, p2],
+        ]
+    else:
+        rows = [[a11, z, g11, g21], [z, a22, g12, g22], [g11, g12, p1, z], [g21, g22, z, p2]]
+    return cp.bmat([[cp.reshape(x, (1, 1), order="C") for x in r] for r in rows]) >> 0
+
+
+def sampled_constraints(
+    prog: Any, sampling: Sampling, rate: float, lam: float | cp.Expression = 0.0
+) -> tuple[list[cp.Constraint], cp.Variable | None]:
+    """Condition 5 for every joint on the variables of a LemmaProgram (check or design)."""
+    tau = cp.Variable(nonneg=True, name="tau") if prog.C > 0 else None
+    out = []
+    for i in range(prog.n):
+        p1, p2 = prog.p1[i], prog.p2[i]
+        if prog.design:
+            y1, y2 = prog.y1[i], prog.y2[i]
+        else:
+            y1, y2 = prog.l1[i] * p1, prog.l2[i] * p2
+        out.append(joint_sampled_lmi(prog.t[i], prog.C, sampling.dt, p1, p2, y1, y2, tau,
+                                     rate, lam))  # fmt: skip
+    return out, tau
+
+
+def own_certificate(
+    data: LemmaData, sampling: Sampling, solver: str
+) -> tuple[SampledCertificate | None, SolveInfo]:
+    """A certificate of condition 5 of its own: max λ with −M ⪰ dt λ diag{I, 0}, tr P = 1."""
+    from symtdc.lmi.programs import LemmaProgram
+
+    prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2)
+    lam = cp.Variable(name="lambda")
+    cons, tau = sampled_constraints(prog, sampling, 0.0, lam)
+    cons.append(cp.sum(prog.p1) + cp.sum(prog.p2) == 1)
+    problem = cp.Problem(cp.Maximize(lam), cons)
+    info = solve(problem, solver, "sampled-data: max margin")
+    if info.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or lam.value is None:
+        return None, info
+    if float(lam.value) <= 0:
+        return None, info
+    sigma = float(tau.value) * sampling.dt if tau is not None else 0.0  # tau/dt = nu dt
+    cert = SampledCertificate(
+        tuple(float(x) for x in prog.p1.value), tuple(float(x) for x in prog.p2.value),
+        sigma, f"{info.solver}: own certificate (max margin, tr P = 1)",
+    )  # fmt: skip
+    return cert, info
+
+
+# -- the condition ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class SampledReport:
+    """Condition 5 in full: the sampled linear part, the certificate, its numbers."""
+
+    sampling: Sampling
+    rho: float
+    rho_step: float
+    h_rho: float
+    certificate: SampledCertificate | None
+    verification: SampledVerification | None
+    same_as_lemma: bool
+    solves: tuple[SolveInfo, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON view."""
+        return {
+            "sampling": self.sampling.as_dict(),
+            "spectral_radius": self.rho,
+            "spectral_radius_substep": self.rho_step,
+            "h_max_spectral": finite_or_none(self.h_rho),
+            "h_max_certificate": finite_or_none(self.verification.h_max)
+            if self.verification else None,
+            "same_P_as_conditions_1_to_4": self.same_as_lemma,
+            "certificate": self.certificate.as_dict() if self.certificate else None,
+            "verification": self.verification.as_dict() if self.verification else None,
+        }  # fmt: skip
+
+
+    def format(self) -> str:
+        """Two lines for the report."""
+        s = self.sampling
+        line = (
+            f"sampled linear part ({s.label()}): rho(Phi) = {self.rho:.6g}, "
+            f"rho < 1 for h < {self.h_rho:.4g} s"
+        )
+        v = self.verification
+        if self.certificate is not None and v is not None:
+            c = self.certificate
+            which = "same P as conditions 1-4" if self.same_as_lemma else "own P"
+            line += (
+                f"\n  sampled-data certificate ({which}): P1 = {_fmt(c.p1)}, P2 = {_fmt(c.p2)}"
+                f", kappa per sample = {v.kappa_sample:.6g}, decay rate {v.decay_rate:.4g} 1/s,"
+                f" holds for h < {v.h_max:.4g} s"
+            )
+        return line
+
+
+def _fmt(x: tuple[float, ...]) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
+
+
+def condition5_name(sampling: Sampling) -> str:
+    """The expression printed for condition 5."""
+    return f"sampled-data ({sampling.label()})"
+
+
+def sampled_condition(
+    data: LemmaData, sampling: Sampling, lemma_cert: Certificate | None, solver: str
+) -> tuple[Condition, SampledReport]:
+    """Decide condition 5; its margin is the decay rate −ln κ / dt of V (1/s)."""
+    A = data.A()
+    rho = spectral_radius(sample_matrix(A, sampling))
+    rho_step = spectral_radius(step_matrix(A, sampling.dt))
+    h_rho = h_rho_max(A, sampling.substeps)
+    solves: list[SolveInfo] = []
+    cert, ver, same = None, None, False
+    if lemma_cert is not None and rho < 1:
+        sig = lemma_cert.sigma if data.C > 0 else 0.0
+        ver = verify_sampled(data, sampling, np.asarray(lemma_cert.p1),
+                             np.asarray(lemma_cert.p2), sig)  # fmt: skip
+        if ver.holds:
+            cert = SampledCertificate(lemma_cert.p1, lemma_cert.p2, sig,
+                                      "the certificate of conditions 1-4, tau = dt sigma")  # fmt: skip
+            same = True
+        else:
+            ver = None
+    if cert is None and rho < 1:
+        own, info = own_certificate(data, sampling, solver)
+        solves.append(info)
+        if own is not None:
+            v2 = verify_sampled(data, sampling, np.asarray(own.p1), np.asarray(own.p2), own.sigma)
+            if v2.holds:
+                cert, ver = own, v2
+    rep = SampledReport(sampling, rho, rho_step, h_rho, cert, ver, same, tuple(solves))
+    name = condition5_name(sampling)
+    rho_txt = f"rho(Phi) = {rho:.6g}"
+    if cert is not None and ver is not None:
+        which = "same P as conditions 1-4" if same else "its own P (conditions 1-4's does not contract)"
+        detail = (
+            f"{rho_txt} < 1; V(e+) <= kappa V(e) per substep with 1 - kappa = "
+            f"{1 - ver.kappa:.4e} ({which}); the certificate holds for h < {ver.h_max:.4g} s, "
+            f"rho < 1 for h < {h_rho:.4g} s"
+        )
+        return Condition("5", "holds", ver.decay_rate, name, "certificate", detail), rep
+    if rho >= 1:
+        why = _rho_reason(data, sampling, rho, h_rho)
+        return Condition("5", "fails", -math.log(rho) / sampling.h, name, "spectral radius",
+                         why), rep  # fmt: skip
+    detail = (
+        f"{rho_txt} < 1 but no diagonal P (and tau) makes M < 0 "
+        f"({solves[-1].status if solves else 'not solved'})"
+    )
+    return Condition("5", "fails", None, name, "solver optimum", detail), rep
+
+
+def _rho_reason(data: LemmaData, sampling: Sampling, rho: float, h_rho: float) -> str:
+    gain = sampling.dt * (data.l1 - data.t)
+    i = int(np.argmax(gain))
+    hint = (
+        f"; dt (l1_{i + 1} - t_{i + 1}) = {gain[i]:.3g} (explicit Euler needs it below 2)"
+        if gain[i] >= 2
+        else ""
+    )
+    lim = f"h < {h_rho:.4g} s" if h_rho > 0 else "no h (A is not Hurwitz)"
+    return (
+        f"rho(Phi) = {rho:.3g} >= 1: the sampled linear part (I + dt A)^{sampling.substeps} is "
+        f"unstable, no P of any structure exists; rho < 1 needs {lim}{hint}"
+    )
