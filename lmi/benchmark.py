@@ -1,7 +1,8 @@
 """Solve times of the Lemma 1 check and the gain design against the number of joints.
 
-For n = 2 ... 50: the design (L1, L2 by Y = P L, then Newton on k1) at T = 10 I with
-C̄ = 1, and the check of the designed gains, each as wall time (cvxpy compilation
+For n = 2 ... 50: the design (L1, L2 by Y = P L under conditions 1-4 and the sampled-data
+condition 5 at h = 1 ms, then Newton on k1) at T = 10 I with C̄ = 1, and the check of the
+designed gains (all five conditions), each as wall time (cvxpy compilation
 included) and as the time the solver reports. The check's per-joint LMIs are also timed
 against the one full 4n × 4n LMI.
 
@@ -14,7 +15,7 @@ import argparse
 import time
 
 from symtdc.controllers import ObserverGains
-from symtdc.lmi import DesignSpec, check_lemma1, design_gains
+from symtdc.lmi import DesignSpec, Sampling, check_lemma1, design_gains
 
 
 def main() -> None:
@@ -40,7 +41,7 @@ def main() -> None:
         if res.gains is None:
             raise RuntimeError(f"design failed at n = {n}: {res.reason}")
         t0 = time.perf_counter()
-        rep = check_lemma1(res.gains, 1.0, solver=args.solver)
+        rep = check_lemma1(res.gains, 1.0, solver=args.solver, sampling=Sampling())
         c_wall = time.perf_counter() - t0
         c_solver = sum(s.solve_time for s in rep.solves)
         full = full_s = "-"

@@ -34,9 +34,9 @@ from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.lmi._data import LemmaData, check_lipschitz, switching_weight
 from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.check import SIGMA_REL, check_lemma1
+from symtdc.lmi.errors import SolverError
 from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
 from symtdc.lmi.report import Lemma1Report
-from symtdc.lmi.errors import SolverError
 from symtdc.lmi.sampling import Sampling
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
 
@@ -79,7 +79,8 @@ class DesignSpec:
         Explicit Euler substeps per sample; ``None`` tries :data:`SUBSTEPS` in order and
         keeps the first that admits gains.
     sampled_decay_min
-        Condition 5 with V(e⁺) <= (1 − dt · sampled_decay_min) V(e) per substep (1/s).
+        Condition 5 with V(e⁺) <= (1 − dt · rate) V(e) per substep, rate =
+        min(sampled_decay_min, (min t − C̄) / 2) (1/s; V decays at most at 2 (min t − C̄)).
     """
 
     lipschitz: float = 0.0
@@ -451,7 +452,9 @@ def _design_one(
         return _fail(spec, f"t_{i + 1} = {t[i]:.4g} <= Cbar = {C:.4g}: condition 4 cannot hold "
                      "for any P2, sigma (AM-GM); raise T")  # fmt: skip
     bounds = DesignBounds(spec.l1_margin, spec.l1_max, spec.l2_min, spec.l2_max)
-    sampled = None if sampling is None else (sampling, spec.sampled_decay_min)
+    # V's decay rate is at most 2 (min t - Cbar) (the x2 entries); ask for a quarter of it
+    rate = min(spec.sampled_decay_min, 0.5 * float(np.min(t) - C))
+    sampled = None if sampling is None else (sampling, rate)
     dprog = LemmaProgram(t, C, bounds=bounds, decay=spec.decay_min, sampled=sampled)
     notes: list[str] = []
     if spec.objective == "decay":

@@ -221,7 +221,8 @@ class LemmaProgram:
             from symtdc.lmi.sampled import sampled_constraints
 
             extra = sampled_constraints(self, self.sampled[0], self.sampled[1])[0]
-        return extra + [
+        return [
+            *extra,
             self.y1 >= cp.multiply(self.t + b.l1_margin, self.p1),
             self.y1 <= b.l1_max * self.p1,
             self.y2 >= b.l2_min * self.p2,

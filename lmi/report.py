@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
-
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Literal
 
 from symtdc.lmi.certificate import TOLERANCES, Certificate, Verification
 from symtdc.lmi.solvers import SolveInfo

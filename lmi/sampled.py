@@ -36,7 +36,7 @@ import numpy as np
 
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
-from symtdc.lmi.report import CONDITIONS, Condition
+from symtdc.lmi.report import Condition
 from symtdc.lmi.sampling import (
     Sampling,
     b_matrix,
@@ -292,7 +292,6 @@ class SampledReport:
             "verification": self.verification.as_dict() if self.verification else None,
         }  # fmt: skip
 
-
     def format(self) -> str:
         """Two lines for the report."""
         s = self.sampling
@@ -336,8 +335,8 @@ def sampled_condition(
         ver = verify_sampled(data, sampling, np.asarray(lemma_cert.p1),
                              np.asarray(lemma_cert.p2), sig)  # fmt: skip
         if ver.holds:
-            cert = SampledCertificate(lemma_cert.p1, lemma_cert.p2, sig,
-                                      "the certificate of conditions 1-4, tau = dt sigma")  # fmt: skip
+            src = "the certificate of conditions 1-4, tau = dt sigma"
+            cert = SampledCertificate(lemma_cert.p1, lemma_cert.p2, sig, src)
             same = True
         else:
             ver = None
@@ -352,7 +351,9 @@ def sampled_condition(
     name = condition5_name(sampling)
     rho_txt = f"rho(Phi) = {rho:.6g}"
     if cert is not None and ver is not None:
-        which = "same P as conditions 1-4" if same else "its own P (conditions 1-4's does not contract)"
+        which = (
+            "same P as conditions 1-4" if same else "its own P (conditions 1-4's does not contract)"
+        )
         detail = (
             f"{rho_txt} < 1; V(e+) <= kappa V(e) per substep with 1 - kappa = "
             f"{1 - ver.kappa:.4e} ({which}); the certificate holds for h < {ver.h_max:.4g} s, "

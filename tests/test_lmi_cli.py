@@ -32,7 +32,7 @@ def test_check_feasible_gains_exit_0(tmp_path, capsys):
     f = tmp_path / "r.json"
     assert main(["lmi", "check", *FEASIBLE, "--lipschitz", "0.3", "--json", str(f)]) == 0
     assert json.loads(f.read_text())["holds"] is True
-    assert "Lemma 1 holds" in capsys.readouterr().out
+    assert "Lemma 1 with the sampled-data condition holds" in capsys.readouterr().out
 
 
 def test_check_with_the_model_lipschitz_bound(capsys):
@@ -41,7 +41,7 @@ def test_check_with_the_model_lipschitz_bound(capsys):
     assert main(args) == 3
     d = json.loads(capsys.readouterr().out)
     assert "guaranteed" in d["lipschitz_source"]
-    assert [c["verdict"] for c in d["conditions"]] == ["fails", "holds", "fails", "fails"]
+    assert [c["verdict"] for c in d["conditions"]][:4] == ["fails", "holds", "fails", "fails"]
     assert d["lipschitz"] == d["lipschitz_report"]["guaranteed"] > 30
 
 
@@ -58,7 +58,7 @@ def test_design_writes_gains_that_check_and_load(tmp_path, capsys):
     f = tmp_path / "sub" / "design.json"
     assert main(["lmi", "design", "--T", "10,10", "--eta-min", "0.01", "--json", str(f)]) == 0
     out = capsys.readouterr().out
-    assert "--set k1=" in out and "Lemma 1 holds" in out
+    assert "--set k1=" in out and "Lemma 1 with the sampled-data condition holds" in out
     d = json.loads(f.read_text())
     assert set(d["gains"]) == {"T", "L1", "L2", "chi", "k1", "k2", "k3", "gamma"}
     g = load_observer_gains(f)
@@ -67,7 +67,7 @@ def test_design_writes_gains_that_check_and_load(tmp_path, capsys):
 
 
 def test_design_with_no_solution_exits_3(capsys):
-    assert main(["lmi", "design"]) == 3
+    assert main(["lmi", "design", "--set", "T=0.01,0.1"]) == 3  # the paper's T
     assert "no k1 works" in capsys.readouterr().out
 
 

@@ -52,7 +52,8 @@ def test_designed_gains_pass_lemma1_and_the_observer_converges(designed):
     assert np.abs(e_q[late]).max() < 1e-3  # x̂1 slides on q within ~k1 h
     assert np.abs(e_dq[late]).max() < 0.1  # > 20x smaller than at t = 0
     # monotone in the large: each window's worst error is below the previous one's
-    windows = [(0.0, 0.1), (0.1, 0.3), (0.3, 1.0), (1.0, 3.0)]
+    # (after 1 s the error chatters in its band, ~0.05 rad/s: docs/lmi.md §13)
+    windows = [(0.0, 0.1), (0.1, 0.3), (0.3, 1.0)]
     worst = [np.abs(e_dq[(t >= a) & (t < b)]).max() for a, b in windows]
     assert all(b < a for a, b in itertools.pairwise(worst)), worst
 
