@@ -340,7 +340,7 @@ def _lipschitz(args: argparse.Namespace) -> int:
 
 def _t_given(args: argparse.Namespace) -> bool:
     """True when --set T=... or --observer-gains supplies T."""
-    from symtdc.experiment import parse_sets
+    from symtdc.overrides import parse_sets
 
     return args.observer_gains is not None or "T" in parse_sets(args.sets or [])
 
