@@ -180,64 +180,85 @@ def verify_sampled(
 
 
 # -- convex programs (cvxpy) ------------------------------------------------------------
-def joint_sampled_lmi(
+def joint_sampled_blocks(
     t: float,
     C: float,
     dt: float,
-    p1: cp.Expression,
-    p2: cp.Expression,
-    y1: cp.Expression,
-    y2: cp.Expression,
-    tau: cp.Expression | None,
-    rate: float | cp.Expression,
-    lam: float | cp.Expression = 0.0,
-) -> cp.Constraint:
-    """One joint's condition 5 in Schur form, linear in (p, y = p l, τ):
+    rate: float,
+    *,
+    l1: float | None = None,
+    l2: float | None = None,
+) -> dict[str, np.ndarray]:
+    """Coefficient matrices F_k of one joint's condition 5, Σ_k x_k F_k ⪰ 0, in Schur form::
 
-    [[P − dt rate P − dt lam I − τ C̄² E2, 0, Gᵀ], [0, τ, dt (P b)ᵀ], [G, dt P b, P]] ⪰ 0
-    with G = P Φ1 = P + dt [[t p1 − y1, p1], [−t² p2 − y2, −t p2]] (2 × 2 blocks; the τ
-    row and column only when C̄ > 0). It says V(Φ1 e + dt b f) <= (1 − dt rate) V(e)
-    − dt lam ‖e‖² + τ (f² − C̄² e2²). The variable passed as ``tau`` is ν = τ / dt² (of
-    the order of P; the τ row and column are scaled by 1/dt).
+        [[(1 − dt rate) P − dt lam I − τ C̄² E2,  0,  Gᵀ],
+         [0,                                      τ,  dt (P b)ᵀ],
+         [G,                                      dt P b,  P]]  ⪰ 0
+
+    with G = P Φ1 = P + dt [[t p1 − y1, p1], [−t² p2 − y2, −t p2]] and rows (e1, e2, f, ·, ·);
+    the f row and column only when C̄ > 0, scaled by 1/dt (a congruence), so that the
+    variable is ν = τ / dt² (of the order of P). It says
+    V(Φ1 e + dt b f) <= (1 − dt rate) V(e) − dt lam ‖e‖² + τ (f² − C̄² e2²). Keys: p1, p2,
+    y1, y2 (design, when ``l1`` is None; else y = l p is folded into p), nu, lam.
     """
-    g11 = p1 + dt * (t * p1 - y1)
-    g12 = dt * p1
-    g21 = dt * (-(t**2) * p2 - y2)
-    g22 = p2 - dt * t * p2
+    f = C > 0
+    m = 5 if f else 4
+    g1, g2 = (3, 4) if f else (2, 3)
     k = 1 - dt * rate
-    a11 = k * p1 - dt * lam
-    a22 = k * p2 - dt * lam
-    z = 0 * p1
-    if C > 0:  # the f row and column scaled by 1/dt (a congruence): tau = dt² nu
-        assert tau is not None
-        a22 = a22 - tau * dt**2 * C**2
-        rows = [
-            [a11, z, z, g11, g21],
-            [z, a22, z, g12, g22],
-            [z, z, tau, z, p2],
-            [g11, g12, z, p1, z],
-            [g21, g22, dt * p2, z, p2],
-        ]
-    else:
-        rows = [[a11, z, g11, g21], [z, a22, g12, g22], [g11, g12, p1, z], [g21, g22, z, p2]]
-    return cp.bmat([[cp.reshape(x, (1, 1), order="C") for x in r] for r in rows]) >> 0
+    design = l1 is None
+    F = {key: np.zeros((m, m)) for key in ("p1", "p2", "lam")}
+
+    def put(key: str, i: int, j: int, val: float) -> None:
+        F.setdefault(key, np.zeros((m, m)))
+        F[key][i, j] += val
+        if i != j:
+            F[key][j, i] += val
+
+    put("p1", 0, 0, k)
+    put("p2", 1, 1, k)
+    put("lam", 0, 0, -dt)
+    put("lam", 1, 1, -dt)
+    put("p1", 0, g1, 1 + dt * t if design else 1 + dt * (t - l1))  # type: ignore[operator]
+    put("p1", 1, g1, dt)
+    put("p2", 0, g2, -dt * t * t if design else -dt * (t * t + l2))  # type: ignore[operator]
+    put("p2", 1, g2, 1 - dt * t)
+    put("p1", g1, g1, 1.0)
+    put("p2", g2, g2, 1.0)
+    if design:
+        put("y1", 0, g1, -dt)
+        put("y2", 0, g2, -dt)
+    if f:
+        put("nu", 1, 1, -(dt**2) * C**2)
+        put("nu", 2, 2, 1.0)
+        put("p2", 2, g2, 1.0)
+    return F
 
 
 def sampled_constraints(
     prog: Any, sampling: Sampling, rate: float, lam: float | cp.Expression = 0.0
 ) -> tuple[list[cp.Constraint], cp.Variable | None]:
-    """Condition 5 for every joint on the variables of a LemmaProgram (check or design)."""
-    tau = cp.Variable(nonneg=True, name="tau") if prog.C > 0 else None
+    """Condition 5 for every joint on the variables of a LemmaProgram (check or design).
+
+    Returns the constraints and ν = τ / dt² (``None`` when C̄ = 0).
+    """
+    nu = cp.Variable(nonneg=True, name="nu") if prog.C > 0 else None
     out = []
     for i in range(prog.n):
-        p1, p2 = prog.p1[i], prog.p2[i]
+        F = joint_sampled_blocks(
+            prog.t[i], prog.C, sampling.dt, rate,
+            l1=None if prog.design else prog.l1[i], l2=None if prog.design else prog.l2[i],
+        )  # fmt: skip
+        vars_ = {"p1": prog.p1[i], "p2": prog.p2[i], "nu": nu, "lam": lam}
         if prog.design:
-            y1, y2 = prog.y1[i], prog.y2[i]
-        else:
-            y1, y2 = prog.l1[i] * p1, prog.l2[i] * p2
-        out.append(joint_sampled_lmi(prog.t[i], prog.C, sampling.dt, p1, p2, y1, y2, tau,
-                                     rate, lam))  # fmt: skip
-    return out, tau
+            vars_.update(y1=prog.y1[i], y2=prog.y2[i])
+        expr = 0
+        for key, Fk in F.items():
+            x = vars_[key]
+            if isinstance(x, float | int) and x == 0:
+                continue
+            expr = expr + x * Fk
+        out.append(expr >> 0)
+    return out, nu
 
 
 def own_certificate(
