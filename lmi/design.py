@@ -45,7 +45,9 @@ OBJECTIVES: tuple[str, ...] = ("R", "decay")
 SolveFor = Literal["k1", "chi"]
 SOLVE_FOR: tuple[str, ...] = ("k1", "chi")
 #: substeps tried, in order, when the design is not told how many
-SUBSTEPS: tuple[int, ...] = (1, 2, 4, 8)
+SUBSTEPS: tuple[int, ...] = (1, 2, 4, 8, 16)
+#: the two-step fallback bounds dt (l1 - t) by this (explicit Euler is unstable from 2 on)
+TWO_STEP_DL = 1.5
 #: scales of the smallest admissible t searched when no T is given (docs/lmi.md §13)
 T_SEARCH: tuple[float, ...] = (1.5, 2.0, 4.0, 8.0, 16.0)
 
@@ -312,11 +314,13 @@ def design_gains(
         subs = (spec.substeps,) if spec.substeps is not None else SUBSTEPS
     show_grid = T_grid is not None or search_T
     failures: list[str] = []
+    all_failed = True
     for j, sub in enumerate(subs):
         sampling = None if sub is None or spec.h is None else Sampling(spec.h, sub)
         best, rows = _search(base, spec, t0, scales, sampling, solver, count)
         errs = [r for r in rows if r.get("solver_failure")]
-        if len(errs) == len(rows) and j == 0:
+        all_failed = all_failed and len(errs) == len(rows)
+        if best is None and all_failed and j == len(subs) - 1:
             raise SolverError(errs[0]["reason"], solver, "failed")
         if errs:
             failures.append(f"{sub} substeps: solver failure at T scale "
@@ -369,12 +373,18 @@ def _search(
     rows: list[dict[str, Any]] = []
     results: list[tuple[float, DesignResult]] = []
     for s in scales:
+        failure = None
         try:
             res = _design_one(base, spec, t0 * s, solver, count, sampling)
         except SolverError as exc:
-            rows.append({"scale": s, "T": list(t0 * s), "ok": False, "reason": str(exc),
-                         "solver_failure": True})  # fmt: skip
-            continue
+            failure = str(exc)
+            res = _fail(spec, failure)
+        if not res.ok and sampling is not None:
+            res = _two_step(base, spec, t0 * s, solver, count, sampling) or res
+            if not res.ok and failure is not None:
+                rows.append({"scale": s, "T": list(t0 * s), "ok": False, "reason": failure,
+                             "solver_failure": True})  # fmt: skip
+                continue
         row: dict[str, Any] = {"scale": s, "T": list(t0 * s), "ok": res.ok, "reason": res.reason}
         if res.gains is not None and res.verification is not None:
             row.update(k1=res.gains.k1, chi=res.gains.chi[0], decay=res.verification.decay_rate)
@@ -383,6 +393,41 @@ def _search(
         rows.append(row)
     best = max(results, key=lambda kr: kr[0])[1] if results else None
     return best, rows
+
+
+def _two_step(
+    base: ObserverGains,
+    spec: DesignSpec,
+    t: np.ndarray,
+    solver: str,
+    count: _Counter,
+    sampling: Sampling,
+) -> DesignResult | None:
+    """Fallback when one P for conditions 1-5 cannot be found: design for conditions 1-4
+    with l1 <= t + TWO_STEP_DL / dt (explicit Euler needs dt (l1 - t) < 2), then accept the
+    gains only if the check proves condition 5 too (with a P of its own if need be)."""
+    from dataclasses import replace
+
+    l1_max = min(spec.l1_max, float(np.min(t)) + TWO_STEP_DL / sampling.dt)
+    if l1_max <= float(np.max(t)) + spec.l1_margin:
+        return None
+    try:
+        res = _design_one(base, replace(spec, l1_max=l1_max), t, solver, count, None)
+    except SolverError:
+        return None
+    if not res.ok or res.gains is None:
+        return None
+    chk = check_lemma1(res.gains, spec.lipschitz, solver=solver, sampling=sampling)
+    for info in chk.solves:
+        count.add(info)
+    if not chk.holds:
+        return None
+    note = (
+        f"two-step design: one P for all five conditions was not found, so L1, L2 come from "
+        f"conditions 1-4 with l1 <= t + {TWO_STEP_DL:g}/dt = {l1_max:.4g}, and the check proves "
+        "condition 5 on them"
+    )
+    return replace(res, notes=(*res.notes, note))
 
 
 def _why_T(
@@ -418,9 +463,12 @@ def _sampled_rules_out(
 
     from symtdc.lmi.sampling import sample_matrix, spectral_radius
 
-    best, _ = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
-    if best is None or best.gains is None or spec.h is None:
+    best, rows = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
+    if spec.h is None:
         return ""
+    if best is None or best.gains is None:
+        why = "; ".join(f"T = {r['T'][0]:.4g}: {r['reason']}" for r in rows)
+        return f"conditions 1-4 alone admit no gains within the bounds ({why})"
     g = best.gains
     A = LemmaData.from_gains(g, spec.lipschitz).A()
     last = subs[-1] or 1
@@ -473,8 +521,9 @@ def _design_one(
     zero = prog.min_r(np.zeros(t.size))
     sol0 = count.add(zero.solve(0.5, solver))
     if not isinstance(sol0, Solution):
-        return _fail(spec, f"no L1, L2 within the bounds satisfy Q + {spec.decay_min:g} P <= -I "
-                     "(condition 1 infeasible at this T)")  # fmt: skip
+        return _fail(spec, f"no L1, L2 within the bounds (l1 <= {spec.l1_max:g}, l2 <= "
+                     f"{spec.l2_max:g}) satisfy Q + {spec.decay_min:g} P <= -I (condition 1 "
+                     "infeasible at this T)")  # fmt: skip
     a_min = sol0.value
     mr = prog.min_r(np.asarray(base.chi, dtype=float))
     if spec.solve_for == "chi":

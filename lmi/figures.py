@@ -48,7 +48,9 @@ def observer_error_figure(path: str | Path, time: float = 3.0) -> Path:
     from symtdc.lmi.design import DesignSpec, design_gains
 
     paper = ObserverGains.paper()
-    des = design_gains(paper, DesignSpec(eta_min=0.01), T=(10.0, 10.0))
+    des = design_gains(
+        paper, DesignSpec(eta_min=0.01, h=None), T=(10.0, 10.0)
+    )  # §10: four conditions
     if des.gains is None:  # pragma: no cover - the design is feasible (tests)
         raise RuntimeError(des.reason)
     runs = {

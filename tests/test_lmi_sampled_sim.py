@@ -11,6 +11,7 @@ the Euclidean one.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -26,12 +27,14 @@ DX1, DX2 = 0.02, 2.0
 DESIGNS = {
     "default": [],  # T searched
     "T10": ["--T", "10,10", "--eta-min", "0.01"],
+    # F = model over the paper's motion box: Cbar = 35.97, two substeps (docs/lmi.md §13)
+    "model": ["--F", "model", "--q-max", "1.2", "--dq-max", "7"],
 }
 
 
-def observer_error(og, time=1.0):
+def observer_error(og, options, time=1.0):
     gains = default_gains("velocity-free", 2).replace(**og.values())
-    ctrl = build_controller("velocity-free", gains=gains, observer=ObserverOptions(F="paper"))
+    ctrl = build_controller("velocity-free", gains=gains, observer=options)
     lay = ctrl.z_layout
     vals = {f.name: np.zeros(f.size) for f in lay.fields}
     vals.update(xh1=np.full(2, DX1), xh2=np.full(2, DX2), primed=np.ones(1))  # q(0) = 0
@@ -43,18 +46,25 @@ def observer_error(og, time=1.0):
     return res.t, np.hstack([e1, e2])
 
 
-@pytest.mark.parametrize("name", list(DESIGNS))
+@pytest.mark.parametrize(
+    "name", [pytest.param(k, marks=pytest.mark.slow) if k == "model" else k for k in DESIGNS]
+)
 def test_designed_gains_decay_at_the_rate_condition_5_certifies(name, tmp_path):
     f = tmp_path / "d.json"
     assert main(["lmi", "design", *DESIGNS[name], "--json", str(f)]) == 0
+    d = json.loads(f.read_text())
     og = load_observer_gains(f)
-    rep = check_lemma1(og, 0.0, sampling=Sampling(1e-3, 1))
+    sampling = Sampling(d["sampling"]["h"], d["sampling"]["substeps"])
+    assert sampling.h == 1e-3 and sampling.substeps == (2 if name == "model" else 1)
+    cbar = d["design"]["lipschitz"]
+    rep = check_lemma1(og, cbar, sampling=sampling)
     assert rep.holds
     c5 = rep.sampled
     assert c5.rho < 1 and c5.certificate is not None
     P = np.diag(np.r_[c5.certificate.p1, c5.certificate.p2])
     t_10 = math.log(10) / (0.5 * c5.verification.decay_rate)
-    t, e = observer_error(og)
+    F = "model" if name == "model" else "paper"
+    t, e = observer_error(og, ObserverOptions(F=F, substeps=sampling.substeps))
     np.testing.assert_allclose(e[0], [DX1, DX1, DX2, DX2], atol=1e-12)  # the injected error
     after = t >= t_10
     assert after.sum() > 100  # the prediction falls inside the run

@@ -109,7 +109,7 @@ def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
         type=int,
         default=None if design else 1,
         help="explicit Euler substeps per sample (the run's --observer-substeps)"
-        + ("; default: the fewest of 1, 2, 4, 8 that admit gains" if design else ""),
+        + ("; default: the fewest of 1, 2, 4, 8, 16 that admit gains" if design else ""),
     )
     p.add_argument(
         "--continuous-only",
