@@ -171,9 +171,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "design",
         help="design L1, L2 and k1 (or chi) that satisfy Lemma 1 with margins",
         description="For T (or each T of a grid, or a search of T), L1 and L2 by Y = P L "
-        "under conditions 1-4 and the sampled-data condition 5 on the same P, then the "
-        "smallest k1 with k1 - R(k1) >= eta_min (or the largest chi for the given k1), then "
-        "a check of all five. "
+        "under conditions 1-4 and the sampled-data condition 5 on the same P (if there is "
+        "no such P: conditions 1-4 with l1 <= t + 1.5/dt, condition 5 left to the check), "
+        "then the smallest k1 with k1 - R(k1) >= eta_min (or the largest chi for the given "
+        "k1), then a check of all five. "
         'Prints --set arguments; --json FILE holds them under "gains" for '
         "'symtdc simulate --observer-gains FILE'.",
         epilog="Exit codes: 0 designed gains pass the check, 3 no gains meet the requirements, "
@@ -207,7 +208,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--sampled-decay-min",
         type=float,
         default=0.1,
-        help="condition 5 with V(e+) <= (1 - dt SAMPLED_DECAY_MIN) V(e) per substep (1/s)",
+        help="condition 5 with V(e+) <= (1 - dt rate) V(e) per substep, rate = "
+        "min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
     )
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     return lmi
