@@ -79,7 +79,7 @@ class SwitchingBound:
             k += 1
         return k
 
-    def time_to(self, e0: np.ndarray, P: np.ndarray, fraction: float, substeps: int) -> float:
+    def time_to(self, e0: np.ndarray, P: np.ndarray, fraction: float) -> float:
         """Time (s) after which ‖e‖ <= fraction ‖e0‖ is guaranteed (inf: no guarantee)."""
         e0 = np.asarray(e0, dtype=float)
         k = self.steps_to(float(e0 @ P @ e0), fraction * float(np.linalg.norm(e0)))
