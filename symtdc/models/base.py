@@ -7,16 +7,37 @@ an unrolled LDL^T factorisation, never a symbolic inverse) and inverse dynamics.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import casadi as ca
+import numpy as np
 
 from symtdc.errors import ParameterError
 from symtdc.layout import Layout
 from symtdc.params import arm_layout
 
 Friction = Literal["sign", "tanh"]
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits of a model read from a file (``inf`` where the file gives none).
+
+    Attributes
+    ----------
+    lower, upper
+        Position limits (rad or m).
+    velocity
+        Speed limits (rad/s or m/s).
+    effort
+        Torque or force limits (N m or N).
+    """
+
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -39,6 +60,17 @@ class RobotModel:
         ``id(q, dq, ddq, theta) -> tau``.
     energy
         ``energy(q, dq, theta) -> (T, V)`` where the model comes from energies, else None.
+    bias
+        ``bias(q, dq, theta) -> b``, b = C(q, dq) dq + G(q) (recursive models), else None.
+    layout
+        Layout of theta when the model has its own (URDF models); None for the planar
+        arm's :func:`symtdc.params.arm_layout`.
+    nominal
+        The model's own theta (a URDF's values), or None for the planar presets.
+    joint_names, limits
+        Names and limits of the joints where the model has them (URDF models).
+    source
+        Where the model came from (a file path), or None.
     """
 
     name: str
@@ -52,11 +84,27 @@ class RobotModel:
     fd: ca.Function
     id: ca.Function
     energy: ca.Function | None = None
+    bias: ca.Function | None = None
+    layout: Layout | None = None
+    nominal: tuple[float, ...] | None = field(default=None, repr=False)
+    joint_names: tuple[str, ...] = ()
+    limits: JointLimits | None = None
+    source: str | None = None
 
     @property
     def theta_layout(self) -> Layout:
         """Layout of the physical parameter vector theta."""
-        return arm_layout(self.n)
+        return self.layout if self.layout is not None else arm_layout(self.n)
+
+    @property
+    def theta_default(self) -> np.ndarray:
+        """The model's default theta: a URDF's own values, else the planar preset
+        (``ArmParams.paper()`` for ``printed``, ``ArmParams.default(n)`` otherwise)."""
+        if self.nominal is not None:
+            return np.array(self.nominal, dtype=float)
+        from symtdc.params import ArmParams
+
+        return (ArmParams.paper() if self.name == "printed" else ArmParams.default(self.n)).pack()
 
 
 def friction_expr(dq: ca.SX, Fc: ca.SX, Fv: ca.SX, kind: Friction, velocity: float) -> ca.SX:
