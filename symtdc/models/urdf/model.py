@@ -113,4 +113,3 @@ def build_tree_model(
         ),
         source=source,
     )
-

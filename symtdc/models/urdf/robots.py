@@ -13,6 +13,7 @@ from pathlib import Path
 from symtdc.errors import UnknownNameError
 from symtdc.models.base import Friction, RobotModel
 from symtdc.models.urdf.load import INSTALL_HINT, MissingExtraError, load_urdf
+from symtdc.models.urdf.scenario import Scenario, scenario
 
 
 @dataclass(frozen=True)
@@ -31,16 +32,20 @@ class Robot:
         Their positions.
     payload_frame
         Frame that carries the payload of theta.
+    Mbar
+        Diagonal M̄ of the default scenario, by the rule of
+        :mod:`symtdc.models.urdf.scenario` (a test recomputes it).
     description
         One line for ``--help`` and docs/robots.md.
     """
 
     name: str
     urdf: str
-    locked: tuple[str, ...] = ()
-    q_locked: tuple[float, ...] = ()
-    payload_frame: str | None = None
-    description: str = ""
+    locked: tuple[str, ...]
+    q_locked: tuple[float, ...]
+    payload_frame: str | None
+    Mbar: tuple[float, ...]
+    description: str
 
 
 ROBOTS: dict[str, Robot] = {
@@ -52,6 +57,7 @@ ROBOTS: dict[str, Robot] = {
             ("panda_finger_joint1", "panda_finger_joint2"),
             (0.02, 0.02),
             "panda_hand_tcp",
+            (0.0176, 0.0229, 0.0177, 0.0216, 0.00922, 0.0145, 0.00223),
             "Franka Emika Panda, 7 joints, fingers locked half open",
         ),
         Robot(
@@ -60,6 +66,7 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             "tool0",
+            (0.283, 0.116, 0.0975, 0.0463, 0.132, 0.00903),
             "Universal Robots UR5, 6 joints",
         ),
         Robot(
@@ -68,6 +75,7 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             "tool0",
+            (0.978, 0.241, 0.208, 0.00512, 0.00301, 0.000247),
             "Universal Robots UR10, 6 joints",
         ),
         Robot(
@@ -76,6 +84,7 @@ ROBOTS: dict[str, Robot] = {
             ("jointGripper",),
             (0.0,),
             "gripperMover",
+            (0.00344, 0.00853, 0.00617, 0.00568, 0.00311, 0.000352),
             "Unitree Z1, 6 joints, gripper locked closed",
         ),
         Robot(
@@ -84,6 +93,7 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             None,
+            (0.000369, 0.000369),
             "double pendulum, 2 revolute joints about x",
         ),
     )
@@ -135,3 +145,8 @@ def load_robot(
         friction_velocity=friction_velocity,
         name=name,
     )
+
+
+def robot_scenario(name: str, model: RobotModel | None = None) -> Scenario:
+    """The default scenario of robot ``name`` (reference, q0, gains, Lemma 2 check)."""
+    return scenario(model if model is not None else load_robot(name), robot(name).Mbar)
