@@ -31,8 +31,16 @@ from symtdc.controllers import (
 )
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.gains_io import load_observer_gains
-from symtdc.models import MODEL_NAMES, build_model
 from symtdc.models.base import RobotModel
+from symtdc.models.source import (
+    PLANAR_NAMES,
+    ROBOT_PREFIX,
+    check_spec,
+    default_params,
+    load_model,
+    model_scenario,
+)
+from symtdc.models.urdf.robots import ROBOT_NAMES
 from symtdc.options import default_of, flag_of, option, options_of
 from symtdc.overrides import apply_overrides
 from symtdc.params import ArmParams
@@ -44,6 +52,8 @@ from symtdc.simulation import (
 )
 
 FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
+#: q_d(t) of the planar arms when ``reference`` is not given
+DEFAULT_REFERENCE = "sin(2*pi*t)"
 #: keywords of :class:`SimSettings` an Experiment takes directly (``Experiment(time=2)``)
 SETTINGS_NAMES: frozenset[str] = frozenset(
     f.name for f in dataclasses.fields(SimSettings) if f.name != "integrator"
@@ -57,13 +67,20 @@ class Resolved:
     """An experiment with every name resolved to validated objects (no CasADi yet)."""
 
     gains: Gains
-    params: ArmParams
+    #: ArmParams, or the UrdfParams of a URDF model
+    params: Any
     settings: SimSettings
     reference: Reference
     friction: Literal["sign", "tanh"]
     velocity: str
     observer: ObserverOptions | None
     adaptive: str | None
+    #: the model's name (``printed``, ``lagrange``, ``urdf:PATH``, ``robot:NAME``)
+    model_spec: str = "printed"
+    #: a URDF model, loaded while resolving (it fixes n); None for the planar arms
+    model: RobotModel | None = None
+    #: a URDF model's default scenario (:mod:`symtdc.models.urdf.scenario`)
+    scenario: Any = None
 
 
 @dataclass(frozen=True, init=False)
@@ -98,9 +115,14 @@ class Experiment:
         Adaptive law by name for ``agsm``, ``age`` and ``velocity-free``; ``None`` takes
         the controller's default.
     model
-        ``"printed"`` or ``"lagrange"``.
+        ``"printed"``, ``"lagrange"`` or ``"urdf:PATH"`` (a URDF file; the ``robots``
+        extra).
+    robot
+        A robot of example-robot-data by name (:data:`symtdc.models.urdf.robots.ROBOTS`);
+        instead of ``model``. URDF models bring their scenario: reference, q0 and the
+        gains M̄ (and K_P, K_D for tdc) unless given.
     links
-        Number of links (``printed`` is 2 only).
+        Number of links (``printed`` is 2 only; a URDF model has its own).
     measurement
         ``"ideal"`` or ``"difference"``.
     delay_steps
@@ -166,8 +188,15 @@ class Experiment:
     )
     model: str = option(
         "printed",
-        choices=MODEL_NAMES,
-        help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm",
+        metavar="MODEL",
+        help="plant: 'printed' is eq. (48) as printed, 'lagrange' the Euler-Lagrange arm, "
+        "'urdf:PATH' a URDF file (pip install 'symtdc[robots]'; docs/robots.md)",
+    )
+    robot: str | None = option(
+        None,
+        choices=ROBOT_NAMES,
+        help="a robot of example-robot-data with its default scenario, instead of --model "
+        "(pip install 'symtdc[robots]'; docs/robots.md)",
     )
     links: int = option(
         2,
@@ -201,9 +230,10 @@ class Experiment:
         f"or an arm parameter ({', '.join(f.name for f in dataclasses.fields(ArmParams))}), "
         "e.g. --set KP=100,100; repeatable",
     )
-    reference: str = option(
-        "sin(2*pi*t)",
-        help="q_d(t): one expression for all joints or one per joint separated by ';'",
+    reference: str | None = option(
+        None,
+        help="q_d(t): one expression for all joints or one per joint separated by ';'; "
+        f"default {DEFAULT_REFERENCE} (planar arms) or the URDF model's scenario",
     )
     warm_start: bool = option(
         True,
@@ -267,8 +297,34 @@ class Experiment:
                     f"{f.name.replace('_', ' ')} ({flag_of(f)}): unknown name {value!r}; "
                     f"expected one of {list(allowed)}"
                 )
-        n = v.positive_int("links", self.links)
-        if self.model == "printed" and n != 2:
+        if self.robot is not None and self.model != "printed":
+            raise ParameterError(
+                f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
+            )
+        spec = check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
+        settings = self.settings
+        method = settings.integrator.name
+        friction = self.friction
+        if friction == "auto":
+            friction = "sign" if method == "rk" else "tanh"
+        if friction == "sign" and method != "rk":
+            raise ParameterError(
+                f"friction: {method!r} cannot step through sign(dq); use friction 'tanh' or 'auto'"
+            )
+        v.scalar("friction_velocity", self.friction_velocity, sign="positive")
+        model = scen = None
+        if spec in PLANAR_NAMES:
+            n = v.positive_int("links", self.links)
+        else:
+            model = load_model(spec, None, friction, self.friction_velocity)  # type: ignore[arg-type]
+            n = model.n
+            scen = model_scenario(spec, model)
+            if self.observer_f == "model":
+                raise ParameterError(
+                    "observer F 'model' (--observer-f model) is built on the planar arms; "
+                    f"use 'paper' or 'tde' with {spec!r}"
+                )
+        if spec == "printed" and n != 2:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
         velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
@@ -276,10 +332,10 @@ class Experiment:
             self.observer_f,  # type: ignore[arg-type]
             v.positive_int("observer_substeps (--observer-substeps)", self.observer_substeps),
             self.observer_estimate,  # type: ignore[arg-type]
-            self.model,
+            self.model if spec in PLANAR_NAMES else "printed",
         )
         if velocity != "observer":
-            if observer != ObserverOptions(model=self.model):
+            if observer != ObserverOptions(model=observer.model):
                 raise ParameterError(
                     "observer options (--observer-f, --observer-substeps, --observer-estimate) "
                     f"apply with velocity 'observer' only; {self.controller!r} runs on measured "
@@ -288,6 +344,11 @@ class Experiment:
             observer = None
         gcls = gains_class(self.controller, velocity)
         gains: Gains = gcls.default(n)
+        if scen is not None:
+            names = gains.layout().names
+            gains = gains.replace(
+                Mbar=scen.Mbar, **({"KP": scen.KP, "KD": scen.KD} if "KP" in names else {})
+            )
         if self.observer_gains is not None:
             if velocity != "observer":
                 raise ParameterError(
@@ -300,30 +361,26 @@ class Experiment:
                     f"the arm has {n}"
                 )
             gains = gains.replace(**og.values())
+        base_params = ArmParams.default(n) if model is None else default_params(model)
         applied = apply_overrides(
-            self.sets, gains=gains, params=ArmParams.default(n), owner=repr(self.controller)
+            self.sets, gains=gains, params=base_params, owner=repr(self.controller)
         )
         gains, params = applied.gains, applied.params
-        if self.model == "printed" and (any(params.I) or params.lc != params.l):
+        if spec == "printed" and (any(params.I) or params.lc != params.l):
             raise ParameterError(
                 "model 'printed' (eq. (48)) has point masses only: lc must equal l and I be 0"
             )
-        settings = self.settings
-        method = settings.integrator.name
-        friction = self.friction
-        if friction == "auto":
-            friction = "sign" if method == "rk" else "tanh"
-        if friction == "sign" and method != "rk":
-            raise ParameterError(
-                f"friction: {method!r} cannot step through sign(dq); use friction 'tanh' or 'auto'"
-            )
-        v.scalar("friction_velocity", self.friction_velocity, sign="positive")
+        if scen is not None and settings.q0 is None:
+            settings = dataclasses.replace(settings, q0=scen.q0)
         for label, vec in (("q0", settings.q0), ("dq0", settings.dq0)):
             if vec is not None and len(vec) != n:
                 raise ParameterError(
                     f"{label}: expected {n} values (one per joint), got {len(vec)}"
                 )
-        reference = Reference.parse(self.reference, n)
+        ref_text = self.reference
+        if ref_text is None:
+            ref_text = DEFAULT_REFERENCE if scen is None else scen.reference
+        reference = Reference.parse(ref_text, n)
         return Resolved(
             gains,
             params,
@@ -333,6 +390,9 @@ class Experiment:
             velocity,
             observer,
             adaptive,  # type: ignore[arg-type]
+            spec,
+            model,
+            scen,
         )
 
     def build(self, resolved: Resolved | None = None) -> tuple[Controller, RobotModel, Resolved]:
@@ -352,8 +412,8 @@ class Experiment:
             model=self.model,
             **extra,
         )
-        model = build_model(
-            self.model,
+        model = res.model or load_model(
+            res.model_spec,
             res.params.n,
             friction=res.friction,
             friction_velocity=self.friction_velocity,

@@ -73,7 +73,8 @@ class Applied:
     """What :func:`apply_overrides` made of the overrides."""
 
     gains: Gains | None
-    params: ArmParams | None
+    #: ArmParams, or the UrdfParams of a URDF model
+    params: Any
     #: values of the caller's extra names, as given
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -82,7 +83,7 @@ def apply_overrides(
     changes: Mapping[str, Any],
     *,
     gains: Gains | None = None,
-    params: ArmParams | None = None,
+    params: Any = None,
     n: int | None = None,
     extra_names: Sequence[str] = (),
     per_joint: bool = False,
@@ -97,7 +98,9 @@ def apply_overrides(
     changes
         ``{name: values}``; values are a number or a sequence of numbers.
     gains, params
-        What may be overridden; ``None`` leaves that kind of name unknown.
+        What may be overridden; ``None`` leaves that kind of name unknown. ``params`` is
+        an :class:`~symtdc.params.ArmParams` or a URDF model's
+        :class:`~symtdc.models.urdf.params.UrdfParams`; its ``sizes()`` name its fields.
     n
         Number of joints (default: from ``params`` or ``gains``).
     extra_names
@@ -121,7 +124,8 @@ def apply_overrides(
         n = params.n if params is not None else gains.n if gains is not None else 0
     gain_lay = gains.layout() if gains is not None else None
     gain_names = tuple(gain_lay.names) if gain_lay is not None else ()
-    arm_names = ARM_NAMES if params is not None else ()
+    sizes: dict[str, int | None] = params.sizes() if params is not None else {}
+    arm_names = tuple(sizes)
     g_now = gains.values() if gains is not None else {}
     g_new: dict[str, Any] = {}
     a_new: dict[str, Any] = {}
@@ -145,10 +149,10 @@ def apply_overrides(
             current = g_new.get(base, g_now[base])
             g_new[base] = _values(label, name, value, current, index, size, scalar, broadcast)
         else:
-            scalar = base in ARM_SCALARS
+            scalar = sizes[base] is None
             current = a_new.get(base, getattr(params, base))
             a_new[base] = _values(
-                label, name, value, current, index, 1 if scalar else n, scalar, broadcast
+                label, name, value, current, index, sizes[base] or 1, scalar, broadcast
             )
     new_gains = gains.replace(**g_new) if (gains is not None and g_new) else gains
     new_params = params.replace(**a_new) if (params is not None and a_new) else params

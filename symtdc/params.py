@@ -90,6 +90,10 @@ class ArmParams:
             changes["lc"] = None  # point masses stay at the (new) link ends
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
+    def sizes(self) -> dict[str, int | None]:
+        """Entries of each parameter by name; None for one value for the whole arm (g)."""
+        return {f.name: None if f.name == "g" else self.n for f in dataclasses.fields(self)}
+
     def pack(self) -> np.ndarray:
         """Flat parameter vector ``theta`` in the order of :func:`arm_layout`."""
         return arm_layout(self.n).pack(

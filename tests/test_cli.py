@@ -110,7 +110,6 @@ def test_mismatched_lengths_name_the_gain(capsys):
     "argv",
     [
         ["--controller", "pid"],
-        ["--model", "urdf"],
         ["--integrator", "euler"],
         ["--measurement", "kalman"],
         ["--time", "ten"],
@@ -121,6 +120,14 @@ def test_unknown_names_are_rejected_by_the_parser(argv, capsys):
         main(["simulate", *argv])
     assert info.value.code == 2
     assert "invalid" in capsys.readouterr().err
+
+
+def test_unknown_model_name_is_one_line(capsys):
+    # --model takes urdf:PATH as well, so the name is checked after parsing (exit 2 too)
+    assert main(["simulate", "--model", "urdf"]) == 2
+    err = capsys.readouterr().err
+    assert "model: unknown name 'urdf'" in err and "urdf:PATH" in err
+    assert err.count("\n") == 1
 
 
 def test_every_subcommand_has_help():

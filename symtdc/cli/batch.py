@@ -85,13 +85,14 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     res = exp.resolve()
     n, names = res.params.n, res.gains.layout().names
     if args.grid:
-        cases = grid_cases(parse_grid(args.grid), names, n)
+        cases = grid_cases(parse_grid(args.grid), names, n, res.params)
     elif args.cases:
-        cases = csv_cases(args.cases, names, n)
+        cases = csv_cases(args.cases, names, n, res.params)
     else:
         spec = load_monte_carlo(args.monte_carlo)
+        nominal = nominal_values(res.params, res.gains)
         cases = monte_carlo_cases(
-            spec, nominal_values(res.params, res.gains), names, n, args.runs, args.mc_seed
+            spec, nominal, names, n, args.runs, args.mc_seed, params_obj=res.params
         )
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")

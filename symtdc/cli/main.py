@@ -19,6 +19,7 @@ from symtdc.cli.args import add_experiment_arguments, experiment_from_args
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.models.checks import Box
+from symtdc.models.urdf.robots import ROBOT_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
 
@@ -96,14 +97,27 @@ def _parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    chk.add_argument("--model", choices=MODEL_NAMES, default="printed", help="model to check")
+    chk.add_argument(
+        "--model",
+        default="printed",
+        metavar="MODEL",
+        help=f"model to check: {', '.join(MODEL_NAMES)} or urdf:PATH (docs/robots.md)",
+    )
+    chk.add_argument(
+        "--robot",
+        choices=ROBOT_NAMES,
+        default=None,
+        help="check a robot of example-robot-data instead of --model",
+    )
     chk.add_argument(
         "--against",
-        choices=MODEL_NAMES,
         default=None,
-        help="second model for the entry-by-entry comparison",
+        metavar="MODEL",
+        help="second model for the entry-by-entry comparison (same names as --model)",
     )
-    chk.add_argument("--links", type=int, default=2, help="number of links")
+    chk.add_argument(
+        "--links", type=int, default=2, help="number of links (planar; a URDF has its own)"
+    )
     chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
     chk.add_argument("--seed", type=int, default=0, help="sampling seed")
     chk.add_argument("--q-max", type=float, default=Box.q_max, help="box: |q_i| <= Q_MAX (rad)")
@@ -119,7 +133,8 @@ def _parser() -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="NAME=VALUES",
-        help="override an arm parameter (m, l, lc, I, g, Fc, Fv); repeatable",
+        help="override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
+        "payload_m, payload_c, payload_I, g); repeatable",
     )
     chk.add_argument(
         "--json",
@@ -267,10 +282,13 @@ def _print_metrics(result: SimulationResult) -> None:
 
 
 def _model_check(args: argparse.Namespace) -> int:
-    from symtdc.models import build_model
     from symtdc.models.checks import check_report
-    from symtdc.params import ArmParams
+    from symtdc.models.source import ROBOT_PREFIX, check_spec, default_params, load_model
 
+    if args.robot is not None and args.model != "printed":
+        raise SymtdcInputError(f"--robot {args.robot} and --model {args.model}: give one of them")
+    spec = check_spec(ROBOT_PREFIX + args.robot if args.robot else args.model)
+    against = check_spec(args.against) if args.against else None
     if args.samples < 1:
         raise SymtdcInputError(f"--samples: expected a positive integer, got {args.samples}")
     if "printed" in (args.model, args.against) and args.links != 2:
@@ -281,9 +299,16 @@ def _model_check(args: argparse.Namespace) -> int:
         check_output_path("--json", args.json)
     box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
     sets = parse_sets(args.sets or [])
-    params = apply_overrides(sets, params=ArmParams.default(args.links)).params
-    other = build_model(args.against, args.links) if args.against else None
-    report = check_report(build_model(args.model, args.links), params, box, other)
+    planar = spec in MODEL_NAMES
+    model = load_model(spec, args.links if planar else None)
+    params = apply_overrides(sets, params=default_params(model)).params
+    if not planar and args.links != 2:
+        raise SymtdcInputError(f"--links: {spec} has its own {model.n} joints; drop --links")
+    other = other_params = None
+    if against is not None:
+        other = load_model(against, model.n if against in MODEL_NAMES else None)
+        other_params = default_params(other)
+    report = check_report(model, params, box, other, other_params)
     data = report.as_dict()
     if args.json == "-":
         print(json.dumps(data, indent=2))

@@ -203,7 +203,7 @@ def compare_models(
     qs, dqs, _ = box.draw(a.n)
     th_a = params.pack()
     th_b = (params_b or params).pack()
-    if th_b.size != th_a.size:
+    if th_b.size != b.theta_layout.size:
         raise DimensionError(f"params_b: has {(params_b or params).n} links, params {params.n}")
     diffs: list[EntryDifference] = []
     for sym in ("M", "C", "G", "f"):
@@ -274,15 +274,23 @@ class CheckReport:
 
 
 def check_report(
-    model: RobotModel, params: ArmParams, box: Box | None = None, against: RobotModel | None = None
+    model: RobotModel,
+    params: ArmParams,
+    box: Box | None = None,
+    against: RobotModel | None = None,
+    against_params: ArmParams | None = None,
 ) -> CheckReport:
-    """Run :func:`check_properties` on one or two models and :func:`compare_models`."""
+    """Run :func:`check_properties` on one or two models and :func:`compare_models`.
+
+    ``against_params`` are the second model's parameters (default: ``params``; a URDF
+    model and a planar arm have parameters of different layouts).
+    """
     box = box or Box()
     checks = {model.name: check_properties(model, params, box)}
     diffs: list[EntryDifference] = []
     if against is not None:
-        checks[against.name] = check_properties(against, params, box)
-        diffs = compare_models(model, against, params, box)
+        checks[against.name] = check_properties(against, against_params or params, box)
+        diffs = compare_models(model, against, params, box, params_b=against_params)
     return CheckReport(
         model.name, None if against is None else against.name, params, box, checks, diffs
     )

@@ -258,9 +258,8 @@ class ClosedLoop:
         eig = np.linalg.eigvalsh(np.asarray(self.model.M(q0, theta)))
         if eig[0] <= 1e-12 * max(eig[-1], 1e-300):
             raise ParameterError(
-                f"M(q0) is not positive definite (eigenvalues {eig.tolist()}): with these arm "
-                f"parameters (lc={list(params.lc)}, I={list(params.I)}) some link has no inertia "
-                "about its joint"
+                f"M(q0) is not positive definite (eigenvalues {eig.tolist()}): with these "
+                f"parameters ({params.as_dict()}) some link has no inertia about its joint"
             )
         a0 = np.asarray(self.model.fd(q0, dq0, np.zeros(n), theta)).ravel()
         z = self.controller.z0() if z0 is None else np.asarray(z0, dtype=float)

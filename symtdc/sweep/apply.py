@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -21,7 +20,8 @@ from symtdc.sweep.spec import EXTRA_NAMES, Case
 class CaseInputs:
     """Everything that differs between the runs of one sweep."""
 
-    params: ArmParams
+    #: ArmParams, or the UrdfParams of a URDF model
+    params: Any
     gains: Gains
     q0: tuple[float, ...] | None
     dq0: tuple[float, ...] | None
@@ -47,10 +47,16 @@ def _vector(current: Any, value: Any, index: int | None, n: int, name: str) -> t
     return (float(value),) * n
 
 
-def add_payload(params: ArmParams, mass: float) -> ArmParams:
-    """A point mass at the tip of the last link: mass, centre of mass and inertia combine."""
+def add_payload(params: Any, mass: float) -> Any:
+    """A point mass at the tip of the last link: mass, centre of mass and inertia combine.
+
+    On a URDF model (UrdfParams) the mass adds to theta's payload on its frame, at the
+    payload's centre of mass.
+    """
     if mass < 0:
         raise ParameterError(f"sweep payload: must be >= 0 kg, got {mass}")
+    if not isinstance(params, ArmParams):
+        return params.replace(payload_m=params.payload_m + mass)
     n = params.n
     m, lc, inertia, length = params.m[-1], params.lc[-1], params.I[-1], params.l[-1]
     total = m + mass
@@ -66,7 +72,7 @@ def add_payload(params: ArmParams, mass: float) -> ArmParams:
 
 def apply_case(
     case: Case,
-    params: ArmParams,
+    params: Any,
     gains: Gains,
     n: int,
     q0: tuple[float, ...] | None = None,
@@ -88,7 +94,7 @@ def apply_case(
 
 def _apply(
     changes: Mapping[str, Any],
-    params: ArmParams,
+    params: Any,
     gains: Gains,
     n: int,
     q0: tuple[float, ...] | None,
@@ -130,7 +136,7 @@ def _apply(
             extra["noise_std"] = float(value)
         else:  # payload
             extra["payload"] = float(value)
-    new_params: ArmParams = applied.params  # type: ignore[assignment]  # params were given
+    new_params = applied.params
     if extra["payload"]:
         new_params = add_payload(new_params, extra["payload"])
     return CaseInputs(
@@ -145,9 +151,6 @@ def _apply(
     )
 
 
-def nominal_values(params: ArmParams, gains: Gains) -> dict[str, Any]:
+def nominal_values(params: Any, gains: Gains) -> dict[str, Any]:
     """Base value of every name a Monte Carlo ``scale`` can refer to."""
-    return {
-        **{f.name: getattr(params, f.name) for f in dataclasses.fields(params)},
-        **gains.values(),
-    }
+    return {**{k: getattr(params, k) for k in params.sizes()}, **gains.values()}

@@ -57,22 +57,40 @@ class Case:
     changes: Mapping[str, Any]
 
 
-def check_name(name: str, gain_names: Sequence[str], n: int) -> tuple[str, int | None]:
-    """Split ``KP_2`` into (``KP``, 1); check the name exists. Raises UnknownNameError."""
+def param_sizes(params: Any, n: int) -> dict[str, int | None]:
+    """Entries of each model parameter (None: one value); the planar arm's by default."""
+    if params is not None:
+        return params.sizes()
+    return {k: None if k in ARM_SCALARS else n for k in ARM_NAMES}
+
+
+def check_name(
+    name: str, gain_names: Sequence[str], n: int, params: Any = None
+) -> tuple[str, int | None]:
+    """Split ``KP_2`` into (``KP``, 1); check the name exists. Raises UnknownNameError.
+
+    ``params`` (an ArmParams or a URDF model's UrdfParams) names the model parameters;
+    by default those of the planar arm.
+    """
+    sizes = param_sizes(params, n)
     base, index = name, None
     head, _, tail = name.rpartition("_")
     if head and tail.isdigit():
         base, index = head, int(tail) - 1
-    known = set(gain_names) | set(ARM_NAMES) | set(EXTRA_NAMES)
+    known = set(gain_names) | set(sizes) | set(EXTRA_NAMES)
+    if base not in known and index is not None and name in known:
+        base, index = name, None
     if base not in known:
         raise UnknownNameError(
             f"sweep: unknown parameter {name!r}; expected a gain {sorted(gain_names)}, an arm "
-            f"parameter {list(ARM_NAMES)}, one of {list(EXTRA_NAMES)}, or NAME_i for joint i"
+            f"parameter {list(sizes)}, one of {list(EXTRA_NAMES)}, or NAME_i for joint i"
         )
     if index is not None:
-        if base in SCALAR_NAMES or base == "reference":
+        scalar = base in SCALAR_NAMES or (base in sizes and sizes[base] is None)
+        size = sizes.get(base) or n
+        if scalar or base == "reference":
             raise ParameterError(f"sweep: {base!r} has no per-joint entries, got {name!r}")
-        if not 0 <= index < n:
+        if not 0 <= index < size:
             raise ParameterError(f"sweep: {name!r} names joint {index + 1}, the arm has {n}")
     return base, index
 
@@ -87,12 +105,14 @@ def _number(name: str, text: object) -> float:
     return x
 
 
-def grid_cases(grid: Mapping[str, Sequence[Any]], gain_names: Sequence[str], n: int) -> list[Case]:
+def grid_cases(
+    grid: Mapping[str, Sequence[Any]], gain_names: Sequence[str], n: int, params: Any = None
+) -> list[Case]:
     """Every combination of the grid's values (first name varies slowest)."""
     if not grid:
         raise ParameterError("sweep: the grid is empty; give at least one NAME=V1,V2,...")
     for name, values in grid.items():
-        check_name(name, gain_names, n)
+        check_name(name, gain_names, n, params)
         if len(values) == 0:
             raise ParameterError(f"sweep: grid {name!r} has no values")
     names = list(grid)
@@ -116,7 +136,9 @@ def parse_grid(texts: Sequence[str]) -> dict[str, list[float]]:
     return grid
 
 
-def csv_cases(path: str | Path, gain_names: Sequence[str], n: int) -> list[Case]:
+def csv_cases(
+    path: str | Path, gain_names: Sequence[str], n: int, params: Any = None
+) -> list[Case]:
     """One case per row; columns are names (``case`` optional, the case id)."""
     path = Path(path)
     try:
@@ -134,7 +156,7 @@ def csv_cases(path: str | Path, gain_names: Sequence[str], n: int) -> list[Case]
     for c in cols:
         if c is None:
             raise ParameterError(f"--cases: {path} has a row with more fields than the header")
-        check_name(c, gain_names, n)
+        check_name(c, gain_names, n, params)
     cases = []
     for i, row in enumerate(rows):
         cid = int(_number("case", row["case"])) if row.get("case") not in (None, "") else i
@@ -180,11 +202,13 @@ def monte_carlo_cases(
     n: int,
     runs: int | None = None,
     seed: int | None = None,
+    params_obj: Any = None,
 ) -> list[Case]:
     """Cases drawn from a Monte Carlo spec (module docstring); deterministic in the seed.
 
     ``nominal`` maps every name to its base value (tuple per joint or float), for
-    ``scale`` entries.
+    ``scale`` entries; ``params_obj`` names the model parameters (default: the planar
+    arm's, :func:`check_name`).
     """
     runs = int(spec.get("runs", 0) if runs is None else runs)
     if runs < 1:
@@ -196,13 +220,17 @@ def monte_carlo_cases(
     rng = np.random.default_rng(seed)
     columns: dict[str, np.ndarray] = {}
     for name, d in params.items():
-        base, index = check_name(name, gain_names, n)
+        base, index = check_name(name, gain_names, n, params_obj)
         if base == "reference":
             raise ParameterError("monte carlo: 'reference' cannot be drawn; use --cases")
         if not isinstance(d, Mapping):
             raise ParameterError(f"monte carlo {name}: expected a distribution object, got {d!r}")
-        per_joint = index is None and base not in SCALAR_NAMES
-        draws = _draw(rng, name, d, runs * (n if per_joint else 1)).reshape(runs, -1)
+        sizes = param_sizes(params_obj, n)
+        if index is not None or base in SCALAR_NAMES or (base in sizes and sizes[base] is None):
+            count = 1
+        else:
+            count = sizes.get(base) or n
+        draws = _draw(rng, name, d, runs * count).reshape(runs, -1)
         if "scale" in d:
             if base not in nominal or nominal[base] is None:
                 raise ParameterError(f"monte carlo {name}: has no nominal value to scale")

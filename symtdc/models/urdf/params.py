@@ -28,6 +28,8 @@ from symtdc.layout import Field, Layout
 
 #: names of theta for a URDF model, in order (sizes in :func:`urdf_layout`)
 URDF_THETA_FIELDS: tuple[str, ...] = ("Fc", "Fv", "payload_m", "payload_c", "payload_I", "g")
+#: blocks of one value
+URDF_SCALARS: frozenset[str] = frozenset({"payload_m", "g"})
 
 
 def urdf_layout(n: int) -> Layout:
@@ -97,6 +99,18 @@ class UrdfParams:
         """Unpack a flat theta of :func:`urdf_layout`."""
         blocks = urdf_layout(n).unpack(np.asarray(theta, dtype=float))
         return cls(n, {k: tuple(np.ravel(v)) for k, v in blocks.items()})
+
+    def __getattr__(self, name: str) -> object:
+        # blocks read as attributes, like ArmParams (scalars as floats)
+        values = self.__dict__.get("values", {})
+        if name in values:
+            return values[name][0] if name in URDF_SCALARS else values[name]
+        raise AttributeError(f"'UrdfParams' object has no attribute {name!r}")
+
+    def sizes(self) -> dict[str, int | None]:
+        """Entries of each block by name; None for one value (payload_m, g)."""
+        lay = urdf_layout(self.n)
+        return {k: None if k in URDF_SCALARS else lay.field(k).size for k in lay.names}
 
     def pack(self) -> np.ndarray:
         """Flat theta."""
