@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -52,12 +53,16 @@ class PilSettings:
     substeps
         RK4 steps per sample of the plant.
     model_params
-        Arm parameters; the paper's arm for n = 2 by default.
+        Model parameters (ArmParams, or a URDF model's UrdfParams); the paper's arm for
+        n = 2 by default.
+    reference
+        Desired trajectory; q_d = sin(2 pi t) on every joint by default.
     """
 
     time: float = 10.0
     substeps: int = 4
-    model_params: ArmParams | None = None
+    model_params: Any = None
+    reference: Reference | None = None
 
 
 @dataclass(frozen=True)
@@ -284,7 +289,7 @@ def build_pil(
     settings = settings or PilSettings()
     c = export.controller
     params = settings.model_params or ArmParams.default(c.n)
-    reference = reference or Reference.sine(c.n)
+    reference = reference or settings.reference or Reference.sine(c.n)
     sim = _sim_settings(settings, c.h)
     loop = build_closed_loop(c, model, reference, sim)
     s0 = loop.initial_state(params)
@@ -315,7 +320,7 @@ def simulation_metrics(
     params = settings.model_params or ArmParams.default(c.n)
     sim = _sim_settings(settings, c.h)
     try:
-        result = host_simulate(c, model, params, sim)
+        result = host_simulate(c, model, params, sim, settings.reference)
         diverged = False
     except DivergenceError as exc:
         result, diverged = exc.result, True

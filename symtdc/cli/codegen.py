@@ -71,6 +71,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--model", choices=MODEL_NAMES, default="printed", help="plant for PIL and recordings"
     )
+    from symtdc.models.urdf.robots import ROBOT_NAMES
+
+    p.add_argument(
+        "--robot",
+        choices=ROBOT_NAMES,
+        default=None,
+        help="export for a robot of example-robot-data: its n, its scenario's gains, and "
+        "its model, parameters and reference as the plant of --verify and --pil "
+        "(docs/robots.md)",
+    )
     p.add_argument(
         "--samples", type=int, default=1000, help="steps of the recorded trajectory (--verify)"
     )
@@ -177,9 +187,8 @@ def _export(args: argparse.Namespace) -> int:
         need_qemu=args.pil or (args.verify and arm),
     )
     from symtdc.codegen.export import export_controller
-    from symtdc.controllers import build_controller
 
-    controller = build_controller(args.controller)
+    controller, args.plant = _controller_and_plant(args)
     if args.pil:
         from symtdc.simulation import SimSettings
 
@@ -201,6 +210,26 @@ def _export(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(summary, indent=2, default=str) + "\n")
         print(f"wrote {args.json}")
     return EXIT_FAILED if status else EXIT_OK
+
+
+def _controller_and_plant(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """The controller to export and the plant of --verify/--pil (model, params, reference)."""
+    if args.robot is None:
+        from symtdc.controllers import build_controller
+        from symtdc.models import build_model
+
+        controller = build_controller(args.controller)
+        return controller, {"model": lambda: build_model(args.model, controller.n)}
+    if args.model != "printed":
+        from symtdc.errors import ParameterError
+
+        raise ParameterError(f"--robot {args.robot} and --model {args.model}: give one of them")
+    from symtdc.experiment import Experiment
+
+    exp = Experiment(controller=args.controller, robot=args.robot)
+    controller, model, res = exp.build()
+    plant = {"model": lambda: model, "params": res.params, "reference": res.reference}
+    return controller, plant
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> int:
@@ -247,10 +276,15 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
     from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
-    from symtdc.models import build_model
 
-    model = build_model(args.model, export.controller.n)
-    rec = record(export.controller, model, samples=args.samples)
+    plant = args.plant
+    rec = record(
+        export.controller,
+        plant["model"](),
+        plant.get("params"),
+        samples=args.samples,
+        reference=plant.get("reference"),
+    )
     report = verify_host(export, rec, seed=args.seed, build_dir=export.directory / "build")
     print("\n".join(report.lines()))
     summary["verify"] = {"ok": report.ok, "trajectory_steps": rec.samples}
@@ -277,10 +311,12 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
 
 def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
     from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
-    from symtdc.models import build_model
 
-    model = build_model(args.model, export.controller.n)
-    result = run_pil(export, model, export.directory / "build-pil", PilSettings(time=args.pil_time))
+    plant = args.plant
+    settings = PilSettings(
+        time=args.pil_time, model_params=plant.get("params"), reference=plant.get("reference")
+    )
+    result = run_pil(export, plant["model"](), export.directory / "build-pil", settings)
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
         f"{result.mcu.samples} samples, "
