@@ -70,6 +70,9 @@ class FootprintRow:
     step_ops: int
     double_symbols: list[str]
     libm: list[str]
+    #: the robot of example-robot-data the controller was built for ("" for the paper's arm)
+    robot: str = ""
+    n: int = 2
 
 
 def measure(
@@ -79,14 +82,26 @@ def measure(
     samples: int = 200,
     model: str = "printed",
     opt: tuple[str, ...] = flags.OPT,
+    robot: str | None = None,
 ) -> FootprintRow:
-    """Export, build and run one controller in one build, and measure it."""
-    controller = build_controller(name)
+    """Export, build and run one controller in one build, and measure it.
+
+    With ``robot``, the controller is built for that robot of example-robot-data (its n
+    and its scenario's gains) and the recorded sequence comes from its closed loop.
+    """
+    if robot is None:
+        controller = build_controller(name)
+        rec_model, params, reference = build_model(model), None, None
+    else:
+        from symtdc.experiment import Experiment
+
+        controller, rec_model, res = Experiment(controller=name, robot=robot).build()
+        params, reference = res.params, res.reference
     export = export_controller(controller, workdir / "src", options)
     obj = compile_controller(
         export.c_sources, workdir / "obj", export.prefix, options.is_float, opt
     )
-    rec = record(controller, build_model(model), samples=samples)
+    rec = record(controller, rec_model, params, samples=samples, reference=reference)
     rep = replay(export, rec, workdir / "replay", opt)
     ins = rep.instructions()
     k = export.kernel
@@ -117,6 +132,8 @@ def measure(
         step_ops=op_count(controller.step).arithmetic,
         double_symbols=double_symbols(obj.undefined),
         libm=sorted(s for s in obj.undefined if s not in ("memcpy", "memset")),
+        robot=robot or "",
+        n=controller.n,
     )
 
 
@@ -132,8 +149,10 @@ def footprint_report(
     samples: int = 200,
     opt: tuple[str, ...] = flags.OPT,
     progress: Callable[[str], None] | None = None,
+    robot: str | None = None,
 ) -> list[FootprintRow]:
-    """Measure every controller (the registry by default) in the four builds."""
+    """Measure every controller (the registry by default) in the four builds (for a
+    robot of example-robot-data with ``robot``)."""
     check_tools()
     rows = []
     say = progress or (lambda _m: None)
@@ -143,7 +162,7 @@ def footprint_report(
                 options = ExportOptions(real=real, bake_gains=bake)  # type: ignore[arg-type]
                 say(f"measuring {name} {options.tag()}")
                 with tempfile.TemporaryDirectory(prefix="symtdc-fp-") as tmp:
-                    rows.append(measure(name, options, Path(tmp), samples, opt=opt))
+                    rows.append(measure(name, options, Path(tmp), samples, opt=opt, robot=robot))
     return rows
 
 
@@ -152,6 +171,8 @@ def targets(rows: Sequence[FootprintRow]) -> list[dict[str, Any]]:
     out = []
     for row in rows:
         if (row.controller, row.real, row.gains) != (TARGET_CONTROLLER, "float", "runtime"):
+            continue
+        if row.robot:  # the targets are the paper's arm's
             continue
         for key, value in (
             ("instructions", row.instructions_max),
@@ -205,7 +226,7 @@ def to_markdown(rows: Sequence[FootprintRow], opt: tuple[str, ...] = flags.OPT) 
     ]
     for r in rows:
         cells = [
-            r.controller,
+            r.controller + (f" ({r.robot}, n = {r.n})" if r.robot else ""),
             r.real,
             r.gains,
             r.text,

@@ -108,6 +108,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--samples", dest="report_samples", type=int, default=200, help="steps replayed"
     )
     rep.add_argument("--opt", choices=OPT_LEVELS, default="O2", help="gcc optimization level")
+    rep.add_argument(
+        "--robot",
+        dest="report_robot",
+        choices=ROBOT_NAMES,
+        default=None,
+        help="build the controllers for this robot (its n and scenario gains)",
+    )
     rep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
 
@@ -362,7 +369,7 @@ def _report(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(msg, file=sys.stderr)
 
-    rows = footprint_report(names, args.report_samples, opt, progress=say)
+    rows = footprint_report(names, args.report_samples, opt, progress=say, robot=args.report_robot)
     write_report(rows, args.report_markdown, args.report_json, opt)
     print(to_markdown(rows, opt), end="")
     for label, path in (("markdown", args.report_markdown), ("JSON", args.report_json)):

@@ -227,9 +227,20 @@ def _simulate(args: argparse.Namespace) -> int:
 
     say(
         f"building {exp.controller} ({resolved.velocity} velocity, {exp.measurement}) and "
-        f"model '{exp.model}' (n={resolved.params.n})"
+        f"model '{resolved.model_spec}' (n={resolved.params.n})"
     )
     status = EXIT_OK
+    if resolved.model is not None and "Mbar" in resolved.gains.layout().names:
+        from symtdc.models.urdf.scenario import lemma2_line, lemma2_on
+
+        bounds = lemma2_on(
+            resolved.model,
+            resolved.reference,
+            resolved.settings.time,
+            resolved.gains.values()["Mbar"],
+            resolved.params.pack(),
+        )
+        print(lemma2_line(bounds))
     try:
         result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
@@ -291,7 +302,7 @@ def _model_check(args: argparse.Namespace) -> int:
     against = check_spec(args.against) if args.against else None
     if args.samples < 1:
         raise SymtdcInputError(f"--samples: expected a positive integer, got {args.samples}")
-    if "printed" in (args.model, args.against) and args.links != 2:
+    if "printed" in (spec, against) and args.links != 2:
         raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
     if args.seed < 0:
         raise SymtdcInputError(f"--seed: expected an integer >= 0, got {args.seed}")

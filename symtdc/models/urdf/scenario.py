@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtdc.models.base import RobotModel
+from symtdc.reference import Reference
 
 PERIOD = 5.0
 BAND = 1.0
@@ -79,7 +80,12 @@ def band(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     width = np.full(n, BAND)
     centre[finite] = 0.5 * (lo[finite] + hi[finite])
     width[finite] = np.minimum(BAND, 0.5 * (hi[finite] - lo[finite]))
-    return centre - width / 2, width
+
+    # 6 significant digits, the same numbers in the reference text and the samples
+    def r6(x: np.ndarray) -> np.ndarray:
+        return np.array([float(f"{v:.6g}") for v in x])
+
+    return r6(centre - width / 2), r6(width)
 
 
 def reference_text(model: RobotModel) -> str:
@@ -139,3 +145,24 @@ def scenario(model: RobotModel, Mbar: tuple[float, ...]) -> Scenario:
         KD=(2 * OMEGA,) * n,
         lemma2=lemma2_range(Ms, np.asarray(Mbar, dtype=float)),
     )
+
+
+def lemma2_on(
+    model: RobotModel,
+    reference: Reference,
+    time: float,
+    Mbar: np.ndarray,
+    theta: np.ndarray,
+    samples: int = CHECK_SAMPLES,
+) -> tuple[float, float]:
+    """(min, max) of ‖I − M(q_d(t))⁻¹ M̄‖₂ over ``samples`` times of [0, time]."""
+    t = np.linspace(0.0, float(time), samples)
+    Q = np.asarray(reference.fn.map(samples)(t)[0])
+    return lemma2_range(inertia_samples(model, Q, theta), np.asarray(Mbar, dtype=float))
+
+
+def lemma2_line(bounds: tuple[float, float]) -> str:
+    """One line reporting the Lemma 2 check."""
+    lo, hi = bounds
+    verdict = "holds" if hi < 1.0 else "FAILS (max >= 1)"
+    return f"Lemma 2 on the reference: ||I - M(q)^-1 Mbar||_2 in [{lo:.4f}, {hi:.4f}]: {verdict}"
