@@ -180,7 +180,7 @@ def plant_and_reference(
 ) -> tuple[KernelSource, KernelSource]:
     """Generate the plant and reference kernels in the export's real type and math."""
     c = export.controller
-    plant = plant_step(model, c.h, IntegratorOptions("rk", substeps))
+    plant = plant_step(model, c.h, IntegratorOptions("rk", substeps), inline=True)
     pk = kernel_function(plant, "pil_plant", {"theta": params.pack()})
     rk = kernel_function(reference.fn, "pil_reference")
     real, math = export.options.real, export.options.math

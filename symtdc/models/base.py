@@ -71,6 +71,12 @@ class RobotModel:
         Names and limits of the joints where the model has them (URDF models).
     source
         Where the model came from (a file path), or None.
+    fd_call
+        The same forward dynamics as ``fd`` but kept as one call node in the expression
+        graphs that use it (CasADi ``never_inline``), or None. The RK4 plant of a URDF
+        model calls it 16 times per sample; generated C then holds fd once instead of 16
+        inlined copies, which cuts gcc's time on the Panda's closed-loop step from ~37 s
+        to ~5 s at the same run time (docs/robots.md).
     """
 
     name: str
@@ -90,6 +96,7 @@ class RobotModel:
     joint_names: tuple[str, ...] = ()
     limits: JointLimits | None = None
     source: str | None = None
+    fd_call: ca.Function | None = None
 
     @property
     def theta_layout(self) -> Layout:

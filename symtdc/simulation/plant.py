@@ -62,8 +62,14 @@ class IntegratorOptions:
         v.scalar("reltol", self.reltol, sign="positive")
 
 
-def plant_step(model: RobotModel, h: float, opts: IntegratorOptions) -> ca.Function:
-    """The interval map ``(x, tau, theta) -> (x_next, ddq_end)`` over one sample h."""
+def plant_step(
+    model: RobotModel, h: float, opts: IntegratorOptions, *, inline: bool = False
+) -> ca.Function:
+    """The interval map ``(x, tau, theta) -> (x_next, ddq_end)`` over one sample h.
+
+    With ``rk``, a model's ``fd_call`` (URDF models) stays one call node per evaluation
+    unless ``inline`` (the PIL program needs one flat kernel without work arrays).
+    """
     h = v.scalar("h", h, sign="positive")
     if opts.name != "rk" and model.friction == "sign":
         raise ParameterError(
@@ -74,7 +80,12 @@ def plant_step(model: RobotModel, h: float, opts: IntegratorOptions) -> ca.Funct
     x = ca.SX.sym("x", 2 * n)
     u = ca.SX.sym("u", n + model.theta_layout.size)  # [tau; theta]
     tau, theta = u[:n], u[n:]
-    ode = ca.vertcat(x[n:], model.fd(x[:n], x[n:], tau, theta))
+    fd = (
+        model.fd_call
+        if (model.fd_call is not None and opts.name == "rk" and not inline)
+        else model.fd
+    )
+    ode = ca.vertcat(x[n:], fd(x[:n], x[n:], tau, theta))
     dae = {"x": x, "p": u, "ode": ode}
     if opts.name == "rk":
         integ = ca.integrator(
@@ -98,7 +109,7 @@ def plant_step(model: RobotModel, h: float, opts: IntegratorOptions) -> ca.Funct
     T = ca.MX.sym("tau", n)
     TH = ca.MX.sym("theta", model.theta_layout.size)
     xf = integ(x0=X, p=ca.vertcat(T, TH))["xf"]
-    a_end = model.fd(xf[:n], xf[n:], T, TH)
+    a_end = fd(xf[:n], xf[n:], T, TH)
     fn = ca.Function(
         "plant_step", [X, T, TH], [xf, a_end], ["x", "tau", "theta"], ["x_next", "ddq_end"]
     )

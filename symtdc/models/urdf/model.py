@@ -86,6 +86,7 @@ def build_tree_model(
         },
     ).pack()
     js = tree.joints
+    fd_args = [q, dq, tau, theta], [ca.cse(ddq_fd)], ["q", "dq", "tau", "theta"], ["ddq"]
     return RobotModel(
         name=name,
         n=n,
@@ -95,9 +96,8 @@ def build_tree_model(
         C=ca.Function(pre + "C", [q, dq, theta], [C], ["q", "dq", "theta"], ["C"]),
         G=ca.Function(pre + "G", [q, theta], [ca.cse(G)], ["q", "theta"], ["G"]),
         f=ca.Function(pre + "f", [dq, theta], [f], ["dq", "theta"], ["f"]),
-        fd=ca.Function(
-            pre + "fd", [q, dq, tau, theta], [ca.cse(ddq_fd)], ["q", "dq", "tau", "theta"], ["ddq"]
-        ),
+        fd=ca.Function(pre + "fd", *fd_args),
+        fd_call=ca.Function(pre + "fd_call", *fd_args, {"never_inline": True}),
         id=ca.Function(
             pre + "id", [q, dq, ddq, theta], [ca.cse(tau_id)], ["q", "dq", "ddq", "theta"], ["tau"]
         ),

@@ -23,6 +23,7 @@ The rule (docs/robots.md, docs/choices.md):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,8 +128,15 @@ def design_mbar(model: RobotModel, theta: np.ndarray | None = None) -> np.ndarra
     d = cp.Variable(model.n, nonneg=True)
     r = cp.Variable()
     cons = [cp.sigma_max(np.eye(model.n) - np.linalg.inv(M) @ cp.diag(d)) <= r for M in Ms]
-    cp.Problem(cp.Minimize(r), cons).solve(solver="CLARABEL")
-    return np.array([float(f"{0.5 * x:.3g}") for x in d.value])
+    with warnings.catch_warnings():  # "may be inaccurate": the bound is rechecked below
+        warnings.simplefilter("ignore", UserWarning)
+        cp.Problem(cp.Minimize(r), cons).solve(solver="CLARABEL")
+    best = None if d.value is None else np.maximum(np.asarray(d.value, dtype=float), 0.0)
+    if best is None or not lemma2_range(Ms, best)[1] < 1.0:
+        # the solver's answer is not trusted: fall back to the scalar lambda_min(M) I,
+        # which meets the bound on every sample (module docstring)
+        best = np.full(model.n, min(np.linalg.eigvalsh(M)[0] for M in Ms))
+    return np.array([float(f"{0.5 * x:.3g}") for x in best])
 
 
 def scenario(model: RobotModel, Mbar: tuple[float, ...]) -> Scenario:
