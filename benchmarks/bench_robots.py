@@ -113,11 +113,15 @@ def chain_cost(ns: list[int]) -> dict[str, object]:
                  "fd_arithmetic": op_count(m.fd).arithmetic,
                  "M_instructions": m.M.n_instructions(), "id_instructions": m.id.n_instructions()}
             )  # fmt: skip
-    x = np.log([r["n"] for r in rows])
-    y = np.log([r["fd_instructions"] for r in rows])
-    slope = float(np.polyfit(x, y, 1)[0])
+    n = np.array([r["n"] for r in rows], dtype=float)
+    ops = np.array([r["fd_instructions"] for r in rows], dtype=float)
+    big = n >= 6  # past the first links, whose zero velocity and gravity-only base fold
+    slope = float(np.polyfit(np.log(n[big]), np.log(ops[big]), 1)[0])
+    a, b = np.polyfit(n[big], ops[big], 1)
+    resid = float(np.max(np.abs(a * n[big] + b - ops[big]) / ops[big]))
     per_link = [r["fd_instructions"] / r["n"] for r in rows]
-    return {"rows": rows, "fd_exponent": slope, "fd_per_link": per_link}
+    return {"rows": rows, "fd_exponent": slope, "fd_per_link": per_link,
+            "fd_line": [float(a), float(b)], "fd_line_residual": resid}  # fmt: skip
 
 
 def panda_loop(cache: str) -> dict[str, float]:
@@ -185,7 +189,12 @@ def main() -> None:
             f"  {row['n']:>3}{row['fd_instructions']:>10}{row['fd_arithmetic']:>10}"
             f"{per:>10.1f}{row['M_instructions']:>9}"
         )
-    print(f"  fitted exponent of fd instructions in n: {cost['fd_exponent']:.3f} (target 1)")
+    a, b = cost["fd_line"]  # type: ignore[misc]
+    print(
+        f"  n >= 6: fd instructions = {a:.1f} n {b:+.0f} (worst residual "
+        f"{100 * cost['fd_line_residual']:.2f} %); log-log exponent {cost['fd_exponent']:.3f} "
+        "(target: linear)"
+    )
     with tempfile.TemporaryDirectory(prefix="symtdc-bench-") as cache:
         p = panda_loop(cache)
     out["panda"] = p
