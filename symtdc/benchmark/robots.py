@@ -12,7 +12,7 @@
 4. The compiled 10 s Panda run (10,000 samples x RK4 x 4 = 160,000 fd evaluations)
    against the same number of ``pin.aba`` calls from a Python loop (target <= 0.25).
 
-    python benchmarks/bench_robots.py [--states 1000] [--json out/bench_robots.json]
+    python -m symtdc.benchmark.robots [--states 1000] [--json out/bench_robots.json]
 
 Needs the robots extra (pip install '.[robots]') and gcc.
 """
@@ -25,14 +25,20 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
-import pinocchio as pin
 
-from symtdc.codegen.kernel import op_count
-from symtdc.models.urdf import load_pinocchio, load_urdf
+from symtdc.models.urdf import import_pinocchio, load_pinocchio, load_urdf
 from symtdc.models.urdf.robots import ROBOTS, load_robot, robot_urdf
 
 AXES = ("0 0 1", "0 1 0", "1 0 0")
+#: instructions that are not arithmetic (the core does not import symtdc.codegen's count)
+_NOT_ARITHMETIC = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
+
+
+def arithmetic(fn: ca.Function) -> int:
+    """Instructions of an SX Function that compute something (no inputs, outputs, constants)."""
+    return sum(fn.instruction_id(k) not in _NOT_ARITHMETIC for k in range(fn.n_instructions()))
 
 
 def chain_urdf(n: int) -> str:
@@ -63,6 +69,7 @@ def _pin_q(pm, q):
 
 def agreement(name: str, states: int) -> dict[str, float]:
     """Worst relative disagreement of each algorithm over ``states`` random states."""
+    pin = import_pinocchio()
     r = ROBOTS[name]
     model = load_robot(name)
     pm = load_pinocchio(robot_urdf(name), r.locked, r.q_locked or None)
@@ -110,7 +117,7 @@ def chain_cost(ns: list[int]) -> dict[str, object]:
             m = load_urdf(path)
             rows.append(
                 {"n": n, "fd_instructions": m.fd.n_instructions(),
-                 "fd_arithmetic": op_count(m.fd).arithmetic,
+                 "fd_arithmetic": arithmetic(m.fd),
                  "M_instructions": m.M.n_instructions(), "id_instructions": m.id.n_instructions()}
             )  # fmt: skip
     n = np.array([r["n"] for r in rows], dtype=float)
@@ -143,6 +150,7 @@ def panda_loop(cache: str) -> dict[str, float]:
         runs.append(time.perf_counter() - t0)
     assert np.isfinite(np.asarray(S)).all()
     evals = U.shape[1] * res.settings.integrator.substeps * 4  # RK4: 4 stages
+    pin = import_pinocchio()
     r = ROBOTS["panda"]
     pm = load_pinocchio(robot_urdf("panda"), r.locked, r.q_locked)
     pd = pm.createData()
@@ -155,7 +163,7 @@ def panda_loop(cache: str) -> dict[str, float]:
     run = float(np.median(runs))
     return {
         "fd_instructions": model.fd.n_instructions(),
-        "fd_arithmetic": op_count(model.fd).arithmetic,
+        "fd_arithmetic": arithmetic(model.fd),
         "step_instructions": loop.step.n_instructions(),
         "build_s": build,
         "compile_s": compiled.seconds,
