@@ -345,10 +345,7 @@ class Experiment:
         gcls = gains_class(self.controller, velocity)
         gains: Gains = gcls.default(n)
         if scen is not None:
-            names = gains.layout().names
-            gains = gains.replace(
-                Mbar=scen.Mbar, **({"KP": scen.KP, "KD": scen.KD} if "KP" in names else {})
-            )
+            gains = gains.replace(**scen.gains_for(gains.layout().names))
         if self.observer_gains is not None:
             if velocity != "observer":
                 raise ParameterError(
@@ -409,7 +406,7 @@ class Experiment:
             warm_start=self.warm_start,
             velocity=res.velocity,
             observer=res.observer,
-            model=self.model,
+            model=res.model_spec,
             **extra,
         )
         model = res.model or load_model(

@@ -3,8 +3,9 @@
     tau = K_P (q_d − q) + K_D (q̇_d − q̇) + Ḡ(q)
 
 Ḡ(q) is the gravity torque of the nominal model (``options.model``, by default
-``printed`` for n = 2 and ``lagrange`` otherwise) at the nominal arm parameters
-:meth:`symtdc.params.ArmParams.default`, baked into the step as constants: like the
+``printed`` for n = 2 and ``lagrange`` otherwise; a URDF model by its name, e.g.
+``robot:panda``) at its nominal parameters (:meth:`symtdc.params.ArmParams.default`, or
+a URDF's own theta), baked into the step as constants: like the
 observer's F = ``model``, it is what the controller believes, not the simulated plant (a
 ``--set m1=...`` changes the plant only). Unlike the TDC family, K_P and K_D are torques
 per error (N m/rad, N m s/rad), not rates, and there is no time delay estimate.
@@ -27,8 +28,7 @@ from symtdc import _validate as v
 from symtdc.controllers.base import Controller, Gains, make_controller
 from symtdc.controllers.options import BuildOptions
 from symtdc.controllers.tde import TDEFrontEnd
-from symtdc.models import build_model
-from symtdc.params import ArmParams
+from symtdc.models.source import default_params, load_model
 
 Vector = tuple[float, ...]
 
@@ -72,8 +72,8 @@ def build(options: BuildOptions, gains: Gains) -> Controller:
         n, options.h, options.delay_steps, options.measurement, options.warm_start,
         velocity=True, acceleration=False,
     )  # fmt: skip
-    model = build_model(options.nominal_model, n)
-    theta = ca.DM(ArmParams.default(n).pack())
+    model = load_model(options.nominal_model, n)
+    theta = ca.DM(default_params(model).pack())
 
     def law(z, y, r, p):  # type: ignore[no-untyped-def]
         sig = front.signals(z, y)

@@ -17,7 +17,9 @@ The rule (docs/robots.md, docs/choices.md):
   ``Robot.Mbar`` in :data:`symtdc.models.urdf.robots.ROBOTS` holds the result and a
   test recomputes it.
 * **K_P, K_D.** Critically damped error dynamics (5) at ω = 10 rad/s: K_P = ω²,
-  K_D = 2ω on every joint.
+  K_D = 2ω on every joint (tdc; the other TDC laws keep their defaults). For a law
+  without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
+  diagonal of M(q_d(0)), K_P = ω² M_ii, K_D = 2ω M_ii.
 * **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported.
 """
 
@@ -52,6 +54,8 @@ class Scenario:
         Horizon (s): two periods.
     Mbar, KP, KD
         Diagonals of the TDC gains.
+    Mdiag
+        Diagonal of M(q0), for gains in torque units.
     lemma2
         (min, max) of ‖I − M(q)⁻¹ M̄‖₂ over the reference; Lemma 2 needs max < 1.
     """
@@ -63,6 +67,21 @@ class Scenario:
     KP: tuple[float, ...]
     KD: tuple[float, ...]
     lemma2: tuple[float, float]
+    Mdiag: tuple[float, ...] = ()
+
+    def gains_for(self, names: tuple[str, ...]) -> dict[str, tuple[float, ...]]:
+        """The scenario's values for a gains class with these field names (docstring rule)."""
+        if "Mbar" in names:
+            out = {"Mbar": self.Mbar}
+            if "KP" in names and "KD" in names:
+                out.update(KP=self.KP, KD=self.KD)
+            return out
+        if "KP" in names and "KD" in names:  # torque units (N m/rad)
+            return {
+                "KP": tuple(OMEGA**2 * m for m in self.Mdiag),
+                "KD": tuple(2 * OMEGA * m for m in self.Mdiag),
+            }
+        return {}
 
     @property
     def lemma2_holds(self) -> bool:
@@ -152,6 +171,7 @@ def scenario(model: RobotModel, Mbar: tuple[float, ...]) -> Scenario:
         KP=(OMEGA**2,) * n,
         KD=(2 * OMEGA,) * n,
         lemma2=lemma2_range(Ms, np.asarray(Mbar, dtype=float)),
+        Mdiag=tuple(float(x) for x in np.diag(Ms[0])),
     )
 
 
