@@ -76,7 +76,7 @@ class RobotModel:
         graphs that use it (CasADi ``never_inline``), or None. The RK4 plant of a URDF
         model calls it 16 times per sample; generated C then holds fd once instead of 16
         inlined copies, which cuts gcc's time on the Panda's closed-loop step from ~37 s
-        to ~5 s at the same run time (docs/robots.md).
+        to ~3–5 s at the same run time (docs/robots.md).
     """
 
     name: str
