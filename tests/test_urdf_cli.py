@@ -134,8 +134,6 @@ def test_sweep_monte_carlo_payload_and_friction(elsewhere, capsys):
 @pytest.mark.parametrize("n", [6, 7])
 def test_lmi_check_and_design_for_robot_sizes(n, elsewhere, capsys):
     assert main(["lmi", "check", "--links", str(n)]) in (0, 3)
-    argv = ["lmi", "design", "--links", str(n), "--set", "k2=0.01", "--T-grid", "1,10,30",
-            "--json", "obs.json"]  # fmt: skip
-    assert main(argv) == 0
+    assert main(["lmi", "design", "--links", str(n), "--json", "obs.json"]) == 0
     gains = json.loads((elsewhere / "obs.json").read_text())["gains"]
     assert len(gains["T"]) == n
