@@ -19,7 +19,9 @@ when it does not contract at this dt, a second certificate is solved for (max λ
 
 - S = X − Y Z⁻¹ Yᵀ for M = [[X, Y], [Yᵀ, Z]] (Z < 0), so V(Φ1 e + dt B ΔF) − V(e) <= eᵀ S e
   for every admissible ΔF; κ = 1 − λmin(−P^−½ S P^−½), λ_d = λmin(−S).
-- M < 0: λmax(M) < −EIG_RTOL · scale(M), scale = ‖Φ1‖² ‖P‖ + ‖P‖ + τ (C̄² + 1).
+- M < 0: λmax(D M D) < −EIG_RTOL · scale, D = diag{I, I/dt} (a congruence: same
+  definiteness and S, but the ΔF block P2 − ν I, ν = τ/dt², is of the order of P where M's
+  own is O(dt²)), scale = ‖Φ1‖² ‖P‖ + ‖P‖ + ν (dt² C̄² + 1).
 - The largest h of the certificate (P and σ' = τ/dt fixed): M = dt (M1 + σ' N + dt M2) with
   M1 = [[P A + Aᵀ P, P B], [Bᵀ P, 0]], N = diag{C̄² E2, −I}, M2 = [A B]ᵀ P [A B] ⪰ 0, so
   M < 0 iff dt < 1 / λmax((−(M1 + σ' N))^−½ M2 (−(M1 + σ' N))^−½), an interval in h.
@@ -73,7 +75,7 @@ class SampledVerification:
     holds
         M < 0 within tolerance and P > 0.
     lambda_max_M, M_scale
-        λmax(M) and the scale of the test.
+        λmax(D M D) (module docstring) and the scale of the test.
     kappa, kappa_sample
         V(Φ1 e + dt B ΔF) <= κ V(e) per substep; κ^substeps per sample.
     lambda_d
@@ -156,9 +158,16 @@ def verify_sampled(
     p_ok = bool(p.min() > 0 and p.max() / p.min() <= P_COND_MAX)
     M = m_matrix(data, P, tau, dt)
     M = 0.5 * (M + M.T)
-    lam = float(np.linalg.eigvalsh(M).max())
+    # the test runs on D M D (module docstring): M's f block is O(dt^2)
+    nu = tau / dt**2
+    if M.shape[0] > n2:
+        d = np.r_[np.ones(n2), np.full(M.shape[0] - n2, 1 / dt)]
+        Ms = d[:, None] * M * d[None, :]
+    else:
+        Ms = M
+    lam = float(np.linalg.eigvalsh(Ms).max())
     Phi = step_matrix(data.A(), dt)
-    scale = float(np.linalg.norm(Phi, 2) ** 2 * p.max() + p.max() + tau * (data.C**2 + 1))
+    scale = float(np.linalg.norm(Phi, 2) ** 2 * p.max() + p.max() + nu * (dt**2 * data.C**2 + 1))
     S = _schur(M, n2) if p_ok else None
     kappa = lam_d = math.inf
     if S is not None:
