@@ -339,9 +339,11 @@ def design_gains(
     if search_T:
         notes.append(_why_T(spec, base, t0[0], rows, best))
     if sampling is not None and sampling.substeps > 1:
+        fewer = [k for k in subs if k is not None and k < sampling.substeps]
         notes.append(
             f"designed for {sampling.substeps} observer substeps: run with "
-            f"--observer-substeps {sampling.substeps} (1 substep fails condition 5)"
+            f"--observer-substeps {sampling.substeps} (condition 5 admits no gains with "
+            f"{', '.join(map(str, fewer))})"
         )
     chk = check_lemma1(best.gains, spec.lipschitz, solver=solver, sampling=sampling)
     for info in chk.solves:
@@ -417,7 +419,10 @@ def _two_step(
         return None
     if not res.ok or res.gains is None:
         return None
-    chk = check_lemma1(res.gains, spec.lipschitz, solver=solver, sampling=sampling)
+    try:
+        chk = check_lemma1(res.gains, spec.lipschitz, solver=solver, sampling=sampling)
+    except SolverError:  # condition 5 not proved: try the next T or substeps
+        return None
     for info in chk.solves:
         count.add(info)
     if not chk.holds:
