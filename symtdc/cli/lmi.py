@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -74,9 +73,25 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
         default=None,
         help="model inside F = model (default: printed for n = 2, lagrange otherwise)",
     )
-    p.add_argument("--q-max", type=floats, default=[math.pi], help="box: |q_i| <= Q_MAX (rad)")
     p.add_argument(
-        "--dq-max", type=floats, default=[2 * math.pi], help="box: |dq_hat_i| <= DQ_MAX (rad/s)"
+        "--q-max",
+        type=floats,
+        default=None,
+        help="box: |q_i| <= Q_MAX (rad); default 1.2 max |q_d| over --reference",
+    )
+    p.add_argument(
+        "--dq-max",
+        type=floats,
+        default=None,
+        help="box: |dq_i|, |dq_hat_i| <= DQ_MAX (rad/s); default 1.6 max |dq_d| over --reference",
+    )
+    p.add_argument(
+        "--reference",
+        default="sin(2*pi*t)",
+        help="q_d(t) of the run, as 'symtdc simulate --reference' takes it: the default box",
+    )
+    p.add_argument(
+        "--time", type=float, default=10.0, help="horizon over which --reference is sampled (s)"
     )
     p.add_argument("--samples", type=int, default=20_000, help="random points sampled in the box")
     p.add_argument("--seed", type=int, default=0, help="sampling seed")
@@ -257,8 +272,15 @@ def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
     from symtdc.lmi.lipschitz import lipschitz_bound
 
     model = args.model or ("printed" if n == 2 else "lagrange")
+    q_max, dq_max = args.q_max, args.dq_max
+    if q_max is None or dq_max is None:
+        from symtdc.lmi.box import reference_box
+
+        rq, rdq = reference_box(args.reference, n, time=args.time, h=getattr(args, "h", 1e-3))
+        q_max = rq if q_max is None else q_max
+        dq_max = rdq if dq_max is None else dq_max
     return lipschitz_bound(
-        F, n, model=model, q_max=args.q_max, dq_max=args.dq_max, samples=args.samples,
+        F, n, model=model, q_max=q_max, dq_max=dq_max, samples=args.samples,
         seed=args.seed, max_boxes=args.max_boxes,
         friction=getattr(args, "friction", "sign"),
         guaranteed=not getattr(args, "no_guaranteed", False),
@@ -273,8 +295,24 @@ def _cbar(args: argparse.Namespace, n: int) -> tuple[float, Any, str]:
         return C, None, f"Cbar = {C:.6g} (given by --lipschitz)"
     F = args.F or "paper"
     rep = _lipschitz_report(args, F, n)
-    why = rep.reason or f"{rep.used_kind} bound over the box"
+    why = rep.reason or f"{rep.used_kind} bound over the box {_box_text(args, rep)}"
     return rep.used, rep, f"Cbar = {rep.used:.6g} for F = {F} ({why})"
+
+
+def _box_text(args: argparse.Namespace, rep: Any) -> str:
+    """The box of ``rep`` and where it comes from."""
+
+    def f(x: tuple[float, ...]) -> str:
+        return ",".join(f"{a:.4g}" for a in x) if len(set(x)) > 1 else f"{x[0]:.4g}"
+
+    box = f"|q_i| <= {f(rep.q_max)} rad, |dq_i| <= {f(rep.dq_max)} rad/s"
+    derived = [n for n, a in (("q", args.q_max), ("dq", args.dq_max)) if a is None]
+    if not derived:
+        return box
+    from symtdc.lmi.box import DQ_MARGIN, Q_MARGIN
+
+    return (f"{box}; {' and '.join(derived)} from --reference '{args.reference}' over "
+            f"{args.time:g} s: {Q_MARGIN:g} max |q_d|, {DQ_MARGIN:g} max |dq_d|")  # fmt: skip
 
 
 def _out_json(target: str | None, data: dict[str, Any]) -> bool:
@@ -375,4 +413,24 @@ def _design(args: argparse.Namespace) -> int:
             data["lipschitz_report"] = lip.as_dict()
         Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
         print(f"wrote {args.json}")
+    if res.ok:
+        print("next: " + _next_step(args, res))
     return EXIT_OK if res.ok else EXIT_VIOLATION
+
+
+def _next_step(args: argparse.Namespace, res: Any) -> str:
+    """The simulate command that runs the designed observer as it was certified."""
+    cmd = ["symtdc simulate --controller velocity-free"]
+    if args.F == "model":
+        cmd.append("--observer-f model")
+    if res.sampling is not None:
+        if res.sampling.substeps > 1:
+            cmd.append(f"--observer-substeps {res.sampling.substeps}")
+        if res.sampling.h != 1e-3:
+            cmd.append(f"--step {res.sampling.h:g}")
+    if args.reference != "sin(2*pi*t)":
+        cmd.append(f"--reference '{args.reference}'")
+    if args.time != 10.0:
+        cmd.append(f"--time {args.time:g}")
+    cmd.append(f"--observer-gains {args.json}" if args.json else " ".join(res.set_args()))
+    return " ".join(cmd)
