@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from symtdc.cli.main import main
@@ -87,6 +88,9 @@ def test_design_with_no_solution_exits_3(capsys):
         (["lmi", "lipschitz", "--q-max", "0"], "q_max"),
         (["lmi", "design", "--eta-min", "0"], "eta_min"),
         (["lmi", "design", "--T", "1,-1"], "T"),
+        (["lmi", "lipschitz", "--reference", "foo(t)"], "--reference: cannot parse"),
+        (["lmi", "check", "--F", "model", "--time", "0"], "time"),
+        (["lmi", "lipschitz", "--reference", "log(t)"], "not finite"),
     ],
 )
 def test_bad_input_exits_2(args, text, capsys):
@@ -110,3 +114,25 @@ def test_solver_failure_exits_1(monkeypatch, capsys):
     monkeypatch.setattr(cp.Problem, "solve", fail)
     assert main(["lmi", "check"]) == 1
     assert "solver failure" in capsys.readouterr().err
+
+
+def test_lipschitz_box_defaults_to_the_reference_and_an_explicit_box_wins(tmp_path, capsys):
+    # q_d = 0.5 sin(t) on joint 1, cos(3 t) on joint 2: max |q_d| = 0.5, 1 and
+    # max |dq_d| = 0.5, 3 (t = pi/2 and t = pi/6 lie on the 1 ms grid to within 1e-3 rad)
+    common = ["lmi", "lipschitz", "--samples", "200", "--max-boxes", "200", "--json"]
+    ref = ["--reference", "0.5*sin(t); cos(3*t)"]
+    assert main([*common, *ref]) == 0
+    box = json.loads(capsys.readouterr().out)["box"]
+    np.testing.assert_allclose(box["q_max"], [1.2 * 0.5, 1.2 * 1.0], rtol=1e-6)
+    np.testing.assert_allclose(box["dq_max"], [1.6 * 0.5, 1.6 * 3.0], rtol=1e-6)
+    assert main([*common, *ref, "--dq-max", "2"]) == 0  # given: it wins, q still derived
+    box = json.loads(capsys.readouterr().out)["box"]
+    assert box["dq_max"] == [2.0, 2.0]
+    np.testing.assert_allclose(box["q_max"], [0.6, 1.2], rtol=1e-6)
+    assert main(["lmi", "check", "--F", "model", "--q-max", "1.2", "--dq-max", "7",
+                 "--samples", "200", "--max-boxes", "200"]) == 3  # fmt: skip
+    assert "over the box |q_i| <= 1.2 rad, |dq_i| <= 7 rad/s)" in capsys.readouterr().out
+    # the default, as lmi design --F model and simulate --require-lmi take it
+    assert main(["lmi", "check", "--F", "model", "--samples", "200", "--max-boxes", "200"]) == 3
+    out = capsys.readouterr().out
+    assert "|q_i| <= 1.2 rad, |dq_i| <= 10.05 rad/s; q and dq from --reference" in out
