@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 from symtdc.errors import ParameterError
@@ -44,4 +45,32 @@ def check_output_path(label: str, path: Path | str, formats: tuple[str, ...] | N
         raise ParameterError(f"{label}: cannot write {str(path)!r} ({exc.strerror})") from None
     if not existed:
         path.unlink()
+    return path
+
+
+def check_output_dir(label: str, path: Path | str) -> Path:
+    """Make sure ``path`` is a folder this process can write into, creating it if needed.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option, the path and what is wrong (a file, a path under a file, a
+        read-only folder).
+    """
+    path = Path(path)
+    if str(path) == "":
+        raise ParameterError(f"{label}: expected a folder, got an empty path")
+    if path.exists() and not path.is_dir():
+        raise ParameterError(f"{label}: {str(path)!r} is a file; expected a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(
+            f"{label}: cannot create folder {str(path)!r} ({exc.strerror})"
+        ) from None
+    try:  # a real probe: permissions alone do not tell (e.g. root, read-only mounts)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"{label}: cannot write into {str(path)!r} ({exc.strerror})") from None
     return path

@@ -9,12 +9,17 @@ from pathlib import Path
 from symtdc.cli.args import add_experiment_arguments, experiment_from_args
 from symtdc.errors import SymtdcInputError
 
+#: the shell's code for a process ended by SIGINT (128 + 2)
+EXIT_INTERRUPTED = 130
+
 SWEEP_EPILOG = (
     "Cases: --grid NAME=V1,V2,... (repeatable; every combination), --cases FILE.csv (one "
     "row per case, columns named like the --grid names), or --monte-carlo FILE.json "
     "(docs/sweeps.md). Names: gains by symbol, arm parameters, q0, dq0, payload, seed, "
-    "noise_std, encoder_counts, reference (CSV), or NAME_i for joint i. Exit codes: 0 done "
-    "(diverged cases are rows marked diverged), 2 bad input, 1 a run failed."
+    "noise_std, encoder_counts, reference (CSV), or NAME_i for joint i. --resume continues "
+    "the same sweep only (same experiment and cases; anything else is refused); one sweep "
+    "writes into a folder at a time. Exit codes: 0 done (diverged cases are rows marked "
+    "diverged), 2 bad input, 1 a run failed, 130 interrupted (finished batches kept)."
 )
 
 
@@ -71,7 +76,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """``symtdc sweep``."""
-    from symtdc.sweep import run_sweep
+    from symtdc.sweep import SweepInterrupted, run_sweep
     from symtdc.sweep.apply import nominal_values
     from symtdc.sweep.spec import (
         csv_cases,
@@ -97,18 +102,24 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
     backend = "dask" if args.scheduler else args.backend
-    out = run_sweep(
-        exp,
-        cases,
-        args.out,
-        backend=backend,
-        workers=args.workers,
-        batch=args.batch,
-        scheduler=args.scheduler,
-        resume=args.resume,
-        cache=args.cache_dir,
-        progress=not args.quiet,
-    )
+    try:
+        out = run_sweep(
+            exp,
+            cases,
+            args.out,
+            backend=backend,
+            workers=args.workers,
+            batch=args.batch,
+            scheduler=args.scheduler,
+            resume=args.resume,
+            cache=args.cache_dir,
+            progress=not args.quiet,
+        )
+    except SweepInterrupted as exc:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)  # end the progress bar's line
+        print(str(exc), file=sys.stderr)
+        return EXIT_INTERRUPTED
     print(
         f"{out.ran} cases run ({out.skipped} already done), {out.diverged} diverged, "
         f"{out.invalid} invalid, in {out.seconds:.1f} s on '{out.backend}'"

@@ -74,17 +74,39 @@ class CompiledFunction:
 _LOADED: dict[tuple[str, str], tuple[Any, str]] = {}
 
 
-def _intact(entry: Path, key: str, library: str) -> bool:
-    """The entry still holds the library this process loaded, unchanged on disk."""
+def _manifest(entry: Path) -> dict[str, str] | None:
+    """The entry's manifest if it is readable and of the right shape, else None.
+
+    Right shape: an object whose ``key``, ``library`` and ``library_sha256`` are strings,
+    ``library`` a plain file name inside the entry. Anything else (valid JSON of another
+    shape included) marks the entry corrupt, to be rebuilt.
+    """
     try:
         manifest = json.loads((entry / "manifest.json").read_text())
-        lib = entry / library
-        return (
-            manifest.get("key") == key
-            and manifest.get("library") == library
-            and _sha256(lib) == manifest.get("library_sha256")
-        )
     except (OSError, ValueError):
+        return None
+    if not isinstance(manifest, dict):
+        return None
+    fields = ("key", "library", "library_sha256")
+    if not all(isinstance(manifest.get(f), str) for f in fields):
+        return None
+    lib = manifest["library"]
+    if not lib or Path(lib).name != lib or lib in (".", ".."):
+        return None
+    return manifest
+
+
+def _intact(entry: Path, key: str, library: str) -> bool:
+    """The entry still holds the library this process loaded, unchanged on disk."""
+    manifest = _manifest(entry)
+    try:
+        return (
+            manifest is not None
+            and manifest["key"] == key
+            and manifest["library"] == library
+            and _sha256(entry / library) == manifest["library_sha256"]
+        )
+    except OSError:
         return False
 
 
@@ -145,13 +167,15 @@ def _external(name: str, lib: Path) -> ca.Function:
 
 def _load(entry: Path, name: str, key: str, loader: Loader = _external) -> Any:
     """The cached library loaded by ``loader``, or None when absent, stale or corrupt."""
+    manifest = _manifest(entry)
+    if manifest is None or manifest["key"] != key:
+        return None
     try:
-        manifest = json.loads((entry / "manifest.json").read_text())
         lib = entry / manifest["library"]
-        if manifest.get("key") != key or _sha256(lib) != manifest.get("library_sha256"):
+        if _sha256(lib) != manifest["library_sha256"]:
             return None
         return loader(name, lib)
-    except (OSError, ValueError, KeyError, RuntimeError):
+    except (OSError, ValueError, RuntimeError):
         return None
 
 
@@ -227,7 +251,9 @@ def _cached(
         loaded = _load(entry, fn.name(), key, loader)
         if loaded is None:
             raise CompilerError(f"compiled library in {entry} could not be loaded")
-    manifest = json.loads((entry / "manifest.json").read_text())
+    manifest = _manifest(entry)
+    if manifest is None:
+        raise CompilerError(f"compiled library in {entry} lost its manifest while loading")
     _LOADED[(str(entry), key)] = (loaded, manifest["library"])
     return CompiledFunction(loaded, key, entry, hit, time.perf_counter() - t0)
 

@@ -77,9 +77,14 @@ def apply_case(
     n: int,
     q0: tuple[float, ...] | None = None,
     dq0: tuple[float, ...] | None = None,
+    reference: Reference | None = None,
 ) -> CaseInputs:
     """The inputs of ``case`` on top of the base ``params``, ``gains`` and initial state
     (``q0``, ``dq0``: the base experiment's, for entries such as ``q0_2``).
+
+    An entry of q0 the case leaves unset keeps the base ``q0`` if the experiment gives
+    one, else q_d(0) of the case's own reference (or of the base ``reference``), as a
+    single run of that reference would start.
 
     Raises
     ------
@@ -87,7 +92,7 @@ def apply_case(
         With the case id, when a value is invalid (e.g. a negative mass).
     """
     try:
-        return _apply(case.changes, params, gains, n, q0, dq0)
+        return _apply(case.changes, params, gains, n, q0, dq0, reference)
     except SymtdcInputError as exc:
         raise type(exc)(f"case {case.id}: {exc}") from None
 
@@ -99,6 +104,7 @@ def _apply(
     n: int,
     q0: tuple[float, ...] | None,
     dq0: tuple[float, ...] | None,
+    base_reference: Reference | None = None,
 ) -> CaseInputs:
     applied = apply_overrides(
         changes,
@@ -111,11 +117,14 @@ def _apply(
         label="sweep",
     )
     extra: dict[str, Any] = {"q0": q0, "dq0": dq0, "payload": 0.0}
+    q0_entries: list[tuple[Any, int | None, str]] = []
     for name, value in applied.extra.items():
         base, index = split_joint(name)
         if base not in EXTRA_NAMES:
             base, index = name, None
-        if base in ("q0", "dq0"):
+        if base == "q0":
+            q0_entries.append((value, index, name))  # after the case's reference is known
+        elif base == "dq0":
             start = extra[base] if extra[base] is not None else (0.0,) * n
             extra[base] = _vector(start, value, index, n, name)
         elif base == "reference":
@@ -136,6 +145,12 @@ def _apply(
             extra["noise_std"] = float(value)
         else:  # payload
             extra["payload"] = float(value)
+    for value, index, name in q0_entries:
+        start = extra["q0"]
+        if start is None and index is not None:
+            ref = extra.get("reference") or base_reference
+            start = (0.0,) * n if ref is None else tuple(np.asarray(ref.fn(0.0)[0]).ravel())
+        extra["q0"] = _vector(start, value, index, n, name)
     new_params = applied.params
     if extra["payload"]:
         new_params = add_payload(new_params, extra["payload"])

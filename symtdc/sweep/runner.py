@@ -88,7 +88,9 @@ def prepare(base: Experiment, cases: Sequence[Case]) -> list[tuple[Case, CaseInp
     out: list[tuple[Case, CaseInputs | str]] = []
     for case in cases:
         try:
-            ci = apply_case(case, res.params, res.gains, n, res.settings.q0, res.settings.dq0)
+            ci = apply_case(
+                case, res.params, res.gains, n, res.settings.q0, res.settings.dq0, res.reference
+            )
             s0 = loop.initial_state(ci.params, q0=ci.q0, dq0=ci.dq0, reference=ci.reference)
             out.append((case, dataclasses.replace(ci, s0=s0)))
         except SymtdcInputError as exc:

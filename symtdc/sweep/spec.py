@@ -23,14 +23,16 @@ Monte Carlo spec (JSON)::
 
 ``dist`` draws the value itself, ``scale`` a factor on the nominal value; per-joint names
 draw each joint independently. Distributions: ``uniform`` (low <= high), ``normal``
-(std >= 0).
+(std >= 0). The spec is checked against a JSON Schema first (:mod:`symtdc.sweep.mc_schema`):
+unknown keys, non-integer runs or seeds, more than ``MAX_RUNS`` runs, and ``dist`` with
+``scale`` are errors. Two names that set one entry (``m`` and ``m_1``) are refused in
+every kind of spec.
 """
 
 from __future__ import annotations
 
 import csv
 import itertools
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -41,6 +43,7 @@ import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.overrides import ARM_NAMES, ARM_SCALARS
+from symtdc.sweep.mc_schema import check_override, load_spec_text, validate_spec
 
 #: names that are not gains or arm parameters
 EXTRA_NAMES: tuple[str, ...] = (
@@ -95,6 +98,38 @@ def check_name(
     return base, index
 
 
+def check_names(
+    names: Sequence[str], gain_names: Sequence[str], n: int, label: str, params: Any = None
+) -> None:
+    """Check every name, and that no two of them set the same entry.
+
+    ``KP`` and ``KP_1`` together (or ``KP`` twice) would make a case's value depend on
+    the order the names are applied in, so they are refused.
+
+    Raises
+    ------
+    ParameterError
+        Naming both names of the first conflict.
+    """
+    seen: dict[tuple[str, int | None], str] = {}
+    for name in names:
+        base, index = check_name(name, gain_names, n, params)
+        clash = seen.get((base, index))
+        if clash is None:
+            whole = (base, None)
+            if index is None:
+                clash = next((v for (b, _), v in seen.items() if b == base), None)
+            else:
+                clash = seen.get(whole)
+        if clash is not None:
+            what = "is given twice" if clash == name else f"and {clash!r} both set {base!r}"
+            raise ParameterError(
+                f"{label}: {name!r} {what}; the result would depend on their order, so give "
+                "each entry once (NAME for every joint, or NAME_i per joint)"
+            )
+        seen[(base, index)] = name
+
+
 def _number(name: str, text: object) -> float:
     try:
         x = float(text)  # type: ignore[arg-type]
@@ -111,8 +146,8 @@ def grid_cases(
     """Every combination of the grid's values (first name varies slowest)."""
     if not grid:
         raise ParameterError("sweep: the grid is empty; give at least one NAME=V1,V2,...")
+    check_names(list(grid), gain_names, n, "--grid", params)
     for name, values in grid.items():
-        check_name(name, gain_names, n, params)
         if len(values) == 0:
             raise ParameterError(f"sweep: grid {name!r} has no values")
     names = list(grid)
@@ -143,6 +178,8 @@ def csv_cases(
     path = Path(path)
     try:
         with open(path, newline="") as fh:
+            header = next(csv.reader(fh), [])
+            fh.seek(0)
             rows = list(csv.DictReader(fh))
     except OSError as exc:
         raise ParameterError(f"--cases: cannot read {path} ({exc.strerror})") from None
@@ -150,13 +187,14 @@ def csv_cases(
         raise ParameterError(f"--cases: {path} is not a readable CSV ({exc})") from None
     if not rows:
         raise ParameterError(f"--cases: {path} has no cases (a header and at least one row)")
-    cols = [c for c in rows[0] if c != "case"]
+    cols = [c for c in header if c != "case"]
     if not cols:
         raise ParameterError(f"--cases: {path} has no parameter columns")
-    for c in cols:
-        if c is None:
-            raise ParameterError(f"--cases: {path} has a row with more fields than the header")
-        check_name(c, gain_names, n, params)
+    if any(None in row for row in rows):
+        raise ParameterError(f"--cases: {path} has a row with more fields than the header")
+    check_names([c.strip() for c in cols], gain_names, n, f"--cases {path.name}", params)
+    if header.count("case") > 1:
+        raise ParameterError(f"--cases {path.name}: 'case' is given twice")
     cases = []
     for i, row in enumerate(rows):
         cid = int(_number("case", row["case"])) if row.get("case") not in (None, "") else i
@@ -210,13 +248,18 @@ def monte_carlo_cases(
     ``scale`` entries; ``params_obj`` names the model parameters (default: the planar
     arm's, :func:`check_name`).
     """
-    runs = int(spec.get("runs", 0) if runs is None else runs)
-    if runs < 1:
-        raise ParameterError(f"monte carlo: runs must be >= 1, got {runs}")
-    seed = int(spec.get("seed", 0) if seed is None else seed)
-    params = spec.get("parameters")
-    if not isinstance(params, Mapping) or not params:
-        raise ParameterError('monte carlo: "parameters" must map names to distributions')
+    merged = dict(spec) if isinstance(spec, Mapping) else spec
+    if isinstance(merged, dict):
+        for key, override, flag in (("runs", runs, "--runs"), ("seed", seed, "--mc-seed")):
+            if override is not None:
+                check_override(key, override, flag)
+                merged[key] = override
+    validate_spec(merged)
+    if "runs" not in merged:
+        raise ParameterError('monte carlo: give "runs" in the spec or --runs')
+    runs, seed = int(merged["runs"]), int(merged.get("seed", 0))
+    params = merged["parameters"]
+    check_names(list(params), gain_names, n, "monte carlo", params_obj)
     rng = np.random.default_rng(seed)
     columns: dict[str, np.ndarray] = {}
     for name, d in params.items():
@@ -247,13 +290,14 @@ def monte_carlo_cases(
 
 
 def load_monte_carlo(path: str | Path) -> dict[str, Any]:
-    """Read a Monte Carlo spec (JSON)."""
+    """Read a Monte Carlo spec (JSON), checked against :data:`mc_schema.SCHEMA`."""
     try:
-        data = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ParameterError(f"--monte-carlo: cannot read {path} ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"--monte-carlo: {path} is not valid JSON ({exc})") from None
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) else "not text"
+        raise ParameterError(f"--monte-carlo: cannot read {path} ({why})") from None
+    data = load_spec_text(text, str(path))
     if not isinstance(data, dict):
         raise ParameterError(f"--monte-carlo: {path} must hold a JSON object")
+    validate_spec(data, f"--monte-carlo {path}")
     return data

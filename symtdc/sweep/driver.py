@@ -1,0 +1,373 @@
+"""A whole sweep into one folder: check, lock, resume, run batches, keep every finished one.
+
+:func:`run_sweep` does, in order:
+
+1. validate the options and the experiment (no CasADi work yet), and the folder;
+2. take the folder's exclusive lock (:mod:`symtdc.sweep.lock`);
+3. on ``resume``, compare the stored fingerprint (:mod:`symtdc.sweep.fingerprint`) with
+   this sweep's and every finished row with the case of its id, refusing on any
+   difference; drop torn rows (:mod:`symtdc.sweep.table`);
+4. build (and with ``compiled``, compile) the closed loop once;
+5. run the remaining cases in batches, appending each finished batch to the table;
+6. sort the table (atomic rewrite), plot, write ``sweep.json``.
+
+An interrupt (Ctrl-C, SIGTERM) at any point stops the workers and raises
+:class:`SweepInterrupted`, with every finished batch on disk. How a batch is computed
+(:func:`symtdc.sweep.runner.run_batch`) is not this module's business.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from symtdc._atomic import write_atomic
+from symtdc._outputs import check_output_dir
+from symtdc.errors import ParameterError
+from symtdc.experiment import Experiment
+from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
+from symtdc.sweep.local import Interrupts, run_local
+from symtdc.sweep.lock import folder_lock
+from symtdc.sweep.progress import Progress
+from symtdc.sweep.runner import Row, prepare
+from symtdc.sweep.spec import Case
+from symtdc.sweep.table import (
+    HEAD,
+    Table,
+    TableWriter,
+    change_columns,
+    metric_columns,
+    read_table,
+    repair,
+    sort_table,
+    summary_plots,
+)
+
+#: ``process`` first: measured fastest on this 2-core machine (docs/performance.md)
+BACKENDS: tuple[str, ...] = ("process", "thread", "serial", "dask")
+#: a Dask address: ``tcp://host:port`` (or tls, ucx, inproc, ws, wss), or ``host:port``
+_ADDRESS = re.compile(r"^((tcp|tls|ucx|ws|wss)://[^\s/]+:\d+|inproc://\S+|[\w.\-]+:\d+)$")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What a sweep did."""
+
+    table: Path
+    ran: int
+    skipped: int
+    diverged: int
+    invalid: int
+    seconds: float
+    backend: str
+    files: list[Path]
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C or SIGTERM; ``saved`` of ``total`` cases are in the table."""
+
+    def __init__(self, saved: int, total: int, table: Path) -> None:
+        super().__init__(f"interrupted: {saved} of {total} cases saved; rerun with --resume")
+        self.saved, self.total, self.table = saved, total, table
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def check_options(
+    backend: str, workers: int | None, batch: int, scheduler: str | None, cases: Sequence[Case]
+) -> None:
+    """The sweep's own options and its cases (cheap; before any work)."""
+    if backend not in BACKENDS:
+        raise ParameterError(
+            f"sweep backend: unknown {backend!r}; expected one of {list(BACKENDS)}"
+        )
+    if backend == "dask" and not scheduler:
+        raise ParameterError("sweep: backend 'dask' needs a scheduler address (--scheduler)")
+    if scheduler is not None and not _ADDRESS.match(str(scheduler)):
+        raise ParameterError(
+            f"--scheduler: {scheduler!r} is not a Dask scheduler address; expected "
+            "tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT"
+        )
+    if isinstance(workers, bool) or (workers is not None and (int(workers) != workers)):
+        raise ParameterError(f"--workers: expected a positive integer, got {workers!r}")
+    if workers is not None and workers < 1:
+        raise ParameterError(f"--workers: expected a positive integer, got {workers}")
+    if isinstance(batch, bool) or int(batch) != batch or batch < 1:
+        raise ParameterError(f"--batch: expected a positive integer, got {batch!r}")
+    if not cases:
+        raise ParameterError("sweep: no cases to run")
+    ids = [c.id for c in cases]
+    if len(set(ids)) != len(ids):
+        raise ParameterError("sweep: case ids repeat")
+
+
+def _batches(cases: Sequence[Case], size: int) -> list[list[Case]]:
+    return [list(cases[i : i + size]) for i in range(0, len(cases), size)]
+
+
+def _same_cell(cell: str, value: Any) -> bool:
+    try:
+        return float(cell) == float(value)
+    except (TypeError, ValueError):
+        return cell == str(value)
+
+
+def check_rows(table: Table, cases: Sequence[Case], path: Path, n: int) -> None:
+    """Every finished row must be the case of its id in this sweep (same changes).
+
+    Raises
+    ------
+    ParameterError
+        Naming the first case that differs, or the rows of cases this sweep lacks.
+    """
+    by_id = {c.id: c for c in cases}
+    foreign = sorted(set(table.rows) - set(by_id))
+    if foreign:
+        shown = ", ".join(map(str, foreign[:5])) + (" ..." if len(foreign) > 5 else "")
+        raise ParameterError(
+            f"--resume: {path} holds cases this sweep does not have (ids {shown}); "
+            "resume with the same cases, or choose another --out"
+        )
+    fixed = set(HEAD) | set(metric_columns(n))
+    for cid, row in sorted(table.rows.items()):
+        want = change_columns(by_id[cid].changes)
+        for col in sorted((set(row) - fixed) | set(want)):
+            cell, value = row.get(col, ""), want.get(col)
+            same = cell == "" if value is None else (cell != "" and _same_cell(cell, value))
+            if not same:
+                there = cell if cell != "" else "unset"
+                here = "unset" if value is None else value
+                raise ParameterError(
+                    f"--resume: case {cid} in {path} has {col} = {there}, this sweep's case "
+                    f"{cid} has {col} = {here}; resume with the same cases, or choose "
+                    "another --out"
+                )
+
+
+def _read_meta(path: Path) -> Mapping[str, Any] | None:
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return meta if isinstance(meta, dict) and isinstance(meta.get("fingerprint"), dict) else None
+
+
+def _refuse_other(table: Path, diffs: list[str]) -> ParameterError:
+    shown = "; ".join(diffs[:4]) + (f"; and {len(diffs) - 4} more" if len(diffs) > 4 else "")
+    return ParameterError(
+        f"--resume: {table} was written by another experiment ({shown}); rerun with the "
+        "same options, or choose another --out"
+    )
+
+
+def run_sweep(
+    base: Experiment,
+    cases: Sequence[Case],
+    out: str | Path,
+    *,
+    backend: str = "process",
+    workers: int | None = None,
+    batch: int = 50,
+    scheduler: str | None = None,
+    resume: bool = False,
+    cache: str | None = None,
+    progress: bool = True,
+    on_batch: Callable[[list[Row]], None] | None = None,
+) -> SweepResult:
+    """Run ``cases`` of ``base`` and write ``out/sweep.csv`` plus summary plots.
+
+    Parameters
+    ----------
+    base
+        The experiment every case changes (``compiled=True`` for native code).
+    cases
+        From :mod:`symtdc.sweep.spec`.
+    out
+        Output directory.
+    backend
+        ``process``, ``thread``, ``serial`` or ``dask`` (:mod:`symtdc.sweep`).
+    workers
+        Threads or processes; all cores by default.
+    batch
+        Cases per batch (one mapped call per chunk of samples).
+    scheduler
+        Address of a Dask scheduler (``backend="dask"``).
+    resume
+        Keep the rows already in ``out/sweep.csv`` and run only the other cases; the
+        table must come from the same experiment and cases.
+    cache
+        Directory of compiled code.
+    progress
+        Show a progress bar on stderr.
+    on_batch
+        Called with the rows of each finished batch, after they are on disk.
+
+    Raises
+    ------
+    ParameterError
+        Bad options, a folder that cannot be written or is in use, or a ``resume``
+        against another experiment; before any run.
+    SweepInterrupted
+        On Ctrl-C or SIGTERM, with every finished batch saved.
+    """
+    t0 = time.perf_counter()
+    check_options(backend, workers, batch, scheduler, cases)
+    workers = workers or os.cpu_count() or 1
+    resolved = base.resolve()
+    outdir = check_output_dir("sweep --out", out)
+    path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
+    with folder_lock(outdir), Interrupts() as irq:
+        fp = fingerprint(base, resolved)
+        try:
+            stored, table = _check_resume(path, meta_path, fp, cases, resume, resolved.params.n)
+            return _run(
+                base, cases, outdir, table, fp, stored, irq, t0,
+                backend=backend, workers=workers, batch=batch, scheduler=scheduler,
+                cache=cache, progress=progress, on_batch=on_batch,
+            )  # fmt: skip
+        except KeyboardInterrupt:
+            with irq.critical():
+                saved = len(read_table(path).rows) if path.exists() else 0
+                if saved:
+                    sort_table(path)
+                if "step" in fp:  # else the stored fingerprint (if any) stays as it was
+                    write_atomic(
+                        meta_path,
+                        json.dumps({"fingerprint": fp, "state": "interrupted"}, indent=2) + "\n",
+                    )
+            raise SweepInterrupted(saved, len(cases), path) from None
+
+
+def _check_resume(
+    path: Path,
+    meta_path: Path,
+    fp: Mapping[str, Any],
+    cases: Sequence[Case],
+    resume: bool,
+    n: int,
+) -> tuple[Mapping[str, Any] | None, Table]:
+    """The stored metadata and the table's whole rows, once they are known to be this
+    sweep's; refuses (ParameterError) otherwise, leaving the folder untouched."""
+    if path.exists() and not resume:
+        raise ParameterError(
+            f"sweep: {path} exists; pass --resume to continue it, or choose another --out"
+        )
+    if not path.exists():
+        return None, Table()
+    stored = _read_meta(meta_path)
+    if stored is None:
+        raise ParameterError(
+            f"--resume: {meta_path} is missing or unreadable, so {path} cannot be "
+            "checked to come from this experiment; choose another --out"
+        )
+    theirs = {k: v for k, v in stored["fingerprint"].items() if k != "step"}
+    if diffs := differences(fp, theirs):
+        raise _refuse_other(path, diffs)
+    table = read_table(path)
+    check_rows(table, cases, path, n)
+    return stored, table
+
+
+def _write_meta(path: Path, meta: Mapping[str, Any], irq: Interrupts) -> None:
+    with irq.critical():
+        write_atomic(path, json.dumps(meta, indent=2) + "\n")
+
+
+def _run(
+    base: Experiment,
+    cases: Sequence[Case],
+    outdir: Path,
+    table: Table,
+    fp: dict[str, Any],
+    stored: Mapping[str, Any] | None,
+    irq: Interrupts,
+    t0: float,
+    *,
+    backend: str,
+    workers: int,
+    batch: int,
+    scheduler: str | None,
+    cache: str | None,
+    progress: bool,
+    on_batch: Callable[[list[Row]], None] | None,
+) -> SweepResult:
+    path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
+    todo = [c for c in cases if c.id not in table.rows]
+    prepare(base, todo[:1])  # builds the loop here, so a bad experiment fails fast
+    from symtdc.sweep.runner import _loop, _metrics_chunk, experiment_key
+
+    loop, res = _loop(experiment_key(base), base)
+    fp["step"] = step_hash(loop.step)
+    theirs = stored["fingerprint"].get("step") if stored is not None else None
+    if theirs is not None and theirs != fp["step"]:
+        raise _refuse_other(
+            path, ["the closed-loop step (model, controller or symtdc code) differs"]
+        )
+    if table.dropped or (path.exists() and not table.rows and not table.header):
+        with irq.critical():
+            repair(path, table)
+    _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
+    if base.compiled:  # compile once, here; every worker then hits the cache
+        N, K = res.settings.samples, min(res.settings.chunk, res.settings.samples)
+        _metrics_chunk(loop, res.settings, K, cache)
+        if N % K:
+            _metrics_chunk(loop, res.settings, N % K, cache)
+    writer = TableWriter(path, table)
+    bar = Progress(len(todo), progress)
+    counts = {"diverged": 0, "invalid": 0}
+
+    def finished(rows: list[Row]) -> None:
+        with irq.critical():
+            writer.append(rows)
+        counts["diverged"] += sum(r.status == "diverged" for r in rows)
+        counts["invalid"] += sum(r.status.startswith("invalid") for r in rows)
+        bar.update(rows)
+        if on_batch:
+            on_batch(rows)
+
+    batches = _batches(todo, batch)
+    if backend == "dask":
+        from symtdc.sweep.dask_backend import run_on_dask
+
+        run_on_dask(scheduler, base, batches, cache, finished)  # type: ignore[arg-type]
+    else:
+        run_local(backend, base, batches, cache, workers, finished)
+    with irq.critical():
+        writer.finish()
+    files = [path]
+    if path.exists():
+        files += summary_plots(path, outdir, res.params.n)
+    secs = time.perf_counter() - t0
+    meta = {
+        "fingerprint": fp,
+        "state": "complete",
+        "experiment": base.as_dict(),
+        "cases": len(cases),
+        "ran": len(todo),
+        "skipped_as_finished": len(table.rows),
+        "diverged": counts["diverged"],
+        "invalid": counts["invalid"],
+        "backend": backend,
+        "workers": workers,
+        "batch": batch,
+        "seconds": secs,
+    }
+    _write_meta(meta_path, meta, irq)
+    files.append(meta_path)
+    return SweepResult(
+        path,
+        len(todo),
+        len(table.rows),
+        counts["diverged"],
+        counts["invalid"],
+        secs,
+        backend,
+        files,
+    )
