@@ -69,7 +69,7 @@ def check_output_dir(label: str, path: Path | str) -> Path:
             f"{label}: cannot create folder {str(path)!r} ({exc.strerror})"
         ) from None
     try:  # a real probe: permissions alone do not tell (e.g. root, read-only mounts)
-        with tempfile.TemporaryFile(dir=path):
+        with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
             pass
     except OSError as exc:
         raise ParameterError(f"{label}: cannot write into {str(path)!r} ({exc.strerror})") from None

@@ -69,6 +69,22 @@ def test_corrupt_or_stale_entry_is_rebuilt_not_loaded(gcc, tmp_path):
     assert compile_function(fn, tmp_path).cache_hit
 
 
+@pytest.mark.toolchain
+@pytest.mark.parametrize(
+    "manifest",
+    ['{"key": 5, "library": ["x"]}', '{"library": 7}', "[]", '{"key": "k", "library": "../x"}'],
+)
+def test_a_manifest_of_the_wrong_shape_is_rebuilt(gcc, tmp_path, manifest):
+    ctrl, model, res = _built("tdc")
+    fn = build_closed_loop(ctrl, model, res.reference, res.settings).step.mapaccum("c", 10)
+    first = compile_function(fn, tmp_path)
+    (first.path / "manifest.json").write_text(manifest)  # valid JSON, wrong shape
+    again = compile_function(fn, tmp_path)
+    assert not again.cache_hit
+    assert json.loads((again.path / "manifest.json").read_text())["key"] == first.key
+    assert compile_function(fn, tmp_path).cache_hit
+
+
 def test_chunking_does_not_change_the_run():
     ctrl, model, res = _built(noise_std=1e-3)
     a = simulate(ctrl, model, res.params, SimSettings(time=1.0, noise_std=1e-3), res.reference)

@@ -7,6 +7,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from symtdc._outputs import check_output_dir
 from symtdc.benchmark.common import Log, machine
 from symtdc.benchmark.memory import peak_rss
 from symtdc.benchmark.scaling import batch_scaling, batch_throughput, horizon_scaling, links_scaling
@@ -52,8 +53,9 @@ def run_suite(
     log: Log = print,
 ) -> Path:
     """Run the whole suite, print a table, write ``bench.json``, ``bench.md`` and plots."""
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    outdir = check_output_dir("bench --out", out)
+    if cache is not None:
+        check_output_dir("--cache-dir", cache)
     cache = cache or tempfile.mkdtemp(prefix="symtdc-bench-cache-")
     data: dict[str, Any] = {"machine": machine(), "quick": quick}
     log(f"machine: {data['machine']['cpu']}, {data['machine']['cores']} cores")

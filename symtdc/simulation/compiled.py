@@ -183,8 +183,14 @@ def _build(
     fn: ca.Function, entry: Path, key: str, options: CompilerOptions, extra_c: str = ""
 ) -> None:
     name = fn.name()
-    entry.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key[:12]}-", dir=entry.parent))
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key[:12]}-", dir=entry.parent))
+    except OSError as exc:
+        raise SymtdcInputError(
+            f"--cache-dir: cannot write into {str(entry.parent.parent)!r} ({exc.strerror}); "
+            "choose a writable cache folder"
+        ) from None
     try:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(fn)

@@ -222,6 +222,8 @@ def run_sweep(
     workers = workers or os.cpu_count() or 1
     resolved = base.resolve()
     outdir = check_output_dir("sweep --out", out)
+    if base.compiled and cache is not None:
+        check_output_dir("--cache-dir", cache)
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     with folder_lock(outdir), Interrupts() as irq:
         fp = fingerprint(base, resolved)

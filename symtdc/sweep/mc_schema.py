@@ -79,7 +79,10 @@ SCHEMA: dict[str, Any] = {
 
 
 def _where(path: Any) -> str:
-    return "".join(f"[{p!r}]" if isinstance(p, str) else f"[{p}]" for p in path) or "the spec"
+    return ".".join(str(p) for p in path) or "the spec"
+
+
+_TYPES = {"integer": "an integer", "number": "a number", "object": "an object {...}"}
 
 
 def _explain(error: Any) -> str:
@@ -96,6 +99,12 @@ def _explain(error: Any) -> str:
         return f"{where}: a {kind!r} distribution takes {allowed} only"
     if v == "required" and not error.absolute_path:
         return 'the spec needs "parameters": a map of names to distributions'
+    if v in ("minimum", "maximum"):
+        op = ">=" if v == "minimum" else "<="
+        return f"{where} must be {op} {error.validator_value}, got {error.instance!r}"
+    if v == "type":
+        want = _TYPES.get(error.validator_value, error.validator_value)
+        return f"{where} must be {want}, got {json.dumps(error.instance)}"
     return f"{where}: {error.message}"
 
 
