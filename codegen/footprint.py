@@ -32,6 +32,7 @@ from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.replay import record, replay
 from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
+from symtdc.errors import ParameterError
 from symtdc.models import build_model
 
 #: the issue's targets for the velocity-free control (controller and observer), float,
@@ -152,7 +153,16 @@ def footprint_report(
     robot: str | None = None,
 ) -> list[FootprintRow]:
     """Measure every controller (the registry by default) in the four builds (for a
-    robot of example-robot-data with ``robot``)."""
+    robot of example-robot-data with ``robot``).
+
+    Raises
+    ------
+    ParameterError
+        When a name is given twice (it would be measured, and listed, twice).
+    """
+    twice = sorted({x for x in names or () if list(names or ()).count(x) > 1})
+    if twice:
+        raise ParameterError(f"--controllers: {', '.join(twice)} given twice; name each once")
     check_tools()
     rows = []
     say = progress or (lambda _m: None)

@@ -24,8 +24,25 @@ def atomic_open(path: str | Path, mode: str = "w", **kw: object) -> Iterator[IO]
 
     On an error (a full disk, an interrupt) the temporary file is removed and ``path``
     is left as it was. ``mode`` is ``"w"`` or ``"wb"``; ``kw`` goes to :func:`open`.
+    A ``path`` that exists and is not a regular file (``/dev/stdout``, a pipe,
+    ``/dev/full``) is written in place: it cannot be replaced, only written to.
     """
     path = Path(path)
+    try:
+        if path.exists() and not path.is_file():
+            with open(path, mode, **kw) as fh:  # type: ignore[call-overload]
+                yield fh
+            return
+        with _replacing(path, mode, **kw) as fh:
+            yield fh
+    except OSError as exc:
+        if exc.filename is None:  # a failed write names no file: name the target
+            exc.filename = str(path)
+        raise
+
+
+@contextlib.contextmanager
+def _replacing(path: Path, mode: str, **kw: object) -> Iterator[IO]:  # type: ignore[type-arg]
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would

@@ -57,9 +57,9 @@ def check_output_dir(label: str, path: Path | str) -> Path:
         Naming the option, the path and what is wrong (a file, a path under a file, a
         read-only folder).
     """
-    path = Path(path)
-    if str(path) == "":
+    if isinstance(path, str) and not path.strip():
         raise ParameterError(f"{label}: expected a folder, got an empty path")
+    path = Path(path)
     if path.exists() and not path.is_dir():
         raise ParameterError(f"{label}: {str(path)!r} is a file; expected a folder")
     try:
@@ -74,3 +74,23 @@ def check_output_dir(label: str, path: Path | str) -> Path:
     except OSError as exc:
         raise ParameterError(f"{label}: cannot write into {str(path)!r} ({exc.strerror})") from None
     return path
+
+
+def check_distinct(paths: dict[str, Path | str | None]) -> None:
+    """Refuse two options that name one file (the second write would replace the first).
+
+    Raises
+    ------
+    ParameterError
+        Naming both options and the file.
+    """
+    seen: dict[Path, str] = {}
+    for label, path in paths.items():
+        if path is None:
+            continue
+        key = Path(path).resolve()
+        if key in seen:
+            raise ParameterError(
+                f"{seen[key]} and {label} both name {str(path)!r}; give each output its own file"
+            )
+        seen[key] = label

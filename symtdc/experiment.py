@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from symtdc import _validate as v
+from symtdc import limits
 from symtdc.controllers import (
     ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
@@ -315,6 +316,7 @@ class Experiment:
         model = scen = None
         if spec in PLANAR_NAMES:
             n = v.positive_int("links", self.links)
+            limits.check_build(n)  # the estimate is of the planar Lagrange arm
         else:
             model = load_model(spec, None, friction, self.friction_velocity)  # type: ignore[arg-type]
             n = model.n
@@ -327,6 +329,7 @@ class Experiment:
         if spec == "printed" and n != 2:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
+        limits.check_delay(self.delay_steps, n, self.settings.samples, self.settings.h)
         velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
         observer = ObserverOptions(
             self.observer_f,  # type: ignore[arg-type]
@@ -378,6 +381,12 @@ class Experiment:
         if ref_text is None:
             ref_text = DEFAULT_REFERENCE if scen is None else scen.reference
         reference = Reference.parse(ref_text, n)
+        t_bad = reference.first_nonfinite(settings.h, settings.samples)
+        if t_bad is not None:
+            raise ParameterError(
+                f"reference (--reference): q_d(t) = {ref_text!r} or its derivatives are "
+                f"not finite at t = {t_bad:g} s, inside the horizon 0 .. {settings.time:g} s"
+            )
         return Resolved(
             gains,
             params,
@@ -417,6 +426,18 @@ class Experiment:
         )
         return ctrl, model, res
 
+    def check_kept(self) -> None:
+        """Refuse a run whose kept samples would not fit in memory (:mod:`symtdc.limits`);
+        cheap, before :meth:`resolve`. Sweeps keep no samples and skip it.
+
+        A URDF model's joint count is known only once it is loaded: this check takes one
+        joint for it (a lower bound), and :func:`symtdc.simulation.simulate` checks again
+        with the exact count before it builds anything.
+        """
+        s = self.settings
+        n = self.links if self.robot is None and self.model in PLANAR_NAMES else 1
+        limits.check_kept(s.samples, s.log_every, n, s.h)
+
     def run(
         self,
         progress: Callable[[str], None] | None = None,
@@ -428,6 +449,7 @@ class Experiment:
         ``cache`` is the directory of compiled code (``compiled=True``); ``resolved`` an
         earlier :meth:`resolve` of this experiment, to skip doing it again.
         """
+        self.check_kept()
         ctrl, model, res = self.build(resolved)
         return simulate(
             ctrl, model, res.params, res.settings, res.reference, progress=progress, cache=cache

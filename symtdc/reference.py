@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from symtdc.errors import DimensionError, ParameterError
 
@@ -49,6 +50,24 @@ class Reference:
     def n(self) -> int:
         """Number of joints."""
         return int(self.fn.size1_out(0))
+
+    def first_nonfinite(self, h: float, samples: int, block: int = 100_000) -> float | None:
+        """The first sample time t = k h (k < ``samples``) where q_d, its velocity or its
+        acceleration is not finite, or None when all are finite over the horizon.
+
+        Evaluated block by block on the sample grid (the controller sees the reference at
+        the samples only), so memory stays bounded for any horizon.
+        """
+        block = max(1, min(block, samples))
+        mapped = self.fn.map(block)
+        for k0 in range(0, samples, block):
+            t = (k0 + np.arange(block)) * h
+            outs = [np.asarray(x) for x in mapped(t)]
+            ok = np.all([np.isfinite(x).all(axis=0) for x in outs], axis=0)
+            ok[max(0, samples - k0) :] = True  # past the horizon (last, partial block)
+            if not ok.all():
+                return float((k0 + int(np.argmin(ok))) * h)
+        return None
 
     @classmethod
     def from_expression(cls, t: ca.SX, qd: ca.SX, text: str = "user expression") -> Reference:

@@ -7,6 +7,7 @@ import argparse
 import contextlib
 import dataclasses
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from symtdc.errors import SymtdcInputError
@@ -24,6 +25,13 @@ def floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated numbers, got {text!r}"
         ) from None
+
+
+def folder(text: str) -> Path:
+    """An output folder; an empty text is an error (``Path('')`` would be the current one)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a folder, got an empty path")
+    return Path(text)
 
 
 def _dest(f: dataclasses.Field[Any]) -> str:

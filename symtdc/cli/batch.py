@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from symtdc.cli.args import add_experiment_arguments, experiment_from_args
+from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
 from symtdc.errors import SymtdcInputError
 
 #: the shell's code for a process ended by SIGINT (128 + 2)
@@ -43,7 +43,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     )
     sw.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
     sw.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
-    sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output directory")
+    sw.add_argument("--out", type=folder, default=Path("out/sweep"), help="output directory")
     sw.add_argument(
         "--backend",
         choices=("process", "thread", "serial"),
@@ -66,7 +66,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         "medians and ratios and writes bench.json and log-log plots (docs/performance.md).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    b.add_argument("--out", type=Path, default=Path("out/bench"), help="output directory")
+    b.add_argument("--out", type=folder, default=Path("out/bench"), help="output directory")
     b.add_argument("--repeats", type=int, default=5, help="timed repeats (medians)")
     b.add_argument(
         "--quick", action="store_true", help="small sizes, for a smoke test (not the targets)"

@@ -14,6 +14,9 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from symtdc._atomic import write_atomic
+from symtdc.cli.args import folder
+
 EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
 EPILOG = (
@@ -41,7 +44,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="controller to export")
-    p.add_argument("--out", type=Path, help="folder for the generated files")
+    p.add_argument("--out", type=folder, help="folder for the generated files")
     p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
     p.add_argument(
         "--bake-gains", action="store_true", help="gains as constants instead of run-time params"
@@ -214,7 +217,7 @@ def _export(args: argparse.Namespace) -> int:
     if args.pil:
         status |= _pil(export, args, summary)
     if args.json is not None:
-        args.json.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
         print(f"wrote {args.json}")
     return EXIT_FAILED if status else EXIT_OK
 

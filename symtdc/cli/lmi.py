@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from symtdc._atomic import write_atomic
 from symtdc.cli.args import floats
 from symtdc.controllers import F_VARIANTS
 from symtdc.models import MODEL_NAMES
@@ -323,7 +324,7 @@ def _out_json(target: str | None, data: dict[str, Any]) -> bool:
     if target == "-":
         print(text)
         return True
-    Path(target).write_text(text + "\n")
+    write_atomic(target, text + "\n")
     return False
 
 
@@ -411,7 +412,7 @@ def _design(args: argparse.Namespace) -> int:
         data["lipschitz_source"] = how
         if lip is not None:
             data["lipschitz_report"] = lip.as_dict()
-        Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
+        write_atomic(args.json, json.dumps(data, indent=2) + "\n")
         print(f"wrote {args.json}")
     if res.ok:
         print("next: " + _next_step(args, res))

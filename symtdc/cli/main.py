@@ -14,8 +14,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from symtdc import __version__
-from symtdc._outputs import check_output_path, plot_formats
-from symtdc.cli.args import add_experiment_arguments, experiment_from_args
+from symtdc._atomic import write_atomic
+from symtdc._outputs import check_distinct, check_output_path, plot_formats
+from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.models.checks import Box
@@ -72,7 +73,7 @@ def _parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    paper.add_argument("--out", type=Path, default=Path("out/paper"), help="output directory")
+    paper.add_argument("--out", type=folder, default=Path("out/paper"), help="output directory")
     paper.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
     paper.add_argument(
         "--sensitivity",
@@ -187,6 +188,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except OSError as exc:  # a write that failed after the run (a full disk): one line
+        where = f"cannot write {exc.filename}: " if exc.filename else ""
+        print(f"symtdc: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
 
 
 def _require_lmi(resolved: object) -> str | None:
@@ -208,6 +213,7 @@ def _require_lmi(resolved: object) -> str | None:
 
 def _simulate(args: argparse.Namespace) -> int:
     exp = experiment_from_args(args)
+    exp.check_kept()  # before resolve: it samples the reference over the whole horizon
     resolved = exp.resolve()
     if args.require_lmi:
         if resolved.velocity != "observer":
@@ -216,6 +222,7 @@ def _simulate(args: argparse.Namespace) -> int:
         if failing:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION  # every input checked before CasADi work
+    check_distinct({"--csv": args.csv, "--json": args.json, "--plot": args.plot})
     for label, path, formats in (
         ("--csv", args.csv, None),
         ("--json", args.json, None),
@@ -330,7 +337,7 @@ def _model_check(args: argparse.Namespace) -> int:
     else:
         _print_check(data)
         if args.json:
-            Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
+            write_atomic(args.json, json.dumps(data, indent=2) + "\n")
             print(f"wrote {args.json}")
     return EXIT_VIOLATION if (args.strict and not report.clean) else EXIT_OK
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from symtdc import __version__
 from symtdc import _validate as v
+from symtdc._atomic import write_atomic
 from symtdc.controllers import default_gains
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
@@ -33,6 +34,12 @@ from symtdc.reproduction.tables import write_json, write_rows, write_table1
 
 #: the three controllers of Table 1, with the paper's presets
 MAIN: tuple[str, ...] = tuple(TABLE1)
+#: files only the optional studies write; removed from --out when the study is not run,
+#: so that a folder reused after an earlier run never shows a study report.md calls "not run"
+OPTIONAL_FILES: dict[str, tuple[str, ...]] = {
+    "sensitivity": ("sensitivity.csv",),
+    "noise": ("noise.csv", "noise_error.png", "noise_torque.png"),
+}
 
 
 @dataclass(frozen=True)
@@ -86,7 +93,13 @@ def reproduce(
     t_start = time.perf_counter()
     v.scalar("time", time_s, sign="positive")
     Experiment(time=time_s).resolve()  # horizon checks before any run
+    if isinstance(out, str) and not out.strip():
+        raise ParameterError("--out: expected a folder, got an empty path")
     outdir = _check_out(Path(out))
+    for study_name, wanted in (("sensitivity", sensitivity), ("noise", noise)):
+        if not wanted:
+            for name in OPTIONAL_FILES[study_name]:
+                (outdir / name).unlink(missing_ok=True)  # stale, from an earlier run
     say = progress or (lambda _m: None)
     files: list[Path] = []
     plan = (
@@ -149,6 +162,9 @@ def reproduce(
         files.append(write_rows(outdir / "noise.csv", noise_out, chatter=True))
         parts.noise = studies.noise_section(noise_out)
         _write_report(outdir, parts)
+    note = _undefined_note([*main.values(), *ablation, *sens, *noise_out])
+    if note:
+        parts.notes.append(note)
     secs = time.perf_counter() - t_start
     parts.notes.append(f"wall time {secs:.1f} s for {done[0]} runs")
     _write_report(outdir, parts)
@@ -169,6 +185,18 @@ def _header(time_s: float) -> str:
 
 
 def _write_report(outdir: Path, parts: ReportParts) -> Path:
-    path = outdir / "report.md"
-    path.write_text(render(parts))
-    return path
+    return write_atomic(outdir / "report.md", render(parts))
+
+
+def _undefined_note(outcomes: list[Outcome]) -> str | None:
+    """A report note when some metrics are undefined (NaN): too short a horizon."""
+    bad = sorted(
+        {k for o in outcomes for k, vals in o.metrics.items() if not np.all(np.isfinite(vals))}
+    )
+    if not bad:
+        return None
+    return (
+        f"undefined metrics ({', '.join(bad)}): the horizon is too short for them (the "
+        "chatter needs two samples, the others one); they are null in runs.json and nan in "
+        "the CSV files"
+    )

@@ -7,8 +7,10 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
+from symtdc._atomic import write_atomic
 from symtdc.reproduction.paper_values import TABLE1, TITLES
 from symtdc.reproduction.runs import Outcome
+from symtdc.simulation.result import finite_or_null
 
 
 def markdown(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
@@ -100,11 +102,12 @@ def write_rows(path: Path, outcomes: list[Outcome], chatter: bool = False) -> Pa
 
 
 def write_json(path: Path, outcomes: object) -> Path:
-    """Every outcome with its status and summary, as JSON."""
+    """Every outcome with its status and summary, as JSON; a metric that is undefined for
+    the run (NaN, such as the chatter of a one-sample run) is written as null."""
     data = [
         {"case": o.label, "status": o.status, "diverged_at": o.diverged_at,
          "metrics": o.result.summary() if o.result is not None else o.metrics}
         for o in outcomes  # type: ignore[attr-defined]
     ]  # fmt: skip
-    path.write_text(json.dumps(data, indent=2, allow_nan=False, default=str) + "\n")
-    return path
+    text = json.dumps(finite_or_null(data), indent=2, allow_nan=False, default=str)
+    return write_atomic(path, text + "\n")

@@ -10,17 +10,18 @@ from typing import Any
 
 import numpy as np
 
+from symtdc._atomic import atomic_open, write_atomic
 from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 
 __all__ = ["METRIC_DOCS", "MetricAccumulator", "SimulationResult", "compute_metrics"]
 
 
-def _finite_or_null(obj: Any) -> Any:
+def finite_or_null(obj: Any) -> Any:
     """Replace NaN and infinities by None, so the JSON is valid JSON."""
     if isinstance(obj, dict):
-        return {k: _finite_or_null(v) for k, v in obj.items()}
+        return {k: finite_or_null(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite_or_null(v) for v in obj]
+        return [finite_or_null(v) for v in obj]
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
@@ -95,7 +96,7 @@ class SimulationResult:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         names, data = self.columns()
-        with path.open("w", newline="") as fh:
+        with atomic_open(path, "w", newline="") as fh:  # whole, or not at all
             w = csv.writer(fh)
             w.writerow(names)
             for row in data:
@@ -117,10 +118,8 @@ class SimulationResult:
         """Write :meth:`summary` as JSON."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(
-            json.dumps(_finite_or_null(self.summary()), indent=2, allow_nan=False) + "\n"
-        )
-        return path
+        text = json.dumps(finite_or_null(self.summary()), indent=2, allow_nan=False) + "\n"
+        return write_atomic(path, text)
 
     def plot(self, path: str | Path | None = None, title: str | None = None) -> Any:
         """Position tracking, tracking error and torque against time.
@@ -162,6 +161,7 @@ class SimulationResult:
         if path is not None:
             path = Path(path)
             path.parent.mkdir(parents=True, exist_ok=True)
-            fig.savefig(path, dpi=120)
+            with atomic_open(path, "wb") as fh:
+                fig.savefig(fh, dpi=120, format=Path(path).suffix.lstrip(".").lower() or "png")
             plt.close(fig)
         return fig

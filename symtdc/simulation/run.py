@@ -18,6 +18,7 @@ import numpy as np
 
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, DivergenceError
+from symtdc.limits import check_kept
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
@@ -77,6 +78,7 @@ def simulate(
     # a raw gain vector is validated like the gains dataclass it stands for
     pvec = controller.p if p is None else controller.gains.from_p(p).pack()
     say = progress or (lambda _msg: None)
+    check_kept(settings.samples, settings.log_every, controller.n, settings.h)
     loop = build_closed_loop(controller, model, reference, settings)
     s0 = loop.initial_state(params, z0)
     theta = params.pack()
