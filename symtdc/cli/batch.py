@@ -9,9 +9,6 @@ from pathlib import Path
 from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
 from symtdc.errors import SymtdcInputError
 
-#: the shell's code for a process ended by SIGINT (128 + 2)
-EXIT_INTERRUPTED = 130
-
 SWEEP_EPILOG = (
     "Cases: --grid NAME=V1,V2,... (repeatable; every combination), --cases FILE.csv (one "
     "row per case, columns named like the --grid names), or --monte-carlo FILE.json "
@@ -119,6 +116,8 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         if sys.stderr.isatty():
             print(file=sys.stderr)  # end the progress bar's line
         print(str(exc), file=sys.stderr)
+        from symtdc.cli.main import EXIT_INTERRUPTED
+
         return EXIT_INTERRUPTED
     print(
         f"{out.ran} cases run ({out.skipped} already done), {out.diverged} diverged, "

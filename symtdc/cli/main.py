@@ -1,7 +1,7 @@
 """The ``symtdc`` command. Thin: parse, call the library, print.
 
-Exit codes: 0 ok, 1 a run that failed (diverged, solver failure), 2 bad input,
-3 a check that found violations (``model check --strict``).
+Exit codes: 0 ok, 1 a run that failed (diverged, solver failure, a full disk), 2 bad
+input, 3 a check that found violations (``model check --strict``), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -25,9 +25,11 @@ from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 2)
 EPILOG = (
-    "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
-    "2 bad input, 3 check found violations (--strict, --require-lmi)."
+    "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written) or "
+    "an output could not be written (a full disk), 2 bad input, 3 check found violations "
+    "(--strict, --require-lmi), 130 interrupted (Ctrl-C)."
 )
 
 
@@ -188,6 +190,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except KeyboardInterrupt:  # Ctrl-C outside a sweep (which reports what it saved)
+        print("symtdc: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except OSError as exc:  # a write that failed after the run (a full disk): one line
         where = f"cannot write {exc.filename}: " if exc.filename else ""
         print(f"symtdc: error: {where}{exc.strerror or exc}", file=sys.stderr)
