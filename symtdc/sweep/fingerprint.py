@@ -31,6 +31,8 @@ def _plain(v: Any) -> Any:
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (tuple, list)):
         return [_plain(x) for x in v]
+    if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:  # numpy arrays
+        return _plain(v.tolist())
     if hasattr(v, "item") and not isinstance(v, (str, bytes)):
         return v.item()
     return v
