@@ -3,6 +3,7 @@
 - :func:`check_lemma1` decides the four conditions of eq. (23) for observer gains and C̄,
   on one certificate that minimises R (eq. (29)), re-verified in numpy; with a
   :class:`Sampling` also condition 5, the sampled-data condition of the observer that runs.
+- :func:`check_lemma2` (from :mod:`symtdc.lemma2`) checks Lemma 2's TDE condition for M̄.
 - :func:`lipschitz_bound` estimates C̄ for an F variant of the observer over a box.
 - :func:`design_gains` finds L1, L2 (by Y = P L) and k1 (or χ) that satisfy all four.
 - :func:`load_observer_gains` reads the ``"gains"`` of a ``symtdc lmi design --json`` file.
@@ -23,6 +24,8 @@ _EXPORTS: dict[str, str] = {
     "Verification": "symtdc.lmi.certificate",
     "verify_certificate": "symtdc.lmi.certificate",
     "check_lemma1": "symtdc.lmi.check",
+    "check_lemma2": "symtdc.lemma2",
+    "Lemma2Report": "symtdc.lemma2",
     "DesignResult": "symtdc.lmi.design",
     "DesignSpec": "symtdc.lmi.design",
     "design_gains": "symtdc.lmi.design",
@@ -61,6 +64,7 @@ __all__ = [
     "DesignResult",
     "DesignSpec",
     "Lemma1Report",
+    "Lemma2Report",
     "LipschitzReport",
     "SampledReport",
     "Sampling",
@@ -68,6 +72,7 @@ __all__ = [
     "Verification",
     "available_solvers",
     "check_lemma1",
+    "check_lemma2",
     "design_gains",
     "lipschitz_bound",
     "load_observer_gains",

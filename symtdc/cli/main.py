@@ -1,7 +1,8 @@
 """The ``symtdc`` command. Thin: parse, call the library, print.
 
 Exit codes: 0 ok, 1 a run that failed (diverged, solver failure, a full disk), 2 bad
-input, 3 a check that found violations (``model check --strict``), 130 interrupted.
+input, 3 a check that found violations (``model check --strict``, ``--require-lmi``,
+``--require-tde``, ``tde check``), 130 interrupted.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 
 EPILOG = (
     "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written) or "
     "an output could not be written (a full disk), 2 bad input, 3 check found violations "
-    "(--strict, --require-lmi), 130 interrupted (Ctrl-C)."
+    "(--strict, --require-lmi, --require-tde, tde check), 130 interrupted (Ctrl-C)."
 )
 
 
@@ -58,6 +59,12 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="check Lemma 1 for the observer's gains first (lmi check) and refuse to run, "
         "exit 3, when a condition fails",
+    )
+    sim.add_argument(
+        "--require-tde",
+        action="store_true",
+        help="check Lemma 2 for Mbar over the reference trajectory first (tde check) and "
+        "refuse to run, exit 3, when it fails",
     )
     sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
     sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
@@ -156,6 +163,9 @@ def _parser() -> argparse.ArgumentParser:
     from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: CasADi codegen on use
 
     add_codegen_parser(sub)
+    from symtdc.cli.tde import add_parser as add_tde_parser
+
+    add_tde_parser(sub)
     from symtdc.cli.batch import add_parsers as add_batch_parsers
 
     add_batch_parsers(sub)
@@ -182,6 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from symtdc.cli.batch import run_sweep_command
 
             return run_sweep_command(args)
+        if args.command == "tde":
+            from symtdc.cli.tde import run as run_tde
+
+            return run_tde(args)
         if args.command == "bench":
             from symtdc.cli.batch import run_bench_command
 
@@ -216,6 +230,19 @@ def _require_lmi(resolved: object) -> str | None:
     return None if report.holds else report.summary()
 
 
+def _require_tde(exp: object, resolved: object) -> str | None:
+    """Lemma 2 over the run's reference trajectory and horizon, or None when it holds."""
+    from symtdc.lemma2 import Region, check_lemma2
+    from symtdc.models import build_model
+
+    params = resolved.params  # type: ignore[attr-defined]
+    mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
+    region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
+    model = build_model(exp.model, params.n)  # type: ignore[attr-defined]
+    report = check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
+    return None if report.holds else report.summary()
+
+
 def _simulate(args: argparse.Namespace) -> int:
     exp = experiment_from_args(args)
     exp.check_kept()  # before resolve: it samples the reference over the whole horizon
@@ -227,6 +254,11 @@ def _simulate(args: argparse.Namespace) -> int:
         if failing:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION  # every input checked before CasADi work
+    if args.require_tde:
+        failing = _require_tde(exp, resolved)
+        if failing:
+            print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
+            return EXIT_VIOLATION
     check_distinct({"--csv": args.csv, "--json": args.json, "--plot": args.plot})
     for label, path, formats in (
         ("--csv", args.csv, None),

@@ -1,0 +1,176 @@
+"""``symtdc tde check``: Lemma 2's TDE condition as a command.
+
+Hooked into ``symtdc`` by :func:`add_parser` and :func:`run`. Exit codes: 0 the condition
+holds, 3 it fails somewhere, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from symtdc.cli.args import floats
+
+EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``tde`` and its ``check`` subcommand to the ``symtdc`` subparsers ``sub``."""
+    from symtdc.controllers import CONTROLLER_NAMES
+    from symtdc.models import MODEL_NAMES
+
+    tde = sub.add_parser(
+        "tde",
+        help="Lemma 2 of the time-delay estimate: ||I - M(q)^-1 Mbar||_2 < 1",
+        description="Lemma 2's TDE condition over the reference trajectory and a joint box.",
+        epilog=EPILOG,
+    )
+    ts = tde.add_subparsers(dest="tde_command", required=True, metavar="SUBCOMMAND")
+    chk = ts.add_parser(
+        "check",
+        help="worst ||I - M(q)^-1 Mbar||_2, where it occurs, passing scales, the best Mbar",
+        description="Evaluate ||I - M(q)^-1 Mbar||_2 over q_d(t), t in [0, TIME], and over a "
+        "joint box (default: the box the trajectory spans), refine the worst point, give the "
+        "factors s for which s*Mbar passes and the diagonal Mbar that minimises the worst "
+        "norm (cvxpy + Clarabel). Mbar is the controller's preset unless --set Mbar=...",
+        epilog=EPILOG,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    chk.add_argument("--model", choices=MODEL_NAMES, default="printed", help="robot model")
+    chk.add_argument("--links", type=int, default=2, help="number of joints")
+    chk.add_argument(
+        "--controller",
+        choices=CONTROLLER_NAMES,
+        default="tdc",
+        help="take Mbar from this controller's preset gains",
+    )
+    chk.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=None,
+        metavar="NAME=VALUES",
+        help="Mbar (one value per joint) or an arm parameter (m, l, lc, I, g, Fc, Fv), "
+        "e.g. --set Mbar=1,0.9; repeatable",
+    )
+    chk.add_argument("--reference", default="sin(2*pi*t)", help="q_d(t), as for simulate")
+    chk.add_argument("--time", type=float, default=10.0, help="horizon of the trajectory (s)")
+    chk.add_argument("--step", type=float, default=1e-3, help="trajectory sampling step (s)")
+    chk.add_argument(
+        "--q-max",
+        type=floats,
+        default=None,
+        help="box |q_i| <= Q_MAX (rad), one value or one per joint; default the trajectory's",
+    )
+    chk.add_argument("--samples", type=int, default=2000, help="random points in the box")
+    chk.add_argument("--seed", type=int, default=0, help="sampling seed")
+    chk.add_argument(
+        "--no-optimise", action="store_true", help="skip the search for the best diagonal Mbar"
+    )
+    chk.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="PATH",
+        help="JSON report to PATH, or to stdout when no PATH is given",
+    )
+    return tde
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``symtdc tde check``; returns the exit code."""
+    from symtdc.errors import SymtdcInputError
+
+    try:
+        return _check(args)
+    except SymtdcInputError as exc:
+        print(f"symtdc: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+
+
+def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...], Any, Any]:
+    """Model, parameters, M̄, reference and region from the options (validated)."""
+    from symtdc import _validate as v
+    from symtdc.controllers import default_gains
+    from symtdc.errors import ParameterError
+    from symtdc.lemma2 import Region
+    from symtdc.models import build_model
+    from symtdc.overrides import apply_overrides, parse_sets
+    from symtdc.params import ArmParams
+    from symtdc.reference import Reference
+
+    n = v.positive_int("--links", args.links)
+    if args.model == "printed" and n != 2:
+        raise ParameterError(f"--links: model 'printed' is a 2-link arm, got {n}")
+    gains = default_gains(args.controller, n)
+    sets = parse_sets(args.sets or [])
+    unknown = sorted(k for k in sets if k in gains.layout().names and k != "Mbar")
+    if unknown:
+        raise ParameterError(f"--set: tde check uses Mbar only among the gains, got {unknown}")
+    applied = apply_overrides(
+        sets, gains=gains, params=ArmParams.default(n), owner=repr(args.controller)
+    )
+    params = applied.params
+    mbar = v.vector("Mbar", applied.gains.values()["Mbar"], n=n, sign="positive")  # type: ignore[union-attr]
+    if args.q_max is not None and len(args.q_max) not in (1, n):
+        raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
+    region = Region(
+        time=args.time,
+        step=args.step,
+        q_max=None
+        if args.q_max is None
+        else tuple(args.q_max) * (n if len(args.q_max) == 1 else 1),
+        samples=args.samples,
+        seed=args.seed,
+    )
+    if args.json not in (None, "-"):
+        from symtdc._outputs import check_output_path
+
+        check_output_path("--json", Path(args.json))
+    reference = Reference.parse(args.reference, n)
+    return build_model(args.model, n), params, mbar, reference, region
+
+
+def _check(args: argparse.Namespace) -> int:
+    from symtdc.lemma2 import check_lemma2
+
+    model, params, mbar, reference, region = resolve_check(args)
+    report = check_lemma2(model, params, mbar, reference, region, optimise=not args.no_optimise)
+    data = report.as_dict()
+    if args.json == "-":
+        print(json.dumps(data, indent=2))
+    else:
+        print(render(report))
+        if args.json:
+            Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
+            print(f"wrote {args.json}")
+    return EXIT_OK if report.holds else EXIT_VIOLATION
+
+
+def _vec(x: Any) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
+
+
+def render(report: Any) -> str:
+    """The text report of :func:`symtdc.lemma2.check_lemma2`."""
+    lines = [report.summary()]
+    for label, w in (("trajectory", report.trajectory), ("box", report.box)):
+        where = f"t = {w.t:.4g} s, " if w.t is not None else ""
+        lines.append(f"  {label:<10} worst {w.norm:.4f} at {where}q = {_vec(w.q)}")
+    lines.append(f"  box        |q_i| <= {_vec(report.box_q_max)} rad, {report.samples} samples")
+    lines.append(f"  best norm  {report.best_norm:.4f}; margin 1 - worst = {report.margin:.4f}")
+    if report.scale is None:
+        lines.append("  scale      no factor s makes s*Mbar pass")
+    else:
+        lines.append(f"  scale      s*Mbar passes for 0 < s < {report.scale[1]:.4g}")
+    if report.optimal_Mbar is not None:
+        lines.append(
+            f"  optimal    Mbar = diag{_vec(report.optimal_Mbar)} gives worst "
+            f"{report.optimal_norm:.4f}"
+        )
+    return "\n".join(lines)
