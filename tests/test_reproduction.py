@@ -29,19 +29,22 @@ def test_reproduction_end_to_end_on_a_short_horizon(tmp_path):
     assert list(rows) == ["tdc", "agsm", "velocity-free"]
     # the paper's figures beside ours
     assert float(rows["tdc"]["paper_e_max1"]) == 0.3133
-    # the comparison controller's M̄ violates Lemma 2 on the printed model: it diverges,
-    # is reported with its time, and the rest still completes
-    assert rows["agsm"]["status"].startswith("diverged at t = 0.009")
-    assert rows["velocity-free"]["status"] == "ok"
+    # with the erratum M̄ every row of Table 1 runs
+    assert [r["status"] for r in rows.values()] == ["ok", "ok", "ok"]
     md = (tmp_path / "table1.md").read_text()
     assert "Proposed control" in md and "0–0.03394" in md
     report = (tmp_path / "report.md").read_text()
     for eq, _, _ in CHOICES:
         assert eq in report
     assert "## Ablation" in report and "F = model" in report
+    assert "## Erratum" in report and "**decimal slip**" in report
+    erratum = _rows(tmp_path / "erratum.csv")
+    assert erratum[0]["run"].startswith("diverged at t = 0.009")  # M̄ as printed
     ablation = _rows(tmp_path / "ablation.csv")
     assert ablation[0]["case"] == "baseline" and len(ablation) == len(rep.ablation)
-    assert len(lines) == 3 + len(rep.ablation)  # one progress line per run
+    printed = next(o for o in rep.ablation if o.label == "agsm, M̄ as printed")
+    assert printed.diverged_at == pytest.approx(0.009) and "Lemma 2 fails" in printed.case.note
+    assert len(lines) == 3 + 9 + len(rep.ablation)  # one progress line per run
 
 
 def test_sensitivity_and_noise_studies_complete(tmp_path):
@@ -57,6 +60,10 @@ def test_sensitivity_and_noise_studies_complete(tmp_path):
     assert (tmp_path / "noise_error.png").exists() and (tmp_path / "noise_torque.png").exists()
 
 
+#: e_max of the comparison controller with the erratum M̄ = diag{0.1, 0.09}, 10 s
+AGSM_E_MAX = [0.1165241669, 0.0722479199]
+
+
 @pytest.mark.slow
 def test_ten_second_numbers_are_pinned(tmp_path):
     """Our 10 s numbers (not the paper's), so that a change that moves them is seen.
@@ -68,7 +75,7 @@ def test_ten_second_numbers_are_pinned(tmp_path):
     got = {k: o.e_max() for k, o in rep.main.items()}
     assert got["tdc"] == pytest.approx([0.0736712601, 0.0908663555], rel=1e-6)
     assert got["velocity-free"] == pytest.approx([0.3152054384, 0.1816445131], rel=1e-6)
-    assert rep.main["agsm"].diverged_at == pytest.approx(0.009)
+    assert got["agsm"] == pytest.approx(AGSM_E_MAX, rel=1e-6)
 
 
 @pytest.mark.parametrize(
@@ -98,7 +105,7 @@ def test_agsm_switching_gain_is_nonnegative_until_it_diverges():
     from symtdc.errors import DivergenceError
 
     with pytest.raises(DivergenceError) as err:
-        Experiment(controller="agsm", time=1.0).run()
+        Experiment(controller="agsm", time=1.0, sets={"Mbar": (1.0, 0.9)}).run()
     assert err.value.result["K"].min() >= 0.0
 
 

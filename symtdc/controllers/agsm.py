@@ -39,14 +39,21 @@ class AGSMGains(PolePlacementGains):
         self._scalar("mu", "nonnegative")
 
     @classmethod
-    def paper(cls) -> AGSMGains:
-        """Section 5: K_S = diag{5, 5}, β = 85, α = 20, ψ = 0.001, M̄ = diag{1, 0.9}."""
+    def printed(cls) -> AGSMGains:
+        """Section 5 as printed: K_S = diag{5, 5}, β = 85, α = 20, ψ = 0.001 and
+        M̄ = diag{1, 0.9}, which fails Lemma 2 on the paper's arm (docs/choices.md)."""
         return cls(Mbar=(1.0, 0.9), KS=(5.0, 5.0), beta=85.0, alpha=20.0, psi=1e-3)
 
     @classmethod
+    def paper(cls) -> AGSMGains:
+        """Section 5 with the erratum M̄ = diag{0.1, 0.09} (a decimal slip in the printed
+        diag{1, 0.9}; evidence in docs/choices.md); the other gains as printed."""
+        return cls.printed().replace(Mbar=(0.1, 0.09))  # type: ignore[return-value]
+
+    @classmethod
     def default(cls, n: int) -> AGSMGains:
-        """The preset for n = 2; for n != 2 M̄ = 0.05 per joint (as conventional TDC),
-        joint 1's other gains on every joint."""
+        """The preset (:meth:`paper`, with the erratum) for n = 2; for n != 2 M̄ = 0.05 per
+        joint (as conventional TDC), joint 1's other gains on every joint."""
         if n == 2:
             return cls.paper()
         return cls(**{**per_joint(cls.paper().values(), n), "Mbar": (0.05,) * n})  # type: ignore[arg-type]

@@ -22,15 +22,15 @@ from symtdc._atomic import write_atomic
 from symtdc.controllers import default_gains
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
+from symtdc.lemma2 import Region, check_lemma2
 from symtdc.models import build_model
 from symtdc.params import ArmParams
-from symtdc.reproduction import studies
+from symtdc.reproduction import erratum, studies
 from symtdc.reproduction.figures import write_figures
-from symtdc.reproduction.lemma2 import lemma2_norms
 from symtdc.reproduction.paper_values import TABLE1
 from symtdc.reproduction.report import ReportParts, render
 from symtdc.reproduction.runs import Case, Outcome, run_case, run_study
-from symtdc.reproduction.tables import write_json, write_rows, write_table1
+from symtdc.reproduction.tables import write_csv, write_json, write_rows, write_table1
 
 #: the three controllers of Table 1, with the paper's presets
 MAIN: tuple[str, ...] = tuple(TABLE1)
@@ -39,6 +39,8 @@ MAIN: tuple[str, ...] = tuple(TABLE1)
 OPTIONAL_FILES: dict[str, tuple[str, ...]] = {
     "sensitivity": ("sensitivity.csv",),
     "noise": ("noise.csv", "noise_error.png", "noise_torque.png"),
+    # the tune_<controller> folders stay: they are the resumable state of the searches
+    "tuned": ("tuned.csv", "tuned.md", "pareto.png"),
 }
 
 
@@ -75,6 +77,9 @@ def reproduce(
     time_s: float = 10.0,
     sensitivity: bool = False,
     noise: bool = False,
+    tuned: bool = False,
+    quick: bool = False,
+    lemma1: Callable[[object], object] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Reproduction:
     """Run the paper's scenario and write the reproduction into ``out``.
@@ -87,6 +92,10 @@ def reproduce(
         Horizon (s) of every run; the paper's figures suggest 10 s.
     sensitivity, noise
         Add Remark 4's study and the sensor study.
+    tuned, quick, lemma1
+        Add the like-for-like tuned comparison (:mod:`symtdc.reproduction.tuned`), with
+        the quick (CI) budget, and the Lemma 1 check factory for the observer (the command
+        line passes one built on :mod:`symtdc.lmi`; without it Lemma 1 is not checked).
     progress
         Called with one line per run.
     """
@@ -96,7 +105,7 @@ def reproduce(
     if isinstance(out, str) and not out.strip():
         raise ParameterError("--out: expected a folder, got an empty path")
     outdir = _check_out(Path(out))
-    for study_name, wanted in (("sensitivity", sensitivity), ("noise", noise)):
+    for study_name, wanted in (("sensitivity", sensitivity), ("noise", noise), ("tuned", tuned)):
         if not wanted:
             for name in OPTIONAL_FILES[study_name]:
                 (outdir / name).unlink(missing_ok=True)  # stale, from an earlier run
@@ -104,6 +113,7 @@ def reproduce(
     files: list[Path] = []
     plan = (
         len(MAIN)
+        + len(erratum.cases(time_s))
         + len(studies.ablation_cases(Experiment()))
         + (15 if sensitivity else 0)
         + (12 if noise else 0)
@@ -125,10 +135,11 @@ def reproduce(
     model = build_model("printed")
     lagrange = build_model("lagrange", 2)
     params = ArmParams.paper()
+    region = Region(time=min(time_s, 1.0))  # q_d = sin 2πt repeats every second
     lemma2 = {
         name: {
-            "printed": lemma2_norms(model, params, _mbar(name)),
-            "lagrange": lemma2_norms(lagrange, params, _mbar(name)),
+            m.name: check_lemma2(m, params, _mbar(name), region=region, optimise=False)
+            for m in (model, lagrange)
         }
         for name in MAIN
     }
@@ -140,6 +151,11 @@ def reproduce(
     parts = ReportParts(header, main, t1, lemma2)
     files.append(_write_report(outdir, parts))
     files.append(write_json(outdir / "runs.json", main.values()))
+
+    evidence = erratum.evidence(study(erratum.cases(time_s)))
+    parts.erratum = evidence
+    files.append(write_csv(outdir / "erratum.csv", erratum.HEADER, [e.row() for e in evidence]))
+    _write_report(outdir, parts)
 
     base = Experiment(controller="velocity-free", time=time_s)
     ablation = study(studies.ablation_cases(base))
@@ -161,6 +177,15 @@ def reproduce(
         files += studies.noise_figures(noise_out, outdir)
         files.append(write_rows(outdir / "noise.csv", noise_out, chatter=True))
         parts.noise = studies.noise_section(noise_out)
+        _write_report(outdir, parts)
+    if tuned:
+        from symtdc.reproduction.tuned import run_tuned, section
+
+        t_tuned = time.perf_counter()
+        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1, progress=say)
+        files += study_t.files
+        parts.tuned = section(study_t)
+        parts.notes.append(f"tuned comparison: {time.perf_counter() - t_tuned:.1f} s")
         _write_report(outdir, parts)
     note = _undefined_note([*main.values(), *ablation, *sens, *noise_out])
     if note:

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from symtdc.lemma2 import Lemma2Report
+from symtdc.reproduction.erratum import ADOPTED, CANDIDATES, HEADER, Evidence
 from symtdc.reproduction.paper_values import TABLE1, TITLES
 from symtdc.reproduction.runs import Outcome
 from symtdc.reproduction.tables import markdown
@@ -22,6 +24,7 @@ CHOICES: tuple[tuple[str, str, str], ...] = (
     ("(13)", "K_P, K_D", "K_P = β K_S, K_D = K_S + β I"),
     ("(14)", "adaptive law", "`printed`: K̂̇_GE,i = (ψ/α)|S_i| − ε_i with ε = Δ̇ (the law that makes (42) give (43)); K̂_GE ≥ 0 by projection; `plestan` in the ablation"),
     ("[9]", "comparison controller", "Baek et al.'s law could not be found; Plestan-type law K̇_i = |S_i| sgn(|S_i| − ψ)/α while K_i > μ, else μ, with μ = 0.01 (ours), K(0) = 0, per joint"),
+    ("§5, [9]", "comparison controller's M̄", "erratum: M̄ = diag{0.1, 0.09}, a decimal slip in the printed diag{1, 0.9}, which fails Lemma 2 (see the erratum section); the printed M̄ is in the ablation"),
     ("(18)", "observer correction", "−L2 e_x1 instead of the printed −L2 e_x2 (docs/choices.md)"),
     ("(18)", "F", "`paper`: F = q̈_{t−L}, the TDE's delayed acceleration, held over the sample; `tde` and `model` in the ablation"),
     ("(18)", "discretization", "explicit Euler over [t_k, t_{k+1}) with q_k and τ_k held, 1 step per sample; x̂(0) = (q(0), −T q(0))"),
@@ -37,7 +40,8 @@ class ReportParts:
     header: str
     main: dict[str, Outcome]
     table1_md: str
-    lemma2: dict[str, dict[str, tuple[float, float]]]
+    lemma2: dict[str, dict[str, Lemma2Report]]
+    erratum: list[Evidence] = field(default_factory=list)
     ablation: list[Outcome] = field(default_factory=list)
     sensitivity: str = ""
     noise: str = ""
@@ -59,17 +63,43 @@ def _differences(parts: ReportParts) -> str:
         paper = [TABLE1[name][0][1], TABLE1[name][1][1]]
         late = _late_error(out)
         l2 = parts.lemma2.get(name, {})
-        l2_text = "; ".join(f"`{m}` {lo:.3f}–{hi:.3f}" for m, (lo, hi) in l2.items())
+        l2_text = "; ".join(
+            f"`{m}` {r.worst.norm:.3f} ({'holds' if r.holds else 'fails'})" for m, r in l2.items()
+        )
         if out.diverged_at is None:
             after = f"After the first second |e| stays below {late[0]:.3g}, {late[1]:.3g} rad."
         else:
             after = f"It {out.status}; the values are over the samples before that."
         lines.append(
             f"- **{TITLES[name]}**: e_max = {ours[0]:.4g}, {ours[1]:.4g} rad against the paper's "
-            f"{paper[0]:.4g}, {paper[1]:.4g}. {after} Lemma 2, ‖I − M⁻¹M̄‖₂ over |q2| ≤ 1 rad: "
+            f"{paper[0]:.4g}, {paper[1]:.4g}. {after} Lemma 2, worst ‖I − M⁻¹M̄‖₂ over q_d(t): "
             f"{l2_text}."
         )
     return "\n".join(lines)
+
+
+def _erratum(parts: ReportParts) -> str:
+    if not parts.erratum:
+        return "_not run yet_\n"
+    table = markdown(HEADER, [e.row() for e in parts.erratum])
+    by = {e.label: e for e in parts.erratum}
+    a, p = by[ADOPTED], by["as printed"]
+    runners = [e.label for e in parts.erratum if e.shape_ok]
+    return (
+        table
+        + f"""
+As printed, M̄ = diag{{{p.Mbar[0]:g}, {p.Mbar[1]:g}}} fails Lemma 2 by far (worst norm
+{p.lemma2_worst:.3f}) and the controller {p.status}: it cannot have made Figures 5–7.
+Readings that run with the shape the paper describes (joint 1's error the larger, torque
+fluctuation below conventional TDC's): {", ".join(runners) or "none"}. The adopted reading,
+**{ADOPTED}** M̄ = diag{{{a.Mbar[0]:g}, {a.Mbar[1]:g}}} ({CANDIDATES[ADOPTED][1]}), is one
+misprint, keeps M̄1 > M̄2 like the paper's other two M̄ (and M11 > M22), passes Lemma 2
+(worst {a.lemma2_worst:.3f} on `printed`, {a.lemma2_worst_lagrange:.3f} on `lagrange`) and
+lands within {100 * a.distance:.1f} % of the paper's Table 1 row. Scaling the printed
+M̄ by s, the distance to Table 1 is smallest at s ≈ 0.1 (docs/choices.md). Erratum file:
+`erratum.csv`.
+"""
+    )
 
 
 def _ablation(parts: ReportParts) -> str:
@@ -79,7 +109,8 @@ def _ablation(parts: ReportParts) -> str:
     rows = []
     for o in parts.ablation:
         e = o.e_max()
-        rows.append([o.label, o.case.note, o.status, e[0], e[1], e[0] - base[0], e[1] - base[1]])
+        d = [e[0] - base[0], e[1] - base[1]] if o.case.experiment.controller != "agsm" else ["", ""]
+        rows.append([o.label, o.case.note, o.status, e[0], e[1], *d])
     return markdown(
         ["change", "equation and choice", "status", "e_max1 (rad)", "e_max2 (rad)", "Δ1", "Δ2"],
         rows,
@@ -112,17 +143,24 @@ Reading the numbers:
 - The paper gives neither the initial state nor the integrator; e_r starting at 0 suggests
   q(0) = q_d(0). With q̇(0) = 0 against q̇_d(0) = 2π rad/s, the start transient sets e_max
   for every controller; the ablation shows how much the initial velocity moves it.
-- Lemma 2 asks ‖I − M(q)⁻¹M̄‖₂ < 1. When it fails the TDE loop is unstable and the
-  controller diverges within milliseconds, whatever its other gains. With M̄ = diag{{1, 0.9}}
-  the comparison controller's second entry is above 2 M22 = 0.64 on both models, so the
-  norm exceeds 1 at every configuration. The same test explains why the paper's
-  conventional TDC runs on `printed` and not on `lagrange` (docs/models.md).
+- Lemma 2 asks ‖I − M(q)⁻¹M̄‖₂ < 1 (`symtdc tde check`, docs/tde.md). When it fails the
+  TDE loop is unstable and the controller diverges within milliseconds, whatever its other
+  gains. With the printed M̄ = diag{{1, 0.9}} the comparison controller's second entry is
+  above 2 M22 = 0.64 on both models, so the norm exceeds 1 at every configuration: hence
+  the erratum below. The same test explains why the paper's conventional TDC runs on
+  `printed` and not on `lagrange` (docs/models.md).
 - With M̄ ≪ M (the proposed M̄ = diag{{0.05, 0.04}}) the norm is close to 1: the TDE loop is
   stable but slow, q̈_k ≈ (I − M⁻¹M̄) q̈_{{k−1}} + M⁻¹M̄ u, so the acceleration follows its
   demand with a time constant of h/(1 − ‖·‖), tens of milliseconds; the gradient term
   then has to make up the lag.
 
+## Erratum: the comparison controller's M̄
+
+{_erratum(parts)}
 ## Ablation: how much each open choice moves the proposed control's e_r
+
+The last rows run the comparison controller with the printed M̄ and with the erratum (Δ
+is against the proposed control's baseline, so left empty for them).
 
 {_ablation(parts)}
 ## Remark 4 (sensitivity)

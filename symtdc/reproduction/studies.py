@@ -17,6 +17,9 @@ import numpy as np
 
 from symtdc.controllers import default_gains
 from symtdc.experiment import Experiment
+from symtdc.lemma2 import Region, check_lemma2
+from symtdc.models import build_model
+from symtdc.params import ArmParams
 from symtdc.reproduction.runs import Case, Outcome
 from symtdc.reproduction.tables import markdown
 
@@ -48,7 +51,18 @@ def ablation_cases(base: Experiment) -> list[Case]:
             "(15): same law, measured q̇, q̈",
         ),
     ]
-    return [Case(label, dataclasses.replace(base, **kw), note) for label, kw, note in changes]  # type: ignore[arg-type]
+    out = [Case(label, dataclasses.replace(base, **kw), note) for label, kw, note in changes]  # type: ignore[arg-type]
+    agsm = dataclasses.replace(base, controller="agsm", velocity=None)
+    for label, mbar, note in (
+        ("agsm, M̄ as printed", (1.0, 0.9), "§5, [9]: M̄ = diag{1, 0.9} as printed"),
+        ("agsm, M̄ erratum", (0.1, 0.09), "§5, [9]: M̄ = diag{0.1, 0.09}, the erratum"),
+    ):
+        worst = check_lemma2(build_model(base.model), ArmParams.default(2), mbar,
+                             region=Region(time=1.0), optimise=False).worst.norm  # fmt: skip
+        cause = "fails" if worst >= 1 else "holds"
+        out.append(Case(label, agsm, f"{note}; Lemma 2 {cause}, worst ‖I − M⁻¹M̄‖₂ = {worst:.3f}",
+                        {"Mbar": mbar}))  # fmt: skip
+    return out
 
 
 def sensitivity_cases(base: Experiment) -> list[Case]:
