@@ -310,6 +310,32 @@ def _refine_box(model, params, mbar, Qb, nb, q_max) -> Worst:  # type: ignore[no
     return Worst(best, tuple(float(x) for x in q0), None)
 
 
+def inverse_inertia(
+    model: RobotModel,
+    params: ArmParams,
+    reference: Reference,
+    region: Region,
+) -> np.ndarray:
+    """M(q)⁻¹ over the trajectory and box samples of ``region``, stacked (k, n, n).
+
+    M does not depend on M̄, so a search over M̄ computes this once and screens each
+    candidate with :func:`worst_norm`.
+    """
+    _, Qt = trajectory_samples(reference, region.time, region.step)
+    q_max = (
+        np.abs(Qt).max(axis=0)
+        if region.q_max is None
+        else np.broadcast_to(np.asarray(region.q_max, dtype=float), (model.n,))
+    )
+    Q = np.vstack([Qt, box_samples(q_max, region.samples, region.seed)])
+    return np.linalg.inv(inertia(model, params, Q))
+
+
+def worst_norm(Minv: np.ndarray, Mbar: Sequence[float]) -> float:
+    """max_k ‖I − M_k⁻¹ diag(M̄)‖₂ over stacked inverses (no refinement)."""
+    return float(_norms(Minv, np.asarray(Mbar, dtype=float)).max())
+
+
 def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | None:
     """The interval (0, s_max) of factors s for which s·M̄ passes on the samples.
 
@@ -375,7 +401,9 @@ __all__ = [
     "box_samples",
     "check_lemma2",
     "inertia",
+    "inverse_inertia",
     "scale_range",
     "tde_norms",
     "trajectory_samples",
+    "worst_norm",
 ]

@@ -95,6 +95,16 @@ def _parser() -> argparse.ArgumentParser:
         help="add the sensor study: 4096-count encoder and Gaussian noise on q, "
         "differenced TDC against the velocity-free control",
     )
+    paper.add_argument(
+        "--tuned",
+        action="store_true",
+        help="add the like-for-like comparison: each controller tuned by 'symtdc tune' with "
+        "the same budget and objective under encoder + noise sensing (tuned.md, tuned.csv, "
+        "pareto.png); resumes from the tune_* folders in --out",
+    )
+    paper.add_argument(
+        "--quick", action="store_true", help="with --tuned: the small CI budget (about 1 min)"
+    )
     paper.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
     model = sub.add_parser("model", help="model checks and comparisons")
@@ -169,6 +179,9 @@ def _parser() -> argparse.ArgumentParser:
     from symtdc.cli.batch import add_parsers as add_batch_parsers
 
     add_batch_parsers(sub)
+    from symtdc.cli.tune import add_parser as add_tune_parser
+
+    add_tune_parser(sub)
     return top
 
 
@@ -192,6 +205,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from symtdc.cli.batch import run_sweep_command
 
             return run_sweep_command(args)
+        if args.command == "tune":
+            from symtdc.cli.tune import run as run_tune
+
+            return run_tune(args)
         if args.command == "tde":
             from symtdc.cli.tde import run as run_tde
 
@@ -309,8 +326,21 @@ def _paper(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
 
+    if args.quick and not args.tuned:
+        raise SymtdcInputError("--quick: applies to --tuned only")
+    lemma1 = None
+    if args.tuned:
+        from symtdc.cli.tune import lemma1_check as lemma1
+
     rep = reproduce(
-        args.out, time_s=args.time, sensitivity=args.sensitivity, noise=args.noise, progress=say
+        args.out,
+        time_s=args.time,
+        sensitivity=args.sensitivity,
+        noise=args.noise,
+        tuned=args.tuned,
+        quick=args.quick,
+        lemma1=lemma1,
+        progress=say,
     )
     print((rep.out / "table1.md").read_text())
     for name, o in rep.main.items():

@@ -45,6 +45,7 @@ class ReportParts:
     ablation: list[Outcome] = field(default_factory=list)
     sensitivity: str = ""
     noise: str = ""
+    tuned: str = ""
     notes: list[str] = field(default_factory=list)
 
 
@@ -170,6 +171,10 @@ is against the proposed control's baseline, so left empty for them).
 ## Sensor noise
 
 {parts.noise or "_not run (use --noise)_"}
+
+## Tuned comparison (like for like, noisy positions)
+
+{parts.tuned or "_not run (use --tuned)_"}
 
 ## Notes
 

@@ -1,0 +1,169 @@
+"""``symtdc tune``: certified gain tuning; and the certificates the tuner is handed.
+
+The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module builds
+its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with ``lmi check``
+and ``tde check``. Exit codes: 0 tuned gains that pass every constraint, 3 no feasible
+candidate within the budget, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+EPILOG = (
+    "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
+    "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "
+    "--settle), chatter, tau_peak. Constraints (infeasible, not penalised): Lemma 1 for the "
+    "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Exit codes: 0 tuned, "
+    "3 no feasible candidate found, 2 bad input. See docs/tuning.md."
+)
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Register ``tune`` on the top-level subparsers."""
+    from symtdc.cli.args import add_experiment_arguments
+    from symtdc.tuning import BACKENDS
+
+    p = sub.add_parser(
+        "tune",
+        help="certified gain tuning: differential evolution under Lemma 1, Lemma 2, no divergence",
+        description="Minimise an objective over the gains named in --free, on the nominal run "
+        "plus an optional Monte Carlo spec, with scipy's differential evolution (vectorized, "
+        "deferred updating): each generation is one batch through the sweep machinery, on "
+        "local processes or Dask. Writes gains.json, history.csv, convergence.png, "
+        "tune.json and final_check.json into --out; --resume continues from it.",
+        epilog=EPILOG,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_experiment_arguments(p)
+    p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
+                   help="a gain to tune and its bounds; repeatable")  # fmt: skip
+    p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
+                   help="start member's value of a gain (default the experiment's)")  # fmt: skip
+    p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
+    p.add_argument("--settle", type=float, default=1.0, help="e_max counts after this time (s)")
+    p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
+    p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
+                   help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
+    p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
+    p.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
+    p.add_argument("--generations", type=int, default=20, help="generations (maxiter)")
+    p.add_argument("--popsize", type=int, default=8, help="population = POPSIZE x free gains")
+    p.add_argument("--search-seed", type=int, default=0, help="seed of the search")
+    p.add_argument("--out", type=Path, default=Path("out/tune"), help="output directory")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--backend", choices=BACKENDS, default="process", help="where batches run")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    return p
+
+
+def lemma1_check(resolved: Any) -> Any:
+    """The tuner's Lemma 1 check for the run's observer, or None without an observer."""
+    if resolved.observer is None:
+        return None
+    from symtdc.lmi import SolverError, check_lemma1, lipschitz_bound
+
+    obs, n = resolved.observer, resolved.params.n
+    cbar = lipschitz_bound(obs.F, n, model=obs.model).used
+
+    def check(gains: Any) -> tuple[float, str]:
+        try:
+            rep = check_lemma1(gains, cbar)
+        except (SolverError, ValueError) as exc:
+            return 1.0, f"Lemma 1 not decided ({exc})"
+        if rep.holds:
+            return 0.0, rep.summary()
+        v = sum(
+            1e-6 + (abs(c.margin) / (1 + abs(c.margin)) if c.margin is not None else 1.0)
+            for c in rep.conditions
+            if not c.holds
+        )
+        return float(v), rep.summary()
+
+    return check
+
+
+def final_check(resolved: Any, gains: Any, model_name: str) -> dict[str, Any]:
+    """``lmi check`` and ``tde check`` of tuned gains, as in those commands."""
+    from symtdc.lemma2 import Region, check_lemma2
+    from symtdc.models import build_model
+
+    out: dict[str, Any] = {}
+    check = lemma1_check(resolved)
+    if check is not None:
+        v, text = check(gains)
+        out["lmi_check"] = {"holds": v == 0, "summary": text}
+    model = build_model(model_name, resolved.params.n)
+    region = Region(time=resolved.settings.time)
+    rep = check_lemma2(model, resolved.params, gains.values()["Mbar"], resolved.reference, region)
+    out["tde_check"] = rep.as_dict() | {"summary": rep.summary()}
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """``symtdc tune``."""
+    from symtdc.cli.args import experiment_from_args
+    from symtdc.errors import SymtdcInputError
+    from symtdc.overrides import parse_sets
+    from symtdc.sweep.apply import nominal_values
+    from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
+    from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
+
+    exp = experiment_from_args(args)
+    res = exp.resolve()
+    if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
+        raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
+    scenarios: list[dict[str, Any]] = [{}]
+    if args.monte_carlo:
+        mc = monte_carlo_cases(
+            load_monte_carlo(args.monte_carlo), nominal_values(res.params, res.gains),
+            res.gains.layout().names, res.params.n, args.runs, args.mc_seed,
+        )  # fmt: skip
+        scenarios += [dict(c.changes) for c in mc]
+    start = {k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()}
+    spec = TuneSpec(
+        exp,
+        tuple(parse_free(args.free or [])),
+        Objective(parse_weights(args.objective), args.settle, args.tau_limit),
+        tuple(scenarios),
+        args.generations,
+        args.popsize,
+        args.search_seed,
+        start or None,
+    )
+    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    backend = "dask" if args.scheduler else args.backend
+    result = tune(
+        spec, args.out, lemma1=lemma1_check(res), backend=backend, workers=args.workers,
+        scheduler=args.scheduler, resume=args.resume, progress=say,
+    )  # fmt: skip
+    _report(result, res, exp.model)
+    return EXIT_OK if result.feasible else EXIT_VIOLATION
+
+
+def _report(result: Any, res: Any, model: str) -> None:
+    checks = final_check(res, result.gains, model)
+    path = result.out / "final_check.json"
+    path.write_text(json.dumps(checks, indent=2, default=str) + "\n")
+    b, s = result.best, result.start
+    print(f"tuned in {result.seconds:.1f} s: {result.generations} generations, "
+          f"{result.evaluations} candidates, {result.simulated} runs")  # fmt: skip
+    if b.feasible:
+        print(f"objective {b.objective:.6g} (start gains {s.objective:.6g}: "
+              f"{result.improvement:.2f}x better)")  # fmt: skip
+    else:
+        print(f"no feasible candidate: {b.note}")
+    for k, v in result.gains.values().items():
+        print(f"  {k:<6} {v}")
+    for name in ("lmi_check", "tde_check"):
+        if name in checks:
+            print(f"{name.replace('_', ' ')}: {checks[name]['summary']}")
+    for f in [*result.files, path]:
+        print(f"wrote {f}")
