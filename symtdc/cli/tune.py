@@ -42,7 +42,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     )
     add_experiment_arguments(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
-                   help="a gain to tune and its bounds; repeatable")  # fmt: skip
+                   help="a gain to tune and its bounds; repeatable (default for tdc, agsm, "
+                   "velocity-free: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
     p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
@@ -127,10 +128,16 @@ def run(args: argparse.Namespace) -> int:
             res.gains.layout().names, res.params.n, args.runs, args.mc_seed,
         )  # fmt: skip
         scenarios += [dict(c.changes) for c in mc]
-    start = {k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()}
+    from symtdc.tuning.presets import DEFAULT_SPACES
+
+    free_texts, start = args.free, {}
+    if not free_texts and exp.controller in DEFAULT_SPACES:
+        free_texts, start = DEFAULT_SPACES[exp.controller]
+        start = dict(start)
+    start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
     spec = TuneSpec(
         exp,
-        tuple(parse_free(args.free or [])),
+        tuple(parse_free(free_texts or [])),
         Objective(parse_weights(args.objective), args.settle, args.tau_limit),
         tuple(scenarios),
         args.generations,

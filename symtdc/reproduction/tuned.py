@@ -33,6 +33,7 @@ from symtdc.reproduction.tables import markdown, write_csv
 from symtdc.sweep.runner import run_batch
 from symtdc.sweep.spec import Case
 from symtdc.tuning import Objective, TuneSpec, parse_free, tune
+from symtdc.tuning.presets import DEFAULT_SPACES
 
 #: encoder of every tuned run (counts per revolution)
 ENCODER = 4096
@@ -45,28 +46,12 @@ OBJECTIVE = Objective({"e_rms": 1.0, "chatter": 1e-4})
 POPULATION = 36
 GENERATIONS = 12
 
-#: controller -> (free gains and bounds, start values, how it senses)
-SETUPS: dict[str, tuple[tuple[str, ...], dict[str, Any], dict[str, Any]]] = {
-    "tdc": (("Mbar=0.005:1", "KP=1:2000", "KD=1:500"), {}, {"measurement": "difference"}),
-    "agsm": (
-        ("Mbar=0.005:1", "KS=0.5:100", "beta=1:500", "alpha=0.1:1000"),
-        {},
-        {"measurement": "difference"},
-    ),
-    "velocity-free": (
-        (
-            "Mbar=0.005:1",
-            "KS=0.5:100",
-            "beta=1:500",
-            "T=1:100",
-            "L1=1:1000",
-            "L2=1:10000",
-            "k1=0.01:100",
-        ),  # fmt: skip
-        # a certified observer (symtdc lmi design --T 10,10 --eta-min 0.01, docs/lmi.md)
-        {"T": 10.0, "L1": 10.32, "L2": 26.66, "k1": 0.27},
-        {"measurement": "difference"},
-    ),
+#: how each controller senses in the tuned scenario; the search spaces are
+#: :data:`symtdc.tuning.presets.DEFAULT_SPACES`
+SENSING: dict[str, dict[str, Any]] = {
+    "tdc": {"measurement": "difference"},
+    "agsm": {"measurement": "difference"},
+    "velocity-free": {"measurement": "difference"},
 }
 #: what the quick (CI) budget changes
 QUICK = {"population": 10, "generations": 2, "time": 2.0, "noise": (0.0, 1e-3)}
@@ -105,7 +90,7 @@ class TunedStudy:
 
 def experiment(controller: str, time_s: float, noise: float = TUNE_NOISE) -> Experiment:
     """The tuned scenario of one controller."""
-    sense = SETUPS[controller][2]
+    sense = SENSING[controller]
     return Experiment(controller=controller, time=time_s, encoder_counts=ENCODER,
                       noise_std=noise, seed=1, **sense)  # fmt: skip
 
@@ -131,7 +116,8 @@ def run_tuned(
     improvements: dict[str, float] = {}
     seconds: dict[str, float] = {}
     checks: dict[str, Any] = {}
-    for name, (free, start, _) in SETUPS.items():
+    for name in SENSING:
+        free, start = DEFAULT_SPACES[name]
         exp = experiment(name, horizon)  # type: ignore[arg-type]
         res = exp.resolve()
         check = lemma1(res) if lemma1 is not None else None
@@ -209,7 +195,7 @@ def _pareto(path: Path, rows: list[TunedRow]) -> Path:
                    if r.controller == name and r.gains == label and r.status == "ok"]  # fmt: skip
             if not pts:
                 continue
-            x, y, s = zip(*pts, strict=True)
+            x, y, _ = zip(*pts, strict=True)
             ax.plot(x, y, style, color=f"C{i}", label=f"{TITLES[name]} ({label} gains)")
             for xi, yi, si in pts:
                 ax.annotate(f"{si:g}", (xi, yi), fontsize=6, textcoords="offset points",
@@ -226,24 +212,31 @@ def _pareto(path: Path, rows: list[TunedRow]) -> Path:
 
 
 def _verdict(rows: list[TunedRow]) -> str:
-    """Which tuned controller has the lowest objective at each noise level, plainly."""
+    """Which tuned controller wins at each noise level, by J and by tracking alone."""
     lines = []
     wins = []
     for s in dict.fromkeys(r.noise for r in rows):
         at = [r for r in rows if r.gains == "tuned" and r.noise == s]
         best = min(at, key=lambda r: r.objective)
+        track = min(at, key=lambda r: r.e_rms)
         wins.append(best.controller)
         others = ", ".join(f"{TITLES[r.controller]} {r.objective:.4g}" for r in at)
-        lines.append(f"- noise {s:g} rad: **{TITLES[best.controller]}** wins ({others}).")
-    proposed = all(w == "velocity-free" for w in wins)
-    claim = (
-        "This supports the paper's claim that the velocity-free adaptive TDC beats TDC and "
-        "AGSM when velocities come from noisy positions."
-        if proposed
-        else "This does not support the paper's claim that the velocity-free adaptive TDC "
-        "beats TDC and AGSM under noisy position sensing: with gains tuned like for like, "
-        "it does not win at every noise level."
-    )
+        lines.append(
+            f"- noise {s:g} rad: **{TITLES[best.controller]}** has the lowest J ({others}); "
+            f"the lowest Σ e_rms is {TITLES[track.controller]}'s ({track.e_rms:.4g} rad)."
+        )
+    k = wins.count("velocity-free")
+    if k == len(wins):
+        claim = (
+            "This supports the paper's claim: with gains tuned like for like, the velocity-free "
+            "adaptive TDC beats TDC and AGSM at every noise level."
+        )
+    else:
+        claim = (
+            f"This does not support the paper's claim that the velocity-free adaptive TDC beats "
+            f"TDC and AGSM when velocities come from noisy positions: with gains tuned like for "
+            f"like it has the lowest J at {k} of {len(wins)} noise levels."
+        )
     return "\n".join(lines) + "\n\n" + claim + "\n"
 
 

@@ -48,6 +48,16 @@ def write_gains(path: Path, controller: str, gains: Gains, best: Any, spec: Any)
     return path
 
 
+def write_observer(path: Path, gains: Gains) -> Path | None:
+    """The observer's gains alone, in the file format of ``symtdc lmi design --json``, so
+    that ``symtdc lmi check --observer-gains`` and ``--observer-gains`` read them."""
+    obs = getattr(gains, "observer", None)
+    if obs is None:
+        return None
+    path.write_text(json.dumps({"gains": obs.as_dict()}, indent=2) + "\n")
+    return path
+
+
 def write_convergence(path: Path, history: Path, title: str) -> Path:
     """Best feasible objective per generation, and every feasible candidate."""
     gens: dict[int, float] = {}

@@ -84,11 +84,13 @@ class SearchSpace:
         names = self.base.layout().names
         n = self._n()
         for f in self.free:
-            base, _ = check_name(f.name, names, n)
+            head, _, tail = f.name.rpartition("_")
+            base = head if head and tail.isdigit() else f.name
             if base not in names:
                 raise ParameterError(
                     f"--free {f.name}: not a gain of this controller; its gains are {list(names)}"
                 )
+            check_name(f.name, names, n)  # the joint index
         clash = _overlap([f.name for f in self.free])
         if clash:
             raise ParameterError(f"--free: {clash[0]!r} and {clash[1]!r} overlap")

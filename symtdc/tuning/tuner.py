@@ -43,7 +43,7 @@ from symtdc.sweep.apply import apply_case
 from symtdc.sweep.spec import Case
 from symtdc.tuning.evaluate import Evaluator, Score
 from symtdc.tuning.objective import TERMS, Objective
-from symtdc.tuning.output import write_convergence, write_gains
+from symtdc.tuning.output import write_convergence, write_gains, write_observer
 from symtdc.tuning.space import FreeGain, SearchSpace
 
 #: Lemma 1 as the tuner needs it: gains -> (violation >= 0, 0 when it holds; one line)
@@ -289,7 +289,8 @@ def tune(
     """Tune the free gains of ``spec`` and write the results into ``out``.
 
     Writes ``tune.json`` (the spec, then the result), ``history.csv`` (every candidate),
-    ``gains.json`` (the tuned gains), ``convergence.png``. Raises
+    ``gains.json`` (the tuned gains), ``observer.json`` (the observer's, when there is one),
+    ``convergence.png``. Raises
     :class:`~symtdc.errors.ParameterError` for bad input (before any run), and when
     ``out`` holds another tuning run (or any run without ``resume``).
     """
@@ -327,6 +328,9 @@ def tune(
     files = [spec_file, history]
     files.append(write_gains(outdir / "gains.json", spec.base.controller, gains, best, spec))
     files.append(write_convergence(outdir / "convergence.png", history, spec.base.controller))
+    observer = write_observer(outdir / "observer.json", gains)
+    if observer is not None:
+        files.append(observer)
     secs = time.perf_counter() - t0
     res = TuneResult(outdir, gains, best, start, search.generation, len(search.cache),
                      search.simulated, secs, files)  # fmt: skip

@@ -1,0 +1,230 @@
+"""``symtdc tune``: constraints as constraints, the objective, resume, backends, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from symtdc.errors import ParameterError
+from symtdc.experiment import Experiment
+from symtdc.lemma2 import check_lemma2
+from symtdc.models import build_model
+from symtdc.params import ArmParams
+from symtdc.tuning import Objective, SearchSpace, TuneSpec, parse_free, read_history, tune
+
+TDC_FREE = ("Mbar=0.005:1", "KP=1:2000", "KD=1:500")
+
+
+def _spec(generations: int = 3, **kw) -> TuneSpec:  # type: ignore[no-untyped-def]
+    exp = Experiment(controller="tdc", time=0.5, measurement="difference",
+                     encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
+    return TuneSpec(exp, tuple(parse_free(TDC_FREE)), Objective({"e_rms": 1.0, "chatter": 1e-4}),
+                    generations=generations, popsize=3, seed=4, **kw)  # fmt: skip
+
+
+def _rows(path):  # type: ignore[no-untyped-def]
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("tune") / "a"
+    return out, tune(_spec(), out, backend="serial")
+
+
+def test_objective_is_the_weighted_sum_of_the_history_terms(done) -> None:  # type: ignore[no-untyped-def]
+    out, res = done
+    for r in _rows(out / "history.csv"):
+        if r["feasible"] == "1":
+            hand = float(r["e_rms"]) + 1e-4 * float(r["chatter"])
+            assert float(r["objective"]) == pytest.approx(hand, rel=1e-12)
+    # the best of the history is the result, and it is feasible
+    feas = [float(r["objective"]) for r in _rows(out / "history.csv") if r["feasible"] == "1"]
+    assert res.feasible and res.best.objective == pytest.approx(min(feas), rel=1e-12)
+
+
+def test_infeasible_candidates_are_marked_not_penalised(done) -> None:  # type: ignore[no-untyped-def]
+    out, res = done
+    rows = _rows(out / "history.csv")
+    bad = [r for r in rows if float(r["lemma2"]) > 0]
+    assert bad, "the bounds reach M̄ that fail Lemma 2: some candidates must"
+    # an infeasible candidate has no objective at all (inf), and was never simulated
+    assert all(r["feasible"] == "0" and math.isinf(float(r["objective"])) for r in bad)
+    assert all(r["e_rms"] == "nan" for r in bad)
+    # independently: Lemma 2 recomputed for the tuned M̄ holds, for every failing one fails
+    model, params = build_model("printed"), ArmParams.paper()
+    assert check_lemma2(model, params, res.gains.values()["Mbar"], optimise=False).holds
+    for r in bad[:3]:
+        m = float(r["Mbar"])
+        assert not check_lemma2(model, params, (m, m), optimise=False).holds
+
+
+def test_an_injected_lemma1_check_binds(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A stand-in Lemma 1 that rejects KP > 100 (on a controller without an observer the
+    tuner only calls it for gains with an observer, so use velocity-free's k1)."""
+    exp = Experiment(controller="velocity-free", time=0.3, measurement="difference")
+    spec = TuneSpec(exp, tuple(parse_free(("Mbar=0.01:0.3", "k1=0.01:10"))), Objective(),
+                    generations=2, popsize=3, seed=1)  # fmt: skip
+    calls: list[float] = []
+
+    def fake(gains):  # type: ignore[no-untyped-def]
+        k1 = gains.observer.k1
+        calls.append(k1)
+        return (max(0.0, k1 - 1.0), "k1 > 1")
+
+    res = tune(spec, tmp_path / "l1", lemma1=fake, backend="serial")
+    assert calls and res.feasible and res.gains.observer.k1 <= 1.0  # type: ignore[attr-defined]
+    rows = _rows(tmp_path / "l1" / "history.csv")
+    assert any(float(r["lemma1"]) > 0 for r in rows)
+    assert all(float(r["k1"]) <= 1.0 for r in rows if r["feasible"] == "1")
+
+
+def test_resume_replays_without_rerunning_and_ends_the_same(done, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    out, full = done
+    part = tmp_path / "b"
+    part.mkdir()
+    shutil.copy(out / "tune.json", part / "tune.json")
+    lines = (out / "history.csv").read_text().splitlines(keepends=True)
+    gen = [int(r["generation"]) for r in _rows(out / "history.csv")]
+    keep = 1 + sum(g <= 1 for g in gen)  # header + generations 0 and 1: a kill after gen 1
+    (part / "history.csv").write_text("".join(lines[:keep]) + lines[keep][:17])  # torn line
+    assert len(read_history(part / "history.csv", ["Mbar", "KP", "KD"])) == keep - 1
+    again = tune(_spec(), part, backend="serial", resume=True)
+    assert again.best.x == full.best.x and again.best.objective == full.best.objective
+    assert again.simulated < full.simulated  # the replayed generations ran nothing
+
+
+def test_resume_refuses_another_spec_and_a_rerun_without_resume(done) -> None:  # type: ignore[no-untyped-def]
+    out, _ = done
+    with pytest.raises(ParameterError, match="--resume"):
+        tune(_spec(), out, backend="serial")
+    with pytest.raises(ParameterError, match="another tuning run"):
+        tune(_spec(generations=5), out, backend="serial", resume=True)
+
+
+def test_process_backend_gives_the_serial_result(done, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    _, serial = done
+    proc = tune(_spec(), tmp_path / "p", backend="process", workers=2)
+    assert proc.best.x == serial.best.x and proc.best.objective == serial.best.objective
+
+
+@pytest.mark.parametrize(
+    ("free", "message"),
+    [
+        (["beta"], "NAME=LO:HI"),
+        (["KP=5:1"], "LO < HI"),
+        (["KP=-1:1"], "positive"),
+        (["KP=1:2", "KP=1:3"], "twice"),
+        (["nope=1:2"], "not a gain"),
+        (["KS=1:2"], "not a gain"),
+        (["KP=1:2", "KP_1=1:2"], "overlap"),
+    ],
+)
+def test_bad_free_gains_are_input_errors(free, message) -> None:  # type: ignore[no-untyped-def]
+    from symtdc.controllers import default_gains
+
+    with pytest.raises(ParameterError, match=message):
+        SearchSpace(tuple(parse_free(free)), default_gains("tdc", 2))
+
+
+def test_log_scaled_search_maps_back_exactly() -> None:
+    from symtdc.controllers import default_gains
+
+    space = SearchSpace(tuple(parse_free(["KP_2=10:1000", "Mbar=0:1"])), default_gains("tdc", 2))
+    assert space.bounds() == [(1.0, 3.0), (0.0, 1.0)]
+    g = space.gains(np.array([2.0, 0.25]))
+    assert g.values()["KP"] == (200.0, 100.0) and g.values()["Mbar"] == (0.25, 0.25)
+
+
+def _cli(*args: str, cwd) -> subprocess.CompletedProcess[str]:  # type: ignore[no-untyped-def]
+    cmd = [sys.executable, "-m", "symtdc.cli.main", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_cli_tunes_and_rechecks(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    r = _cli("tune", "--controller", "tdc", "--time", "0.3", "--free", "Mbar=0.01:0.6",
+             "--free", "KP=10:1000", "--generations", "1", "--popsize", "3",
+             "--backend", "serial", "--out", "t", "--quiet", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "t"
+    for name in ("gains.json", "history.csv", "convergence.png", "tune.json", "final_check.json"):
+        assert (out / name).stat().st_size > 0
+    gains = json.loads((out / "gains.json").read_text())
+    assert gains["controller"] == "tdc" and gains["feasible"]
+    assert json.loads((out / "final_check.json").read_text())["tde_check"]["holds"]
+    # the written --set options reproduce the tuned gains in simulate
+    sets = [a for s in gains["sets"] for a in ("--set", s)]
+    sim = _cli("simulate", "--time", "0.3", *sets, "--require-tde", "--quiet", cwd=tmp_path)
+    assert sim.returncode == 0, sim.stderr
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--free", "KP=1"],
+        ["--free", "KP=1:2", "--objective", "speed=1"],
+        ["--free", "KP=1:2", "--generations", "0"],
+        ["--free", "KP=1:2", "--runs", "3"],
+        ["--free", "KP=1:2", "--backend", "dask"],
+        ["--controller", "ge"],  # no default search space: --free is needed
+    ],
+)
+def test_cli_bad_input_exits_2(tmp_path, args) -> None:  # type: ignore[no-untyped-def]
+    r = _cli("tune", "--time", "0.1", "--out", "t", *args, cwd=tmp_path)
+    assert r.returncode == 2, (args, r.stderr)
+    assert r.stderr.startswith("symtdc: error:") and "Traceback" not in r.stderr
+    assert not (tmp_path / "t" / "history.csv").exists()
+
+
+def test_paper_tuned_quick_writes_the_table_figure_and_verdict(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    r = _cli("paper", "--tuned", "--quick", "--time", "1", "--out", "p", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "p"
+    rows = _rows(out / "tuned.csv")
+    assert {x["controller"] for x in rows} == {"tdc", "agsm", "velocity-free"}
+    assert {x["gains"] for x in rows} == {"paper", "tuned"}
+    tuned = [x for x in rows if x["gains"] == "tuned"]
+    assert all(x["status"] == "ok" for x in tuned)
+    # the tuned proposed control's observer passes Lemma 1; the paper's does not
+    vf = {x["gains"]: x["Lemma 1"] for x in rows if x["controller"] == "velocity-free"}
+    assert vf == {"paper": "fails", "tuned": "holds"}
+    assert all(float(x["Lemma 2 worst"]) < 1 for x in tuned)
+    assert (out / "pareto.png").stat().st_size > 10_000
+    report = (out / "report.md").read_text()
+    assert "## Tuned comparison" in report and "paper's claim" in report
+    assert "[####################]" in r.stderr  # the progress bar
+    for name in ("tdc", "agsm", "velocity-free"):
+        assert (out / f"tune_{name}" / "history.csv").exists()
+
+
+def test_paper_quick_needs_tuned(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    r = _cli("paper", "--quick", "--out", "p", cwd=tmp_path)
+    assert r.returncode == 2 and "--tuned" in r.stderr
+
+
+@pytest.mark.slow
+def test_velocity_free_tuning_is_certified_and_twice_as_good(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Done-when of issue 15: tuned gains pass `lmi check` and `tde check`, with J at least
+    2x better than the paper's gains on the same scenario and seed (a small budget)."""
+    r = _cli("tune", "--controller", "velocity-free", "--measurement", "difference",
+             "--encoder-counts", "4096", "--noise-std", "3e-4", "--seed", "1", "--time", "2",
+             "--objective", "e_rms=1,chatter=1e-4", "--generations", "4", "--popsize", "3",
+             "--out", "vf", "--quiet", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    result = json.loads((tmp_path / "vf" / "tune.json").read_text())["result"]
+    assert result["feasible"] and result["improvement"] >= 2.0
+    assert not result["start"]["feasible"]  # the paper's observer fails Lemma 1
+    lmi = _cli("lmi", "check", "--observer-gains", "vf/observer.json", cwd=tmp_path)
+    assert lmi.returncode == 0, lmi.stdout + lmi.stderr
+    mbar = ",".join(repr(x) for x in result["gains"]["Mbar"])
+    tde = _cli("tde", "check", "--controller", "velocity-free", "--set", f"Mbar={mbar}",
+               "--time", "2", "--no-optimise", cwd=tmp_path)  # fmt: skip
+    assert tde.returncode == 0, tde.stdout
