@@ -116,6 +116,16 @@ def test_process_backend_gives_the_serial_result(done, tmp_path) -> None:  # typ
     assert proc.best.x == serial.best.x and proc.best.objective == serial.best.objective
 
 
+def test_dask_backend_gives_the_serial_result(done, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    distributed = pytest.importorskip(
+        "distributed", reason="needs dask[distributed] (the test extra installs it)"
+    )
+    _, serial = done
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False) as cl:
+        res = tune(_spec(), tmp_path / "d", backend="dask", scheduler=cl.scheduler_address)
+    assert res.best.x == serial.best.x and res.best.objective == serial.best.objective
+
+
 @pytest.mark.parametrize(
     ("free", "message"),
     [
