@@ -212,7 +212,7 @@ def test_paper_tuned_quick_writes_the_table_figure_and_verdict(tmp_path) -> None
     assert "## Tuned comparison" in report and "paper's claim" in report
     assert "[####################]" in r.stderr  # the progress bar
     for name in ("tdc", "agsm", "velocity-free"):
-        assert (out / f"tune_{name}" / "history.csv").exists()
+        assert (out / f"tune_{name}_quick" / "history.csv").exists()
 
 
 def test_paper_quick_needs_tuned(tmp_path) -> None:  # type: ignore[no-untyped-def]

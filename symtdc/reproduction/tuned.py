@@ -125,7 +125,8 @@ def run_tuned(
         spec = TuneSpec(exp, tuple(parse_free(free)), OBJECTIVE, ({},), gens,
                         max(2, round(pop / len(free))), 0, start or None)  # fmt: skip
         say(f"tuning {name}: {len(free)} free gains, {gens} generations")
-        r = tune(spec, out / f"tune_{name}", lemma1=check, backend=backend, workers=workers,
+        folder = out / (f"tune_{name}" + ("_quick" if quick else ""))
+        r = tune(spec, folder, lemma1=check, backend=backend, workers=workers,
                  resume=resume, progress=say)  # fmt: skip
         tuned[name] = r.gains if r.feasible else res.gains
         improvements[name] = r.improvement if r.feasible else math.nan
