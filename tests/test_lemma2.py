@@ -132,3 +132,26 @@ def test_simulate_require_tde_refuses(tmp_path) -> None:  # type: ignore[no-unty
     assert r.returncode == 3 and "Lemma 2 FAILS" in r.stderr
     ok = _cli("simulate", "--time", "0.05", "--require-tde", "--quiet", cwd=str(tmp_path))
     assert ok.returncode == 0, ok.stderr
+
+
+def test_cli_on_a_urdf_model_against_pinocchio(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Every model works: a URDF arm with a prismatic and a continuous joint, the worst
+    norm recomputed from Pinocchio's CRBA inertia at the reported configuration."""
+    pin = pytest.importorskip("pinocchio")
+    from symtdc.models.urdf import load_pinocchio
+
+    from urdf_support import ARM4, pin_q
+
+    r = _cli("tde", "check", "--model", f"urdf:{ARM4}", "--no-optimise", "--time", "2",
+             "--json", cwd=str(tmp_path))  # fmt: skip
+    assert r.returncode in (0, 3), r.stderr
+    data = json.loads(r.stdout)
+    pm = load_pinocchio(ARM4)
+    pdata = pm.createData()
+    for region in ("box", "trajectory"):
+        q = np.array(data[region]["q"])
+        M = pin.crba(pm, pdata, pin_q(pm, q))
+        M = np.triu(M) + np.triu(M, 1).T  # CRBA fills the upper triangle
+        X = np.eye(q.size) - np.linalg.solve(M, np.diag(data["Mbar"]))
+        # the same matrix from two implementations of the dynamics: agree to rounding
+        assert np.linalg.norm(X, 2) == pytest.approx(data[region]["norm"], rel=1e-9)

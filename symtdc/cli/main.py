@@ -255,7 +255,7 @@ def _require_tde(exp: object, resolved: object) -> str | None:
     params = resolved.params  # type: ignore[attr-defined]
     mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
     region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
-    model = build_model(exp.model, params.n)  # type: ignore[attr-defined]
+    model = resolved.model or build_model(resolved.model_spec, params.n)  # type: ignore[attr-defined]
     report = check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
     return None if report.holds else report.summary()
 

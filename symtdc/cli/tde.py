@@ -40,13 +40,23 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    chk.add_argument("--model", choices=MODEL_NAMES, default="printed", help="robot model")
-    chk.add_argument("--links", type=int, default=2, help="number of joints")
+    chk.add_argument(
+        "--model",
+        default="printed",
+        help=f"robot model: {', '.join(MODEL_NAMES)} or urdf:PATH (docs/robots.md)",
+    )
+    chk.add_argument(
+        "--robot",
+        default=None,
+        help="a robot of example-robot-data with its scenario (reference, Mbar), instead "
+        "of --model (pip install 'symtdc[robots]')",
+    )
+    chk.add_argument("--links", type=int, default=2, help="number of joints (lagrange)")
     chk.add_argument(
         "--controller",
         choices=CONTROLLER_NAMES,
         default="tdc",
-        help="take Mbar from this controller's preset gains",
+        help="take Mbar from this controller's preset gains (a robot's: its scenario's)",
     )
     chk.add_argument(
         "--set",
@@ -54,10 +64,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         action="append",
         default=None,
         metavar="NAME=VALUES",
-        help="Mbar (one value per joint) or an arm parameter (m, l, lc, I, g, Fc, Fv), "
+        help="Mbar (one value per joint) or an arm parameter of the model, "
         "e.g. --set Mbar=1,0.9; repeatable",
     )
-    chk.add_argument("--reference", default="sin(2*pi*t)", help="q_d(t), as for simulate")
+    chk.add_argument(
+        "--reference",
+        default=None,
+        help="q_d(t), as for simulate (default: sin(2*pi*t), or a robot's scenario)",
+    )
     chk.add_argument("--time", type=float, default=10.0, help="horizon of the trajectory (s)")
     chk.add_argument("--step", type=float, default=1e-3, help="trajectory sampling step (s)")
     chk.add_argument(
@@ -94,29 +108,33 @@ def run(args: argparse.Namespace) -> int:
 
 
 def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...], Any, Any]:
-    """Model, parameters, M̄, reference and region from the options (validated)."""
-    from symtdc import _validate as v
-    from symtdc.controllers import default_gains
+    """Model, parameters, M̄, reference and region from the options (validated).
+
+    The model, its parameters, the gains and the reference are resolved as ``simulate``
+    resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
+    the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
+    """
     from symtdc.errors import ParameterError
+    from symtdc.experiment import Experiment
     from symtdc.lemma2 import Region
     from symtdc.models import build_model
-    from symtdc.overrides import apply_overrides, parse_sets
-    from symtdc.params import ArmParams
-    from symtdc.reference import Reference
+    from symtdc.overrides import parse_sets
 
-    n = v.positive_int("--links", args.links)
-    if args.model == "printed" and n != 2:
-        raise ParameterError(f"--links: model 'printed' is a 2-link arm, got {n}")
-    gains = default_gains(args.controller, n)
     sets = parse_sets(args.sets or [])
-    unknown = sorted(k for k in sets if k in gains.layout().names and k != "Mbar")
-    if unknown:
-        raise ParameterError(f"--set: tde check uses Mbar only among the gains, got {unknown}")
-    applied = apply_overrides(
-        sets, gains=gains, params=ArmParams.default(n), owner=repr(args.controller)
-    )
-    params = applied.params
-    mbar = v.vector("Mbar", applied.gains.values()["Mbar"], n=n, sign="positive")  # type: ignore[union-attr]
+    exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
+                              "links": args.links, "robot": args.robot, "sets": sets,
+                              "time": args.time}  # fmt: skip
+    if args.reference is not None:
+        exp_kw["reference"] = args.reference
+    probe = Experiment(**{**exp_kw, "sets": {}}).resolve()
+    names = probe.gains.layout().names
+    if "Mbar" not in names:
+        raise ParameterError(f"--controller {args.controller}: has no Mbar (no TDE)")
+    others = sorted(k for k in sets if k in names and k != "Mbar")
+    if others:
+        raise ParameterError(f"--set: tde check uses Mbar only among the gains, got {others}")
+    res = Experiment(**exp_kw).resolve()
+    n = res.params.n
     if args.q_max is not None and len(args.q_max) not in (1, n):
         raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
     region = Region(
@@ -132,8 +150,8 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         from symtdc._outputs import check_output_path
 
         check_output_path("--json", Path(args.json))
-    reference = Reference.parse(args.reference, n)
-    return build_model(args.model, n), params, mbar, reference, region
+    model = res.model if res.model is not None else build_model(res.model_spec, n)
+    return model, res.params, res.gains.values()["Mbar"], res.reference, region
 
 
 def _check(args: argparse.Namespace) -> int:

@@ -91,7 +91,7 @@ def lemma1_check(resolved: Any) -> Any:
     return check
 
 
-def final_check(resolved: Any, gains: Any, model_name: str) -> dict[str, Any]:
+def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
     """``lmi check`` and ``tde check`` of tuned gains, as in those commands."""
     from symtdc.lemma2 import Region, check_lemma2
     from symtdc.models import build_model
@@ -101,7 +101,7 @@ def final_check(resolved: Any, gains: Any, model_name: str) -> dict[str, Any]:
     if check is not None:
         v, text = check(gains)
         out["lmi_check"] = {"holds": v == 0, "summary": text}
-    model = build_model(model_name, resolved.params.n)
+    model = resolved.model or build_model(resolved.model_spec, resolved.params.n)
     region = Region(time=resolved.settings.time)
     rep = check_lemma2(model, resolved.params, gains.values()["Mbar"], resolved.reference, region)
     out["tde_check"] = rep.as_dict() | {"summary": rep.summary()}
@@ -151,12 +151,12 @@ def run(args: argparse.Namespace) -> int:
         spec, args.out, lemma1=lemma1_check(res), backend=backend, workers=args.workers,
         scheduler=args.scheduler, resume=args.resume, progress=say,
     )  # fmt: skip
-    _report(result, res, exp.model)
+    _report(result, res)
     return EXIT_OK if result.feasible else EXIT_VIOLATION
 
 
-def _report(result: Any, res: Any, model: str) -> None:
-    checks = final_check(res, result.gains, model)
+def _report(result: Any, res: Any) -> None:
+    checks = final_check(res, result.gains)
     path = result.out / "final_check.json"
     path.write_text(json.dumps(checks, indent=2, default=str) + "\n")
     b, s = result.best, result.start

@@ -177,7 +177,7 @@ class _Search:
         self.simulated = 0
         self.t0 = time.perf_counter()
         self._lemma1_memo: dict[tuple[float, ...], tuple[float, str]] = {}
-        model = build_model(spec.base.model, self.n)
+        model = res.model if res.model is not None else build_model(res.model_spec, self.n)
         region = Region(time=spec.base.time, step=max(spec.base.h, 5e-3), samples=500)
         arms = {}
         for i, sc in enumerate(spec.scenarios):
