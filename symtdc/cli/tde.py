@@ -165,7 +165,9 @@ def _check(args: argparse.Namespace) -> int:
     else:
         print(render(report))
         if args.json:
-            Path(args.json).write_text(json.dumps(data, indent=2) + "\n")
+            from symtdc._atomic import write_atomic
+
+            write_atomic(args.json, json.dumps(data, indent=2) + "\n")
             print(f"wrote {args.json}")
     return EXIT_OK if report.holds else EXIT_VIOLATION
 

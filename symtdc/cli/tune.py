@@ -158,7 +158,9 @@ def run(args: argparse.Namespace) -> int:
 def _report(result: Any, res: Any) -> None:
     checks = final_check(res, result.gains)
     path = result.out / "final_check.json"
-    path.write_text(json.dumps(checks, indent=2, default=str) + "\n")
+    from symtdc._atomic import write_atomic
+
+    write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
     b, s = result.best, result.start
     print(f"tuned in {result.seconds:.1f} s: {result.generations} generations, "
           f"{result.evaluations} candidates, {result.simulated} runs")  # fmt: skip

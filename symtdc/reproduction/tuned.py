@@ -23,6 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from symtdc._atomic import write_atomic
 from symtdc.controllers import Gains, default_gains
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
@@ -181,9 +182,10 @@ def _cells(r: TunedRow) -> list[object]:
 def _write(out: Path, rows: list[TunedRow]) -> list[Path]:
     csv_path = write_csv(out / "tuned.csv", HEADER, [_cells(r) for r in rows])
     md = out / "tuned.md"
-    md.write_text(
+    write_atomic(
+        md,
         "# Tuned comparison: same budget, same objective, encoder 4096 + noise\n\n"
-        + markdown(HEADER, [[TITLES[r.controller], *_cells(r)[1:]] for r in rows])
+        + markdown(HEADER, [[TITLES[r.controller], *_cells(r)[1:]] for r in rows]),
     )
     return [csv_path, md, _pareto(out / "pareto.png", rows)]
 

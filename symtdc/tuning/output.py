@@ -19,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from symtdc._atomic import write_atomic
 from symtdc.controllers import Gains
 
 FORMAT = "symtdc-tuned-gains/0"
@@ -44,8 +45,7 @@ def write_gains(path: Path, controller: str, gains: Gains, best: Any, spec: Any)
         "sets": gains_sets(gains),
         "experiment": spec.as_dict()["experiment"],
     }
-    path.write_text(json.dumps(data, indent=2) + "\n")
-    return path
+    return write_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 def write_observer(path: Path, gains: Gains) -> Path | None:
@@ -54,8 +54,7 @@ def write_observer(path: Path, gains: Gains) -> Path | None:
     obs = getattr(gains, "observer", None)
     if obs is None:
         return None
-    path.write_text(json.dumps({"gains": obs.as_dict()}, indent=2) + "\n")
-    return path
+    return write_atomic(path, json.dumps({"gains": obs.as_dict()}, indent=2) + "\n")
 
 
 def write_convergence(path: Path, history: Path, title: str) -> Path:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
+from symtdc._atomic import write_atomic
 from symtdc.controllers import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
 from symtdc.experiment import Experiment
@@ -418,9 +419,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
 
 
 def _jsonable(v: Any) -> Any:
