@@ -135,16 +135,18 @@ def ldl_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     """Solve A x = b for symmetric positive definite A by an unrolled LDL^T.
 
     The expression graph grows as n^3 / 6 operations, instead of the combinatorial growth
-    of a symbolic inverse, so forward dynamics stay cheap for n = 6 and beyond.
+    of a symbolic inverse, so forward dynamics stay cheap for n = 6 and beyond. The
+    products E_jk = L_jk D_k are formed once and reused by the later rows.
     """
     n = A.shape[0]
     L: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]
+    E: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]
     D: list[ca.SX] = [ca.SX(0)] * n
     for j in range(n):
-        D[j] = A[j, j] - sum((L[j][k] ** 2 * D[k] for k in range(j)), ca.SX(0))
+        D[j] = A[j, j] - sum((L[j][k] * E[j][k] for k in range(j)), ca.SX(0))
         for i in range(j + 1, n):
-            acc = A[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), ca.SX(0))
-            L[i][j] = acc / D[j]
+            E[i][j] = A[i, j] - sum((L[i][k] * E[j][k] for k in range(j)), ca.SX(0))
+            L[i][j] = E[i][j] / D[j]
     y: list[ca.SX] = [ca.SX(0)] * n
     for i in range(n):
         y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))

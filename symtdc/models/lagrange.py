@@ -1,14 +1,35 @@
-"""The n-link planar serial arm derived by Euler–Lagrange.
+"""The n-link planar serial arm derived by Euler–Lagrange, in closed form.
 
 Angles follow the paper: q1 from the horizontal, q_i (i > 1) relative to link i-1. Link i
 has mass m_i at distance lc_i from joint i along the link (lc = l: point mass at the link
-end, the default) and inertia I_i about its centre of mass. With absolute angles
-phi_i = q_1 + ... + q_i:
+end, the default) and inertia I_i about its centre of mass.
 
-    T = sum_i 1/2 m_i |v_ci|^2 + 1/2 I_i (dphi_i)^2,   V = sum_i m_i g y_ci,
+The energies are written in the absolute angles phi_a = q_1 + ... + q_a, whose rates are
+dphi = S dq with S the lower-triangular matrix of ones. Link k's centre of mass moves with
+velocity sum_{a <= k} r_ka dphi_a (-sin phi_a, cos phi_a), r_ka = l_a for a < k and lc_k
+for a = k, so
 
-M = d^2 T / d dq^2, G = dV/dq, and C from the Christoffel symbols of M
-(C_ij = sum_k c_ijk dq_k, c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)).
+    T = 1/2 dphi^T Mphi dphi,   Mphi_ab = W_ab cos(phi_a - phi_b) + I_a [a = b],
+    W_ab = sum_{k >= max(a, b)} m_k r_ka r_kb,
+    V = g sum_k m_k (sum_{a < k} l_a sin phi_a + lc_k sin phi_k).
+
+The Euler–Lagrange equations in phi have the bias terms
+
+    hphi_a = sum_b W_ab sin(phi_a - phi_b) dphi_b^2,   Gphi_a = g cos phi_a sum_{k >= a} m_k r_ka,
+
+and the generalized forces transform with S^T, so with q:
+
+    M = S^T Mphi S,   C(q, dq) dq = S^T hphi,   G = S^T Gphi,
+
+where (S^T X S)_ij = sum_{a >= i, b >= j} X_ab, summed from the last link inward (O(n^2)).
+The cosines and sines come from one sin/cos pair per joint angle q_a (gcc merges each pair
+into one sincos call) and the angle-addition formulas for phi_a and phi_a - phi_b,
+instead of a Hessian of T with its sin^2 + cos^2 left unsimplified. The
+parameter-only products W_ab are the same expressions in every evaluation, so the
+closed-loop step's common-subexpression pass computes them once per sample.
+
+The matrix C(q, dq), used by the model checks only, comes from the Christoffel symbols of
+M (C_ij = sum_k c_ijk dq_k, c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)).
 """
 
 from __future__ import annotations
@@ -33,32 +54,78 @@ def christoffel_coriolis(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
     return C
 
 
+def _trig(q: ca.SX) -> tuple[dict, dict]:
+    """cos and sin of phi_a - phi_b = q_{b+1} + ... + q_a for a > b, keyed (a, b), and of
+    phi_a itself, keyed (a, -1): one sin/cos pair per joint angle, the rest by angle
+    addition, phi_a - phi_b = (phi_{a-1} - phi_b) + q_a."""
+    n = q.shape[0]
+    cq = [ca.cos(q[a]) for a in range(n)]
+    sq = [ca.sin(q[a]) for a in range(n)]
+    c: dict = {}
+    s: dict = {}
+    for b in range(-1, n - 1):
+        c[b + 1, b], s[b + 1, b] = cq[b + 1], sq[b + 1]
+        for a in range(b + 2, n):
+            c[a, b] = c[a - 1, b] * cq[a] - s[a - 1, b] * sq[a]
+            s[a, b] = s[a - 1, b] * cq[a] + c[a - 1, b] * sq[a]
+    return c, s
+
+
+def _suffix(x: list[ca.SX]) -> list[ca.SX]:
+    """(S^T x)_i = sum_{a >= i} x_a."""
+    out = list(x)
+    for i in reversed(range(len(x) - 1)):
+        out[i] = out[i] + out[i + 1]
+    return out
+
+
 def build_lagrange(
     n: int, friction: Friction = "sign", friction_velocity: float = 1e-3
 ) -> RobotModel:
     """Build the n-link Euler–Lagrange planar arm (model name ``"lagrange"``)."""
     q, dq, theta, p = symbols(n)
     m, l_, lc, inertia, g = p["m"], p["l"], p["lc"], p["I"], p["g"]
-    phi = ca.SX(0)
-    dphi = ca.SX(0)
-    joint = ca.SX.zeros(2, 1)
-    T = ca.SX(0)
-    V = ca.SX(0)
+
+    def r(k: int, a: int) -> ca.SX:
+        return l_[a] if a < k else lc[k]
+
+    W = [[sum((m[k] * r(k, a) * r(k, b) for k in range(max(a, b), n)), ca.SX(0))
+          for b in range(n)] for a in range(n)]  # fmt: skip
+    c, s = _trig(q)
+
+    def cos_ab(a: int, b: int) -> ca.SX:
+        return ca.SX(1) if a == b else c[max(a, b), min(a, b)]
+
+    def sin_ab(a: int, b: int) -> ca.SX:  # sin(phi_a - phi_b)
+        if a == b:
+            return ca.SX(0)
+        return s[a, b] if a > b else -s[b, a]
+
+    Mphi = [[W[a][b] * cos_ab(a, b) + (inertia[a] if a == b else 0) for b in range(n)]
+            for a in range(n)]  # fmt: skip
+    # M_ij = sum_{a >= i, b >= j} Mphi_ab: suffix sums over a, then over b
+    rows = [_suffix([Mphi[a][b] for a in range(n)]) for b in range(n)]  # rows[b][i]
+    M = ca.SX.zeros(n, n)
     for i in range(n):
-        phi = phi + q[i]
-        dphi = dphi + dq[i]
-        axis = ca.vertcat(ca.cos(phi), ca.sin(phi))
-        com = joint + lc[i] * axis
-        v = ca.jtimes(com, q, dq)
-        T = T + 0.5 * m[i] * ca.dot(v, v) + 0.5 * inertia[i] * dphi**2
-        V = V + m[i] * g * com[1]
-        joint = joint + l_[i] * axis
-    M = ca.simplify(ca.hessian(T, dq)[0])
-    G = ca.gradient(V, q)
+        col = _suffix([rows[b][i] for b in range(n)])
+        for j in range(i, n):
+            M[i, j] = col[j]
+            M[j, i] = col[j]
+    dphi = ca.cumsum(dq)
+    hphi = [sum((W[a][b] * sin_ab(a, b) * dphi[b] ** 2 for b in range(n) if b != a), ca.SX(0))
+            for a in range(n)]  # fmt: skip
+    Cdq = ca.vertcat(*_suffix(hphi))
+    phi = ca.cumsum(q)
+    Gphi = [c[a, -1] * (g * sum((m[k] * r(k, a) for k in range(a, n)), ca.SX(0)))
+            for a in range(n)]  # fmt: skip
+    G = ca.vertcat(*_suffix(Gphi))
+    T = 0.5 * ca.dot(dq, ca.mtimes(M, dq))
+    V = sum(
+        (m[k] * g * (sum((l_[a] * ca.sin(phi[a]) for a in range(k)), ca.SX(0))
+                     + lc[k] * ca.sin(phi[k])) for k in range(n)),
+        ca.SX(0),
+    )  # fmt: skip
     C = christoffel_coriolis(M, q, dq)
-    # C dq for the dynamics by AD: the Christoffel form gives C dq = Mdot dq - dT/dq,
-    # with Mdot a directional derivative, cheaper than n^2 sums of n terms
-    Cdq = ca.mtimes(ca.jtimes(M, q, dq), dq) - ca.gradient(T, q)
     f = friction_expr(dq, p["Fc"], p["Fv"], friction, friction_velocity)
     return assemble(
         "lagrange", q, dq, theta, M, C, G, f, friction, friction_velocity, energy=(T, V), Cdq=Cdq
