@@ -292,3 +292,20 @@ def test_model_check_takes_a_box_and_arm_parameters(capsys):
 def test_model_check_bad_input(argv, needle, capsys):
     assert main(["model", "check", *argv]) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_simulate_imports_nothing_it_does_not_use(tmp_path):
+    # start-up time of 'symtdc simulate': matplotlib only with --plot, and neither the
+    # LMI tools (cvxpy) nor the C generator for a simulation; checked in a fresh process
+    code = (
+        "import sys\n"
+        "from symtdc.cli.main import main\n"
+        "rc = main(['simulate', '--time', '0.05', '--quiet', '--json', sys.argv[1]])\n"
+        "heavy = ('matplotlib', 'cvxpy', 'symtdc.lmi', 'symtdc.codegen', 'scipy')\n"
+        "print(rc, sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "s.json")],
+        capture_output=True, text=True, check=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert out.stdout.split("\n")[-2] == "0 []", out.stdout

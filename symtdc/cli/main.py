@@ -34,7 +34,16 @@ EPILOG = (
 )
 
 
-def _parser() -> argparse.ArgumentParser:
+#: commands whose options need only the core; any other first word (lmi, codegen, --help,
+#: a typo) builds the whole parser, so help and errors list every command
+CORE_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "sweep", "bench"})
+
+
+def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``symtdc`` parser; for a core command in ``argv``, without the lmi and codegen
+    commands, whose options import those packages (start-up time of ``simulate``)."""
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    core_only = bool(words) and words[0] in CORE_COMMANDS
     top = argparse.ArgumentParser(
         prog="symtdc",
         description="Time-delay control of robot manipulators: symbolic models, "
@@ -167,15 +176,16 @@ def _parser() -> argparse.ArgumentParser:
     chk.add_argument(
         "--strict", action="store_true", help="exit 3 when a property fails or the models differ"
     )
-    from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy loads only for 'lmi'
+    if not core_only:
+        from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy only for 'lmi'
 
-    add_lmi_parser(sub)
-    from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: CasADi codegen on use
+        add_lmi_parser(sub)
+        from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: codegen on use
 
-    add_codegen_parser(sub)
-    from symtdc.cli.tde import add_parser as add_tde_parser
+        add_codegen_parser(sub)
+        from symtdc.cli.tde import add_parser as add_tde_parser
 
-    add_tde_parser(sub)
+        add_tde_parser(sub)
     from symtdc.cli.batch import add_parsers as add_batch_parsers
 
     add_batch_parsers(sub)
@@ -187,7 +197,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
-    args = _parser().parse_args(argv)
+    args = _parser(argv).parse_args(argv)
     try:
         if args.command == "simulate":
             return _simulate(args)
@@ -277,13 +287,9 @@ def _simulate(args: argparse.Namespace) -> int:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION
     check_distinct({"--csv": args.csv, "--json": args.json, "--plot": args.plot})
-    for label, path, formats in (
-        ("--csv", args.csv, None),
-        ("--json", args.json, None),
-        ("--plot", args.plot, plot_formats()),
-    ):
-        if path is not None:
-            check_output_path(label, path, formats)
+    for label, path in (("--csv", args.csv), ("--json", args.json), ("--plot", args.plot)):
+        if path is not None:  # matplotlib is imported only when a plot is asked for
+            check_output_path(label, path, plot_formats() if label == "--plot" else None)
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
