@@ -308,9 +308,8 @@ class ClosedLoop:
 
 
 def reference_samples(reference: Reference, t: np.ndarray) -> np.ndarray:
-    """(3 n, N) array of q_d, q̇_d, q̈_d at the times t."""
-    F = reference.fn.map(t.size)
-    return np.vstack([np.asarray(a) for a in F(t.reshape(1, -1))])
+    """(3 n, N) array of q_d, q̇_d, q̈_d at the times t (:meth:`Reference.sample`)."""
+    return reference.sample(t)
 
 
 def build_closed_loop(
