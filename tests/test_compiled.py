@@ -134,3 +134,38 @@ def test_native_horizon_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
     other = Experiment(controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}).build()
     loop2 = build_closed_loop(other[0], other[1], other[2].reference, other[2].settings)
     assert compile_horizon(loop2.step, tmp_path)[1].cache_hit
+
+
+@pytest.mark.toolchain
+@pytest.mark.parametrize(
+    ("controller", "kw"),
+    [
+        ("tdc", {"model": "lagrange", "time": 0.05}),  # diverges at t = 6 ms
+        ("velocity-free", {"noise_std": 1e-4, "encoder_counts": 4096}),
+    ],
+)
+def test_compiled_run_keeps_the_metrics_divergence_and_decimation_in_c(
+    gcc, tmp_path, controller, kw
+):
+    # the compiled path accumulates metrics, tests divergence and decimates the log in its
+    # C loop; the interpreted path does all three in numpy: same results, same partial run
+    from symtdc.errors import DivergenceError
+
+    def run(**extra):
+        exp = Experiment(controller=controller, **{"time": 0.5, **kw, **extra})
+        try:
+            return exp.run(cache=str(tmp_path))
+        except DivergenceError as exc:
+            return exc.result
+
+    for every, chunk in ((1, 1000), (3, 7), (10, 64)):
+        vm = run(log_every=every, chunk=chunk)
+        c = run(log_every=every, chunk=chunk, compiled=True)
+        assert c.diverged_at == vm.diverged_at
+        assert c.t.size == vm.t.size
+        np.testing.assert_allclose(c.t, vm.t, rtol=0, atol=0)
+        for key in ("q", "tau", "q_meas"):
+            np.testing.assert_allclose(c[key], vm[key], rtol=1e-12, atol=1e-12)
+        for key, v in vm.metrics.items():
+            np.testing.assert_allclose(c.metrics[key], v, rtol=1e-12, atol=1e-15)
+    assert (vm.diverged_at is not None) == (kw.get("model") == "lagrange")

@@ -312,6 +312,12 @@ def reference_samples(reference: Reference, t: np.ndarray) -> np.ndarray:
     return reference.sample(t)
 
 
+#: built steps by structure: (controller, model, h, integrator) -> (controller, model,
+#: step); the objects are held, so their ids stay theirs while they are keys
+_STEPS: dict[tuple[int, int, float, IntegratorOptions], tuple[Any, Any, ca.Function]] = {}
+_MAX_STEPS = 16
+
+
 def build_closed_loop(
     controller: Controller,
     model: RobotModel,
@@ -319,6 +325,10 @@ def build_closed_loop(
     settings: SimSettings,
 ) -> ClosedLoop:
     """Wire a contract controller to a plant model and a reference.
+
+    The step depends only on the controller, the model, h and the integrator; it is built
+    once per such structure in a process (the 16 most recent are kept), so a run that
+    changes gains, parameters, reference, horizon, noise or initial state reuses it.
 
     Raises
     ------
@@ -337,6 +347,17 @@ def build_closed_loop(
             f"h: controller {controller.name!r} was built for h={controller.h}, "
             f"settings ask for h={settings.h}"
         )
+    key = (id(controller), id(model), settings.h, settings.integrator)
+    hit = _STEPS.get(key)
+    if hit is None:
+        if len(_STEPS) >= _MAX_STEPS:
+            del _STEPS[next(iter(_STEPS))]
+        hit = _STEPS[key] = (controller, model, _build_step(controller, model, settings))
+    return ClosedLoop(controller, model, reference, settings, hit[2])
+
+
+def _build_step(controller: Controller, model: RobotModel, settings: SimSettings) -> ca.Function:
+    n = controller.n
     plant = plant_step(model, settings.h, settings.integrator)
     sl = state_layout(n, controller.z_layout.size)
     s = ca.MX.sym("s", sl.size)
@@ -374,4 +395,4 @@ def build_closed_loop(
         step = ca.Function(
             "closed_loop_step", ins, ex.call(ins), ex.name_in(), ex.name_out(), {"cse": True}
         )
-    return ClosedLoop(controller, model, reference, settings, step)
+    return step

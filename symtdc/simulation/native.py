@@ -116,4 +116,132 @@ def compile_horizon(
     return compiled.function, compiled
 
 
-__all__ = ["DRIVER", "NativeHorizon", "compile_horizon"]
+RUN_DRIVER = """
+/* symtdc run driver: samples k = 0 .. N-1 of observed_step (symtdc.simulation.observed).
+   Stops before the first bad sample; returns the number of good samples, or -1 when the
+   step failed. acc (running metrics) and s (state) are updated in place; the trace of
+   good samples k = first, first + every, ... goes to consecutive columns of Y, if given. */
+long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
+                     const casadi_real* th, const casadi_real* limit, casadi_real* acc,
+                     casadi_real* Y, long long N, long long first, long long every) {
+  const casadi_real* arg[SYMTDC_SZ_ARG];
+  casadi_real* res[SYMTDC_SZ_RES];
+  casadi_int iw[SYMTDC_SZ_IW];
+  casadi_real w[SYMTDC_SZ_W];
+  casadi_real s2[SYMTDC_NS], acc2[SYMTDC_NACC], y[SYMTDC_NY], bad;
+  casadi_real *s_in = s, *s_out = s2, *a_in = acc, *a_out = acc2, *tmp;
+  long long k, i, col = 0;
+  for (k = 0; k < N; ++k) {
+    arg[0] = s_in;
+    arg[1] = U + k * SYMTDC_NU;
+    arg[2] = p;
+    arg[3] = th;
+    arg[4] = a_in;
+    arg[5] = limit;
+    res[0] = s_out;
+    res[1] = y;
+    res[2] = a_out;
+    res[3] = &bad;
+    if (SYMTDC_STEP(arg, res, iw, w, 0)) { k = -1; break; }
+    if (bad != 0) break;
+    if (Y && k >= first && (k - first) % every == 0) {
+      for (i = 0; i < SYMTDC_NY; ++i) Y[col * SYMTDC_NY + i] = y[i];
+      ++col;
+    }
+    tmp = s_in; s_in = s_out; s_out = tmp;
+    tmp = a_in; a_in = a_out; a_out = tmp;
+  }
+  if (s_in != s) for (i = 0; i < SYMTDC_NS; ++i) s[i] = s_in[i];
+  if (a_in != acc) for (i = 0; i < SYMTDC_NACC; ++i) acc[i] = a_in[i];
+  return k;
+}
+"""
+
+
+def _run_driver(observed: ca.Function) -> str:
+    sizes = {
+        "SZ_ARG": max(observed.sz_arg(), 6),
+        "SZ_RES": max(observed.sz_res(), 4),
+        "SZ_IW": max(observed.sz_iw(), 1),
+        "SZ_W": max(observed.sz_w(), 1),
+        "NS": observed.numel_in(0),
+        "NU": observed.numel_in(1),
+        "NY": observed.numel_out(1),
+        "NACC": observed.numel_in(4),
+    }
+    defines = "".join(f"#define SYMTDC_{k} {v}\n" for k, v in sizes.items())
+    return defines + f"#define SYMTDC_STEP {observed.name()}\n" + RUN_DRIVER
+
+
+_VP = ctypes.c_void_p
+_LL = ctypes.c_longlong
+
+
+@dataclass(frozen=True)
+class NativeLoop:
+    """The compiled :func:`~symtdc.simulation.observed.observed_step` in its C loop.
+
+    :meth:`run` takes contiguous float64 arrays and passes their addresses: no copies,
+    no conversions. ctypes releases the GIL for the call, so threads run cases in
+    parallel.
+    """
+
+    library: ctypes.CDLL
+    ns: int
+    nu: int
+    ny: int
+    nacc: int
+
+    def run(
+        self,
+        s: np.ndarray,
+        U: np.ndarray,
+        p: np.ndarray,
+        theta: np.ndarray,
+        limit: np.ndarray,
+        acc: np.ndarray,
+        Y: np.ndarray | None = None,
+        first: int = 0,
+        every: int = 1,
+    ) -> int:
+        """Run the ``U.shape[1]`` samples of ``U`` (Fortran-ordered, (nu, m)) from state
+        ``s``; ``s`` and ``acc`` are updated in place, every ``every``-th trace column from
+        sample ``first`` on goes to ``Y`` (Fortran-ordered). Returns the number of good
+        samples (fewer than m when one diverged).
+
+        Raises
+        ------
+        RuntimeError
+            If the step reported an error.
+        """
+        m = U.shape[1] if U.ndim == 2 else 0
+        k = self.library.symtdc_run(
+            s.ctypes.data, U.ctypes.data, p.ctypes.data, theta.ctypes.data,
+            limit.ctypes.data, acc.ctypes.data, None if Y is None else Y.ctypes.data,
+            m, first, every,
+        )  # fmt: skip
+        if k < 0:
+            raise RuntimeError("native loop: the step returned an error")
+        return k
+
+
+def compile_loop(
+    observed: ca.Function, cache: str | Path | None = None, options: CompilerOptions | None = None
+) -> tuple[NativeLoop, CompiledFunction]:
+    """The observed step (:mod:`symtdc.simulation.observed`) in the C run driver."""
+
+    def load(_name: str, lib: Path) -> NativeLoop:
+        dll = ctypes.CDLL(str(lib))
+        fn = dll.symtdc_run
+        fn.restype = _LL
+        fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL]
+        return NativeLoop(
+            dll, observed.numel_in(0), observed.numel_in(1), observed.numel_out(1),
+            observed.numel_in(4),
+        )  # fmt: skip
+
+    compiled = _cached(observed, cache, options, _run_driver(observed), load)
+    return compiled.function, compiled
+
+
+__all__ = ["DRIVER", "RUN_DRIVER", "NativeHorizon", "NativeLoop", "compile_horizon", "compile_loop"]

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,8 +23,11 @@ from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop
-from symtdc.simulation.metrics import MetricAccumulator
+from symtdc.simulation.metrics import MetricAccumulator, finalise, initial, metric_layout
 from symtdc.simulation.result import SimulationResult
+
+if TYPE_CHECKING:
+    from symtdc.simulation.native import NativeLoop
 
 
 def simulate(
@@ -86,6 +89,10 @@ def simulate(
     K = min(settings.chunk, N)
     mode = "compiled" if settings.compiled else ("JIT" if settings.jit else "VM")
     say(f"building a {K}-sample chunk ({mode}) for {N} samples")
+    if settings.compiled:
+        native = native_loop(loop, cache)
+        say("running")
+        return _simulate_native(loop, native, s0, pvec, theta, params, reference, say)
     fn = loop.chunk_function(K, cache)
     say("running")
     log = _Log(loop, settings.log_every)
@@ -116,7 +123,70 @@ def simulate(
             last_say = time.perf_counter()
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
-    return _finish(loop, settings, params, reference, log, k_bad, failure)
+    metrics, count = log.acc.metrics(), log.acc.count
+    return _finish(loop, settings, params, reference, log.Y, metrics, count, k_bad, failure)
+
+
+def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
+    """The loop's observed step compiled in its C driver, loaded once per step and cache
+    folder in a process (the cache key is computed on the first call only)."""
+    key = (id(loop.step), None if cache is None else str(cache))
+    hit = _NATIVE.get(key)
+    if hit is None:
+        from symtdc.simulation.native import compile_loop
+        from symtdc.simulation.observed import observed_step
+
+        if len(_NATIVE) >= 16:
+            del _NATIVE[next(iter(_NATIVE))]
+        hit = _NATIVE[key] = (loop.step, compile_loop(observed_step(loop), cache)[0])
+    return hit[1]
+
+
+#: (id of the step, cache folder) -> (step, its native loop); the step is held
+_NATIVE: dict[tuple[int, str | None], tuple[Any, NativeLoop]] = {}
+
+
+def _simulate_native(
+    loop: ClosedLoop,
+    native: NativeLoop,
+    s0: np.ndarray,
+    pvec: np.ndarray,
+    theta: np.ndarray,
+    params: ArmParams,
+    reference: Reference,
+    say: Callable[[str], None],
+) -> SimulationResult:
+    """The compiled run: per chunk one call of the C loop, which accumulates the metrics,
+    tests divergence and keeps every m-th trace column itself."""
+    settings = loop.settings
+    N, K, every = settings.samples, min(settings.chunk, settings.samples), settings.log_every
+    n = loop.controller.n
+    s = np.array(s0, dtype=float)
+    acc = initial(n)
+    p = np.ascontiguousarray(pvec, dtype=float)
+    th = np.ascontiguousarray(theta, dtype=float)
+    limit = np.array([settings.divergence_limit])
+    Y = np.empty((native.ny, -(-N // every)), order="F")
+    k, col, k_bad = 0, 0, None
+    last_say = time.perf_counter()
+    while k < N:
+        m = min(K, N - k)
+        U = np.asfortranarray(loop.inputs(slice(k, k + m)))
+        first = (-k) % every
+        done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
+        col += max(0, -(-(done - first) // every))
+        k += done
+        if done < m:
+            k_bad = k
+            break
+        if time.perf_counter() - last_say > 1.0:  # at most one line a second
+            say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
+            last_say = time.perf_counter()
+    if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
+        k_bad = N  # the state after the last sample is bad: the last interval failed
+    metrics = finalise(acc, n)
+    count = round(float(acc[metric_layout(n).slice("count")][0]))
+    return _finish(loop, settings, params, reference, Y[:, :col], metrics, count, k_bad, None)
 
 
 def _first_bad(loop: ClosedLoop, Y: np.ndarray, lim: float) -> int | None:
@@ -186,12 +256,13 @@ def _finish(
     settings: SimSettings,
     params: ArmParams,
     reference: Reference,
-    log: _Log,
+    Y: np.ndarray,
+    metrics: dict[str, list[float]],
+    count: int,
     k_bad: int | None,
     failure: str | None,
 ) -> SimulationResult:
     ctrl = loop.controller
-    Y = log.Y
     tr = loop.trace.unpack(Y)
     every = settings.log_every
     t = np.arange(Y.shape[1]) * settings.h * every
@@ -217,7 +288,7 @@ def _finish(
         signals=signals,
         z=z_tr,
         z_entries=ctrl.z_layout.entry_names(),
-        metrics=log.acc.metrics(),
+        metrics=metrics,
         settings=meta,
         diverged_at=t_bad,
     )
@@ -226,7 +297,7 @@ def _finish(
         why = failure if failure else limit
         raise DivergenceError(
             f"{ctrl.name} on model '{loop.model.name}' diverged at t = {t_bad:.6g} s: {why}; "
-            f"the partial trajectory ({log.acc.count} samples) is kept in the error's .result",
+            f"the partial trajectory ({count} samples) is kept in the error's .result",
             t_bad,  # type: ignore[arg-type]
             result,
         )

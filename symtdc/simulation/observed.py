@@ -1,0 +1,48 @@
+"""The closed-loop step with a run's bookkeeping inside it: metrics and divergence test.
+
+``observed(s, u, p, theta, acc, limit) -> (s_next, trace, acc_next, bad)``: one sample of
+the closed loop (:mod:`symtdc.simulation.loop`), the running metrics after it
+(:func:`symtdc.simulation.metrics.accumulate`, the one definition of the metrics) and
+``bad`` = 1 when the sample's state is non-finite or beyond ``limit`` (|q|, |dq|) or its
+torque is not finite, the test :func:`symtdc.simulation.run` applies. A bad sample is
+not counted: the driver in :mod:`symtdc.simulation.native` stops before it.
+
+Compiled with its C loop, it runs a whole horizon, or a whole sweep case, without
+returning to Python between samples.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from symtdc.simulation.loop import ClosedLoop
+from symtdc.simulation.metrics import accumulate, metric_layout
+
+
+def observed_step(loop: ClosedLoop) -> ca.Function:
+    """The step of ``loop`` with the metrics and the divergence test (module docstring)."""
+    st = loop.step
+    n = loop.controller.n
+    ins = [ca.SX.sym(st.name_in(i), st.sparsity_in(i)) for i in range(st.n_in())]
+    acc = ca.SX.sym("acc", metric_layout(n).size)
+    limit = ca.SX.sym("limit")
+    s_next, trace = st.call(ins)
+    tr = loop.trace
+    q, dq, tau = (trace[tr.slice(f)] for f in ("q", "dq", "tau"))
+    good = ca.SX(1)
+    for x in ca.vertsplit(ca.vertcat(q, dq)):
+        good = ca.logic_and(good, ca.fabs(x) <= limit)  # false for NaN
+    for x in ca.vertsplit(tau):
+        good = ca.logic_and(good, ca.fabs(x) < ca.inf)
+    acc_next = accumulate(acc, trace[tr.slice("qd")] - q, tau)
+    return ca.Function(
+        "observed_step",
+        [*ins, acc, limit],
+        [s_next, trace, acc_next, ca.logic_not(good)],
+        [*st.name_in(), "acc", "limit"],
+        ["s_next", "trace", "acc_next", "bad"],
+        {"cse": True},
+    )
+
+
+__all__ = ["observed_step"]
