@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -178,26 +179,56 @@ def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | Non
     library's elementary functions may differ in the last bit). Returns None when ``fn``
     is not an SX Function of one scalar input or uses an operation not in the tables.
     """
-    if not fn.is_a("SXFunction") or fn.n_in() != 1 or fn.nnz_in(0) != 1:
+    program = _program(fn)
+    if program is None:
         return None
-    work: dict[int, object] = {}
+    work: dict[int, Any] = {}
     outs = [np.zeros((fn.nnz_out(i), t.size)) for i in range(fn.n_out())]
-    for k in range(fn.n_instructions()):
-        op = fn.instruction_id(k)
-        args, res = fn.instruction_input(k), fn.instruction_output(k)
-        if op == ca.OP_CONST:
-            work[res[0]] = fn.instruction_constant(k)
-        elif op == ca.OP_INPUT:
+    for kind, op, args, res in program:
+        if kind == "const":
+            work[res[0]] = op
+        elif kind == "input":
             work[res[0]] = t
-        elif op == ca.OP_OUTPUT:
+        elif kind == "output":
             outs[res[0]][res[1]] = work[args[0]]
-        elif op in _UNARY:
-            work[res[0]] = _UNARY[op](work[args[0]])
-        elif op in _BINARY:
-            work[res[0]] = _BINARY[op](work[args[0]], work[args[1]])
         else:
-            return None
+            work[res[0]] = op(*(work[a] for a in args))
     return outs
+
+
+#: instruction lists by Function (held, so the ids stay theirs), for evaluate_on_arrays
+_PROGRAMS: dict[int, tuple[ca.Function, list[tuple[str, Any, list[int], list[int]]] | None]] = {}
+
+
+def _program(fn: ca.Function) -> list[tuple[str, Any, list[int], list[int]]] | None:
+    """``fn``'s instructions as (kind, constant or numpy function, inputs, outputs), read
+    once per Function; None when it is not an SX Function of one scalar or uses an
+    operation not in the tables."""
+    hit = _PROGRAMS.get(id(fn))
+    if hit is not None:
+        return hit[1]
+    program: list[tuple[str, Any, list[int], list[int]]] | None = []
+    if not fn.is_a("SXFunction") or fn.n_in() != 1 or fn.nnz_in(0) != 1:
+        program = None
+    else:
+        for k in range(fn.n_instructions()):
+            op = fn.instruction_id(k)
+            args, res = list(fn.instruction_input(k)), list(fn.instruction_output(k))
+            if op == ca.OP_CONST:
+                program.append(("const", fn.instruction_constant(k), args, res))
+            elif op in (ca.OP_INPUT, ca.OP_OUTPUT):
+                program.append(("input" if op == ca.OP_INPUT else "output", None, args, res))
+            elif op in _UNARY:
+                program.append(("op", _UNARY[op], args[:1], res))
+            elif op in _BINARY:
+                program.append(("op", _BINARY[op], args[:2], res))
+            else:
+                program = None
+                break
+    if len(_PROGRAMS) >= 64:
+        del _PROGRAMS[next(iter(_PROGRAMS))]
+    _PROGRAMS[id(fn)] = (fn, program)
+    return program
 
 
 def _as_list(value: object) -> list[object]:

@@ -20,8 +20,8 @@
  * it stores no trajectory.
  *
  * Usage: reference_loop {tdc|velocity-free} [runs=1] [time=10]
- * Prints one JSON object: the metrics of the last run, and the wall time of each run
- * (median, min, total) measured inside the program, so process start is not counted.
+ * Prints one JSON object: the metrics of the last run, and the wall and CPU time of each
+ * run (median, min, total) measured inside the program, so process start is not counted.
  *
  * Parameters and gains are read from globals that main() may change, not compile-time
  * constants, so the compiler cannot fold them (symtdc's step takes them as inputs too).
@@ -236,11 +236,14 @@ static void run_velocity_free(long N, Metrics* m) {
   }
 }
 
-static double now(void) {
+static double clock_s(clockid_t id) {
   struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
+  clock_gettime(id, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
+
+static double now(void) { return clock_s(CLOCK_MONOTONIC); }
+static double cpu(void) { return clock_s(CLOCK_PROCESS_CPUTIME_ID); }
 
 static int cmp(const void* a, const void* b) {
   double x = *(const double*)a, y = *(const double*)b;
@@ -254,7 +257,7 @@ static void print_vec(const char* name, const double v[2], int last) {
 int main(int argc, char** argv) {
   const char* which = argc > 1 ? argv[1] : "tdc";
   long runs = argc > 2 ? atol(argv[2]) : 1, N, j;
-  double T = argc > 3 ? atof(argv[3]) : 10.0, total, *secs, rms[2], chatter[2];
+  double T = argc > 3 ? atof(argv[3]) : 10.0, total, total_cpu, *secs, *cpus, rms[2], chatter[2];
   void (*run)(long, Metrics*);
   Metrics m;
   int i;
@@ -272,15 +275,20 @@ int main(int argc, char** argv) {
   }
   N = (long)floor(T / H + 0.5);
   secs = malloc(runs * sizeof *secs);
-  if (!secs) return 1;
+  cpus = malloc(runs * sizeof *cpus);
+  if (!secs || !cpus) return 1;
   total = now();
+  total_cpu = cpu();
   for (j = 0; j < runs; ++j) {
-    double t0 = now();
+    double t0 = now(), c0 = cpu();
     run(N, &m);
     secs[j] = now() - t0;
+    cpus[j] = cpu() - c0;
   }
   total = now() - total;
+  total_cpu = cpu() - total_cpu;
   qsort(secs, runs, sizeof *secs, cmp);
+  qsort(cpus, runs, sizeof *cpus, cmp);
   for (i = 0; i < 2; ++i) {
     rms[i] = sqrt(m.e_sumsq[i] / m.count);
     chatter[i] = m.count > 1 ? sqrt(m.tau_dsq[i] / (m.count - 1)) : NAN;
@@ -293,8 +301,11 @@ int main(int argc, char** argv) {
   print_vec("tau_abs_max", m.tau_abs_max, 0);
   print_vec("tau_tv", m.tau_tv, 0);
   print_vec("tau_chatter", chatter, 0);
-  printf("  \"median_s\": %.9g,\n  \"min_s\": %.9g,\n  \"total_s\": %.9g\n}\n",
-         secs[runs / 2], secs[0], total);
+  printf("  \"median_s\": %.9g,\n  \"min_s\": %.9g,\n  \"total_s\": %.9g,\n", secs[runs / 2],
+         secs[0], total);
+  printf("  \"median_cpu_s\": %.9g,\n  \"min_cpu_s\": %.9g,\n  \"total_cpu_s\": %.9g\n}\n",
+         cpus[runs / 2], cpus[0], total_cpu);
   free(secs);
+  free(cpus);
   return 0;
 }

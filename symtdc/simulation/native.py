@@ -120,10 +120,12 @@ RUN_DRIVER = """
 /* symtdc run driver: samples k = 0 .. N-1 of observed_step (symtdc.simulation.observed).
    Stops before the first bad sample; returns the number of good samples, or -1 when the
    step failed. acc (running metrics) and s (state) are updated in place; the trace of
-   good samples k = first, first + every, ... goes to consecutive columns of Y, if given. */
+   good samples k = first, first + every, ... goes to consecutive columns of Y, if given,
+   whose rows (one per trace entry) are ldy apart: each signal's samples are contiguous. */
 long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
                      const casadi_real* th, const casadi_real* limit, casadi_real* acc,
-                     casadi_real* Y, long long N, long long first, long long every) {
+                     casadi_real* Y, long long ldy, long long N, long long first,
+                     long long every) {
   const casadi_real* arg[SYMTDC_SZ_ARG];
   casadi_real* res[SYMTDC_SZ_RES];
   casadi_int iw[SYMTDC_SZ_IW];
@@ -145,7 +147,7 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
     if (SYMTDC_STEP(arg, res, iw, w, 0)) { k = -1; break; }
     if (bad != 0) break;
     if (Y && k >= first && (k - first) % every == 0) {
-      for (i = 0; i < SYMTDC_NY; ++i) Y[col * SYMTDC_NY + i] = y[i];
+      for (i = 0; i < SYMTDC_NY; ++i) Y[i * ldy + col] = y[i];
       ++col;
     }
     tmp = s_in; s_in = s_out; s_out = tmp;
@@ -206,8 +208,9 @@ class NativeLoop:
     ) -> int:
         """Run the ``U.shape[1]`` samples of ``U`` (Fortran-ordered, (nu, m)) from state
         ``s``; ``s`` and ``acc`` are updated in place, every ``every``-th trace column from
-        sample ``first`` on goes to ``Y`` (Fortran-ordered). Returns the number of good
-        samples (fewer than m when one diverged).
+        sample ``first`` on goes to the columns of ``Y`` (C-ordered (ny, columns), or a
+        column range of one). Returns the number of good samples (fewer than m when one
+        diverged).
 
         Raises
         ------
@@ -215,9 +218,12 @@ class NativeLoop:
             If the step reported an error.
         """
         m = U.shape[1] if U.ndim == 2 else 0
+        ldy = 0 if Y is None else Y.strides[0] // 8
+        if Y is not None and (Y.strides[1] != 8 or Y.dtype != np.float64):
+            raise ValueError("native loop: Y must be float64 with contiguous rows")
         k = self.library.symtdc_run(
             s.ctypes.data, U.ctypes.data, p.ctypes.data, theta.ctypes.data,
-            limit.ctypes.data, acc.ctypes.data, None if Y is None else Y.ctypes.data,
+            limit.ctypes.data, acc.ctypes.data, None if Y is None else Y.ctypes.data, ldy,
             m, first, every,
         )  # fmt: skip
         if k < 0:
@@ -234,7 +240,7 @@ def compile_loop(
         dll = ctypes.CDLL(str(lib))
         fn = dll.symtdc_run
         fn.restype = _LL
-        fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL]
+        fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL, _LL]
         return NativeLoop(
             dll, observed.numel_in(0), observed.numel_in(1), observed.numel_out(1),
             observed.numel_in(4),

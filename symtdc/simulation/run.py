@@ -142,6 +142,9 @@ def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
     return hit[1]
 
 
+#: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
+NATIVE_CHUNK = 16384
+
 #: (id of the step, cache folder) -> (step, its native loop); the step is held
 _NATIVE: dict[tuple[int, str | None], tuple[Any, NativeLoop]] = {}
 
@@ -159,14 +162,16 @@ def _simulate_native(
     """The compiled run: per chunk one call of the C loop, which accumulates the metrics,
     tests divergence and keeps every m-th trace column itself."""
     settings = loop.settings
-    N, K, every = settings.samples, min(settings.chunk, settings.samples), settings.log_every
+    N, every = settings.samples, settings.log_every
+    # chunks hold only the inputs (the C loop keeps the trace), so they may be long
+    K = min(max(settings.chunk, NATIVE_CHUNK), N)
     n = loop.controller.n
     s = np.array(s0, dtype=float)
     acc = initial(n)
     p = np.ascontiguousarray(pvec, dtype=float)
     th = np.ascontiguousarray(theta, dtype=float)
     limit = np.array([settings.divergence_limit])
-    Y = np.empty((native.ny, -(-N // every)), order="F")
+    Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
     k, col, k_bad = 0, 0, None
     last_say = time.perf_counter()
     while k < N:
