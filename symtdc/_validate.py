@@ -45,6 +45,15 @@ def vector(
     sign
         ``"positive"``, ``"nonnegative"`` or ``"any"``.
     """
+    if isinstance(value, (tuple, list)) and value and all(type(x) in (float, int) for x in value):
+        # plain numbers (every dataclass copy in a sweep): the same checks without numpy
+        vals = tuple(float(x) for x in value)
+        if not all(math.isfinite(x) for x in vals):
+            raise ParameterError(f"{name}: values must be finite, got {list(vals)}")
+        if n is not None and len(vals) != n:
+            raise DimensionError(f"{name}: expected {n} values (one per joint), got {len(vals)}")
+        _check_sign(name, vals, sign)
+        return vals
     arr = _as_array(name, value)
     if arr.ndim == 0:
         arr = arr.reshape(1)
@@ -52,8 +61,9 @@ def vector(
         raise DimensionError(f"{name}: expected a vector, got shape {arr.shape}")
     if n is not None and arr.size != n:
         raise DimensionError(f"{name}: expected {n} values (one per joint), got {arr.size}")
-    _check_sign(name, arr, sign)
-    return tuple(float(v) for v in arr)
+    vals = tuple(float(v) for v in arr)
+    _check_sign(name, vals, sign)
+    return vals
 
 
 def scalar(name: str, value: object, *, sign: str = "any") -> float:
@@ -61,7 +71,7 @@ def scalar(name: str, value: object, *, sign: str = "any") -> float:
     arr = _as_array(name, value)
     if arr.size != 1:
         raise DimensionError(f"{name}: expected one number, got shape {arr.shape}")
-    _check_sign(name, arr.reshape(1), sign)
+    _check_sign(name, (float(arr.reshape(())),), sign)
     return float(arr.reshape(()))
 
 
@@ -116,9 +126,9 @@ def positive_int(name: str, value: object) -> int:
     return int(f)
 
 
-def _check_sign(name: str, arr: np.ndarray, sign: str) -> None:
-    shown = arr.tolist()[0] if arr.size == 1 else arr.tolist()
-    if sign == "positive" and np.any(arr <= 0):
+def _check_sign(name: str, vals: tuple[float, ...], sign: str) -> None:
+    shown = vals[0] if len(vals) == 1 else list(vals)
+    if sign == "positive" and any(x <= 0 for x in vals):
         raise ParameterError(f"{name}: must be > 0, got {shown}")
-    if sign == "nonnegative" and np.any(arr < 0):
+    if sign == "nonnegative" and any(x < 0 for x in vals):
         raise ParameterError(f"{name}: must be >= 0, got {shown}")

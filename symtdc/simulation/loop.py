@@ -19,6 +19,7 @@ step serves a whole sweep over gains, parameters, references and sensors.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,7 +28,7 @@ import numpy as np
 
 from symtdc import _validate as v
 from symtdc.controllers.base import Controller
-from symtdc.errors import DimensionError, ParameterError
+from symtdc.errors import DimensionError, ParameterError, SymtdcInputError
 from symtdc.layout import Layout
 from symtdc.models.base import RobotModel
 from symtdc.options import option
@@ -244,30 +245,66 @@ class ClosedLoop:
         torque the zeroed memory says was applied before t = 0. ``q0``, ``dq0`` and
         ``reference`` override the settings' and the loop's (a sweep's case).
         """
+        out = self.initial_states([(params, q0, dq0, reference)], z0)[0]
+        if isinstance(out, Exception):
+            raise out
+        return out
+
+    def initial_states(
+        self,
+        cases: Sequence[tuple[ArmParams, object, object, Reference | None]],
+        z0: np.ndarray | None = None,
+    ) -> list[np.ndarray | SymtdcInputError]:
+        """:meth:`initial_state` of each ``(params, q0, dq0, reference)``, with one call
+        of M and of the forward dynamics for all of them; a case whose q0 or dq0 has the
+        wrong size, or whose M(q0) is not positive definite, gives its error instead."""
         n = self.controller.n
-        ref = reference or self.reference
-        qd0 = np.asarray(ref.fn(0.0)[0]).ravel()
-        q0 = self.settings.q0 if q0 is None else q0
-        dq0 = self.settings.dq0 if dq0 is None else dq0
-        q0 = qd0 if q0 is None else np.asarray(q0, dtype=float)
-        dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, dtype=float)
-        for name, val in (("q0", q0), ("dq0", dq0)):
-            if val.size != n:
-                raise DimensionError(f"{name}: expected {n} values (one per joint), got {val.size}")
-        theta = params.pack()
-        eig = np.linalg.eigvalsh(np.asarray(self.model.M(q0, theta)))
-        if eig[0] <= 1e-12 * max(eig[-1], 1e-300):
-            raise ParameterError(
-                f"M(q0) is not positive definite (eigenvalues {eig.tolist()}): with these "
-                f"parameters ({params.as_dict()}) some link has no inertia about its joint"
-            )
-        a0 = np.asarray(self.model.fd(q0, dq0, np.zeros(n), theta)).ravel()
         z = self.controller.z0() if z0 is None else np.asarray(z0, dtype=float)
         if z.size != self.controller.z_layout.size:
             raise DimensionError(
                 f"z0: expected {self.controller.z_layout.size} values, got {z.size}"
             )
-        return state_layout(n, z.size).pack({"q": q0, "dq": dq0, "a_prev": a0, "z": z})
+        qd0s: dict[int, np.ndarray] = {}
+        out: list[np.ndarray | SymtdcInputError] = []
+        rows: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for j, (params, q0, dq0, reference) in enumerate(cases):
+            ref = reference or self.reference
+            if id(ref) not in qd0s:
+                qd0s[id(ref)] = np.asarray(ref.fn(0.0)[0]).ravel()
+            q0 = self.settings.q0 if q0 is None else q0
+            dq0 = self.settings.dq0 if dq0 is None else dq0
+            q0 = qd0s[id(ref)] if q0 is None else np.asarray(q0, dtype=float).ravel()
+            dq0 = np.zeros(n) if dq0 is None else np.asarray(dq0, dtype=float).ravel()
+            bad = [(k, v.size) for k, v in (("q0", q0), ("dq0", dq0)) if v.size != n]
+            out.append(
+                DimensionError(f"{bad[0][0]}: expected {n} values (one per joint), got {bad[0][1]}")
+                if bad
+                else z
+            )
+            if not bad:
+                rows.append((j, q0, dq0, params.pack()))
+        if not rows:
+            return out
+        Q0, DQ0, TH = (np.column_stack([r[i] for r in rows]) for i in (1, 2, 3))
+        B = len(rows)
+        M, fd = (
+            (self.model.M, self.model.fd) if B == 1 else (self.model.M.map(B), self.model.fd.map(B))
+        )
+        Ms = np.asarray(M(Q0, TH)).reshape(n, B, n).transpose(1, 0, 2)
+        eig = np.linalg.eigvalsh(Ms)
+        A0 = np.asarray(fd(Q0, DQ0, np.zeros((n, B)), TH)).reshape(n, B)
+        lay = state_layout(n, z.size)
+        for b, (j, q0, dq0, _) in enumerate(rows):
+            if eig[b, 0] <= 1e-12 * max(eig[b, -1], 1e-300):
+                params = cases[j][0]
+                out[j] = ParameterError(
+                    f"M(q0) is not positive definite (eigenvalues {eig[b].tolist()}): with "
+                    f"these parameters ({params.as_dict()}) some link has no inertia about "
+                    "its joint"
+                )
+            else:
+                out[j] = lay.pack({"q": q0, "dq": dq0, "a_prev": A0[:, b], "z": z})
+        return out
 
     def inputs(
         self,

@@ -303,7 +303,7 @@ def _run(
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     todo = [c for c in cases if c.id not in table.rows]
     prepare(base, todo[:1])  # builds the loop here, so a bad experiment fails fast
-    from symtdc.sweep.runner import _loop, _metrics_chunk, experiment_key
+    from symtdc.sweep.runner import _loop, experiment_key
 
     loop, res = _loop(experiment_key(base), base)
     fp["step"] = step_hash(loop.step)
@@ -316,11 +316,10 @@ def _run(
         with irq.critical():
             repair(path, table)
     _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
-    if base.compiled:  # compile once, here; every worker then hits the cache
-        N, K = res.settings.samples, min(res.settings.chunk, res.settings.samples)
-        _metrics_chunk(loop, res.settings, K, cache)
-        if N % K:
-            _metrics_chunk(loop, res.settings, N % K, cache)
+    if base.compiled and res.settings.integrator.name == "rk":
+        from symtdc.simulation.run import native_loop
+
+        native_loop(loop, cache)  # compile once, here; every worker then hits the cache
     writer = TableWriter(path, table)
     bar = Progress(len(todo), progress)
     counts = {"diverged": 0, "invalid": 0}

@@ -10,7 +10,9 @@ reference and noise.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,15 +88,21 @@ def prepare(base: Experiment, cases: Sequence[Case]) -> list[tuple[Case, CaseInp
     loop, res = _loop(experiment_key(base), base)
     n = loop.controller.n
     out: list[tuple[Case, CaseInputs | str]] = []
+    applied: list[tuple[int, CaseInputs]] = []
     for case in cases:
         try:
             ci = apply_case(
                 case, res.params, res.gains, n, res.settings.q0, res.settings.dq0, res.reference
             )
-            s0 = loop.initial_state(ci.params, q0=ci.q0, dq0=ci.dq0, reference=ci.reference)
-            out.append((case, dataclasses.replace(ci, s0=s0)))
+            applied.append((len(out), ci))
+            out.append((case, ci))
         except SymtdcInputError as exc:
             out.append((case, str(exc)))
+    # every initial state in one call of M and of the forward dynamics
+    states = loop.initial_states([(ci.params, ci.q0, ci.dq0, ci.reference) for _, ci in applied])
+    for (j, ci), s0 in zip(applied, states, strict=True):
+        case = out[j][0]
+        out[j] = (case, str(s0) if isinstance(s0, Exception) else dataclasses.replace(ci, s0=s0))
     return out
 
 
@@ -117,7 +125,9 @@ def run_batch(
     cache
         Directory of compiled code when ``base.compiled``.
     threads
-        CasADi thread-pool size for the mapped call (1: serial).
+        Threads running the cases at once: with ``compiled``, each case is one call of
+        the C loop (:func:`symtdc.simulation.run.native_loop`), which releases the GIL;
+        otherwise CasADi's thread pool for the mapped call. 1: serial.
     traces
         Keep every case's trajectory (``q, dq, tau, qd, e``) in ``Row.trace``.
     """
@@ -137,6 +147,8 @@ def run_batch(
     if valid:
         if traces or settings.integrator.name != "rk":
             done = _run(loop, settings, valid, cache, threads, traces)
+        elif settings.compiled:
+            done = _run_native(loop, settings, valid, cache, threads)
         else:
             try:
                 done = _run_metrics(loop, settings, valid, cache, threads)
@@ -145,6 +157,71 @@ def run_batch(
         for row in done:
             rows[row.case] = row
     return [rows[c.id] for c in cases]
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A thread pool of ``threads`` workers, made once per size in a process."""
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="symtdc-case")
+    return _POOLS[threads]
+
+
+def _run_native(
+    loop: ClosedLoop,
+    settings: Any,
+    valid: list[tuple[Case, CaseInputs]],
+    cache: str | None,
+    threads: int,
+) -> list[Row]:
+    """Compiled metrics-only batch: each case runs in the C loop of single runs, which
+    accumulates its metrics and stops at its first bad sample; no trajectory is kept.
+    Cases with the same noise-free inputs share one input array per chunk."""
+    from symtdc.simulation.run import NATIVE_CHUNK, native_loop
+
+    native = native_loop(loop, cache)
+    n, N = loop.controller.n, settings.samples
+    K = min(max(settings.chunk, NATIVE_CHUNK), N)
+    limit = np.array([settings.divergence_limit])
+    shared: dict[tuple[Any, ...], np.ndarray] = {}
+    lock = threading.Lock()
+
+    def inputs(ci: CaseInputs, k: int, m: int) -> np.ndarray:
+        std = settings.noise_std if ci.noise_std is None else ci.noise_std
+        if std > 0:  # noise of its own: made for this case only
+            return np.asfortranarray(_inputs(loop, ci, k, m, m))
+        key = (id(ci.reference or loop.reference), ci.encoder_counts, k, m)
+        with lock:
+            if key not in shared:
+                if len(shared) >= 8:  # bounded: long horizons have many chunks
+                    del shared[next(iter(shared))]
+                shared[key] = np.asfortranarray(_inputs(loop, ci, k, m, m))
+            return shared[key]
+
+    def one(case: Case, ci: CaseInputs) -> Row:
+        s = np.array(ci.s0, dtype=float)
+        acc = initial(n)
+        p = np.ascontiguousarray(ci.gains.pack(), dtype=float)
+        th = np.ascontiguousarray(ci.params.pack(), dtype=float)
+        k, k_bad = 0, None
+        while k < N:
+            m = min(K, N - k)
+            done = native.run(s, inputs(ci, k, m), p, th, limit, acc)
+            k += done
+            if done < m:
+                k_bad = k
+                break
+        if k_bad is None and not np.all(np.isfinite(loop.plant_state(s))):
+            k_bad = N  # the state after the last sample is bad: the last interval failed
+        t_bad = None if k_bad is None else k_bad * settings.h
+        status = "ok" if t_bad is None else "diverged"
+        return Row(case.id, status, t_bad, finalise(acc, n), dict(case.changes))
+
+    if threads > 1 and len(valid) > 1:
+        return list(_pool(threads).map(lambda cv: one(*cv), valid))
+    return [one(case, ci) for case, ci in valid]
 
 
 def _nan_metrics(n: int) -> dict[str, list[float]]:

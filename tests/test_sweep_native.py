@@ -1,0 +1,47 @@
+"""Compiled sweeps on the native driver: each case runs in the C loop of single runs, on
+a thread pool; rows equal the interpreted single runs of their cases."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from symtdc.errors import DivergenceError
+from symtdc.experiment import Experiment
+from symtdc.sweep import run_batch
+from symtdc.sweep.spec import Case
+
+CASES = [
+    Case(0, {"m": 0.6, "KP": (150.0, 120.0)}),
+    Case(1, {"payload": 0.1, "q0_2": 0.2, "seed": 3, "noise_std": 1e-4}),
+    Case(2, {"reference": "0.5*sin(2*pi*t); 0.2*cos(t)", "dq0": 0.5}),
+    Case(3, {"encoder_counts": 4096, "Fc_1": 0.1}),
+    Case(4, {"Mbar_2": 3.0}),  # breaks Lemma 2: diverges
+    Case(5, {"m": -1.0}),  # invalid
+]
+SINGLES = [
+    {"sets": {"m": (0.6, 0.6), "KP": (150.0, 120.0)}},
+    {"sets": {"m": (0.5, 0.6)}, "q0": (0.0, 0.2), "seed": 3, "noise_std": 1e-4},
+    {"reference": "0.5*sin(2*pi*t); 0.2*cos(t)", "dq0": (0.5, 0.5)},
+    {"encoder_counts": 4096, "sets": {"Fc": (0.1, 0.02)}},
+    {"sets": {"Mbar": (0.5, 3.0)}},
+]
+
+
+@pytest.mark.toolchain
+@pytest.mark.parametrize("threads", [1, 2])
+def test_native_rows_equal_the_single_runs(gcc, tmp_path, threads):
+    base = Experiment(controller="tdc", time=0.3, compiled=True)
+    rows = run_batch(base, CASES, cache=str(tmp_path), threads=threads)
+    assert [r.case for r in rows] == [c.id for c in CASES]
+    assert rows[-1].status.startswith("invalid: case 5: m")
+    for row, kw in zip(rows, SINGLES, strict=False):
+        try:
+            ref, t_bad = Experiment(controller="tdc", time=0.3, **kw).run(), None
+        except DivergenceError as exc:
+            ref, t_bad = exc.result, exc.time
+        assert row.status == ("ok" if t_bad is None else "diverged")
+        assert row.diverged_at == pytest.approx(t_bad) if t_bad else row.diverged_at is None
+        for k, v in ref.metrics.items():
+            np.testing.assert_allclose(row.metrics[k], v, rtol=1e-12, err_msg=k)
+    assert rows[4].status == "diverged"
