@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
 from symtdc.simulation.compiled import CompilerError
+from symtdc.toolchain import find_tool
 
 SOURCE = Path(__file__).with_name("reference_loop.c")
 CONTROLLERS: tuple[str, ...] = ("tdc", "velocity-free")
@@ -34,9 +34,7 @@ def build_reference(outdir: str | Path, compiler: str = "gcc") -> Path:
     """Compile ``reference_loop.c`` into ``outdir``; the executable's path."""
     exe = Path(outdir) / "reference_loop"
     exe.parent.mkdir(parents=True, exist_ok=True)
-    cc = shutil.which(compiler)
-    if cc is None:
-        raise CompilerError(f"compiler {compiler!r} not found on PATH (Debian package 'gcc')")
+    cc = find_tool(compiler)
     cmd = [cc, *FLAGS, "-std=c99", "-Wall", "-Wextra", "-o", str(exe), str(SOURCE), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if res.returncode != 0:

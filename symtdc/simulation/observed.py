@@ -19,6 +19,18 @@ from symtdc.simulation.loop import ClosedLoop
 from symtdc.simulation.metrics import accumulate, metric_layout
 
 
+def sample_is_good(loop: ClosedLoop, trace: ca.SX, limit: ca.SX | float) -> ca.SX:
+    """1 when a trace column's |q| and |dq| are within ``limit`` and its torque is finite
+    (0 for NaN: comparisons with NaN are false): the divergence test of every run."""
+    tr = loop.trace
+    good = ca.SX(1)
+    for x in ca.vertsplit(ca.vertcat(trace[tr.slice("q")], trace[tr.slice("dq")])):
+        good = ca.logic_and(good, ca.fabs(x) <= limit)
+    for x in ca.vertsplit(trace[tr.slice("tau")]):
+        good = ca.logic_and(good, ca.fabs(x) < ca.inf)
+    return good
+
+
 def observed_step(loop: ClosedLoop) -> ca.Function:
     """The step of ``loop`` with the metrics and the divergence test (module docstring)."""
     st = loop.step
@@ -28,13 +40,8 @@ def observed_step(loop: ClosedLoop) -> ca.Function:
     limit = ca.SX.sym("limit")
     s_next, trace = st.call(ins)
     tr = loop.trace
-    q, dq, tau = (trace[tr.slice(f)] for f in ("q", "dq", "tau"))
-    good = ca.SX(1)
-    for x in ca.vertsplit(ca.vertcat(q, dq)):
-        good = ca.logic_and(good, ca.fabs(x) <= limit)  # false for NaN
-    for x in ca.vertsplit(tau):
-        good = ca.logic_and(good, ca.fabs(x) < ca.inf)
-    acc_next = accumulate(acc, trace[tr.slice("qd")] - q, tau)
+    good = sample_is_good(loop, trace, limit)
+    acc_next = accumulate(acc, trace[tr.slice("qd")] - trace[tr.slice("q")], trace[tr.slice("tau")])
     return ca.Function(
         "observed_step",
         [*ins, acc, limit],
@@ -45,4 +52,4 @@ def observed_step(loop: ClosedLoop) -> ca.Function:
     )
 
 
-__all__ = ["observed_step"]
+__all__ = ["observed_step", "sample_is_good"]

@@ -30,6 +30,7 @@ from symtdc.simulation.metrics import (
     initial,
     metric_layout,
 )
+from symtdc.simulation.observed import sample_is_good
 from symtdc.simulation.run import _first_bad
 from symtdc.sweep.apply import CaseInputs, apply_case
 from symtdc.sweep.spec import Case
@@ -271,14 +272,9 @@ def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
     acc, alive, k_bad = (sa[lay.slice(k)] for k in ("metrics", "alive", "k_bad"))
     s_next, trace = st(sa[lay.slice("s")], u, p, th)
     tr = loop.trace
-    q, dq, tau = trace[tr.slice("q")], trace[tr.slice("dq")], trace[tr.slice("tau")]
-    good = ca.SX(1)
-    for x in ca.vertsplit(ca.vertcat(q, dq)):
-        good = ca.logic_and(good, ca.fabs(x) <= limit)
-    for x in ca.vertsplit(tau):
-        good = ca.logic_and(good, ca.fabs(x) < ca.inf)
+    good = sample_is_good(loop, trace, limit)
     ok = ca.logic_and(alive > 0.5, good)
-    acc_next = accumulate(acc, trace[tr.slice("qd")] - q, tau)
+    acc_next = accumulate(acc, trace[tr.slice("qd")] - trace[tr.slice("q")], trace[tr.slice("tau")])
     became_bad = ca.logic_and(alive > 0.5, ca.logic_not(good))
     sa_next = ca.vertcat(
         s_next,
