@@ -179,7 +179,7 @@ def test_sweep_cli_grid_and_bad_input(tmp_path, capsys):
 
     out = tmp_path / "s"
     args = ["sweep", "--time", "0.2", "--grid", "KP_1=100,200", "--out", str(out), "--quiet"]
-    assert main(args) == 0
+    assert main([*args, "--plots"]) == 0
     assert len(_rows(out / "sweep.csv")) == 2
     assert (out / "sweep_hist.png").exists()
     assert main(args) == 2  # exists, no --resume

@@ -51,3 +51,35 @@ def machine() -> dict[str, Any]:
 def fit_exponent(x: list[float], y: list[float]) -> float:
     """Slope of log y against log x (least squares)."""
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def cpu_self() -> float:
+    """CPU time (s) of this process so far, all its threads, user + system."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def cpu_children() -> float:
+    """CPU time (s) of this process's finished child processes so far (compilers, the C
+    reference, the command-line runs)."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def wall_and_cpu(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Medians of the wall time and of the CPU time of this process (s) of ``fn``.
+
+    On a shared machine the wall time also counts waiting for a core; the CPU time does
+    not, so ratios of CPU times between this process and the C reference are the steadier.
+    """
+    walls, cpus = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return statistics.median(walls), statistics.median(cpus)

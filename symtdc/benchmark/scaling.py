@@ -3,6 +3,7 @@ length, number of links and batch size."""
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -10,13 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from symtdc.benchmark.common import fit_exponent, median_time
+from symtdc.benchmark.common import cpu_children, cpu_self, fit_exponent, wall_and_cpu
 
 
-def batch_throughput(runs: int, cache: str) -> dict[str, float]:
-    """Item 2: Monte Carlo runs of the 10 s velocity-free scenario, compile included."""
+def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
     from symtdc.experiment import Experiment
-    from symtdc.sweep import run_sweep
     from symtdc.sweep.apply import nominal_values
     from symtdc.sweep.spec import monte_carlo_cases
 
@@ -31,81 +30,123 @@ def batch_throughput(runs: int, cache: str) -> dict[str, float]:
             "payload": {"dist": "uniform", "low": 0.0, "high": 0.2},
         },
     }
-    cases = monte_carlo_cases(
-        spec, nominal_values(res.params, res.gains), res.gains.layout().names, 2
-    )
-    out: dict[str, float] = {}
-    for backend in ("process", "thread"):
-        fresh = tempfile.mkdtemp(prefix="symtdc-bench-")  # compile included
-        t0 = time.perf_counter()
-        r = run_sweep(
-            base, cases, Path(fresh) / "sweep", backend=backend, cache=fresh, progress=False
-        )
-        wall = time.perf_counter() - t0
-        out[f"{backend}_wall_s"] = wall
-        out[f"{backend}_runs_per_s"] = runs / wall
+    names = res.gains.layout().names
+    return base, monte_carlo_cases(spec, nominal_values(res.params, res.gains), names, 2)
+
+
+def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
+    """Item 2: ``runs`` Monte Carlo runs of the 10 s velocity-free scenario, compiled,
+    warm cache, on the thread pool and on the process pool (all cores), against the C
+    reference: one C process running ``runs / 2`` (its CPU time per run) and two C
+    processes running ``runs / 2`` each at once (wall time on 2 cores)."""
+    from symtdc.benchmark.reference import parallel_reference, run_reference
+    from symtdc.sweep import run_sweep
+
+    base, cases = _monte_carlo(runs)
+    warm = tempfile.mkdtemp(prefix="symtdc-bench-")
+    run_sweep(base, cases[:2], Path(warm) / "warm", cache=cache, progress=False)  # compiles
+    out: dict[str, Any] = {"runs": runs, "workers": os.cpu_count()}
+    for backend in ("thread", "process"):
+        d = tempfile.mkdtemp(prefix="symtdc-bench-")
+        c0, k0, t0 = cpu_self(), cpu_children(), time.perf_counter()
+        r = run_sweep(base, cases, Path(d) / "s", backend=backend, cache=cache, progress=False)
+        out[f"{backend}_wall_s"] = time.perf_counter() - t0
+        out[f"{backend}_cpu_s"] = cpu_self() - c0 + (cpu_children() - k0)
         out[f"{backend}_diverged"] = r.diverged
-    out["runs"] = runs
+    half = runs // 2
+    c = run_reference(exe, "velocity-free", runs=half)
+    out["c_cpu_per_run_s"] = c["total_cpu_s"] / half
+    out["c_two_processes_wall_s"] = parallel_reference(exe, "velocity-free", 2, half)
+    out["thread_cpu_per_run_s"] = out["thread_cpu_s"] / runs
     return out
 
 
 def horizon_scaling(lengths: list[float], cache: str, repeats: int) -> dict[str, Any]:
-    """Item 3a: compiled horizon time against horizon length, with the fitted exponent.
-
-    The loop is built and compiled once; each length evaluates its first N samples.
-    """
+    """Item 3a: compiled run time (the C loop alone) against horizon length, with the
+    fitted exponent. The loop is built and compiled once; each length runs its first N
+    samples."""
     from symtdc.experiment import Experiment
     from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.native import compile_horizon
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.run import native_loop
 
-    exp = Experiment(controller="velocity-free", time=max(lengths))
+    exp = Experiment(controller="velocity-free", time=max(lengths), compiled=True)
     ctrl, model, res = exp.build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
-    K = res.settings.chunk
-    fn = compile_horizon(loop.step, cache)[0]
-    s0, p, theta = loop.initial_state(res.params), ctrl.p, res.params.pack()
+    native = native_loop(loop, cache)
+    s0, p, theta = loop.initial_state(res.params), ctrl.p.copy(), res.params.pack()
+    lim = np.array([res.settings.divergence_limit])
     times = []
     for T in lengths:
         N = round(T / res.settings.h)
-        U = loop.inputs(slice(0, N))
+        U = np.asfortranarray(loop.inputs(slice(0, N)))
 
-        def run(U: np.ndarray = U, N: int = N) -> None:
-            st = s0
-            for k in range(0, N, K):
-                S, _ = fn(st, U[:, k : k + K], p, theta)
-                st = np.asarray(S)[:, -1]
+        def run(U: np.ndarray = U) -> None:
+            native.run(s0.copy(), U, p, theta, lim, initial(ctrl.n))
 
-        times.append(median_time(run, repeats))
-    return {"time_s": lengths, "run_s": times, "exponent": fit_exponent(lengths, times)}
+        times.append(wall_and_cpu(run, repeats)[1])
+    return {"time_s": lengths, "run_cpu_s": times, "exponent": fit_exponent(lengths, times)}
+
+
+#: per-joint gains of conventional TDC that keep every n-link arm bounded (the default
+#: for n != 2, docs/choices.md), so each n runs its whole 10 s
+LINK_GAINS = {"Mbar": 0.05, "KD": 80.0, "KP": 200.0}
 
 
 def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, Any]:
-    """Item 3b: symbolic build time, step operations, compile time and compiled run time
-    of a 1 s horizon against the number of links n (velocity-free on ``lagrange``)."""
+    """Item 3b: against the number of links n of the ``lagrange`` arm (conventional TDC
+    with :data:`LINK_GAINS`): symbolic build time, step operations, cold compile time
+    (wall, and the compiler's CPU time) and the CPU time of a compiled 10 s
+    ``simulate``; and the operations of the same loop on the printed model at n = 2."""
+    from symtdc.errors import DivergenceError
     from symtdc.experiment import Experiment
+    from symtdc.simulation import simulate
     from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.native import compile_horizon
+    from symtdc.simulation.native import compile_loop
+    from symtdc.simulation.observed import observed_step
+
+    def experiment(model: str, n: int) -> Any:
+        sets = {k: (v,) * n for k, v in LINK_GAINS.items()}
+        return Experiment(controller="tdc", model=model, links=n, sets=sets, compiled=True)
 
     rows = []
     for n in links:
-        exp = Experiment(controller="velocity-free", model="lagrange", links=n, time=1.0)
         t0 = time.perf_counter()
-        ctrl, model, res = exp.build()
+        ctrl, model, res = experiment("lagrange", n).build()
         loop = build_closed_loop(ctrl, model, res.reference, res.settings)
+        observed = observed_step(loop)
         build = time.perf_counter() - t0
         fresh = tempfile.mkdtemp(prefix="symtdc-bench-")
-        fn, compiled = compile_horizon(loop.step, fresh)
-        args = (loop.initial_state(res.params), loop.inputs(), ctrl.p, res.params.pack())
-        run = median_time(lambda fn=fn, args=args: fn(*args), repeats)
+        k0, t0 = cpu_children(), time.perf_counter()
+        compile_loop(observed, fresh)
+        compile_s, compile_cpu = time.perf_counter() - t0, cpu_children() - k0
+
+        def run(ctrl: Any = ctrl, model: Any = model, res: Any = res, fresh: str = fresh) -> None:
+            try:
+                simulate(ctrl, model, res.params, res.settings, res.reference, cache=fresh)
+            except DivergenceError:  # timed all the same; reported below
+                pass
+
+        run()
+        wall, cpu = wall_and_cpu(run, repeats)
+        try:
+            simulate(ctrl, model, res.params, res.settings, res.reference, cache=fresh)
+            diverged = False
+        except DivergenceError:
+            diverged = True
         rows.append(
             {"n": n, "build_s": build, "step_ops": loop.step.n_instructions(),
-             "compile_s": compiled.seconds, "run_1s_s": run}
+             "compile_s": compile_s, "compile_cpu_s": compile_cpu, "run_10s_s": wall,
+             "run_10s_cpu_s": cpu, "diverged": diverged}
         )  # fmt: skip
+    ctrl, model, res = experiment("printed", 2).build()
+    printed_ops = build_closed_loop(ctrl, model, res.reference, res.settings).step.n_instructions()
     ns = [r["n"] for r in rows]
     return {
         "rows": rows,
+        "printed_step_ops": printed_ops,
         "ops_exponent": fit_exponent(ns, [r["step_ops"] for r in rows]),
-        "run_exponent": fit_exponent(ns, [r["run_1s_s"] for r in rows]),
+        "run_exponent": fit_exponent(ns, [r["run_10s_cpu_s"] for r in rows]),
     }
 
 
@@ -121,7 +162,7 @@ def batch_scaling(sizes: list[int], cache: str) -> dict[str, Any]:
         cases = [Case(i, {"m": 0.5 + 0.1 * (i % 7) / 7}) for i in range(B)]
         d = tempfile.mkdtemp(prefix="symtdc-bench-")
         t0 = time.perf_counter()
-        run_sweep(base, cases, Path(d) / "s", cache=cache, progress=False)
+        run_sweep(base, cases, Path(d) / "s", cache=cache, progress=False)  # auto: thread
         walls.append(time.perf_counter() - t0)
     slope, intercept = np.polyfit(sizes, walls, 1)
     return {

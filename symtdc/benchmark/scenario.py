@@ -1,42 +1,52 @@
-"""Item 1 of the suite: the paper's 10 s scenario, as a per-sample Python loop, in
-CasADi's VM and compiled."""
+"""Item 1 of the suite: the paper's 10 s scenario, every way it can be run, against the
+hand-written C reference measured in the same run.
+
+For one controller (``tdc`` or ``velocity-free``), wall and CPU time (medians) of:
+
+* ``c``: the hand-written C loop (:mod:`symtdc.benchmark.reference`), per run, timed
+  inside the C program;
+* ``plain_python``: the same loop in plain Python ``math``, the baseline a user writes;
+* ``casadi_loop``: a per-sample Python loop calling the controller, plant and reference
+  Functions;
+* ``vm``: :func:`~symtdc.simulation.simulate` in CasADi's virtual machine, called again
+  with the same structure;
+* ``simulate``: ``simulate`` with ``compiled``, called again with the same structure
+  (the built step and the loaded library are reused; the whole call is timed);
+* ``kernel``: the compiled C loop alone over the horizon (no Python around it);
+* ``compile``: building and compiling the compiled loop from a cold cache.
+
+The C reference and ``simulate`` are measured in alternation, so the load of a shared
+machine falls on both alike.
+"""
 
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Callable
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from symtdc.benchmark.common import median_time
+from symtdc.benchmark.common import cpu_children, wall_and_cpu
+from symtdc.benchmark.reference import plain_python_run, run_reference
 from symtdc.signals import plant_layout, read_sensors
 
 
-def paper_scenario(controller: str, repeats: int, cache: str) -> dict[str, float]:
-    """(a), (b), (c) of item 1 for one controller; (c) is what ``--compiled`` runs (the
-    step in our C loop), and the compiled ``mapaccum`` is reported beside it."""
-    from symtdc.experiment import Experiment
-    from symtdc.simulation import simulate
-    from symtdc.simulation.compiled import compile_function
-    from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.native import compile_horizon
+def _casadi_loop(ctrl: Any, model: Any, res: Any, loop: Any) -> Any:
+    """The per-sample loop over the controller's, the plant's and the reference's
+    Functions (each call converts its inputs)."""
     from symtdc.simulation.plant import plant_step
 
-    exp = Experiment(controller=controller)
-    ctrl, model, res = exp.build()
     s = res.settings
-    loop = build_closed_loop(ctrl, model, res.reference, s)
     plant = plant_step(model, s.h, s.integrator)
     theta, p, N = res.params.pack(), ctrl.p, s.samples
-    s0 = loop.initial_state(res.params)
+    st = loop.state.unpack(loop.initial_state(res.params))
     ts = np.arange(N) * s.h
-    st = loop.state.unpack(s0)
     xq, xdq = (plant_layout(ctrl.n).slice(f) for f in ("q", "dq"))
-    # the state field each block of y reads (the sensor table), in y order
     reads = read_sensors(ctrl.y_layout, {f: f for f in loop.state.names})
 
-    def python_loop() -> None:
+    def run() -> None:
         x, a, z = np.concatenate([st["q"], st["dq"]]), st["a_prev"], st["z"]
         for k in range(N):
             r = np.concatenate([np.asarray(v).ravel() for v in res.reference.fn(ts[k])])
@@ -46,35 +56,90 @@ def paper_scenario(controller: str, repeats: int, cache: str) -> dict[str, float
             xn, an = plant(x, tau, theta)
             x, a = np.asarray(xn).ravel(), np.asarray(an).ravel()
 
-    K = min(s.chunk, N)
-    U = loop.inputs()
+    return run
 
-    def horizon(fn: Any) -> Callable[[], None]:
-        def run() -> None:
-            st = s0
-            for k in range(0, N, K):
-                S, _ = fn(st, U[:, k : k + K], p, theta)
-                st = np.asarray(S)[:, -1]
 
-        return run
+def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -> dict[str, Any]:
+    """The timings of the module docstring for ``controller``; each ``*_s`` a median wall
+    time, each ``*_cpu_s`` a median CPU time, per 10 s run."""
+    import dataclasses
 
-    t_loop = median_time(python_loop, max(1, repeats // 2))
-    vm = loop.chunk_function(K)
-    t_vm = median_time(horizon(vm), repeats)
-    fresh = tempfile.mkdtemp(prefix="symtdc-bench-")  # compile time measured from cold
-    native, compiled = compile_horizon(loop.step, fresh)
-    t_c = median_time(horizon(native), repeats)
-    jitted = compile_function(loop.step.mapaccum("chunk", K), fresh)
-    t_m = median_time(horizon(jitted.function), repeats)
-    t_sim = median_time(lambda: simulate(ctrl, model, res.params, s, res.reference), repeats)
-    return {
-        "python_loop_s": t_loop,
-        "vm_s": t_vm,
-        "compiled_s": t_c,
-        "compile_s": compiled.seconds,
-        "vm_speedup": t_loop / t_vm,
-        "compiled_speedup": t_loop / t_c,
-        "compiled_mapaccum_s": t_m,
-        "simulate_s": t_sim,
+    from symtdc.experiment import Experiment
+    from symtdc.simulation import simulate
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.native import compile_loop
+    from symtdc.simulation.observed import observed_step
+    from symtdc.simulation.run import native_loop
+
+    exp = Experiment(controller=controller)
+    ctrl, model, res = exp.build()
+    vm_settings = res.settings
+    c_settings = dataclasses.replace(vm_settings, compiled=True)
+
+    def run_compiled() -> None:
+        simulate(ctrl, model, res.params, c_settings, res.reference, cache=cache)
+
+    def run_vm() -> None:
+        simulate(ctrl, model, res.params, vm_settings, res.reference)
+
+    # cold compile of the compiled loop, wall and the compiler's CPU time
+    from symtdc.simulation.loop import build_closed_loop
+
+    t0 = time.perf_counter()
+    loop = build_closed_loop(ctrl, model, res.reference, c_settings)
+    build_s = time.perf_counter() - t0
+    fresh = tempfile.mkdtemp(prefix="symtdc-bench-")
+    c0, t0 = cpu_children(), time.perf_counter()
+    compile_loop(observed_step(loop), fresh)
+    compile_s, compile_cpu_s = time.perf_counter() - t0, cpu_children() - c0
+
+    run_compiled()  # warm: builds nothing more, loads the library once
+    c_wall, c_cpu, s_wall, s_cpu = [], [], [], []
+    for _ in range(repeats):  # alternate, so the machine's load falls on both
+        c = run_reference(exe, controller, runs=3)
+        c_wall.append(c["median_s"])
+        c_cpu.append(c["median_cpu_s"])
+        w, u = wall_and_cpu(run_compiled, 1)
+        s_wall.append(w)
+        s_cpu.append(u)
+    native = native_loop(loop, cache)
+    s0 = loop.initial_state(res.params)
+    U = np.asfortranarray(loop.inputs())
+    p, th, lim = ctrl.p.copy(), res.params.pack(), np.array([vm_settings.divergence_limit])
+
+    def kernel() -> None:
+        native.run(s0.copy(), U, p, th, lim, initial(ctrl.n))
+
+    run_vm()
+    out: dict[str, Any] = {
+        "c_s": float(np.median(c_wall)),
+        "c_cpu_s": float(np.median(c_cpu)),
+        "simulate_s": float(np.median(s_wall)),
+        "simulate_cpu_s": float(np.median(s_cpu)),
+        "build_s": build_s,
+        "compile_s": compile_s,
+        "compile_cpu_s": compile_cpu_s,
         "step_ops": loop.step.n_instructions(),
     }
+    for key, fn, reps in (
+        ("kernel", kernel, repeats),
+        ("vm", run_vm, repeats),
+        ("plain_python", lambda: plain_python_run(controller), max(1, repeats // 2)),
+        ("casadi_loop", _casadi_loop(ctrl, model, res, loop), max(1, repeats // 3)),
+    ):
+        out[f"{key}_s"], out[f"{key}_cpu_s"] = wall_and_cpu(fn, reps)
+    return out
+
+
+def ratios(r: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Each timing of :func:`paper_scenario` against the C reference, the plain-Python
+    loop and the VM, in wall and in CPU time."""
+    out: dict[str, dict[str, float]] = {}
+    for key in ("simulate", "kernel", "vm", "plain_python", "casadi_loop"):
+        out[key] = {
+            "to_c": r[f"{key}_s"] / r["c_s"],
+            "to_c_cpu": r[f"{key}_cpu_s"] / r["c_cpu_s"],
+            "to_plain_python": r[f"{key}_s"] / r["plain_python_s"],
+            "to_vm": r[f"{key}_s"] / r["vm_s"],
+        }
+    return out

@@ -1,4 +1,5 @@
-"""The suite behind ``symtdc bench``: every benchmark in one run, a table and plots."""
+"""The suite behind ``symtdc bench``: every benchmark in one run, against the hand-written
+C reference measured in the same run; the target table, a table per item and plots."""
 
 from __future__ import annotations
 
@@ -10,8 +11,11 @@ from typing import Any
 from symtdc._outputs import check_output_dir
 from symtdc.benchmark.common import Log, machine
 from symtdc.benchmark.memory import peak_rss
+from symtdc.benchmark.reference import build_reference
 from symtdc.benchmark.scaling import batch_scaling, batch_throughput, horizon_scaling, links_scaling
-from symtdc.benchmark.scenario import paper_scenario
+from symtdc.benchmark.scenario import paper_scenario, ratios
+from symtdc.benchmark.startup import cli_startup
+from symtdc.benchmark.targets import render_targets, targets
 
 
 def _plots(data: dict[str, Any], out: Path) -> list[Path]:
@@ -20,28 +24,27 @@ def _plots(data: dict[str, Any], out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    files = []
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
     h = data["scaling_horizon"]
-    axes[0].loglog(h["time_s"], h["run_s"], "o-")
-    axes[0].set(xlabel="simulated time (s)", ylabel="wall time (s)",
+    axes[0].loglog(h["time_s"], h["run_cpu_s"], "o-")
+    axes[0].set(xlabel="simulated time (s)", ylabel="CPU time (s)",
                 title=f"horizon: exponent {h['exponent']:.2f}")  # fmt: skip
     ln = data["scaling_links"]["rows"]
     ns = [r["n"] for r in ln]
     axes[1].loglog(ns, [r["step_ops"] for r in ln], "o-", label="step operations")
-    axes[1].loglog(ns, [r["build_s"] * 1e4 for r in ln], "s--", label="build time × 1e4 (s)")
-    axes[1].loglog(ns, [r["compile_s"] * 1e3 for r in ln], "d-.", label="compile time × 1e3 (s)")
-    axes[1].loglog(ns, [r["run_1s_s"] * 1e6 for r in ln], "^:", label="1 s run × 1e6 (s)")
-    axes[1].set(xlabel="links n", title="links")
+    axes[1].loglog(ns, [r["build_s"] * 1e4 for r in ln], "s--", label="build × 1e4 (s)")
+    axes[1].loglog(ns, [r["compile_cpu_s"] * 1e3 for r in ln], "d-.", label="compile CPU × 1e3 (s)")
+    axes[1].loglog(ns, [r["run_10s_cpu_s"] * 1e5 for r in ln], "^:", label="10 s run CPU × 1e5 (s)")
+    axes[1].set(xlabel="links n", title="links (lagrange, tdc)")
     axes[1].legend(fontsize=7)
     b = data["scaling_batch"]
     axes[2].loglog(b["runs"], b["wall_s"], "o-")
     axes[2].set(xlabel="runs in the sweep", ylabel="wall time (s)",
                 title=f"batch: exponent {b['exponent']:.2f}")  # fmt: skip
-    files.append(out / "scaling.png")
-    fig.savefig(files[-1], dpi=110)
+    path = out / "scaling.png"
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return files
+    return [path]
 
 
 def run_suite(
@@ -52,38 +55,51 @@ def run_suite(
     cache: str | None = None,
     log: Log = print,
 ) -> Path:
-    """Run the whole suite, print a table, write ``bench.json``, ``bench.md`` and plots."""
+    """Run the whole suite, print the target table, write ``bench.json``, ``bench.md`` and
+    ``scaling.png``."""
     outdir = check_output_dir("bench --out", out)
     if cache is not None:
         check_output_dir("--cache-dir", cache)
     cache = cache or tempfile.mkdtemp(prefix="symtdc-bench-cache-")
+    exe = build_reference(tempfile.mkdtemp(prefix="symtdc-bench-c-"))
     data: dict[str, Any] = {"machine": machine(), "quick": quick}
     log(f"machine: {data['machine']['cpu']}, {data['machine']['cores']} cores")
     for ctrl in ("tdc", "velocity-free"):
-        r = paper_scenario(ctrl, repeats, cache)
+        r = paper_scenario(ctrl, repeats, cache, exe)
+        r["ratios"] = ratios(r)
         data[f"paper_{ctrl}"] = r
+        q = r["ratios"]
         log(
-            f"10 s paper run, {ctrl}: loop {r['python_loop_s']:.3f} s, VM {r['vm_s']:.4f} s "
-            f"({r['vm_speedup']:.0f}x), compiled {r['compiled_s']:.4f} s "
-            f"({r['compiled_speedup']:.0f}x; compile {r['compile_s']:.2f} s)"
+            f"10 s paper run, {ctrl}: C {r['c_cpu_s'] * 1e3:.2f} ms CPU; simulate() "
+            f"{q['simulate']['to_c_cpu']:.2f}x, C loop alone {q['kernel']['to_c_cpu']:.2f}x, VM "
+            f"{q['vm']['to_c_cpu']:.1f}x, plain Python {q['plain_python']['to_c_cpu']:.0f}x, "
+            f"CasADi per-sample loop {q['casadi_loop']['to_c_cpu']:.0f}x the C (CPU)"
         )
+    data["startup"] = cli_startup(cache, repeats)
+    s = data["startup"]
+    log(
+        f"{s['command']}: {s['simulate_s']:.3f} s wall ({s['simulate_cpu_s']:.3f} s CPU), "
+        f"import casadi, numpy {s['import_s']:.3f} s ({s['import_cpu_s']:.3f} s CPU)"
+    )
     runs = 50 if quick else 1000
-    data["batch"] = batch_throughput(runs, cache)
+    data["batch"] = batch_throughput(runs, cache, exe)
     b = data["batch"]
     log(
-        f"{runs} Monte Carlo runs: process {b['process_wall_s']:.1f} s "
-        f"({b['process_runs_per_s']:.0f} runs/s), thread {b['thread_wall_s']:.1f} s "
-        f"({b['thread_runs_per_s']:.0f} runs/s), compile included"
+        f"{runs} Monte Carlo runs: thread {b['thread_wall_s']:.2f} s wall, "
+        f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms CPU per run (C {b['c_cpu_per_run_s'] * 1e3:.2f}"
+        f" ms); process {b['process_wall_s']:.2f} s; two C processes "
+        f"{b['c_two_processes_wall_s']:.2f} s"
     )
     lengths = [1.0, 3.0, 10.0] if quick else [1.0, 3.0, 10.0, 30.0, 100.0]
     data["scaling_horizon"] = horizon_scaling(lengths, cache, max(1, repeats // 2))
     log(f"horizon scaling exponent {data['scaling_horizon']['exponent']:.3f} on {lengths} s")
     links = [2, 3, 4] if quick else [2, 3, 4, 6, 8, 10, 12]
-    data["scaling_links"] = links_scaling(links, cache)
+    data["scaling_links"] = links_scaling(links, cache, max(1, repeats // 2))
     for r in data["scaling_links"]["rows"]:
         log(
             f"n = {r['n']:2d}: build {r['build_s']:.2f} s, {r['step_ops']} ops, compile "
-            f"{r['compile_s']:.1f} s, 1 s run {r['run_1s_s'] * 1e3:.1f} ms"
+            f"{r['compile_cpu_s']:.1f} s CPU ({r['compile_s']:.1f} s wall), 10 s run "
+            f"{r['run_10s_cpu_s'] * 1e3:.1f} ms CPU"
         )
     sizes = [10, 30, 100] if quick else [10, 30, 100, 300, 1000]
     data["scaling_batch"] = batch_scaling(sizes, cache)
@@ -101,6 +117,9 @@ def run_suite(
             f"peak RSS {m['seconds_simulated']:g} s run (log every {m['log_every']}): "
             f"{m['peak_rss_mb']:.0f} MB (imports alone {m['imports_rss_mb']:.0f} MB)"
         )
+    rows = targets(data)
+    data["targets"] = [t.as_dict() for t in rows]
+    log("\n" + render_targets(rows))
     files = _plots(data, outdir)
     path = outdir / "bench.json"
     path.write_text(json.dumps(data, indent=2) + "\n")
@@ -110,29 +129,74 @@ def run_suite(
 
 
 def render_markdown(data: dict[str, Any]) -> str:
-    """The benchmark table for docs/performance.md."""
+    """The benchmark tables for docs/performance.md."""
     m = data["machine"]
     lines = [
         f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}, CasADi {m['casadi']}, "
         f"{m['date']}.",
         "",
-        "| 10 s paper run | (a) Python loop | (b) VM | (c) compiled | (b)/(a) speed-up | "
-        "(c)/(a) speed-up | compile | compiled mapaccum | step ops |",
+        "## Targets",
+        "",
+        render_targets(targets(data)),
+        "## The paper's 10 s run, against the hand-written C",
+        "",
+        "Median per 10 s run, CPU time (wall time in brackets); ratios in CPU time.",
+        "",
+        "| path | tdc | × C | × plain Python | × VM "
+        "| velocity-free | × C | × plain Python | × VM |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for ctrl in ("tdc", "velocity-free"):
-        r = data[f"paper_{ctrl}"]
-        lines.append(
-            f"| {ctrl} | {r['python_loop_s']:.3f} s | {r['vm_s']:.4f} s | {r['compiled_s']:.4f} s "
-            f"| {r['vm_speedup']:.0f}× | {r['compiled_speedup']:.0f}× | {r['compile_s']:.2f} s "
-            f"| {r['compiled_mapaccum_s']:.4f} s | {r['step_ops']} |"
-        )
-    b = data["batch"]
+    labels = {
+        "c": "hand-written C (reference_loop.c, gcc -O3)",
+        "kernel": "compiled C loop alone",
+        "simulate": "simulate(), compiled, same structure again",
+        "vm": "simulate(), CasADi VM, same structure again",
+        "plain_python": "plain Python math loop",
+        "casadi_loop": "per-sample Python loop over CasADi Functions",
+    }
+    for key, label in labels.items():
+        cells = [label]
+        for ctrl in ("tdc", "velocity-free"):
+            r = data[f"paper_{ctrl}"]
+            cpu, wall = r[f"{key}_cpu_s"], r[f"{key}_s"]
+            cells.append(f"{cpu * 1e3:.2f} ms ({wall * 1e3:.2f} ms)")
+            cells += [
+                f"{cpu / r['c_cpu_s']:.2f}",
+                f"{cpu / r['plain_python_cpu_s']:.3f}",
+                f"{cpu / r['vm_cpu_s']:.2f}",
+            ]
+        lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        f"{b['runs']} Monte Carlo runs of 10 s (velocity-free, compile included): process pool "
-        f"{b['process_wall_s']:.1f} s ({b['process_runs_per_s']:.0f} runs/s), CasADi thread "
-        f"map {b['thread_wall_s']:.1f} s ({b['thread_runs_per_s']:.0f} runs/s).",
+        "| | tdc | velocity-free |",
+        "|---|---|---|",
+        *[
+            f"| {label} | "
+            + " | ".join(fmt(data[f"paper_{c}"]) for c in ("tdc", "velocity-free"))
+            + " |"
+            for label, fmt in (
+                ("step operations", lambda r: str(r["step_ops"])),
+                ("build of the step", lambda r: f"{r['build_s']:.2f} s"),
+                (
+                    "cold compile (CPU, wall)",
+                    lambda r: f"{r['compile_cpu_s']:.2f} s, {r['compile_s']:.2f} s",
+                ),
+            )
+        ],
+    ]
+    s, b = data["startup"], data["batch"]
+    lines += [
+        "",
+        f"`{s['command']}`, warm cache, start to exit: {s['simulate_s']:.3f} s wall, "
+        f'{s["simulate_cpu_s"]:.3f} s CPU; `python -c "import casadi, numpy"`: '
+        f"{s['import_s']:.3f} s wall, {s['import_cpu_s']:.3f} s CPU.",
+        "",
+        f"{b['runs']} Monte Carlo runs of 10 s (velocity-free, compiled, warm cache, "
+        f"{b['workers']} workers): thread pool {b['thread_wall_s']:.2f} s wall, "
+        f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms CPU per run; process pool "
+        f"{b['process_wall_s']:.2f} s wall, {b['process_cpu_s'] / b['runs'] * 1e3:.2f} ms CPU "
+        f"per run. The C reference: {b['c_cpu_per_run_s'] * 1e3:.2f} ms CPU per run; two C "
+        f"processes of {b['runs'] // 2} runs each: {b['c_two_processes_wall_s']:.2f} s wall.",
         "",
         f"Horizon exponent {data['scaling_horizon']['exponent']:.3f}. Sweep wall time "
         f"{data['scaling_batch']['fixed_s']:.2f} s + {data['scaling_batch']['per_run_s'] * 1e3:.2f}"
@@ -141,13 +205,17 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"operations grow as n^{data['scaling_links']['ops_exponent']:.2f}, the compiled run "
         f"time as n^{data['scaling_links']['run_exponent']:.2f}.",
         "",
-        "| links n | build | step ops | compile | 1 s run (compiled) |",
-        "|---|---|---|---|---|",
+        "| links n | build | step ops | compile CPU (wall) | 10 s run CPU (wall) | diverged |",
+        "|---|---|---|---|---|---|",
         *[
-            f"| {r['n']} | {r['build_s']:.2f} s | {r['step_ops']} | {r['compile_s']:.1f} s | "
-            f"{r['run_1s_s'] * 1e3:.1f} ms |"
+            f"| {r['n']} | {r['build_s']:.2f} s | {r['step_ops']} | {r['compile_cpu_s']:.1f} s "
+            f"({r['compile_s']:.1f} s) | {r['run_10s_cpu_s'] * 1e3:.1f} ms "
+            f"({r['run_10s_s'] * 1e3:.1f} ms) | {'yes' if r['diverged'] else 'no'} |"
             for r in data["scaling_links"]["rows"]
         ],
+        "",
+        f"Printed model, same loop, n = 2: {data['scaling_links']['printed_step_ops']} step "
+        "operations.",
         "",
         "| run | log every | samples kept | peak RSS | imports alone |",
         "|---|---|---|---|---|",

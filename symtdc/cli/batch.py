@@ -26,8 +26,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         "sweep",
         help="many closed-loop runs over a grid, a CSV of cases or a Monte Carlo spec",
         description="Runs cases of one experiment in batches on all cores (or a Dask "
-        "cluster), writing out/sweep.csv (one row per case with its metrics), "
-        "sweep_hist.png, sweep_worst.png and sweep.json. Use --compiled for native code.",
+        "cluster), writing out/sweep.csv (one row per case with its metrics) and "
+        "sweep.json, and with --plots sweep_hist.png and sweep_worst.png. Use --compiled "
+        "for native code.",
         epilog=SWEEP_EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -43,9 +44,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     sw.add_argument("--out", type=folder, default=Path("out/sweep"), help="output directory")
     sw.add_argument(
         "--backend",
-        choices=("process", "thread", "serial"),
-        default="process",
-        help="local parallelism (process was fastest here, docs/performance.md)",
+        choices=("auto", "process", "thread", "serial"),
+        default="auto",
+        help="local parallelism: auto takes thread with --compiled (each case in the C loop, "
+        "GIL released), process otherwise (docs/performance.md)",
     )
     sw.add_argument("--workers", type=int, default=None, help="processes or threads; all cores")
     sw.add_argument("--batch", type=int, default=50, help="cases per batch")
@@ -53,6 +55,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         "--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead"
     )
     sw.add_argument("--resume", action="store_true", help="continue out/sweep.csv")
+    sw.add_argument(
+        "--plots", action="store_true", help="also write sweep_hist.png and sweep_worst.png"
+    )
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
     b = sub.add_parser(
@@ -111,6 +116,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
             resume=args.resume,
             cache=args.cache_dir,
             progress=not args.quiet,
+            plots=args.plots,
         )
     except SweepInterrupted as exc:
         if sys.stderr.isatty():

@@ -5,10 +5,14 @@
 table, so an interrupted sweep resumes without redoing finished cases. Where batches
 run:
 
-``process`` (default)
+``auto`` (default)
+    ``thread`` for a compiled experiment, ``process`` otherwise;
+``process``
     a pool of worker processes, each running whole batches (serially);
 ``thread``
-    one process; each batch is one ``Function.map`` call on CasADi's thread pool;
+    one process; with ``compiled``, the cases of a batch run on a thread pool, each in
+    the C loop of single runs, which releases the GIL; otherwise each batch is one
+    ``Function.map`` call on CasADi's thread pool;
 ``serial``
     one process, one thread;
 ``dask``

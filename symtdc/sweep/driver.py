@@ -9,7 +9,7 @@
    difference; drop torn rows (:mod:`symtdc.sweep.table`);
 4. build (and with ``compiled``, compile) the closed loop once;
 5. run the remaining cases in batches, appending each finished batch to the table;
-6. sort the table (atomic rewrite), plot, write ``sweep.json``.
+6. sort the table (atomic rewrite), plot (on request), write ``sweep.json``.
 
 An interrupt (Ctrl-C, SIGTERM) at any point stops the workers and raises
 :class:`SweepInterrupted`, with every finished batch on disk. How a batch is computed
@@ -49,8 +49,9 @@ from symtdc.sweep.table import (
     summary_plots,
 )
 
-#: ``process`` first: measured fastest on this 2-core machine (docs/performance.md)
-BACKENDS: tuple[str, ...] = ("process", "thread", "serial", "dask")
+#: ``auto`` picks ``thread`` for a compiled experiment (each case in the C loop, the GIL
+#: released) and ``process`` otherwise (docs/performance.md)
+BACKENDS: tuple[str, ...] = ("auto", "process", "thread", "serial", "dask")
 #: a Dask address: ``tcp://host:port`` (or tls, ucx, inproc, ws, wss), or ``host:port``
 _ADDRESS = re.compile(r"^((tcp|tls|ucx|ws|wss)://[^\s/]+:\d+|inproc://\S+|[\w.\-]+:\d+)$")
 
@@ -172,7 +173,7 @@ def run_sweep(
     cases: Sequence[Case],
     out: str | Path,
     *,
-    backend: str = "process",
+    backend: str = "auto",
     workers: int | None = None,
     batch: int = 50,
     scheduler: str | None = None,
@@ -180,8 +181,9 @@ def run_sweep(
     cache: str | None = None,
     progress: bool = True,
     on_batch: Callable[[list[Row]], None] | None = None,
+    plots: bool = False,
 ) -> SweepResult:
-    """Run ``cases`` of ``base`` and write ``out/sweep.csv`` plus summary plots.
+    """Run ``cases`` of ``base`` and write ``out/sweep.csv`` (summary plots on request).
 
     Parameters
     ----------
@@ -192,7 +194,7 @@ def run_sweep(
     out
         Output directory.
     backend
-        ``process``, ``thread``, ``serial`` or ``dask`` (:mod:`symtdc.sweep`).
+        ``auto``, ``process``, ``thread``, ``serial`` or ``dask`` (:mod:`symtdc.sweep`).
     workers
         Threads or processes; all cores by default.
     batch
@@ -208,6 +210,8 @@ def run_sweep(
         Show a progress bar on stderr.
     on_batch
         Called with the rows of each finished batch, after they are on disk.
+    plots
+        Also write ``sweep_hist.png`` and ``sweep_worst.png``, once, at the end.
 
     Raises
     ------
@@ -219,6 +223,8 @@ def run_sweep(
     """
     t0 = time.perf_counter()
     check_options(backend, workers, batch, scheduler, cases)
+    if backend == "auto":
+        backend = "thread" if base.compiled and base.integrator == "rk" else "process"
     workers = workers or os.cpu_count() or 1
     resolved = base.resolve()
     outdir = check_output_dir("sweep --out", out)
@@ -232,7 +238,7 @@ def run_sweep(
             return _run(
                 base, cases, outdir, table, fp, stored, irq, t0,
                 backend=backend, workers=workers, batch=batch, scheduler=scheduler,
-                cache=cache, progress=progress, on_batch=on_batch,
+                cache=cache, progress=progress, on_batch=on_batch, plots=plots,
             )  # fmt: skip
         except KeyboardInterrupt:
             with irq.critical():
@@ -299,6 +305,7 @@ def _run(
     cache: str | None,
     progress: bool,
     on_batch: Callable[[list[Row]], None] | None,
+    plots: bool,
 ) -> SweepResult:
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     todo = [c for c in cases if c.id not in table.rows]
@@ -343,7 +350,7 @@ def _run(
     with irq.critical():
         writer.finish()
     files = [path]
-    if path.exists():
+    if plots and path.exists():
         files += summary_plots(path, outdir, res.params.n)
     secs = time.perf_counter() - t0
     meta = {

@@ -1,0 +1,160 @@
+"""The performance targets (docs/performance.md), each judged from one suite run.
+
+Every row compares two numbers measured in the same run. Times on a shared machine are
+judged in CPU time where the target is a ratio of computations (the C reference, the
+compiled run, the compiler): CPU time does not count waiting for a core, wall time does.
+Wall time is judged where the target is about waiting (start-up, the sweep on 2 cores).
+Both are reported for every row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Target:
+    """One row: what is promised, what was measured, and whether it holds."""
+
+    name: str
+    target: str
+    measured: str
+    ratio: float
+    limit: float
+    met: bool
+    judged_on: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON view."""
+        return asdict(self)
+
+
+def _row(name: str, target: str, measured: str, ratio: float, limit: float, on: str) -> Target:
+    return Target(name, target, measured, ratio, limit, bool(ratio <= limit), on)
+
+
+def targets(data: dict[str, Any]) -> list[Target]:
+    """The rows that ``data`` (a suite run, :func:`symtdc.benchmark.suite.run_suite`) can
+    judge; a quick run lacks some."""
+    rows = []
+    for ctrl in ("tdc", "velocity-free"):
+        r = data.get(f"paper_{ctrl}")
+        if r is None:
+            continue
+        rows.append(
+            _row(
+                f"simulate() again, {ctrl}",
+                "<= 1.5x the hand-written C per 10 s run",
+                f"CPU {r['simulate_cpu_s'] * 1e3:.2f} ms vs C {r['c_cpu_s'] * 1e3:.2f} ms; "
+                f"wall {r['simulate_s'] * 1e3:.2f} ms vs {r['c_s'] * 1e3:.2f} ms "
+                f"({r['simulate_s'] / r['c_s']:.2f}x)",
+                r["simulate_cpu_s"] / r["c_cpu_s"],
+                1.5,
+                "CPU time",
+            )
+        )
+    s = data.get("startup")
+    if s is not None:
+        rows.append(
+            _row(
+                "symtdc simulate --compiled --time 10, start to exit (warm)",
+                "<= 0.3 s",
+                f"wall {s['simulate_s']:.3f} s, CPU {s['simulate_cpu_s']:.3f} s",
+                s["simulate_s"] / 0.3,
+                1.0,
+                "wall time",
+            )
+        )
+        rows.append(
+            _row(
+                "the same, against python -c 'import casadi, numpy'",
+                "<= 3x",
+                f"wall {s['simulate_s']:.3f} s vs {s['import_s']:.3f} s; CPU "
+                f"{s['simulate_cpu_s']:.3f} s vs {s['import_cpu_s']:.3f} s "
+                f"({s['simulate_cpu_s'] / s['import_cpu_s']:.2f}x)",
+                s["simulate_s"] / s["import_s"],
+                3.0,
+                "wall time",
+            )
+        )
+    b = data.get("batch")
+    if b is not None:
+        runs = b["runs"]
+        rows.append(
+            _row(
+                f"{runs}-run Monte Carlo sweep, compiled, warm: CPU per run",
+                "<= 1.3x the C",
+                f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms vs C "
+                f"{b['c_cpu_per_run_s'] * 1e3:.2f} ms",
+                b["thread_cpu_per_run_s"] / b["c_cpu_per_run_s"],
+                1.3,
+                "CPU time",
+            )
+        )
+        c2 = b["c_two_processes_wall_s"]
+        limit = 1.3 * c2 + 0.5
+        rows.append(
+            _row(
+                f"{runs}-run sweep: wall on {b['workers']} cores (thread pool)",
+                "<= 1.3x two C processes of runs/2 each, + 0.5 s",
+                f"{b['thread_wall_s']:.2f} s vs C {c2:.2f} s (limit {limit:.2f} s)",
+                b["thread_wall_s"] / limit,
+                1.0,
+                "wall time",
+            )
+        )
+    ln = data.get("scaling_links")
+    if ln is not None:
+        by_n = {r["n"]: r for r in ln["rows"]}
+        if 2 in by_n:
+            rows.append(
+                _row(
+                    "Lagrange model at n = 2: closed-loop step operations",
+                    "<= 1.5x the printed model's",
+                    f"{by_n[2]['step_ops']} vs {ln['printed_step_ops']}",
+                    by_n[2]["step_ops"] / ln["printed_step_ops"],
+                    1.5,
+                    "operation count",
+                )
+            )
+        if 6 in by_n:
+            r6 = by_n[6]
+            rows.append(
+                _row(
+                    "compile time at n = 6 (cold cache)",
+                    "<= 5 s",
+                    f"CPU {r6['compile_cpu_s']:.2f} s, wall {r6['compile_s']:.2f} s",
+                    r6["compile_cpu_s"] / 5.0,
+                    1.0,
+                    "CPU time of the compiler",
+                )
+            )
+        if 6 in by_n and 2 in by_n:
+            rows.append(
+                _row(
+                    "10 s compiled run at n = 6 against n = 2",
+                    "<= 5x",
+                    f"CPU {by_n[6]['run_10s_cpu_s'] * 1e3:.1f} ms vs "
+                    f"{by_n[2]['run_10s_cpu_s'] * 1e3:.1f} ms",
+                    by_n[6]["run_10s_cpu_s"] / by_n[2]["run_10s_cpu_s"],
+                    5.0,
+                    "CPU time",
+                )
+            )
+    return rows
+
+
+def render_targets(rows: list[Target]) -> str:
+    """The target table as markdown."""
+    lines = [
+        "| target | limit | measured | ratio | met | judged on |",
+        "|---|---|---|---|---|---|",
+    ]
+    for t in rows:
+        ratio = f"{t.ratio:.2f}" if t.limit == 1.0 else f"{t.ratio:.2f}x"
+        lines.append(
+            f"| {t.name} | {t.target} | {t.measured} | {ratio} | "
+            f"{'met' if t.met else '**not met**'} | {t.judged_on} |"
+        )
+    return "\n".join(lines) + "\n"
