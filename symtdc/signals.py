@@ -17,6 +17,7 @@ row here.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -71,6 +72,7 @@ SENSORS: dict[str, Sensor] = {
 SENSOR_SIGNALS: dict[str, str] = {name: s.description for name, s in SENSORS.items()}
 
 
+@functools.cache
 def plant_layout(n: int) -> Layout:
     """Layout of the plant state x = (q, dq), the first fields of s."""
     return Layout(
@@ -81,6 +83,7 @@ def plant_layout(n: int) -> Layout:
     )
 
 
+@functools.cache
 def state_layout(n: int, nz: int) -> Layout:
     """Layout of the closed-loop state s = (q, dq, a_prev, z) for n joints and |z| = nz."""
     return Layout(
@@ -96,6 +99,7 @@ def state_layout(n: int, nz: int) -> Layout:
     )
 
 
+@functools.cache
 def input_layout(n: int) -> Layout:
     """Layout of the per-sample input column u_k of the closed-loop step."""
     return Layout(

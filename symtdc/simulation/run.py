@@ -10,8 +10,10 @@ every sample, so memory stays bounded on long runs.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -78,13 +80,13 @@ def simulate(
         raise DimensionError(
             f"params: controller has {controller.n} joints, params have {params.n}"
         )
-    # a raw gain vector is validated like the gains dataclass it stands for
-    pvec = controller.p if p is None else controller.gains.from_p(p).pack()
     say = progress or (lambda _msg: None)
     check_kept(settings.samples, settings.log_every, controller.n, settings.h)
     loop = build_closed_loop(controller, model, reference, settings)
-    s0 = loop.initial_state(params, z0)
-    theta = params.pack()
+    prep = _prepared(loop, params, z0)
+    # a raw gain vector is validated like the gains dataclass it stands for
+    pvec = prep.p if p is None else controller.gains.from_p(p).pack()
+    s0, theta = prep.s0.copy(), prep.theta
     N = settings.samples
     K = min(settings.chunk, N)
     mode = "compiled" if settings.compiled else ("JIT" if settings.jit else "VM")
@@ -92,7 +94,7 @@ def simulate(
     if settings.compiled:
         native = native_loop(loop, cache)
         say("running")
-        return _simulate_native(loop, native, s0, pvec, theta, params, reference, say)
+        return _simulate_native(loop, native, s0, pvec, theta, prep.meta, say)
     fn = loop.chunk_function(K, cache)
     say("running")
     log = _Log(loop, settings.log_every)
@@ -124,7 +126,53 @@ def simulate(
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics, count = log.acc.metrics(), log.acc.count
-    return _finish(loop, settings, params, reference, log.Y, metrics, count, k_bad, failure)
+    return _finish(loop, prep.meta, log.Y, metrics, count, k_bad, failure)
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """What a run computes from its inputs before the first sample."""
+
+    s0: np.ndarray
+    theta: np.ndarray
+    p: np.ndarray
+    meta: dict[str, Any]
+
+
+#: (controller, model, params, settings, reference) -> (the objects, their _Prepared)
+_PREPARED: dict[tuple[Any, ...], tuple[tuple[Any, ...], _Prepared]] = {}
+
+
+def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
+    """Initial state, packed parameters and gains, and the result's settings record;
+    remembered for a run of the same controller, model, parameters, settings and
+    reference again (the 16 most recent), unless ``z0`` is given."""
+    held = (loop.controller, loop.model, params, loop.settings, loop.reference)
+    key = (id(held[0]), id(held[1]), params, loop.settings, id(held[4]))
+    hit = _PREPARED.get(key) if z0 is None else None
+    if hit is not None:
+        return hit[1]
+    ctrl = loop.controller
+    meta: dict[str, Any] = {
+        "controller": ctrl.describe(),
+        "model": {
+            "name": loop.model.name,
+            "n": loop.model.n,
+            "friction": loop.model.friction,
+            "friction_velocity": loop.model.friction_velocity,
+        },
+        "params": params.as_dict(),
+        "reference": loop.reference.text,
+        "simulation": loop.settings.as_dict(),
+    }
+    prep = _Prepared(loop.initial_state(params, z0), params.pack(), ctrl.p, meta)
+    for arr in (prep.s0, prep.theta, prep.p):
+        arr.flags.writeable = False
+    if z0 is None:
+        if len(_PREPARED) >= 16:
+            del _PREPARED[next(iter(_PREPARED))]
+        _PREPARED[key] = (held, prep)
+    return prep
 
 
 def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
@@ -155,8 +203,7 @@ def _simulate_native(
     s0: np.ndarray,
     pvec: np.ndarray,
     theta: np.ndarray,
-    params: ArmParams,
-    reference: Reference,
+    meta: dict[str, Any],
     say: Callable[[str], None],
 ) -> SimulationResult:
     """The compiled run: per chunk one call of the C loop, which accumulates the metrics,
@@ -176,7 +223,7 @@ def _simulate_native(
     last_say = time.perf_counter()
     while k < N:
         m = min(K, N - k)
-        U = np.asfortranarray(loop.inputs(slice(k, k + m)))
+        U = _native_inputs(loop, k, m)
         first = (-k) % every
         done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
         col += max(0, -(-(done - first) // every))
@@ -191,7 +238,32 @@ def _simulate_native(
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics = finalise(acc, n)
     count = round(float(acc[metric_layout(n).slice("count")][0]))
-    return _finish(loop, settings, params, reference, Y[:, :col], metrics, count, k_bad, None)
+    return _finish(loop, meta, Y[:, :col], metrics, count, k_bad, None)
+
+
+#: noise-free inputs of runs up to this many samples are kept for the next run
+_MEMO_SAMPLES = 200_000
+#: (reference, h, k, m, encoder counts) -> (reference, read-only inputs), most recent last
+_INPUTS: dict[tuple[int, float, int, int, int], tuple[Reference, np.ndarray]] = {}
+
+
+def _native_inputs(loop: ClosedLoop, k: int, m: int) -> np.ndarray:
+    """Inputs of samples k .. k+m-1, Fortran-ordered. Without noise they depend only on
+    the reference, h and the encoder, so a run of the same structure again samples the
+    reference once, not once per run."""
+    st = loop.settings
+    if st.noise_std > 0 or st.samples > _MEMO_SAMPLES:
+        return np.asfortranarray(loop.inputs(slice(k, k + m)))
+    key = (id(loop.reference), st.h, k, m, st.encoder_counts)
+    hit = _INPUTS.pop(key, None)
+    if hit is None:
+        U = np.asfortranarray(loop.inputs(slice(k, k + m)))
+        U.flags.writeable = False
+        hit = (loop.reference, U)
+        if len(_INPUTS) >= 8:
+            del _INPUTS[next(iter(_INPUTS))]
+    _INPUTS[key] = hit
+    return hit[1]
 
 
 def _first_bad(loop: ClosedLoop, Y: np.ndarray, lim: float) -> int | None:
@@ -258,16 +330,14 @@ def _one_by_one(
 
 def _finish(
     loop: ClosedLoop,
-    settings: SimSettings,
-    params: ArmParams,
-    reference: Reference,
+    meta: dict[str, Any],
     Y: np.ndarray,
     metrics: dict[str, list[float]],
     count: int,
     k_bad: int | None,
     failure: str | None,
 ) -> SimulationResult:
-    ctrl = loop.controller
+    ctrl, settings = loop.controller, loop.settings
     tr = loop.trace.unpack(Y)
     every = settings.log_every
     t = np.arange(Y.shape[1]) * settings.h * every
@@ -275,18 +345,7 @@ def _finish(
     signals = {k: tr[k] for k in ("q", "dq", "tau", "qd", "q_meas")}
     signals["e"] = signals["qd"] - signals["q"]
     z_tr = ctrl.z_layout.unpack(tr["z"].T) if ctrl.z_layout.size else {}
-    meta: dict[str, Any] = {
-        "controller": ctrl.describe(),
-        "model": {
-            "name": loop.model.name,
-            "n": loop.model.n,
-            "friction": loop.model.friction,
-            "friction_velocity": loop.model.friction_velocity,
-        },
-        "params": params.as_dict(),
-        "reference": reference.text,
-        "simulation": settings.as_dict(),
-    }
+    meta = copy.deepcopy(meta)
     t_bad = None if k_bad is None else float(k_bad * settings.h)
     result = SimulationResult(
         t=t,
