@@ -7,6 +7,7 @@ plots, C headers and error messages can speak in names rather than indices.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -57,12 +58,20 @@ class Layout:
         if len(set(names)) != len(names):
             raise ValueError(f"duplicate field names in layout: {names}")
 
-    @property
+    @functools.cached_property
     def size(self) -> int:
         """Total length of the flat vector."""
         return sum(f.size for f in self.fields)
 
-    @property
+    @functools.cached_property
+    def _slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for f in self.fields:
+            out[f.name] = slice(start, start + f.size)
+            start += f.size
+        return out
+
+    @functools.cached_property
     def names(self) -> tuple[str, ...]:
         """Field names in order."""
         return tuple(f.name for f in self.fields)
@@ -76,11 +85,9 @@ class Layout:
 
     def slice(self, name: str) -> slice:
         """Slice of the flat vector that holds field ``name``."""
-        start = 0
-        for f in self.fields:
-            if f.name == name:
-                return slice(start, start + f.size)
-            start += f.size
+        hit = self._slices.get(name)
+        if hit is not None:
+            return hit
         raise UnknownNameError(f"no field {name!r} in layout; expected one of {list(self.names)}")
 
     def entry_names(self) -> list[str]:
@@ -109,8 +116,9 @@ class Layout:
 
     def pack(self, values: Mapping[str, object]) -> np.ndarray:
         """Build the flat vector from named blocks; every field must be given."""
-        missing = [n for n in self.names if n not in values]
-        extra = [n for n in values if n not in self.names]
+        names = self.names
+        missing = [n for n in names if n not in values]
+        extra = [n for n in values if n not in self._slices]
         if missing or extra:
             raise UnknownNameError(
                 f"pack: missing fields {missing}, unknown fields {extra}; "

@@ -38,7 +38,8 @@ def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
     """Item 2: ``runs`` Monte Carlo runs of the 10 s velocity-free scenario, compiled,
     warm cache, on the thread pool and on the process pool (all cores), against the C
     reference: one C process running ``runs / 2`` (its CPU time per run) and two C
-    processes running ``runs / 2`` each at once (wall time on 2 cores)."""
+    processes running ``runs / 2`` each at once (wall time on 2 cores), each measured
+    just before and just after the thread-pool sweep and averaged."""
     from symtdc.benchmark.reference import parallel_reference, run_reference
     from symtdc.sweep import run_sweep
 
@@ -46,6 +47,9 @@ def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
     warm = tempfile.mkdtemp(prefix="symtdc-bench-")
     run_sweep(base, cases[:2], Path(warm) / "warm", cache=cache, progress=False)  # compiles
     out: dict[str, Any] = {"runs": runs, "workers": os.cpu_count()}
+    half = runs // 2
+    c_cpu = [run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half]
+    c_two = [parallel_reference(exe, "velocity-free", 2, half)]
     for backend in ("thread", "process"):
         d = tempfile.mkdtemp(prefix="symtdc-bench-")
         c0, k0, t0 = cpu_self(), cpu_children(), time.perf_counter()
@@ -53,10 +57,12 @@ def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
         out[f"{backend}_wall_s"] = time.perf_counter() - t0
         out[f"{backend}_cpu_s"] = cpu_self() - c0 + (cpu_children() - k0)
         out[f"{backend}_diverged"] = r.diverged
-    half = runs // 2
-    c = run_reference(exe, "velocity-free", runs=half)
-    out["c_cpu_per_run_s"] = c["total_cpu_s"] / half
-    out["c_two_processes_wall_s"] = parallel_reference(exe, "velocity-free", 2, half)
+        if backend == "thread":  # the C again, right after: the load of both halves
+            c_cpu.append(run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half)
+            c_two.append(parallel_reference(exe, "velocity-free", 2, half))
+    out["c_cpu_per_run_s"] = float(np.mean(c_cpu))
+    out["c_two_processes_wall_s"] = float(np.mean(c_two))
+    out["c_measurements"] = {"cpu_per_run_s": c_cpu, "two_processes_wall_s": c_two}
     out["thread_cpu_per_run_s"] = out["thread_cpu_s"] / runs
     return out
 

@@ -70,7 +70,8 @@ class Gains:
 
     def pack(self) -> np.ndarray:
         """The flat gain vector p."""
-        return self.layout().pack({k: getattr(self, k) for k in self.layout().names})
+        lay = self.layout()
+        return lay.pack({k: getattr(self, k) for k in lay.names})
 
     def from_p(self, p: object) -> Gains:
         """Validated gains of this type from a flat vector p in this layout."""
