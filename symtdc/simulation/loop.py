@@ -35,7 +35,7 @@ from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.signals import input_layout, read_sensors, state_layout, trace_layout
-from symtdc.simulation.plant import IntegratorOptions, plant_step
+from symtdc.simulation.plant import IntegratorOptions, plant_step, splits
 from symtdc.toolchain import have_tool
 
 #: Flags for CasADi's JIT through the shell compiler (gcc).
@@ -424,9 +424,10 @@ def _build_step(controller: Controller, model: RobotModel, settings: SimSettings
         ["s", "u", "p", "theta"],
         ["s_next", "trace"],
     )
-    if settings.integrator.name == "rk":
+    if settings.integrator.name == "rk" and not splits(model, settings.integrator):
         # one SX Function, with common subexpressions merged (26 % fewer operations for
-        # the paper's velocity-free loop; the same arithmetic, so the same results)
+        # the paper's velocity-free loop; the same arithmetic, so the same results); a
+        # split plant (many links) stays calls, so its C is one RK4 step, not four
         ex = step.expand()
         ins = [ca.SX.sym(ex.name_in(i), ex.sparsity_in(i)) for i in range(ex.n_in())]
         step = ca.Function(

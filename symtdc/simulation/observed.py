@@ -13,17 +13,19 @@ returning to Python between samples.
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from symtdc.simulation.loop import ClosedLoop
 from symtdc.simulation.metrics import accumulate, metric_layout
 
 
-def sample_is_good(loop: ClosedLoop, trace: ca.SX, limit: ca.SX | float) -> ca.SX:
+def sample_is_good(loop: ClosedLoop, trace: Any, limit: Any) -> Any:
     """1 when a trace column's |q| and |dq| are within ``limit`` and its torque is finite
     (0 for NaN: comparisons with NaN are false): the divergence test of every run."""
     tr = loop.trace
-    good = ca.SX(1)
+    good = ca.SX(1) if isinstance(trace, ca.SX) else ca.MX(1)
     for x in ca.vertsplit(ca.vertcat(trace[tr.slice("q")], trace[tr.slice("dq")])):
         good = ca.logic_and(good, ca.fabs(x) <= limit)
     for x in ca.vertsplit(trace[tr.slice("tau")]):
@@ -35,9 +37,11 @@ def observed_step(loop: ClosedLoop) -> ca.Function:
     """The step of ``loop`` with the metrics and the divergence test (module docstring)."""
     st = loop.step
     n = loop.controller.n
-    ins = [ca.SX.sym(st.name_in(i), st.sparsity_in(i)) for i in range(st.n_in())]
-    acc = ca.SX.sym("acc", metric_layout(n).size)
-    limit = ca.SX.sym("limit")
+    # an MX step (a split plant, many links) stays MX, so its calls stay calls
+    sym = ca.SX.sym if st.is_a("SXFunction") else ca.MX.sym
+    ins = [sym(st.name_in(i), st.sparsity_in(i)) for i in range(st.n_in())]
+    acc = sym("acc", metric_layout(n).size)
+    limit = sym("limit")
     s_next, trace = st.call(ins)
     tr = loop.trace
     good = sample_is_good(loop, trace, limit)
@@ -48,7 +52,7 @@ def observed_step(loop: ClosedLoop) -> ca.Function:
         [s_next, trace, acc_next, ca.logic_not(good)],
         [*st.name_in(), "acc", "limit"],
         ["s_next", "trace", "acc_next", "bad"],
-        {"cse": True},
+        {"cse": True} if st.is_a("SXFunction") else {},
     )
 
 

@@ -62,13 +62,37 @@ class IntegratorOptions:
         v.scalar("reltol", self.reltol, sign="positive")
 
 
+#: a plant whose fused RK4 sample would exceed this many operations is split (below)
+SPLIT_OPERATIONS = 20_000
+
+
+def splits(model: RobotModel, opts: IntegratorOptions) -> bool:
+    """Whether :func:`plant_step` splits the sample of ``model`` into calls: for ``rk``
+    when the fused sample (4 dynamics evaluations per RK4 step, one more at the end)
+    would exceed :data:`SPLIT_OPERATIONS` operations. A model with its own ``fd_call``
+    (URDF models) keeps its dynamics as call nodes instead."""
+    if opts.name != "rk" or model.fd_call is not None:
+        return False
+    return model.fd.n_instructions() * (4 * opts.substeps + 1) > SPLIT_OPERATIONS
+
+
 def plant_step(
-    model: RobotModel, h: float, opts: IntegratorOptions, *, inline: bool = False
+    model: RobotModel,
+    h: float,
+    opts: IntegratorOptions,
+    *,
+    inline: bool = False,
+    split: bool | None = None,
 ) -> ca.Function:
     """The interval map ``(x, tau, theta) -> (x_next, ddq_end)`` over one sample h.
 
     With ``rk``, a model's ``fd_call`` (URDF models) stays one call node per evaluation
-    unless ``inline`` (the PIL program needs one flat kernel without work arrays).
+    unless ``inline`` (the PIL program needs one flat kernel without work arrays). A
+    model without one is one SX Function, or, when ``split`` (default: :func:`splits`;
+    never with ``inline``), an MX Function that calls one RK4 step Function ``substeps``
+    times and the dynamics once: the generated C then holds one step, not ``substeps``
+    copies of it, which keeps gcc's time in check for many links (at the price of the
+    parameter-only terms being computed once per call instead of once per sample).
     """
     h = v.scalar("h", h, sign="positive")
     if opts.name != "rk" and model.friction == "sign":
@@ -87,6 +111,10 @@ def plant_step(
     )
     ode = ca.vertcat(x[n:], fd(x[:n], x[n:], tau, theta))
     dae = {"x": x, "p": u, "ode": ode}
+    if split is None:
+        split = splits(model, opts)
+    if opts.name == "rk" and split and not inline and model.fd_call is None:
+        return _split_rk(model, h, opts, dae)
     if opts.name == "rk":
         integ = ca.integrator(
             "plant_rk",
@@ -114,3 +142,29 @@ def plant_step(
         "plant_step", [X, T, TH], [xf, a_end], ["x", "tau", "theta"], ["x_next", "ddq_end"]
     )
     return fn.expand() if opts.name == "rk" else fn
+
+
+def _split_rk(model: RobotModel, h: float, opts: IntegratorOptions, dae: dict) -> ca.Function:
+    """The ``rk`` plant as calls of a one-step Function (see :func:`plant_step`)."""
+    n, nth = model.n, model.theta_layout.size
+    one = ca.integrator(
+        "plant_rk_step", "rk", dae, 0.0, h / opts.substeps,
+        {"number_of_finite_elements": 1, "simplify": True},
+    ).expand()  # fmt: skip
+    xs, us = ca.SX.sym("x", 2 * n), ca.SX.sym("u", n + nth)
+    rk_step = ca.Function("rk_step", [xs, us], [one(x0=xs, p=us)["xf"]], {"cse": True})
+    q, dq, tau, th = (
+        ca.SX.sym("q", n),
+        ca.SX.sym("dq", n),
+        ca.SX.sym("tau", n),
+        ca.SX.sym("th", nth),
+    )
+    fd = ca.Function("plant_fd", [q, dq, tau, th], [model.fd(q, dq, tau, th)], {"cse": True})
+    X, T, TH = ca.MX.sym("x", 2 * n), ca.MX.sym("tau", n), ca.MX.sym("theta", nth)
+    xf = X
+    for _ in range(opts.substeps):
+        xf = rk_step(xf, ca.vertcat(T, TH))
+    a_end = fd(xf[:n], xf[n:], T, TH)
+    return ca.Function(
+        "plant_step", [X, T, TH], [xf, a_end], ["x", "tau", "theta"], ["x_next", "ddq_end"]
+    )
