@@ -83,3 +83,19 @@ def wall_and_cpu(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
     return statistics.median(walls), statistics.median(cpus)
+
+
+def operations(fn: Any) -> int:
+    """Operations ``fn`` evaluates per call: its instruction count, with each call of
+    another Function (a split plant's RK4 step) counted as that Function's operations."""
+    import casadi as ca
+
+    if fn.is_a("SXFunction"):
+        return int(fn.n_instructions())
+    total = 0
+    for k in range(fn.n_instructions()):
+        if fn.instruction_id(k) == ca.OP_CALL:
+            total += operations(fn.instruction_MX(k).which_function())
+        else:
+            total += 1
+    return total

@@ -11,7 +11,13 @@ from typing import Any
 
 import numpy as np
 
-from symtdc.benchmark.common import cpu_children, cpu_self, fit_exponent, wall_and_cpu
+from symtdc.benchmark.common import (
+    cpu_children,
+    cpu_self,
+    fit_exponent,
+    operations,
+    wall_and_cpu,
+)
 
 
 def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
@@ -141,12 +147,12 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
         except DivergenceError:
             diverged = True
         rows.append(
-            {"n": n, "build_s": build, "step_ops": loop.step.n_instructions(),
+            {"n": n, "build_s": build, "step_ops": operations(loop.step),
              "compile_s": compile_s, "compile_cpu_s": compile_cpu, "run_10s_s": wall,
              "run_10s_cpu_s": cpu, "diverged": diverged}
         )  # fmt: skip
     ctrl, model, res = experiment("printed", 2).build()
-    printed_ops = build_closed_loop(ctrl, model, res.reference, res.settings).step.n_instructions()
+    printed_ops = operations(build_closed_loop(ctrl, model, res.reference, res.settings).step)
     ns = [r["n"] for r in rows]
     return {
         "rows": rows,

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from symtdc.benchmark.common import cpu_children, wall_and_cpu
+from symtdc.benchmark.common import cpu_children, operations, wall_and_cpu
 from symtdc.benchmark.reference import plain_python_run, run_reference
 from symtdc.signals import plant_layout, read_sensors
 
@@ -119,7 +119,7 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
         "build_s": build_s,
         "compile_s": compile_s,
         "compile_cpu_s": compile_cpu_s,
-        "step_ops": loop.step.n_instructions(),
+        "step_ops": operations(loop.step),
     }
     for key, fn, reps in (
         ("kernel", kernel, repeats),
