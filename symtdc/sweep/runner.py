@@ -201,10 +201,21 @@ def _run_native(
                 shared[key] = np.asfortranarray(_inputs(loop, ci, k, m, m))
             return shared[key]
 
+    packed: dict[int, tuple[Any, np.ndarray]] = {}  # gains shared by cases: packed once
+
+    def gains_vector(gains: Any) -> np.ndarray:
+        hit = packed.get(id(gains))
+        if hit is None:
+            hit = packed[id(gains)] = (gains, np.ascontiguousarray(gains.pack(), dtype=float))
+        return hit[1]
+
+    for _, ci in valid:
+        gains_vector(ci.gains)
+
     def one(case: Case, ci: CaseInputs) -> Row:
         s = np.array(ci.s0, dtype=float)
         acc = initial(n)
-        p = np.ascontiguousarray(ci.gains.pack(), dtype=float)
+        p = gains_vector(ci.gains)
         th = np.ascontiguousarray(ci.params.pack(), dtype=float)
         k, k_bad = 0, None
         while k < N:
