@@ -154,11 +154,14 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
     ctrl, model, res = experiment("printed", 2).build()
     printed_ops = operations(build_closed_loop(ctrl, model, res.reference, res.settings).step)
     ns = [r["n"] for r in rows]
+    ran = [r for r in rows if not r["diverged"]]  # a diverged run stopped early
     return {
         "rows": rows,
         "printed_step_ops": printed_ops,
         "ops_exponent": fit_exponent(ns, [r["step_ops"] for r in rows]),
-        "run_exponent": fit_exponent(ns, [r["run_10s_cpu_s"] for r in rows]),
+        "run_exponent": fit_exponent([r["n"] for r in ran], [r["run_10s_cpu_s"] for r in ran])
+        if len(ran) > 1
+        else float("nan"),
     }
 
 

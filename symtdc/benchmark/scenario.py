@@ -16,7 +16,8 @@ For one controller (``tdc`` or ``velocity-free``), wall and CPU time (medians) o
 * ``compile``: building and compiling the compiled loop from a cold cache.
 
 The C reference and ``simulate`` are measured in alternation, so the load of a shared
-machine falls on both alike.
+machine falls on both alike; ``simulate_to_c_cpu_paired`` is the median of the ratios of
+each ``simulate`` to the C measured just before it.
 """
 
 from __future__ import annotations
@@ -95,7 +96,7 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
 
     run_compiled()  # warm: builds nothing more, loads the library once
     c_wall, c_cpu, s_wall, s_cpu = [], [], [], []
-    for _ in range(repeats):  # alternate, so the machine's load falls on both
+    for _ in range(2 * repeats):  # alternate, so the machine's load falls on both
         c = run_reference(exe, controller, runs=3)
         c_wall.append(c["median_s"])
         c_cpu.append(c["median_cpu_s"])
@@ -116,6 +117,9 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
         "c_cpu_s": float(np.median(c_cpu)),
         "simulate_s": float(np.median(s_wall)),
         "simulate_cpu_s": float(np.median(s_cpu)),
+        # each simulate() against the C measured just before it: the pair shares the load
+        "simulate_to_c_cpu_paired": float(np.median(np.divide(s_cpu, c_cpu))),
+        "simulate_to_c_paired": float(np.median(np.divide(s_wall, c_wall))),
         "build_s": build_s,
         "compile_s": compile_s,
         "compile_cpu_s": compile_cpu_s,

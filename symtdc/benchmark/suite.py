@@ -34,7 +34,11 @@ def _plots(data: dict[str, Any], out: Path) -> list[Path]:
     axes[1].loglog(ns, [r["step_ops"] for r in ln], "o-", label="step operations")
     axes[1].loglog(ns, [r["build_s"] * 1e4 for r in ln], "s--", label="build × 1e4 (s)")
     axes[1].loglog(ns, [r["compile_cpu_s"] * 1e3 for r in ln], "d-.", label="compile CPU × 1e3 (s)")
-    axes[1].loglog(ns, [r["run_10s_cpu_s"] * 1e5 for r in ln], "^:", label="10 s run CPU × 1e5 (s)")
+    ran = [r for r in ln if not r["diverged"]]
+    axes[1].loglog(
+        [r["n"] for r in ran], [r["run_10s_cpu_s"] * 1e5 for r in ran], "^:",
+        label="10 s run CPU × 1e5 (s)",
+    )  # fmt: skip
     axes[1].set(xlabel="links n", title="links (lagrange, tdc)")
     axes[1].legend(fontsize=7)
     b = data["scaling_batch"]
@@ -203,7 +207,7 @@ def render_markdown(data: dict[str, Any]) -> str:
         f" ms per 1 s run (exponent {data['scaling_batch']['exponent']:.2f} over all sizes, "
         f"{data['scaling_batch']['exponent_top']:.2f} over the largest three). Step "
         f"operations grow as n^{data['scaling_links']['ops_exponent']:.2f}, the compiled run "
-        f"time as n^{data['scaling_links']['run_exponent']:.2f}.",
+        f"time as n^{data['scaling_links']['run_exponent']:.2f} (runs that diverged left out).",
         "",
         "| links n | build | step ops | compile CPU (wall) | 10 s run CPU (wall) | diverged |",
         "|---|---|---|---|---|---|",

@@ -46,12 +46,12 @@ def targets(data: dict[str, Any]) -> list[Target]:
             _row(
                 f"simulate() again, {ctrl}",
                 "<= 1.5x the hand-written C per 10 s run",
-                f"CPU {r['simulate_cpu_s'] * 1e3:.2f} ms vs C {r['c_cpu_s'] * 1e3:.2f} ms; "
-                f"wall {r['simulate_s'] * 1e3:.2f} ms vs {r['c_s'] * 1e3:.2f} ms "
-                f"({r['simulate_s'] / r['c_s']:.2f}x)",
-                r["simulate_cpu_s"] / r["c_cpu_s"],
+                f"CPU {r['simulate_cpu_s'] * 1e3:.2f} ms vs C {r['c_cpu_s'] * 1e3:.2f} ms "
+                f"(medians); wall {r['simulate_s'] * 1e3:.2f} ms vs {r['c_s'] * 1e3:.2f} ms "
+                f"(paired {r['simulate_to_c_paired']:.2f}x)",
+                r["simulate_to_c_cpu_paired"],
                 1.5,
-                "CPU time",
+                "CPU time, median of paired ratios",
             )
         )
     s = data.get("startup")

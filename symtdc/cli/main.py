@@ -20,8 +20,6 @@ from symtdc._outputs import check_distinct, check_output_path, plot_formats
 from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
-from symtdc.models.checks import Box
-from symtdc.models.urdf.robots import ROBOT_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
 
@@ -40,10 +38,11 @@ CORE_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "sweep"
 
 
 def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The ``symtdc`` parser; for a core command in ``argv``, without the lmi and codegen
-    commands, whose options import those packages (start-up time of ``simulate``)."""
+    """The ``symtdc`` parser; for a core command in ``argv``, with that command only, so
+    a run imports nothing the other commands' options need (start-up time of
+    ``simulate``)."""
     words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
-    core_only = bool(words) and words[0] in CORE_COMMANDS
+    only = words[0] if words and words[0] in CORE_COMMANDS else None
     top = argparse.ArgumentParser(
         prog="symtdc",
         description="Time-delay control of robot manipulators: symbolic models, "
@@ -53,130 +52,138 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     top.add_argument("--version", action="version", version=f"symtdc {__version__}")
     sub = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    sim = sub.add_parser(
-        "simulate",
-        help="run a controller in closed loop and write metrics, CSV, JSON and a plot",
-        description="Sampled-data closed loop (ZOH on the torque) over the whole horizon as "
-        "one CasADi call. Defaults reproduce the paper's conventional TDC, eq. (6), on "
-        "eq. (48) as printed: 10 s, h = 1 ms, q_d = sin(2 pi t), q(0) = q_d(0), dq(0) = 0.",
-        epilog=EPILOG,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    add_experiment_arguments(sim)
-    sim.add_argument(
-        "--require-lmi",
-        action="store_true",
-        help="check Lemma 1 for the observer's gains first (lmi check) and refuse to run, "
-        "exit 3, when a condition fails",
-    )
-    sim.add_argument(
-        "--require-tde",
-        action="store_true",
-        help="check Lemma 2 for Mbar over the reference trajectory first (tde check) and "
-        "refuse to run, exit 3, when it fails",
-    )
-    sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
-    sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
-    sim.add_argument("--plot", type=Path, help="write a PNG of tracking, error and torque")
-    sim.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    if only in (None, "simulate"):
+        sim = sub.add_parser(
+            "simulate",
+            help="run a controller in closed loop and write metrics, CSV, JSON and a plot",
+            description="Sampled-data closed loop (ZOH on the torque) over the whole horizon as "
+            "one CasADi call. Defaults reproduce the paper's conventional TDC, eq. (6), on "
+            "eq. (48) as printed: 10 s, h = 1 ms, q_d = sin(2 pi t), q(0) = q_d(0), dq(0) = 0.",
+            epilog=EPILOG,
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        add_experiment_arguments(sim)
+        sim.add_argument(
+            "--require-lmi",
+            action="store_true",
+            help="check Lemma 1 for the observer's gains first (lmi check) and refuse to run, "
+            "exit 3, when a condition fails",
+        )
+        sim.add_argument(
+            "--require-tde",
+            action="store_true",
+            help="check Lemma 2 for Mbar over the reference trajectory first (tde check) and "
+            "refuse to run, exit 3, when it fails",
+        )
+        sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
+        sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
+        sim.add_argument("--plot", type=Path, help="write a PNG of tracking, error and torque")
+        sim.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    paper = sub.add_parser(
-        "paper",
-        help="reproduce the paper: Table 1, Figures 2-13, report.md with the ablation",
-        description="Runs conventional TDC, the adaptive-gain sliding-mode TDC and the "
-        "proposed velocity-free control with the paper's gains on eq. (48) as printed, and "
-        "writes table1.csv/.md, fig02.png ... fig13.png, ablation.csv, runs.json and "
-        "report.md into --out. Deterministic. A controller that diverges is reported as "
-        "diverged, with its time; the rest still completes.",
-        epilog=EPILOG,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    paper.add_argument("--out", type=folder, default=Path("out/paper"), help="output directory")
-    paper.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
-    paper.add_argument(
-        "--sensitivity",
-        action="store_true",
-        help="add Remark 4's study: alpha, beta, psi, k1, k2, k3, gamma x10 and /10",
-    )
-    paper.add_argument(
-        "--noise",
-        action="store_true",
-        help="add the sensor study: 4096-count encoder and Gaussian noise on q, "
-        "differenced TDC against the velocity-free control",
-    )
-    paper.add_argument(
-        "--tuned",
-        action="store_true",
-        help="add the like-for-like comparison: each controller tuned by 'symtdc tune' with "
-        "the same budget and objective under encoder + noise sensing (tuned.md, tuned.csv, "
-        "pareto.png); resumes from the tune_* folders in --out",
-    )
-    paper.add_argument(
-        "--quick", action="store_true", help="with --tuned: the small CI budget (about 1 min)"
-    )
-    paper.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    if only in (None, "paper"):
+        paper = sub.add_parser(
+            "paper",
+            help="reproduce the paper: Table 1, Figures 2-13, report.md with the ablation",
+            description="Runs conventional TDC, the adaptive-gain sliding-mode TDC and the "
+            "proposed velocity-free control with the paper's gains on eq. (48) as printed, and "
+            "writes table1.csv/.md, fig02.png ... fig13.png, ablation.csv, runs.json and "
+            "report.md into --out. Deterministic. A controller that diverges is reported as "
+            "diverged, with its time; the rest still completes.",
+            epilog=EPILOG,
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        paper.add_argument("--out", type=folder, default=Path("out/paper"), help="output directory")
+        paper.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
+        paper.add_argument(
+            "--sensitivity",
+            action="store_true",
+            help="add Remark 4's study: alpha, beta, psi, k1, k2, k3, gamma x10 and /10",
+        )
+        paper.add_argument(
+            "--noise",
+            action="store_true",
+            help="add the sensor study: 4096-count encoder and Gaussian noise on q, "
+            "differenced TDC against the velocity-free control",
+        )
+        paper.add_argument(
+            "--tuned",
+            action="store_true",
+            help="add the like-for-like comparison: each controller tuned by 'symtdc tune' with "
+            "the same budget and objective under encoder + noise sensing (tuned.md, tuned.csv, "
+            "pareto.png); resumes from the tune_* folders in --out",
+        )
+        paper.add_argument(
+            "--quick", action="store_true", help="with --tuned: the small CI budget (about 1 min)"
+        )
+        paper.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
-    model = sub.add_parser("model", help="model checks and comparisons")
-    msub = model.add_subparsers(dest="model_command", required=True, metavar="SUBCOMMAND")
-    chk = msub.add_parser(
-        "check",
-        help="check M SPD, Mdot - 2C skew, power balance, G conservative; compare two models",
-        description="Property checks over a sampled box of states, and an entry-by-entry "
-        "comparison with a second model (--against).",
-        epilog=EPILOG,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    chk.add_argument(
-        "--model",
-        default="printed",
-        metavar="MODEL",
-        help=f"model to check: {', '.join(MODEL_NAMES)} or urdf:PATH (docs/robots.md)",
-    )
-    chk.add_argument(
-        "--robot",
-        choices=ROBOT_NAMES,
-        default=None,
-        help="check a robot of example-robot-data instead of --model",
-    )
-    chk.add_argument(
-        "--against",
-        default=None,
-        metavar="MODEL",
-        help="second model for the entry-by-entry comparison (same names as --model)",
-    )
-    chk.add_argument(
-        "--links", type=int, default=2, help="number of links (planar; a URDF has its own)"
-    )
-    chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
-    chk.add_argument("--seed", type=int, default=0, help="sampling seed")
-    chk.add_argument("--q-max", type=float, default=Box.q_max, help="box: |q_i| <= Q_MAX (rad)")
-    chk.add_argument(
-        "--dq-max", type=float, default=Box.dq_max, help="box: |dq_i| <= DQ_MAX (rad/s)"
-    )
-    chk.add_argument(
-        "--tau-max", type=float, default=Box.tau_max, help="box: |tau_i| <= TAU_MAX (N m)"
-    )
-    chk.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=None,
-        metavar="NAME=VALUES",
-        help="override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
-        "payload_m, payload_c, payload_I, g); repeatable",
-    )
-    chk.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        default=None,
-        metavar="PATH",
-        help="JSON report to PATH, or to stdout when no PATH is given",
-    )
-    chk.add_argument(
-        "--strict", action="store_true", help="exit 3 when a property fails or the models differ"
-    )
-    if not core_only:
+    if only in (None, "model"):
+        from symtdc.models.checks import Box
+        from symtdc.models.urdf.robots import ROBOT_NAMES
+
+        model = sub.add_parser("model", help="model checks and comparisons")
+        msub = model.add_subparsers(dest="model_command", required=True, metavar="SUBCOMMAND")
+        chk = msub.add_parser(
+            "check",
+            help="check M SPD, Mdot - 2C skew, power balance, G conservative; compare two models",
+            description="Property checks over a sampled box of states, and an entry-by-entry "
+            "comparison with a second model (--against).",
+            epilog=EPILOG,
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        chk.add_argument(
+            "--model",
+            default="printed",
+            metavar="MODEL",
+            help=f"model to check: {', '.join(MODEL_NAMES)} or urdf:PATH (docs/robots.md)",
+        )
+        chk.add_argument(
+            "--robot",
+            choices=ROBOT_NAMES,
+            default=None,
+            help="check a robot of example-robot-data instead of --model",
+        )
+        chk.add_argument(
+            "--against",
+            default=None,
+            metavar="MODEL",
+            help="second model for the entry-by-entry comparison (same names as --model)",
+        )
+        chk.add_argument(
+            "--links", type=int, default=2, help="number of links (planar; a URDF has its own)"
+        )
+        chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
+        chk.add_argument("--seed", type=int, default=0, help="sampling seed")
+        chk.add_argument("--q-max", type=float, default=Box.q_max, help="box: |q_i| <= Q_MAX (rad)")
+        chk.add_argument(
+            "--dq-max", type=float, default=Box.dq_max, help="box: |dq_i| <= DQ_MAX (rad/s)"
+        )
+        chk.add_argument(
+            "--tau-max", type=float, default=Box.tau_max, help="box: |tau_i| <= TAU_MAX (N m)"
+        )
+        chk.add_argument(
+            "--set",
+            dest="sets",
+            action="append",
+            default=None,
+            metavar="NAME=VALUES",
+            help="override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
+            "payload_m, payload_c, payload_I, g); repeatable",
+        )
+        chk.add_argument(
+            "--json",
+            nargs="?",
+            const="-",
+            default=None,
+            metavar="PATH",
+            help="JSON report to PATH, or to stdout when no PATH is given",
+        )
+        chk.add_argument(
+            "--strict",
+            action="store_true",
+            help="exit 3 when a property fails or the models differ",
+        )
+    if only is None:
         from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy only for 'lmi'
 
         add_lmi_parser(sub)
@@ -186,12 +193,14 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         from symtdc.cli.tde import add_parser as add_tde_parser
 
         add_tde_parser(sub)
-    from symtdc.cli.batch import add_parsers as add_batch_parsers
+    if only in (None, "sweep", "bench"):
+        from symtdc.cli.batch import add_parsers as add_batch_parsers
 
-    add_batch_parsers(sub)
-    from symtdc.cli.tune import add_parser as add_tune_parser
+        add_batch_parsers(sub)
+    if only is None:
+        from symtdc.cli.tune import add_parser as add_tune_parser
 
-    add_tune_parser(sub)
+        add_tune_parser(sub)
     return top
 
 
@@ -392,6 +401,8 @@ def _model_check(args: argparse.Namespace) -> int:
         raise SymtdcInputError(f"--seed: expected an integer >= 0, got {args.seed}")
     if args.json not in (None, "-"):
         check_output_path("--json", args.json)
+    from symtdc.models.checks import Box
+
     box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
     sets = parse_sets(args.sets or [])
     planar = spec in MODEL_NAMES
