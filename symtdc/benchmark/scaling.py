@@ -109,7 +109,8 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
     """Item 3b: against the number of links n of the ``lagrange`` arm (conventional TDC
     with :data:`LINK_GAINS`): symbolic build time, step operations, cold compile time
     (wall, and the compiler's CPU time) and the CPU time of a compiled 10 s
-    ``simulate``; and the operations of the same loop on the printed model at n = 2."""
+    ``simulate`` (every n in alternation, ``repeats`` rounds); and the operations of the
+    same loop on the printed model at n = 2."""
     from symtdc.errors import DivergenceError
     from symtdc.experiment import Experiment
     from symtdc.simulation import simulate
@@ -121,7 +122,8 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
         sets = {k: (v,) * n for k, v in LINK_GAINS.items()}
         return Experiment(controller="tdc", model=model, links=n, sets=sets, compiled=True)
 
-    rows = []
+    rows: list[dict[str, Any]] = []
+    runs: list[Any] = []
     for n in links:
         t0 = time.perf_counter()
         ctrl, model, res = experiment("lagrange", n).build()
@@ -139,18 +141,25 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
             except DivergenceError:  # timed all the same; reported below
                 pass
 
-        run()
-        wall, cpu = wall_and_cpu(run, repeats)
         try:
             simulate(ctrl, model, res.params, res.settings, res.reference, cache=fresh)
             diverged = False
         except DivergenceError:
             diverged = True
+        runs.append(run)
         rows.append(
             {"n": n, "build_s": build, "step_ops": operations(loop.step),
-             "compile_s": compile_s, "compile_cpu_s": compile_cpu, "run_10s_s": wall,
-             "run_10s_cpu_s": cpu, "diverged": diverged}
+             "compile_s": compile_s, "compile_cpu_s": compile_cpu, "diverged": diverged}
         )  # fmt: skip
+    # the 10 s runs of every n in alternation, so the machine's load falls on all alike
+    times: list[list[tuple[float, float]]] = [[] for _ in rows]
+    for _ in range(repeats):
+        for j, run in enumerate(runs):
+            times[j].append(wall_and_cpu(run, 1))
+    for row, t in zip(rows, times, strict=True):
+        row["run_10s_s"] = float(np.median([w for w, _ in t]))
+        row["run_10s_cpu_s"] = float(np.median([c for _, c in t]))
+        row["run_10s_cpu_each_s"] = [c for _, c in t]
     ctrl, model, res = experiment("printed", 2).build()
     printed_ops = operations(build_closed_loop(ctrl, model, res.reference, res.settings).step)
     ns = [r["n"] for r in rows]

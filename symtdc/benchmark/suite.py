@@ -98,7 +98,7 @@ def run_suite(
     data["scaling_horizon"] = horizon_scaling(lengths, cache, max(1, repeats // 2))
     log(f"horizon scaling exponent {data['scaling_horizon']['exponent']:.3f} on {lengths} s")
     links = [2, 3, 4] if quick else [2, 3, 4, 6, 8, 10, 12]
-    data["scaling_links"] = links_scaling(links, cache, max(1, repeats // 2))
+    data["scaling_links"] = links_scaling(links, cache, repeats)
     for r in data["scaling_links"]["rows"]:
         log(
             f"n = {r['n']:2d}: build {r['build_s']:.2f} s, {r['step_ops']} ops, compile "

@@ -9,6 +9,7 @@ Both are reported for every row.
 
 from __future__ import annotations
 
+import statistics
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -131,15 +132,21 @@ def targets(data: dict[str, Any]) -> list[Target]:
                 )
             )
         if 6 in by_n and 2 in by_n:
+            pairs = [
+                a / b
+                for a, b in zip(
+                    by_n[6]["run_10s_cpu_each_s"], by_n[2]["run_10s_cpu_each_s"], strict=True
+                )
+            ]
             rows.append(
                 _row(
                     "10 s compiled run at n = 6 against n = 2",
                     "<= 5x",
                     f"CPU {by_n[6]['run_10s_cpu_s'] * 1e3:.1f} ms vs "
-                    f"{by_n[2]['run_10s_cpu_s'] * 1e3:.1f} ms",
-                    by_n[6]["run_10s_cpu_s"] / by_n[2]["run_10s_cpu_s"],
+                    f"{by_n[2]['run_10s_cpu_s'] * 1e3:.1f} ms (medians)",
+                    statistics.median(pairs),
                     5.0,
-                    "CPU time",
+                    "CPU time, median of ratios within a round",
                 )
             )
     return rows
