@@ -148,7 +148,12 @@ def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Pr
     remembered for a run of the same controller, model, parameters, settings and
     reference again (the 16 most recent), unless ``z0`` is given."""
     held = (loop.controller, loop.model, params, loop.settings, loop.reference)
-    key = (id(held[0]), id(held[1]), params, loop.settings, id(held[4]))
+    try:  # by value (a new ArmParams equal to the last); a URDF model's by identity
+        hash(params)
+        pkey: Any = params
+    except TypeError:
+        pkey = ("id", id(params))
+    key = (id(held[0]), id(held[1]), pkey, loop.settings, id(held[4]))
     hit = _PREPARED.get(key) if z0 is None else None
     if hit is not None:
         return hit[1]
