@@ -11,7 +11,7 @@ exact.
 ======================  ===========================  ==========  ============================
 limit                   environment variable         default     estimate
 ======================  ===========================  ==========  ============================
-symbolic build time     SYMTDC_MAX_BUILD_S           60 s        4.75 s x (n / 12)^3.7
+symbolic build time     SYMTDC_MAX_BUILD_S           60 s        0.45 s x (n / 12)^2.7
 delay-line entries d n  SYMTDC_MAX_DELAY_ENTRIES     1024        ~1 MB and ~20 ms build each
 kept samples            SYMTDC_MAX_KEPT_MB           2048 MB     16 (16 n + 1) B per sample
 ======================  ===========================  ==========  ============================
@@ -64,10 +64,11 @@ LIMITS: dict[str, Limit] = {
 def build_seconds(n: int) -> float:
     """Estimated symbolic build time (s) of an n-link Lagrange closed loop.
 
-    Fitted to the links scaling of docs/performance.md (4.75 s at n = 12, growing as
-    n^3.7 from n = 8 on; n = 20 measured 34 s against 31 s estimated).
+    Fitted to the closed-form arm (docs/models.md) with the controller's and the
+    metrics' steps built: 0.42 s measured at n = 12, 1.5 s at n = 20, 2.7 s at n = 24
+    (estimated 0.45, 1.8, 2.9 s), growing as n^2.7.
     """
-    return 4.75 * (n / 12.0) ** 3.7
+    return 0.45 * (n / 12.0) ** 2.7
 
 
 def check_build(n: int) -> None:
@@ -75,10 +76,10 @@ def check_build(n: int) -> None:
     limit = LIMITS["build"]
     est = build_seconds(n)
     if est > limit.value():
-        largest = math.floor(12.0 * (limit.value() / 4.75) ** (1 / 3.7))
+        largest = math.floor(12.0 * (limit.value() / 0.45) ** (1 / 2.7))
         raise ParameterError(
             f"links: n = {n} would take about {_duration(est)} to build symbolically "
-            f"(estimated 4.75 s x (n/12)^3.7; n <= {largest} builds within "
+            f"(estimated 0.45 s x (n/12)^2.7; n <= {largest} builds within "
             f"{limit.value():g} s); {limit.how_to_raise()}"
         )
 

@@ -184,15 +184,16 @@ def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | Non
         return None
     work: dict[int, Any] = {}
     outs = [np.zeros((fn.nnz_out(i), t.size)) for i in range(fn.n_out())]
-    for kind, op, args, res in program:
-        if kind == "const":
-            work[res[0]] = op
-        elif kind == "input":
-            work[res[0]] = t
-        elif kind == "output":
-            outs[res[0]][res[1]] = work[args[0]]
-        else:
-            work[res[0]] = op(*(work[a] for a in args))
+    with np.errstate(all="ignore"):  # like CasADi: log(0) is -inf, not a warning
+        for kind, op, args, res in program:
+            if kind == "const":
+                work[res[0]] = op
+            elif kind == "input":
+                work[res[0]] = t
+            elif kind == "output":
+                outs[res[0]][res[1]] = work[args[0]]
+            else:
+                work[res[0]] = op(*(work[a] for a in args))
     return outs
 
 

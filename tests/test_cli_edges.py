@@ -82,10 +82,10 @@ def test_an_arm_too_large_to_build_is_refused_at_once_naming_the_limit(capsys, m
     line = _one_line(
         capsys, ["simulate", "--links", "100", "--model", "lagrange", "--quiet"], 2, "links"
     )
-    assert "SYMTDC_MAX_BUILD_S" in line and "n <= 23" in line
-    # the estimate at the documented measurements (docs/performance.md): 4.75 s at n = 12
-    assert limits.build_seconds(12) == pytest.approx(4.75)
-    assert limits.build_seconds(24) > 60 > limits.build_seconds(23)
+    assert "SYMTDC_MAX_BUILD_S" in line and "n <= 73" in line
+    # the estimate at the measurements of limits.build_seconds: 0.45 s at n = 12
+    assert limits.build_seconds(12) == pytest.approx(0.45)
+    assert limits.build_seconds(74) > 60 > limits.build_seconds(73)
     monkeypatch.setenv("SYMTDC_MAX_BUILD_S", "1e9")
     Experiment(model="lagrange", links=100, time=0.01).resolve()  # resolve builds nothing
 
