@@ -7,6 +7,7 @@ an unrolled LDL^T factorisation, never a symbolic inverse) and inverse dynamics.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -169,17 +170,20 @@ def assemble(
     friction_velocity: float,
     energy: tuple[ca.SX, ca.SX] | None = None,
     Cdq: ca.SX | None = None,
+    solve: Callable[[ca.SX], ca.SX] | None = None,
 ) -> RobotModel:
     """Wrap symbolic M, C, G, f (in symbols q, dq, theta) into a :class:`RobotModel`.
 
     ``Cdq`` is an equal but cheaper expression of C(q, dq) dq for the dynamics, when the
-    model has one; by default C dq is formed from C.
+    model has one; by default C dq is formed from C. ``solve(tau)``, when given, is an
+    equal but cheaper expression of the forward dynamics ddq = M^-1 (tau - C dq - G - f)
+    for the torque symbol ``tau``; by default M is factorised (:func:`ldl_solve`).
     """
     n = q.shape[0]
     tau = ca.SX.sym("tau", n)
     ddq = ca.SX.sym("ddq", n)
     c = ca.mtimes(C, dq) if Cdq is None else Cdq
-    fd_expr = ldl_solve(M, tau - c - G - f)
+    fd_expr = ldl_solve(M, tau - c - G - f) if solve is None else solve(tau)
     tau_expr = ca.mtimes(M, ddq) + c + G + f
     pre = f"{name}_"
     en = None
