@@ -8,7 +8,7 @@ from typing import Any
 import casadi as ca
 
 from symtdc.codegen import flags
-from symtdc.codegen.capi import ERROR_CODES, STRUCTS, ApiSpec
+from symtdc.codegen.capi import ERROR_CODES, MEASUREMENT_NOTES, STRUCTS, ApiSpec
 from symtdc.codegen.cnames import field_identifiers
 from symtdc.codegen.kernel import KernelSource
 from symtdc.controllers.base import SENSOR_SIGNALS
@@ -62,6 +62,8 @@ def readme(spec: ApiSpec, kernel: KernelSource) -> str:
         f"# `{P}`: symtdc controller `{spec.controller}` in C",
         "",
         f"{spec.n} joints, sample time h = {spec.h:g} s, `{spec.real}` throughout, gains {gains}.",
+        "",
+        MEASUREMENT_NOTES[spec.measurement].replace("\n * ", " "),
         "",
         "## Files",
         "",
@@ -167,6 +169,7 @@ def manifest(spec: ApiSpec, kernel: KernelSource, describe: dict[str, Any]) -> d
         "prefix": spec.prefix,
         "controller": describe,
         "real": spec.real,
+        "measurement": spec.measurement,
         "baked_gains": spec.baked,
         "kernel": kernel.name,
         "work": {

@@ -161,9 +161,10 @@ def compile_controller(
 ) -> ControllerObject:
     """Compile an export's C files for the Cortex-M4F and measure the result."""
     tc = toolchain or ArmToolchain.find(need_newlib=False)
-    build_dir = build_dir.resolve()  # gcc runs in build_dir: relative paths would break
+    # absolute paths: the compiler runs in build_dir (its .su / .ci files land there)
+    build_dir = Path(build_dir).resolve()
+    sources = [Path(s).resolve() for s in sources]
     build_dir.mkdir(parents=True, exist_ok=True)
-    sources = [s.resolve() for s in sources]
     objs = []
     for src in sources:
         obj = build_dir / (src.stem + ".o")

@@ -120,6 +120,7 @@ def api_spec(controller: Controller, options: ExportOptions) -> capi.ApiSpec:
         kernel=f"{prefix}_kernel",
         n=controller.n,
         h=controller.h,
+        measurement=str(controller.describe().get("options", {}).get("measurement", "ideal")),
     )
 
 

@@ -30,7 +30,7 @@ def build_shared(
 ) -> Path:
     """Compile C ``sources`` into the shared library ``out`` with the strict flags."""
     gcc = host_gcc()
-    out.parent.mkdir(parents=True, exist_ok=True)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
     incs = [f"-I{p}" for p in (include or sorted({s.parent for s in sources}))]
     cmd = [gcc, *flags.c_flags(is_float, opt=opt), "-fPIC", "-shared", *incs]
     cmd += [str(s) for s in sources] + ["-o", str(out), "-lm"]

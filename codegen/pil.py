@@ -120,6 +120,7 @@ class PilResult:
     host_double: PilRun | None
     simulation: SimulationMetrics
     tolerance: np.ndarray
+    same_bytes_required: bool = True
 
     @property
     def deviation(self) -> np.ndarray:
@@ -130,6 +131,35 @@ class PilResult:
     def mcu_matches_host(self) -> bool:
         """The MCU printed the same bytes as the host build of the same program."""
         return self.mcu.raw == self.host_same.raw
+
+    @property
+    def failure(self) -> str | None:
+        """Why the run failed, in one line, or ``None`` when it passed.
+
+        Same bytes as the host build are required where they are promised: float with
+        portable math. A double (or ``libm``) build calls each platform's sin and cos in
+        the plant and reference kernels, which glibc and newlib need not round alike.
+        """
+        if not self.passed:
+            if self.simulation.diverged != (self.mcu.status != 0):
+                return (
+                    f"PIL: the MCU loop {'diverged' if self.mcu.status else 'stayed bounded'} "
+                    f"but the host simulation {'did' if self.simulation.diverged else 'did not'}"
+                )
+            if self.simulation.diverged or self.mcu.samples != self.simulation.samples:
+                return (
+                    f"PIL: {self.mcu.samples} samples on the MCU, {self.simulation.samples} in "
+                    "the host simulation"
+                )
+            worst = int(np.argmax(self.deviation - self.tolerance))
+            return (
+                f"PIL: joint {worst + 1} e_abs_max {self.mcu.e_abs_max[worst]:.9g} on the MCU vs "
+                f"{self.simulation.e_abs_max[worst]:.9g} in the host simulation, deviation "
+                f"{self.deviation[worst]:.3e} > tolerance {self.tolerance[worst]:.3e}"
+            )
+        if self.same_bytes_required and not self.mcu_matches_host:
+            return "PIL: the MCU printed other bytes than the host build of the same program"
+        return None
 
     @property
     def passed(self) -> bool:
@@ -152,6 +182,7 @@ class PilResult:
         out: dict[str, object] = {
             "passed": self.passed,
             "mcu_matches_host_build": self.mcu_matches_host,
+            "same_bytes_required": self.same_bytes_required,
             "samples": {"mcu": self.mcu.samples, "simulation": self.simulation.samples},
             "diverged": {"mcu": self.mcu.status != 0, "simulation": self.simulation.diverged},
             "e_abs_max": {
@@ -368,4 +399,11 @@ def run_pil(
         dexe, _ = build_pil(double_export, model, build_dir / "double-host", settings, mcu=False)
         host_double = parse_pil(run_host(dexe), "double")
     sim = simulation_metrics(export, model, settings)
-    return PilResult(mcu, host_same, host_double, sim, pil_tolerance(sim.e_abs_max))
+    return PilResult(
+        mcu,
+        host_same,
+        host_double,
+        sim,
+        pil_tolerance(sim.e_abs_max),
+        same_bytes_required=export.options.portable_math,
+    )

@@ -11,7 +11,7 @@ import subprocess
 from pathlib import Path
 
 from symtdc.codegen.errors import TargetRunError
-from symtdc.codegen.toolchain import qemu_arm
+from symtdc.codegen.toolchain import first_diagnostic, qemu_arm, save_log
 
 BOARD = "mps2-an386"
 
@@ -33,9 +33,10 @@ def run_firmware(elf: Path, icount_shift: int | None = None, timeout: float = 30
     except subprocess.TimeoutExpired:
         raise TargetRunError(f"QEMU timed out after {timeout:g} s running {elf}") from None
     if proc.returncode != 0 or "END" not in proc.stdout:
+        out = proc.stdout + proc.stderr
         raise TargetRunError(
-            f"{elf.name} on QEMU {BOARD} exited {proc.returncode}:\n"
-            f"{proc.stdout[-2000:]}{proc.stderr[-2000:]}"
+            f"running {elf} on QEMU {BOARD}: exit {proc.returncode}, "
+            f"{first_diagnostic(out[-2000:])}{save_log(elf, out)}"
         )
     return proc.stdout
 
@@ -47,5 +48,9 @@ def run_host(exe: Path, timeout: float = 300) -> str:
     except subprocess.TimeoutExpired:
         raise TargetRunError(f"{exe} timed out after {timeout:g} s") from None
     if proc.returncode != 0 or "END" not in proc.stdout:
-        raise TargetRunError(f"{exe} exited {proc.returncode}:\n{proc.stdout[-2000:]}")
+        out = proc.stdout + proc.stderr
+        raise TargetRunError(
+            f"running {exe}: exit {proc.returncode}, {first_diagnostic(out[-2000:])}"
+            f"{save_log(exe, out)}"
+        )
     return proc.stdout

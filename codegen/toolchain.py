@@ -24,20 +24,51 @@ def run(cmd: Sequence[str], what: str, cwd: Path | None = None, timeout: float =
     Raises
     ------
     BuildError
-        With the command and its output, if it fails or times out.
+        In one line: the step, the file it was making (its ``-o``) or reading, the
+        first diagnostic, and where the whole output was saved (``<output>.log``).
     """
+    target = _target(cmd)
     try:
         proc = subprocess.run(
             list(cmd), cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False
         )
     except subprocess.TimeoutExpired:
-        raise BuildError(f"{what}: timed out after {timeout:g} s: {' '.join(cmd)}") from None
+        raise BuildError(f"{what}: timed out after {timeout:g} s making {target}") from None
     if proc.returncode != 0:
+        text = f"$ {' '.join(cmd)}\n{proc.stdout}{proc.stderr}"
         raise BuildError(
-            f"{what} failed (exit {proc.returncode}): {' '.join(cmd)}\n"
-            f"{proc.stdout[-4000:]}{proc.stderr[-4000:]}"
+            f"{what} failed (exit {proc.returncode}) making {target}: "
+            f"{first_diagnostic(proc.stdout + proc.stderr)}{save_log(target, text)}"
         )
     return proc.stdout
+
+
+def _target(cmd: Sequence[str]) -> str:
+    """The file a command makes (its ``-o``), else its last argument."""
+    args = list(cmd)
+    if "-o" in args[:-1]:
+        return args[args.index("-o") + 1]
+    return args[-1] if args else "?"
+
+
+def first_diagnostic(text: str) -> str:
+    """The first line that reads like an error, else the first non-empty line."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    for ln in lines:
+        if "error" in ln.lower() or "fatal" in ln.lower():
+            return ln
+    return lines[0] if lines else "(no output)"
+
+
+def save_log(target: str | Path, text: str) -> str:
+    """Write ``text`` to ``<target>.log`` and return ``"; full output in <log>"``."""
+    log = Path(f"{target}.log")
+    try:
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log.write_text(text)
+    except OSError:
+        return ""
+    return f"; full output in {log}"
 
 
 @dataclass(frozen=True)

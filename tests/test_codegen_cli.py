@@ -4,6 +4,9 @@ bad input and each missing tool, before any work."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from codegen_support import require_host_gcc, require_qemu
@@ -106,3 +109,62 @@ def test_missing_tool_names_the_debian_package(extra, package, tmp_path, capsys,
     assert main(["codegen", "--controller", "tdc", "--out", str(out), *extra]) == 2
     assert package in capsys.readouterr().err
     assert not out.exists()  # refused before any work
+
+
+def _symtdc(args: list[str], cwd) -> subprocess.CompletedProcess:
+    """The installed command, as a user runs it, from ``cwd``."""
+    exe = Path(sys.executable).with_name("symtdc")
+    return subprocess.run(
+        [str(exe), *args], cwd=cwd, capture_output=True, text=True, timeout=600, check=False
+    )
+
+
+@pytest.mark.toolchain
+def test_default_host_target_with_a_relative_out_creates_its_folders(tmp_path):
+    require_host_gcc()
+    proc = _symtdc(
+        ["codegen", "--controller", "tdc", "--out", "a/b/tdc", "--real", "float"], tmp_path
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "a/b/tdc/build/libtdc.so").is_file()
+
+
+@pytest.mark.toolchain
+@pytest.mark.slow
+def test_cortex_m4f_with_a_relative_out_from_another_folder(tmp_path):
+    require_qemu()
+    args = ["codegen", "--controller", "tdc", "--out", "rel/tdc", "--real", "float",
+            "--target", "cortex-m4f", "--verify", "--samples", "50", "--pil", "--pil-time",
+            "0.2"]  # fmt: skip
+    proc = _symtdc(args, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "rel/tdc/build-m4f/tdc_controller.o").is_file()
+    assert "bit-identical" in proc.stdout and "passed" in proc.stdout
+
+
+@pytest.mark.toolchain
+@pytest.mark.slow
+def test_double_pil_passes_on_tolerance_and_says_why_bytes_may_differ(tmp_path):
+    require_qemu()
+    args = ["codegen", "--controller", "tdc", "--real", "double", "--target", "cortex-m4f",
+            "--pil", "--pil-time", "0.3", "--out", str(tmp_path / "abs"),
+            "--json", "s.json"]  # fmt: skip
+    proc = _symtdc(args, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    pil = json.loads((tmp_path / "s.json").read_text())["pil"]
+    assert pil["passed"] and not pil["same_bytes_required"]
+    assert "same bytes as the host build: yes" in proc.stdout or "not required" in proc.stdout
+
+
+def test_a_failed_build_is_one_line_naming_the_step_and_the_file(tmp_path, monkeypatch, capsys):
+    """A compiler error reaches stderr as one line with the file and the log."""
+    require_host_gcc()
+    from symtdc.codegen import flags
+
+    monkeypatch.setattr(flags, "c_flags", lambda *a, **k: ["-DBROKEN", "-include", "nope.h"])
+    rc = main(["codegen", "--controller", "tdc", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1
+    assert len(err.splitlines()) == 1, err
+    assert "host gcc failed" in err and "libtdc.so" in err and "nope.h" in err
+    assert "full output in" in err

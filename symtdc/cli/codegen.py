@@ -29,7 +29,7 @@ EPILOG = (
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
     from symtdc.codegen.options import MATHS, REALS, TARGETS
-    from symtdc.controllers import CONTROLLER_NAMES
+    from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
     from symtdc.models import MODEL_NAMES
 
     p = subparsers.add_parser(
@@ -44,7 +44,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--controller", choices=CONTROLLER_NAMES, help="controller to export")
-    p.add_argument("--out", type=folder, help="folder for the generated files")
+    p.add_argument("--out", type=folder, help="folder for the generated files (created)")
+    p.add_argument(
+        "--measurement",
+        choices=MEASUREMENTS,
+        default=None,
+        help="what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) or "
+        "'difference' (q only; differences of q and their history in the C state). "
+        "Default: difference for velocity-free (encoders only), ideal otherwise",
+    )
     p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
     p.add_argument(
         "--bake-gains", action="store_true", help="gains as constants instead of run-time params"
@@ -135,8 +143,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except (BuildError, TargetRunError) as exc:
-        print(f"symtdc: codegen failed: {exc}", file=sys.stderr)
+        print(f"symtdc: codegen failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_FAILED
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def default_measurement(controller: str) -> str:
+    """``difference`` for velocity-free (it reads encoders only), ``ideal`` otherwise."""
+    from symtdc.controllers import OBSERVER_ONLY
+
+    return "difference" if controller in OBSERVER_ONLY else "ideal"
 
 
 def _check_out_dir(label: str, path: Path) -> None:
@@ -207,19 +227,22 @@ def _export(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {"export": export.manifest, "files": {}}
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
-    status = EXIT_OK
+    failures: list[str] = []
     if args.target == "host":
-        status |= _build_host(export, summary)
+        failures += _build_host(export, summary)
     else:
-        status |= _build_m4f(export, summary)
+        failures += _build_m4f(export, summary)
     if args.verify:
-        status |= _verify(export, args, summary)
+        failures += _verify(export, args, summary)
     if args.pil:
-        status |= _pil(export, args, summary)
+        failures += _pil(export, args, summary)
+    summary["failures"] = failures
     if args.json is not None:
         write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
         print(f"wrote {args.json}")
-    return EXIT_FAILED if status else EXIT_OK
+    for msg in failures:
+        print(f"symtdc: codegen failed: {msg}", file=sys.stderr)
+    return EXIT_FAILED if failures else EXIT_OK
 
 
 def _controller_and_plant(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
@@ -228,7 +251,8 @@ def _controller_and_plant(args: argparse.Namespace) -> tuple[Any, dict[str, Any]
         from symtdc.controllers import build_controller
         from symtdc.models import build_model
 
-        controller = build_controller(args.controller)
+        measurement = args.measurement or default_measurement(args.controller)
+        controller = build_controller(args.controller, measurement=measurement)
         return controller, {"model": lambda: build_model(args.model, controller.n)}
     if args.model != "printed":
         from symtdc.errors import ParameterError
@@ -242,7 +266,7 @@ def _controller_and_plant(args: argparse.Namespace) -> tuple[Any, dict[str, Any]
     return controller, plant
 
 
-def _build_host(export: Any, summary: dict[str, Any]) -> int:
+def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
     from symtdc.codegen.host import build_shared
 
     lib = build_shared(
@@ -252,10 +276,10 @@ def _build_host(export: Any, summary: dict[str, Any]) -> int:
     )
     print(f"host build (gcc, -Werror -pedantic -ffp-contract=off): {lib}")
     summary["host_library"] = str(lib)
-    return 0
+    return []
 
 
-def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
+def _build_m4f(export: Any, summary: dict[str, Any]) -> list[str]:
     from symtdc.codegen.cortexm import compile_controller, double_symbols
 
     obj = compile_controller(
@@ -268,10 +292,11 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
         f".data {s['.data']} B, .bss {s['.bss']} B; stack {obj.stack} B (static)"
     )
     print(f"  needs: {', '.join(obj.undefined) or 'nothing'}")
-    bad = 0
+    bad = []
     if export.options.is_float:
         print(f"  float purity (nm): {'ok' if not doubles else 'FAILED: ' + ', '.join(doubles)}")
-        bad = int(bool(doubles))
+        if doubles:
+            bad.append(f"float purity: {obj.path} needs double symbols {', '.join(doubles)}")
     summary["cortex_m4f"] = {
         "object": str(obj.path),
         "sections": s,
@@ -282,7 +307,7 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> int:
     return bad
 
 
-def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
+def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> list[str]:
     from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
@@ -298,7 +323,7 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
     report = verify_host(export, rec, seed=args.seed, build_dir=export.directory / "build")
     print("\n".join(report.lines()))
     summary["verify"] = {"ok": report.ok, "trajectory_steps": rec.samples}
-    bad = int(not report.ok)
+    bad = [] if report.ok else [f"verify: the C of {export.directory} disagrees with the Function"]
     if args.target == "cortex-m4f":
         rep = replay(export, rec, export.directory / "build-replay")
         ins = rep.instructions()
@@ -315,11 +340,15 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> i
             f"{ins['max']}; stack used {rep.mcu.stack_bytes()} B (measured)"
         )
         summary["replay"] = {"identical": rep.identical, "instructions": ins}
-        bad |= int(not rep.identical)
+        if not rep.identical:
+            bad.append(
+                f"replay: MCU and host builds differ from step {rep.first_difference} "
+                f"(programs in {export.directory / 'build-replay'})"
+            )
     return bad
 
 
-def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
+def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> list[str]:
     from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
 
     plant = args.plant
@@ -331,7 +360,7 @@ def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
         f"{result.mcu.samples} samples, "
         + ("diverged" if result.mcu.status else "bounded")
-        + f"; same bytes as the host build: {'yes' if result.mcu_matches_host else 'NO'}"
+        + f"; same bytes as the host build: {_same_bytes(result)}"
     )
     print(f"  {'joint':<6}{'e_abs_max MCU':>16}{'host double':>16}{'|diff|':>12}{'tolerance':>12}")
     for i in range(export.controller.n):
@@ -344,7 +373,15 @@ def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> int:
         + ("passed" if result.passed else "FAILED")
     )
     summary["pil"] = result.as_dict()
-    return int(not (result.passed and result.mcu_matches_host))
+    return [] if result.failure is None else [result.failure]
+
+
+def _same_bytes(result: Any) -> str:
+    if result.mcu_matches_host:
+        return "yes"
+    if result.same_bytes_required:
+        return "NO"
+    return "no (not required: double and libm builds use each platform's sin and cos)"
 
 
 def _report(args: argparse.Namespace) -> int:
