@@ -37,9 +37,11 @@ class AGEGains(PolePlacementGains):
         μ >= 0 of the ``plestan`` law (unused by ``printed``); not in the paper.
     """
 
-    alpha: float = field(default=20.0, metadata={"doc": "alpha of the adaptive law"})
-    psi: float = field(default=1e-3, metadata={"doc": "psi of the adaptive law"})
-    mu: float = field(default=1e-2, metadata={"doc": "mu of the plestan law (lower bound)"})
+    alpha: float = field(default=20.0, metadata={"doc": "alpha of the adaptive law", "unit": "1"})
+    psi: float = field(default=1e-3, metadata={"doc": "psi of the adaptive law", "unit": "1"})
+    mu: float = field(
+        default=1e-2, metadata={"doc": "mu of the plestan law (lower bound)", "unit": "1"}
+    )
 
     def _check_own(self) -> None:
         self._scalar("alpha")

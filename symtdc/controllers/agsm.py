@@ -29,9 +29,15 @@ AGSM_LAWS: tuple[str, ...] = ("plestan",)
 class AGSMGains(PolePlacementGains):
     """M̄, K_S, β, and α, ψ, μ of the adaptive switching gain (μ is ours, not [9]'s)."""
 
-    alpha: float = field(default=20.0, metadata={"doc": "alpha; gain growth rate 1/alpha"})
-    psi: float = field(default=1e-3, metadata={"doc": "psi, half-width of the S vicinity"})
-    mu: float = field(default=1e-2, metadata={"doc": "mu, lower bound of the switching gain"})
+    alpha: float = field(
+        default=20.0, metadata={"doc": "alpha; gain growth rate 1/alpha", "unit": "1"}
+    )
+    psi: float = field(
+        default=1e-3, metadata={"doc": "psi, half-width of the S vicinity", "unit": "1"}
+    )
+    mu: float = field(
+        default=1e-2, metadata={"doc": "mu, lower bound of the switching gain", "unit": "1"}
+    )
 
     def _check_own(self) -> None:
         self._scalar("alpha")

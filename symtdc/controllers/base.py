@@ -96,6 +96,10 @@ class Gains:
             )
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
+    def units(self) -> dict[str, str]:
+        """The unit of each gain by field name (its ``unit`` metadata; ``"1"``: none)."""
+        return {f.name: f.metadata["unit"] for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
     def values(self) -> dict[str, Any]:
         """The gains by field name, as stored (tuples for diagonals)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]

@@ -138,6 +138,9 @@ class ObservedGains(Gains):
     def values(self) -> dict[str, Any]:
         return {**self.law.values(), **self.observer.values()}
 
+    def units(self) -> dict[str, str]:
+        return {**self.law.units(), **self.observer.units()}
+
     def as_dict(self) -> dict[str, Any]:
         return {**self.law.as_dict(), **self.observer.as_dict()}
 

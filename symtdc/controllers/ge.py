@@ -22,7 +22,9 @@ from symtdc.layout import Field
 class GEGains(PolePlacementGains):
     """M̄, K_S, β and the fixed gradient gain K_GE (diagonal, >= 0)."""
 
-    KGE: Vector = field(default=(1.0, 1.0), metadata={"doc": "diagonal of K_GE (fixed)"})
+    KGE: Vector = field(
+        default=(1.0, 1.0), metadata={"doc": "diagonal of K_GE (fixed)", "unit": "1/s"}
+    )
 
     def _check_own(self) -> None:
         self._vector("KGE")

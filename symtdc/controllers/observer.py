@@ -77,14 +77,20 @@ class ObserverGains(Gains):
         Exponent γ of v2, 0 < γ < 1.
     """
 
-    T: Vector = field(metadata={"doc": "diagonal of T (1/s)"})
-    L1: Vector = field(metadata={"doc": "diagonal of L1 (1/s)"})
-    L2: Vector = field(metadata={"doc": "diagonal of L2 (1/s^2)"})
-    chi: Vector = field(metadata={"doc": "diagonal of chi (rad/s^2)"})
-    k1: float = field(default=1e-4, metadata={"doc": "k1 of v1 = -k1 sign(e_x1) (rad/s)"})
-    k2: float = field(default=1.0, metadata={"doc": "k2 of v2 (1/s)"})
-    k3: float = field(default=3.0, metadata={"doc": "k3 of v2"})
-    gamma: float = field(default=0.5, metadata={"doc": "exponent gamma of v2, in (0, 1)"})
+    T: Vector = field(metadata={"doc": "diagonal of T (1/s)", "unit": "1/s"})
+    L1: Vector = field(metadata={"doc": "diagonal of L1 (1/s)", "unit": "1/s"})
+    L2: Vector = field(metadata={"doc": "diagonal of L2 (1/s^2)", "unit": "1/s^2"})
+    chi: Vector = field(metadata={"doc": "diagonal of chi (rad/s^2)", "unit": "rad/s^2"})
+    k1: float = field(
+        default=1e-4, metadata={"doc": "k1 of v1 = -k1 sign(e_x1) (rad/s)", "unit": "rad/s"}
+    )
+    k2: float = field(default=1.0, metadata={"doc": "k2 of v2 (1/s)", "unit": "1/s"})
+    k3: float = field(
+        default=3.0, metadata={"doc": "k3 of v2", "unit": "rad^(1-gamma) s^(gamma-2)"}
+    )
+    gamma: float = field(
+        default=0.5, metadata={"doc": "exponent gamma of v2, in (0, 1)", "unit": "1"}
+    )
 
     def __post_init__(self) -> None:
         vals = {

@@ -34,9 +34,11 @@ class PolePlacementGains(Gains):
         β > 0 (1/s).
     """
 
-    Mbar: Vector = field(metadata={"doc": "diagonal of Mbar (kg m^2)"})
-    KS: Vector = field(metadata={"doc": "diagonal of K_S (1/s)"})
-    beta: float = field(metadata={"doc": "beta (1/s); K_P = beta K_S, K_D = K_S + beta"})
+    Mbar: Vector = field(metadata={"doc": "diagonal of Mbar (kg m^2)", "unit": "kg m^2"})
+    KS: Vector = field(metadata={"doc": "diagonal of K_S (1/s)", "unit": "1/s"})
+    beta: float = field(
+        metadata={"doc": "beta (1/s); K_P = beta K_S, K_D = K_S + beta", "unit": "1/s"}
+    )
 
     def __post_init__(self) -> None:
         mbar, ks = v.diagonal("Mbar", self.Mbar), v.diagonal("KS", self.KS)

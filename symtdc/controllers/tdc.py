@@ -31,9 +31,9 @@ class TDCGains(Gains):
         Diagonal gains of the desired error dynamics (5), >= 0.
     """
 
-    Mbar: Vector = field(metadata={"doc": "diagonal of Mbar (kg m^2)"})
-    KD: Vector = field(metadata={"doc": "diagonal of K_D (1/s)"})
-    KP: Vector = field(metadata={"doc": "diagonal of K_P (1/s^2)"})
+    Mbar: Vector = field(metadata={"doc": "diagonal of Mbar (kg m^2)", "unit": "kg m^2"})
+    KD: Vector = field(metadata={"doc": "diagonal of K_D (1/s)", "unit": "1/s"})
+    KP: Vector = field(metadata={"doc": "diagonal of K_P (1/s^2)", "unit": "1/s^2"})
 
     def __post_init__(self) -> None:
         mbar = v.diagonal("Mbar", self.Mbar)
