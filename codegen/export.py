@@ -136,6 +136,7 @@ def export_controller(
     controller: Controller,
     out: Path | str,
     options: ExportOptions | None = None,
+    gains_file: dict[str, str] | None = None,
 ) -> Export:
     """Write the C of ``controller`` into folder ``out``.
 
@@ -147,6 +148,9 @@ def export_controller(
         Output folder (created).
     options
         Real type, baked gains, math, prefix.
+    gains_file
+        Where the controller's gains came from (``file`` and its ``sha256``), recorded
+        in the manifest beside the gains.
 
     Returns
     -------
@@ -168,6 +172,12 @@ def export_controller(
     spec = dataclasses.replace(spec, work_iw=kernel.sizes.iw, work_w=kernel.sizes.w)
     header, source = capi.header(spec), capi.source(spec)
     meta = artifacts.manifest(spec, kernel, controller.describe())
+    meta["gains"] = {
+        "values": controller.gains.as_dict(),
+        "units": controller.gains.units(),
+        "baked": options.bake_gains,
+        **({"file": gains_file["file"], "sha256": gains_file["sha256"]} if gains_file else {}),
+    }
     meta["options"] = {
         "real": options.real,
         "bake_gains": options.bake_gains,

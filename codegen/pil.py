@@ -343,7 +343,9 @@ def build_pil(
 
 
 def simulation_metrics(
-    export: Export, model: RobotModel, settings: PilSettings | None = None
+    export: Export,
+    model: RobotModel,
+    settings: PilSettings | None = None,
 ) -> SimulationMetrics:
     """The host double simulation of the same closed loop (CasADi)."""
     settings = settings or PilSettings()

@@ -31,7 +31,7 @@ from symtdc.controllers import (
     gains_class,
 )
 from symtdc.errors import ParameterError, UnknownNameError
-from symtdc.gains_io import load_observer_gains
+from symtdc.gains_io import GainsFile, is_gains_file, load_observer_gains, read_gains
 from symtdc.models.base import RobotModel
 from symtdc.models.source import (
     PLANAR_NAMES,
@@ -82,6 +82,8 @@ class Resolved:
     model: RobotModel | None = None
     #: a URDF model's default scenario (:mod:`symtdc.models.urdf.scenario`)
     scenario: Any = None
+    #: the gains file the gains came from, if any
+    gains_file: GainsFile | None = None
 
 
 @dataclass(frozen=True, init=False)
@@ -109,9 +111,12 @@ class Experiment:
     observer_f, observer_substeps, observer_estimate
         Observer options (:class:`symtdc.controllers.ObserverOptions`), used with the
         observer only.
+    gains
+        A gains file (``"format": "symtdc-gains/1"``, :mod:`symtdc.gains_io`) for this
+        controller and joint count, applied before ``sets``. An older
+        ``symtdc lmi design --json`` report gives the observer gains only.
     observer_gains
-        A JSON file of observer gains (``symtdc lmi design --json``), applied before
-        ``sets``; needs the observer.
+        Alias of ``gains`` (the older name).
     adaptive
         Adaptive law by name for ``agsm``, ``age`` and ``velocity-free``; ``None`` takes
         the controller's default.
@@ -169,10 +174,17 @@ class Experiment:
         choices=ESTIMATES,
         help="velocity estimate: 'state' x2 + T x1, or 'derivative' dx1/dt as eq. (21) writes it",
     )
+    gains: str | None = option(
+        None,
+        metavar="FILE",
+        help="gains file (symtdc-gains/1, written by --save-gains of simulate or lmi "
+        "design) for this controller and joint count; --set applies after it",
+    )
     observer_gains: str | None = option(
         None,
         metavar="FILE",
-        help="observer gains from a JSON file, e.g. from 'symtdc lmi design --json FILE'",
+        help="alias of --gains; also reads the observer gains of an older "
+        "'symtdc lmi design --json' report",
     )
     adaptive: str | None = option(
         None,
@@ -349,18 +361,7 @@ class Experiment:
         gains: Gains = gcls.default(n)
         if scen is not None:
             gains = gains.replace(**scen.gains_for(gains.layout().names))
-        if self.observer_gains is not None:
-            if velocity != "observer":
-                raise ParameterError(
-                    "observer_gains (--observer-gains): needs the observer (velocity 'observer')"
-                )
-            og = load_observer_gains(self.observer_gains)
-            if og.n != n:
-                raise ParameterError(
-                    f"--observer-gains: {self.observer_gains} has gains for {og.n} joints, "
-                    f"the arm has {n}"
-                )
-            gains = gains.replace(**og.values())
+        gains, gains_file = self._gains_from_file(gains, velocity, n)
         base_params = ArmParams.default(n) if model is None else default_params(model)
         applied = apply_overrides(
             self.sets, gains=gains, params=base_params, owner=repr(self.controller)
@@ -399,7 +400,31 @@ class Experiment:
             spec,
             model,
             scen,
+            gains_file,
         )
+
+    def _gains_from_file(
+        self, gains: Gains, velocity: str, n: int
+    ) -> tuple[Gains, GainsFile | None]:
+        """``gains`` with those of the gains file (``gains`` or its alias), if any."""
+        if self.gains is not None and self.observer_gains is not None:
+            raise ParameterError("--gains and --observer-gains are one option; give one")
+        path = self.gains if self.gains is not None else self.observer_gains
+        flag = "--gains" if self.gains is not None else "--observer-gains"
+        if path is None:
+            return gains, None
+        if is_gains_file(path):
+            gf = read_gains(path)
+            return gf.apply(gains, self.controller), gf
+        if velocity != "observer":  # an older lmi design report: observer gains only
+            raise ParameterError(
+                f"{flag}: {path} holds observer gains only, which needs the observer; "
+                f"{self.controller!r} runs on measured velocity (add --velocity observer)"
+            )
+        og = load_observer_gains(path)
+        if og.n != n:
+            raise ParameterError(f"{flag}: {path} has gains for {og.n} joints, the arm has {n}")
+        return gains.replace(**og.values()), None
 
     def build(self, resolved: Resolved | None = None) -> tuple[Controller, RobotModel, Resolved]:
         """Build the controller and the model (the CasADi work)."""

@@ -273,8 +273,20 @@ def write_gains(
     """Write a gains file (folders created) and return its path."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(gains_document(controller, gains, provenance), indent=2) + "\n")
+    p.write_text(dump_gains(gains_document(controller, gains, provenance)))
     return p
+
+
+def dump_gains(doc: Mapping[str, Any]) -> str:
+    """JSON text of a gains document, one entry per line."""
+    lines = []
+    for key, value in doc.items():
+        if key in SECTIONS:
+            rows = [f"    {json.dumps(k)}: {json.dumps(e)}" for k, e in value.items()]
+            lines.append(f"  {json.dumps(key)}: {{\n" + ",\n".join(rows) + "\n  }")
+        else:
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value)}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
 def preset_gains(name: str, n: int) -> ObserverGains:

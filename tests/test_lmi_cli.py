@@ -102,7 +102,7 @@ def test_gains_file_without_gains_exits_2(tmp_path, capsys):
     f = tmp_path / "x.json"
     f.write_text(json.dumps({"holds": True}))
     assert main(["lmi", "check", "--observer-gains", str(f)]) == 2
-    assert 'no object "gains"' in capsys.readouterr().err
+    assert "neither a gains file" in capsys.readouterr().err
 
 
 def test_solver_failure_exits_1(monkeypatch, capsys):

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +29,11 @@ EPILOG = (
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
+    from symtdc.cli.args import add_options
     from symtdc.codegen.options import MATHS, REALS, TARGETS
-    from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
-    from symtdc.models import MODEL_NAMES
+    from symtdc.controllers import CONTROLLER_NAMES
+    from symtdc.experiment import Experiment
+    from symtdc.models.urdf.robots import ROBOT_NAMES
 
     p = subparsers.add_parser(
         "codegen",
@@ -39,23 +42,29 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Generate C99 for a registered controller (CasADi kernel plus a named "
         "C API with a checked step), build it for the host or a Cortex-M4F, prove it "
         "against the CasADi Function (--verify), run the paper's closed loop on QEMU's "
-        "mps2-an386 (--pil). 'symtdc codegen report' measures every controller.",
+        "mps2-an386 (--pil). The controller is the one 'symtdc simulate' runs with the same "
+        "options (--gains, --set, --measurement, --delay-steps, ...); --pil compares with "
+        "that simulation. 'symtdc codegen report' measures every controller.",
         epilog=EPILOG,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--controller", choices=CONTROLLER_NAMES, help="controller to export")
+    add_options(p, Experiment)
+    p.set_defaults(controller=None, measurement=None)
+    for action in p._actions:  # the codegen defaults of two experiment options
+        if action.dest == "controller":
+            action.help = "controller to export (required)"
+        if action.dest == "measurement":
+            action.help = (
+                "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) "
+                "or 'difference' (q only; differences of q and their history in the C "
+                "state); default: difference for velocity-free (encoders only), else ideal"
+            )
     p.add_argument("--out", type=folder, help="folder for the generated files (created)")
-    p.add_argument(
-        "--measurement",
-        choices=MEASUREMENTS,
-        default=None,
-        help="what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) or "
-        "'difference' (q only; differences of q and their history in the C state). "
-        "Default: difference for velocity-free (encoders only), ideal otherwise",
-    )
     p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
     p.add_argument(
-        "--bake-gains", action="store_true", help="gains as constants instead of run-time params"
+        "--bake-gains",
+        action="store_true",
+        help="gains (from --gains and --set) as constants instead of run-time params",
     )
     p.add_argument(
         "--math",
@@ -79,19 +88,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--pil", action="store_true", help="run the closed loop on the emulated Cortex-M4F"
     )
     p.add_argument("--pil-time", type=float, default=10.0, help="PIL horizon (s)")
-    p.add_argument(
-        "--model", choices=MODEL_NAMES, default="printed", help="plant for PIL and recordings"
-    )
-    from symtdc.models.urdf.robots import ROBOT_NAMES
-
-    p.add_argument(
-        "--robot",
-        choices=ROBOT_NAMES,
-        default=None,
-        help="export for a robot of example-robot-data: its n, its scenario's gains, and "
-        "its model, parameters and reference as the plant of --verify and --pil "
-        "(docs/robots.md)",
-    )
     p.add_argument(
         "--samples", type=int, default=1000, help="steps of the recorded trajectory (--verify)"
     )
@@ -152,6 +148,25 @@ def _one_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
+@dataclass(frozen=True)
+class _Loop:
+    """The closed loop of the experiment: plant model, arm parameters, reference."""
+
+    model: Any
+    params: Any
+    reference: Any
+
+
+def _experiment(args: argparse.Namespace) -> Any:
+    """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's)."""
+    from symtdc.cli.args import read_options
+    from symtdc.experiment import Experiment
+
+    fields = read_options(args, Experiment)
+    fields["measurement"] = args.measurement or default_measurement(args.controller)
+    return Experiment(**fields)
+
+
 def default_measurement(controller: str) -> str:
     """``difference`` for velocity-free (it reads encoders only), ``ideal`` otherwise."""
     from symtdc.controllers import OBSERVER_ONLY
@@ -202,6 +217,8 @@ def _export(args: argparse.Namespace) -> int:
         raise ParameterError(f"--seed: expected an integer >= 0, got {args.seed}")
     if args.real == "double" and args.math != "portable":
         raise ParameterError("--math: only float builds choose their math; double uses libm")
+    experiment = _experiment(args)
+    resolved = experiment.resolve()
     options = ExportOptions(
         real=args.real, bake_gains=args.bake_gains, math=args.math, prefix=args.prefix
     )
@@ -218,12 +235,15 @@ def _export(args: argparse.Namespace) -> int:
     )
     from symtdc.codegen.export import export_controller
 
-    controller, args.plant = _controller_and_plant(args)
+    controller, model, res = experiment.build(resolved)
     if args.pil:
         from symtdc.simulation import SimSettings
 
         SimSettings(time=args.pil_time, h=controller.h)  # validates the horizon
-    export = export_controller(controller, args.out, options)
+    gf = resolved.gains_file
+    source = None if gf is None else {"file": str(gf.path), "sha256": gf.sha256}
+    export = export_controller(controller, args.out, options, gains_file=source)
+    loop = _Loop(model, res.params, res.reference)
     summary: dict[str, Any] = {"export": export.manifest, "files": {}}
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
@@ -233,9 +253,9 @@ def _export(args: argparse.Namespace) -> int:
     else:
         failures += _build_m4f(export, summary)
     if args.verify:
-        failures += _verify(export, args, summary)
+        failures += _verify(export, args, summary, loop)
     if args.pil:
-        failures += _pil(export, args, summary)
+        failures += _pil(export, args, summary, loop)
     summary["failures"] = failures
     if args.json is not None:
         write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
@@ -243,27 +263,6 @@ def _export(args: argparse.Namespace) -> int:
     for msg in failures:
         print(f"symtdc: codegen failed: {msg}", file=sys.stderr)
     return EXIT_FAILED if failures else EXIT_OK
-
-
-def _controller_and_plant(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
-    """The controller to export and the plant of --verify/--pil (model, params, reference)."""
-    if args.robot is None:
-        from symtdc.controllers import build_controller
-        from symtdc.models import build_model
-
-        measurement = args.measurement or default_measurement(args.controller)
-        controller = build_controller(args.controller, measurement=measurement)
-        return controller, {"model": lambda: build_model(args.model, controller.n)}
-    if args.model != "printed":
-        from symtdc.errors import ParameterError
-
-        raise ParameterError(f"--robot {args.robot} and --model {args.model}: give one of them")
-    from symtdc.experiment import Experiment
-
-    exp = Experiment(controller=args.controller, robot=args.robot)
-    controller, model, res = exp.build()
-    plant = {"model": lambda: model, "params": res.params, "reference": res.reference}
-    return controller, plant
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
@@ -307,18 +306,15 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> list[str]:
     return bad
 
 
-def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> list[str]:
+def _verify(
+    export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop
+) -> list[str]:
     from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
 
-    plant = args.plant
     rec = record(
-        export.controller,
-        plant["model"](),
-        plant.get("params"),
-        samples=args.samples,
-        reference=plant.get("reference"),
+        export.controller, loop.model, loop.params, samples=args.samples, reference=loop.reference
     )
     report = verify_host(export, rec, seed=args.seed, build_dir=export.directory / "build")
     print("\n".join(report.lines()))
@@ -348,14 +344,11 @@ def _verify(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> l
     return bad
 
 
-def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any]) -> list[str]:
+def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop) -> list[str]:
     from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
 
-    plant = args.plant
-    settings = PilSettings(
-        time=args.pil_time, model_params=plant.get("params"), reference=plant.get("reference")
-    )
-    result = run_pil(export, plant["model"](), export.directory / "build-pil", settings)
+    settings = PilSettings(time=args.pil_time, model_params=loop.params, reference=loop.reference)
+    result = run_pil(export, loop.model, export.directory / "build-pil", settings)
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
         f"{result.mcu.samples} samples, "

@@ -34,11 +34,15 @@ def _gains_args(p: argparse.ArgumentParser) -> None:
         "(the paper's for n = 2, joint 1's values on every joint otherwise)",
     )
     p.add_argument(
+        "--gains",
         "--observer-gains",
+        dest="gains_file",
         type=Path,
         default=None,
         metavar="FILE",
-        help="start from the \"gains\" of a JSON file (e.g. from 'symtdc lmi design --json')",
+        help="start from the observer gains of a gains file (symtdc-gains/1, from "
+        "--save-gains), or of an older 'symtdc lmi design --json' report; --set applies "
+        "after it (--observer-gains is the older name)",
     )
     p.add_argument(
         "--set",
@@ -228,7 +232,28 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
     )
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
+    des.add_argument(
+        "--controller",
+        choices=_controllers(),
+        default=None,
+        help="controller of --save-gains: its law's gains come from --gains, or its preset "
+        "(default: the --gains file's controller, else velocity-free)",
+    )
+    des.add_argument(
+        "--save-gains",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the designed observer gains, with the controller's law gains it started "
+        "from, as a gains file for --gains of simulate, sweep, lmi check and codegen",
+    )
     return lmi
+
+
+def _controllers() -> tuple[str, ...]:
+    from symtdc.controllers import CONTROLLER_NAMES
+
+    return CONTROLLER_NAMES
 
 
 def run(args: argparse.Namespace) -> int:
@@ -251,22 +276,38 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _gains(args: argparse.Namespace) -> Any:
+    """The observer gains to check or to start the design from."""
+    return _start(args)[0]
+
+
+def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
+    """Observer gains (file or preset, then --set), the controller's whole gains with
+    them, the controller's name, and the gains file read (or None)."""
     from symtdc import _validate as v
-    from symtdc.gains_io import load_observer_gains, preset_gains
+    from symtdc.controllers import gains_class
+    from symtdc.errors import DimensionError
+    from symtdc.gains_io import is_gains_file, load_observer_gains, preset_gains, read_gains
     from symtdc.overrides import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
-    if args.observer_gains is not None:
-        g = load_observer_gains(args.observer_gains)
-        if n is not None and g.n != n:
-            from symtdc.errors import DimensionError
-
-            raise DimensionError(
-                f"--observer-gains: the file has gains for {g.n} joints, --links is {n}"
-            )
+    wanted = getattr(args, "controller", None)
+    path, gf = args.gains_file, None
+    if path is not None and is_gains_file(path):
+        gf = read_gains(path)
+        controller = wanted or gf.controller
+        full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
+        obs = full.observer
     else:
-        g = preset_gains(args.preset, 2 if n is None else n)
-    return apply_overrides(parse_sets(args.sets or []), gains=g).gains
+        controller = wanted or "velocity-free"
+        if path is not None:
+            obs = load_observer_gains(path)
+        else:
+            obs = preset_gains(args.preset, 2 if n is None else n)
+        full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
+    if n is not None and obs.n != n:
+        raise DimensionError(f"--gains: {path} has gains for {obs.n} joints, --links is {n}")
+    obs = apply_overrides(parse_sets(args.sets or []), gains=obs).gains
+    return obs, full.replace(**obs.values()), controller, gf
 
 
 def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
@@ -391,10 +432,11 @@ def _design(args: argparse.Namespace) -> int:
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
 
-    g = _gains(args)
+    g, start, controller, gf = _start(args)
     solver = check_solver(args.solver)
-    if args.json is not None:
-        check_output_path("--json", args.json)
+    for label, path in (("--json", args.json), ("--save-gains", args.save_gains)):
+        if path is not None:
+            check_output_path(label, path)
     C, lip, how = _cbar(args, g.n)
     spec = DesignSpec(
         lipschitz=C, eta_min=args.eta_min, decay_min=args.decay_min, l1_margin=args.l1_margin,
@@ -414,14 +456,19 @@ def _design(args: argparse.Namespace) -> int:
             data["lipschitz_report"] = lip.as_dict()
         write_atomic(args.json, json.dumps(data, indent=2) + "\n")
         print(f"wrote {args.json}")
+    if args.save_gains is not None:
+        if res.ok and res.gains is not None:
+            _save_design(args, res, start.replace(**res.gains.values()), controller, gf, how)
+        else:
+            print(f"not writing {args.save_gains}: no designed gains pass the check")
     if res.ok:
-        print("next: " + _next_step(args, res))
+        print("next: " + _next_step(args, res, controller))
     return EXIT_OK if res.ok else EXIT_VIOLATION
 
 
-def _next_step(args: argparse.Namespace, res: Any) -> str:
+def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-free") -> str:
     """The simulate command that runs the designed observer as it was certified."""
-    cmd = ["symtdc simulate --controller velocity-free"]
+    cmd = [f"symtdc simulate --controller {controller}"]
     if args.F == "model":
         cmd.append("--observer-f model")
     if res.sampling is not None:
@@ -433,5 +480,25 @@ def _next_step(args: argparse.Namespace, res: Any) -> str:
         cmd.append(f"--reference '{args.reference}'")
     if args.time != 10.0:
         cmd.append(f"--time {args.time:g}")
-    cmd.append(f"--observer-gains {args.json}" if args.json else " ".join(res.set_args()))
+    if args.save_gains is not None:
+        cmd.append(f"--gains {args.save_gains}")
+    else:
+        cmd.append(f"--observer-gains {args.json}" if args.json else " ".join(res.set_args()))
     return " ".join(cmd)
+
+
+def _save_design(
+    args: argparse.Namespace, res: Any, gains: Any, controller: str, gf: Any, how: str
+) -> None:
+    from symtdc.gains_io import write_gains
+
+    provenance: dict[str, Any] = {
+        "written_by": "symtdc lmi design",
+        "lipschitz": how,
+        "eta_min": args.eta_min,
+        "lemma1_holds": bool(res.check is not None and res.check.holds),
+    }
+    if gf is not None:
+        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
+    write_gains(args.save_gains, controller, gains, provenance)
+    print(f"wrote {args.save_gains} (gains file for {controller!r}: --gains {args.save_gains})")

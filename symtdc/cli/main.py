@@ -75,6 +75,13 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             help="check Lemma 2 for Mbar over the reference trajectory first (tde check) and "
             "refuse to run, exit 3, when it fails",
         )
+        sim.add_argument(
+            "--save-gains",
+            type=Path,
+            metavar="FILE",
+            help="write the run's gains (after --gains and --set) as a gains file "
+            "(symtdc-gains/1) for --gains of simulate, sweep, lmi and codegen",
+        )
         sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
         sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
         sim.add_argument("--plot", type=Path, help="write a PNG of tracking, error and torque")
@@ -295,10 +302,19 @@ def _simulate(args: argparse.Namespace) -> int:
         if failing:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION
-    check_distinct({"--csv": args.csv, "--json": args.json, "--plot": args.plot})
-    for label, path in (("--csv", args.csv), ("--json", args.json), ("--plot", args.plot)):
+    check_distinct(
+        {"--csv": args.csv, "--json": args.json, "--plot": args.plot, "--save-gains": args.save_gains}
+    )
+    for label, path in (
+        ("--csv", args.csv),
+        ("--json", args.json),
+        ("--plot", args.plot),
+        ("--save-gains", args.save_gains),
+    ):
         if path is not None:  # matplotlib is imported only when a plot is asked for
             check_output_path(label, path, plot_formats() if label == "--plot" else None)
+    if args.save_gains is not None:
+        _save_gains(args.save_gains, exp, resolved)
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -330,6 +346,19 @@ def _simulate(args: argparse.Namespace) -> int:
     _write_outputs(result, args)
     _print_metrics(result)
     return status
+
+
+def _save_gains(path: Path, exp: object, resolved: object) -> None:
+    from symtdc.gains_io import write_gains
+
+    provenance: dict[str, object] = {"written_by": "symtdc simulate"}
+    gf = resolved.gains_file  # type: ignore[attr-defined]
+    if gf is not None:
+        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
+    if exp.sets:  # type: ignore[attr-defined]
+        provenance["sets"] = {k: list(v) for k, v in exp.sets.items()}  # type: ignore[attr-defined]
+    write_gains(path, exp.controller, resolved.gains, provenance)  # type: ignore[attr-defined]
+    print(f"wrote {path}")
 
 
 def _paper(args: argparse.Namespace) -> int:
