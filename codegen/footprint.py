@@ -28,7 +28,7 @@ from symtdc.codegen import flags
 from symtdc.codegen.cortexm import compile_controller, double_symbols
 from symtdc.codegen.export import export_controller
 from symtdc.codegen.kernel import op_count
-from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.options import ExportOptions, default_measurement
 from symtdc.codegen.replay import record, replay
 from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
@@ -46,6 +46,7 @@ class FootprintRow:
     """One controller in one build."""
 
     controller: str
+    measurement: str
     real: str
     gains: str
     text: int
@@ -85,18 +86,22 @@ def measure(
     opt: tuple[str, ...] = flags.OPT,
     robot: str | None = None,
 ) -> FootprintRow:
-    """Export, build and run one controller in one build, and measure it.
+    """Export, build and run one controller in one build, and measure it (with the
+    measurement ``symtdc codegen`` exports it with by default).
 
     With ``robot``, the controller is built for that robot of example-robot-data (its n
     and its scenario's gains) and the recorded sequence comes from its closed loop.
     """
+    measurement = default_measurement(name)
     if robot is None:
-        controller = build_controller(name)
+        controller = build_controller(name, measurement=measurement)
         rec_model, params, reference = build_model(model), None, None
     else:
         from symtdc.experiment import Experiment
 
-        controller, rec_model, res = Experiment(controller=name, robot=robot).build()
+        controller, rec_model, res = Experiment(
+            controller=name, robot=robot, measurement=measurement
+        ).build()
         params, reference = res.params, res.reference
     export = export_controller(controller, workdir / "src", options)
     obj = compile_controller(
@@ -108,6 +113,7 @@ def measure(
     k = export.kernel
     return FootprintRow(
         controller=name,
+        measurement=measurement,
         real=options.real,
         gains="baked" if options.bake_gains else "runtime",
         text=obj.sections[".text"],
@@ -206,6 +212,7 @@ def to_json(rows: Sequence[FootprintRow], opt: tuple[str, ...] = flags.OPT) -> d
 
 HEADER = (
     "controller",
+    "meas.",
     "real",
     "gains",
     ".text",
@@ -237,6 +244,7 @@ def to_markdown(rows: Sequence[FootprintRow], opt: tuple[str, ...] = flags.OPT) 
     for r in rows:
         cells = [
             r.controller + (f" ({r.robot}, n = {r.n})" if r.robot else ""),
+            r.measurement,
             r.real,
             r.gains,
             r.text,

@@ -7,6 +7,7 @@ from typing import Literal, get_args
 
 from symtdc.codegen.cnames import c_identifier
 from symtdc.codegen.errors import CodegenError
+from symtdc.controllers import OBSERVER_ONLY
 
 Real = Literal["double", "float"]
 REALS: tuple[str, ...] = get_args(Real)
@@ -14,6 +15,12 @@ Math = Literal["portable", "libm"]
 MATHS: tuple[str, ...] = get_args(Math)
 Target = Literal["host", "cortex-m4f"]
 TARGETS: tuple[str, ...] = get_args(Target)
+
+
+def default_measurement(controller: str) -> str:
+    """What an export of ``controller`` reads by default: ``"difference"`` (encoders
+    only, q) for the controllers that run on the observer, ``"ideal"`` otherwise."""
+    return "difference" if controller in OBSERVER_ONLY else "ideal"
 
 
 @dataclass(frozen=True)

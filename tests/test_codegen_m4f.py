@@ -174,3 +174,22 @@ def test_footprint_row_against_independent_numbers(tmp_path):
     assert row.instructions_min <= row.instructions_mean <= row.instructions_max
     assert row.replay_bit_exact and row.double_symbols == []
     assert 0 < row.stack_measured <= row.stack  # touched words never exceed the frames
+
+
+def test_encoder_only_velocity_free_meets_the_footprint_targets(tmp_path, printed):
+    """The default velocity-free export reads q alone (the differences and their history
+    are in the C state), stays within the targets, and passes PIL against the host
+    simulation with the same measurement."""
+    require_qemu()
+    from symtdc.codegen.footprint import targets
+
+    row = measure("velocity-free", ExportOptions(real="float"), tmp_path / "fp", samples=200)
+    assert row.measurement == "difference"
+    met = {t["target"]: (t["value"], t["met"]) for t in targets([row])}
+    assert set(met) == {"instructions", "flash", "stack"}
+    assert all(ok for _, ok in met.values()), met
+    c = build_controller("velocity-free", measurement="difference")
+    assert c.y_layout.names == ("q",) and "q_hist" in c.z_layout.names
+    ex = export_controller(c, tmp_path / "f", ExportOptions(real="float"))
+    res = run_pil(ex, printed, tmp_path / "pil", PilSettings(time=10.0))
+    assert res.passed and res.mcu_matches_host, res.as_dict()

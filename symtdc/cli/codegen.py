@@ -160,18 +160,12 @@ class _Loop:
 def _experiment(args: argparse.Namespace) -> Any:
     """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's)."""
     from symtdc.cli.args import read_options
+    from symtdc.codegen.options import default_measurement
     from symtdc.experiment import Experiment
 
     fields = read_options(args, Experiment)
     fields["measurement"] = args.measurement or default_measurement(args.controller)
     return Experiment(**fields)
-
-
-def default_measurement(controller: str) -> str:
-    """``difference`` for velocity-free (it reads encoders only), ``ideal`` otherwise."""
-    from symtdc.controllers import OBSERVER_ONLY
-
-    return "difference" if controller in OBSERVER_ONLY else "ideal"
 
 
 def _check_out_dir(label: str, path: Path) -> None:
