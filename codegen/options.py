@@ -7,7 +7,7 @@ from typing import Literal, get_args
 
 from symtdc.codegen.cnames import c_identifier
 from symtdc.codegen.errors import CodegenError
-from symtdc.controllers import OBSERVER_ONLY
+from symtdc.controllers import controller_spec
 
 Real = Literal["double", "float"]
 REALS: tuple[str, ...] = get_args(Real)
@@ -19,8 +19,9 @@ TARGETS: tuple[str, ...] = get_args(Target)
 
 def default_measurement(controller: str) -> str:
     """What an export of ``controller`` reads by default: ``"difference"`` (encoders
-    only, q) for the controllers that run on the observer, ``"ideal"`` otherwise."""
-    return "difference" if controller in OBSERVER_ONLY else "ideal"
+    only, q) for a controller whose own velocity source is the observer
+    (velocity-free), ``"ideal"`` otherwise."""
+    return "difference" if controller_spec(controller).default_velocity == "observer" else "ideal"
 
 
 @dataclass(frozen=True)

@@ -45,8 +45,8 @@ class PDGravityGains(Gains):
         Diagonal of K_D (N m s/rad), >= 0.
     """
 
-    KP: Vector = field(metadata={"doc": "diagonal of K_P (N m/rad)"})
-    KD: Vector = field(metadata={"doc": "diagonal of K_D (N m s/rad)"})
+    KP: Vector = field(metadata={"doc": "diagonal of K_P (N m/rad)", "unit": "N m/rad"})
+    KD: Vector = field(metadata={"doc": "diagonal of K_D (N m s/rad)", "unit": "N m s/rad"})
 
     def __post_init__(self) -> None:
         kp = v.diagonal("KP", self.KP, positive_definite=False)
