@@ -421,10 +421,10 @@ def _lipschitz(args: argparse.Namespace) -> int:
 
 
 def _t_given(args: argparse.Namespace) -> bool:
-    """True when --set T=... or --observer-gains supplies T."""
+    """True when --set T=... or --gains (--observer-gains) supplies T."""
     from symtdc.overrides import parse_sets
 
-    return args.observer_gains is not None or "T" in parse_sets(args.sets or [])
+    return args.gains_file is not None or "T" in parse_sets(args.sets or [])
 
 
 def _design(args: argparse.Namespace) -> int:
