@@ -16,6 +16,8 @@ several comments)::
     <!-- doc-test: replace --time 3600 => --time 2 -->   shorter settings (the text must occur)
     <!-- doc-test: file mc.json -->                (before a non-sh block) its text is written
                                                    as mc.json in every folder of that page
+    <!-- doc-test: copy tests/data/x.urdf my.urdf -->  a repository file the command reads,
+                                                   placed as a user's own file would be
 
 A trailing comment ``# ... exit N`` sets one line's exit code. ``{dask_scheduler}`` in a
 replacement is the address of a local Dask cluster started for the test. A command added
@@ -62,6 +64,7 @@ class Block:
     line: int
     commands: list[Command] = field(default_factory=list)
     files: dict[str, str] = field(default_factory=dict)
+    copies: dict[str, str] = field(default_factory=dict)
 
     @property
     def id(self) -> str:
@@ -89,6 +92,10 @@ def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str,
             old, sep, new = rest.partition(" =>")
             assert sep and old, f"{block.id}: marker 'replace OLD => NEW', got {rest!r}"
             replaces.append((old.strip(), new.strip()))
+        elif word == "copy":
+            src, _, dest = rest.partition(" ")
+            assert (ROOT / src).is_file(), f"{block.id}: copy: no file {src} in the repository"
+            block.copies[dest.strip() or Path(src).name] = src
         else:
             raise AssertionError(f"{block.id}: unknown doc-test directive {word!r}")
     used = set()
@@ -200,6 +207,8 @@ def _folder(tmp: Path, block: Block) -> dict[str, str]:
         shutil.copytree(ROOT / name, tmp / name, ignore=shutil.ignore_patterns("__pycache__"))
     for name, text in block.files.items():
         (tmp / name).write_text(text)
+    for dest, src in block.copies.items():
+        shutil.copyfile(ROOT / src, tmp / dest)
     env = dict(os.environ)
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     env["VIRTUAL_ENV"] = sys.prefix
