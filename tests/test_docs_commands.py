@@ -19,7 +19,8 @@ several comments)::
     <!-- doc-test: copy tests/data/x.urdf my.urdf -->  a repository file the command reads,
                                                    placed as a user's own file would be
 
-A trailing comment ``# ... exit N`` sets one line's exit code. ``{dask_scheduler}`` in a
+A trailing comment ``# ... exit N`` sets one line's exit code (also on a comment line
+right below the command). ``{dask_scheduler}`` in a
 replacement is the address of a local Dask cluster started for the test. A command added
 to the docs is tested by itself; a marker whose text no longer occurs fails the test.
 """
@@ -99,10 +100,17 @@ def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str,
         else:
             raise AssertionError(f"{block.id}: unknown doc-test directive {word!r}")
     used = set()
+    after_command = False
     for text in lines:
         stripped = text.strip()
         if not stripped or stripped.startswith("#"):
+            m = LINE_EXIT.search(stripped)
+            if m and after_command:  # a comment line continuing the command above
+                last = block.commands[-1]
+                block.commands[-1] = Command(last.written, last.run, int(m.group(1)))
+            after_command = after_command and bool(stripped)
             continue
+        after_command = True
         run = stripped
         for old, new in replaces:
             if old in run:
