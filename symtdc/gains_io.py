@@ -270,11 +270,12 @@ def gains_document(
 def write_gains(
     path: str | Path, controller: str, gains: Any, provenance: Mapping[str, Any] | None = None
 ) -> Path:
-    """Write a gains file (folders created) and return its path."""
+    """Write a gains file atomically (folders created) and return its path."""
+    from symtdc._atomic import write_atomic
+
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(dump_gains(gains_document(controller, gains, provenance)))
-    return p
+    return write_atomic(p, dump_gains(gains_document(controller, gains, provenance)))
 
 
 def dump_gains(doc: Mapping[str, Any]) -> str:
