@@ -101,7 +101,13 @@ def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str,
             raise AssertionError(f"{block.id}: unknown doc-test directive {word!r}")
     used = set()
     after_command = False
-    for text in lines:
+    joined: list[str] = []
+    for text in lines:  # a line ending in a backslash continues on the next
+        if joined and joined[-1].rstrip().endswith("\\"):
+            joined[-1] = joined[-1].rstrip()[:-1].rstrip() + " " + text.strip()
+        else:
+            joined.append(text)
+    for text in joined:
         stripped = text.strip()
         if not stripped or stripped.startswith("#"):
             m = LINE_EXIT.search(stripped)
