@@ -27,9 +27,11 @@ to the docs is tested by itself; a marker whose text no longer occurs fails the 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from dataclasses import dataclass, field
@@ -232,21 +234,30 @@ def _folder(tmp: Path, block: Block) -> dict[str, str]:
 
 @pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
 def test_documented_commands_exit_as_stated(block, tmp_path, dask_scheduler):
+    """Each line in its own session, output to files (a line may start a daemon with
+    ``&``, as the Dask section does); every session is ended when the block is done."""
     env = _folder(tmp_path, block)
-    for c in block.commands:
-        run = c.run.replace("{dask_scheduler}", dask_scheduler()) if "{dask" in c.run else c.run
-        proc = subprocess.run(
-            ["bash", "-c", run],
-            cwd=tmp_path,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=TIMEOUT,
-            check=False,
-        )
-        where = f"{block.id}: {c.written!r}" + (f" (run as {run!r})" if run != c.written else "")
-        assert proc.returncode == c.exit, (
-            f"{where}: exit {proc.returncode}, the docs say {c.exit}\n"
-            f"{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
-        )
-        assert "Traceback" not in proc.stderr, f"{where}: traceback\n{proc.stderr[-3000:]}"
+    sessions: list[int] = []
+    try:
+        for k, c in enumerate(block.commands):
+            run = c.run.replace("{dask_scheduler}", dask_scheduler()) if "{dask" in c.run else c.run
+            out, err = tmp_path / f".line{k}.out", tmp_path / f".line{k}.err"
+            with out.open("w") as fo, err.open("w") as fe:
+                proc = subprocess.Popen(
+                    ["bash", "-c", run], cwd=tmp_path, env=env, stdout=fo, stderr=fe,
+                    start_new_session=True,
+                )  # fmt: skip
+                sessions.append(proc.pid)
+                code = proc.wait(timeout=TIMEOUT)
+            stdout, stderr = out.read_text(), err.read_text()
+            where = f"{block.id}: {c.written!r}" + (
+                f" (run as {run!r})" if run != c.written else ""
+            )
+            assert code == c.exit, (
+                f"{where}: exit {code}, the docs say {c.exit}\n{stdout[-2000:]}\n{stderr[-3000:]}"
+            )
+            assert "Traceback" not in stderr, f"{where}: traceback\n{stderr[-3000:]}"
+    finally:
+        for pid in sessions:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(pid, signal.SIGTERM)
