@@ -303,7 +303,12 @@ def _simulate(args: argparse.Namespace) -> int:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION
     check_distinct(
-        {"--csv": args.csv, "--json": args.json, "--plot": args.plot, "--save-gains": args.save_gains}
+        {
+            "--csv": args.csv,
+            "--json": args.json,
+            "--plot": args.plot,
+            "--save-gains": args.save_gains,
+        }
     )
     for label, path in (
         ("--csv", args.csv),
