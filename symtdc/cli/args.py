@@ -34,6 +34,18 @@ def folder(text: str) -> Path:
     return Path(text)
 
 
+def add_json_report(p: argparse.ArgumentParser) -> None:
+    """``--json [PATH]``: a JSON report to PATH, or to stdout without one."""
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="PATH",
+        help="JSON report to PATH, or to stdout when no PATH is given",
+    )
+
+
 def _dest(f: dataclasses.Field[Any]) -> str:
     return flag_of(f).lstrip("-").replace("-", "_")
 

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from symtdc._atomic import write_atomic
-from symtdc.cli.args import floats
+from symtdc.cli.args import add_json_report, floats
 from symtdc.controllers import F_VARIANTS
 from symtdc.models import MODEL_NAMES
 
@@ -105,17 +105,6 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
     )
 
 
-def _json_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        default=None,
-        metavar="PATH",
-        help="JSON report to PATH, or to stdout when no PATH is given",
-    )
-
-
 def _solver_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default="CLARABEL", help="SDP solver known to cvxpy")
 
@@ -166,7 +155,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     chk.add_argument(
         "--form", choices=("joint", "full"), default="joint", help="n small LMIs or one big one"
     )
-    _json_arg(chk)
+    add_json_report(chk)
 
     lip = ls.add_parser(
         "lipschitz",
@@ -185,7 +174,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     lip.add_argument(
         "--friction", choices=("sign", "tanh"), default="sign", help="friction inside F"
     )
-    _json_arg(lip)
+    add_json_report(lip)
 
     des = ls.add_parser(
         "design",

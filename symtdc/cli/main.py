@@ -17,7 +17,12 @@ from pathlib import Path
 from symtdc import __version__
 from symtdc._atomic import write_atomic
 from symtdc._outputs import check_distinct, check_output_path, plot_formats
-from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
+from symtdc.cli.args import (
+    add_experiment_arguments,
+    add_json_report,
+    experiment_from_args,
+    folder,
+)
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
@@ -177,14 +182,7 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             help="override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
             "payload_m, payload_c, payload_I, g); repeatable",
         )
-        chk.add_argument(
-            "--json",
-            nargs="?",
-            const="-",
-            default=None,
-            metavar="PATH",
-            help="JSON report to PATH, or to stdout when no PATH is given",
-        )
+        add_json_report(chk)
         chk.add_argument(
             "--strict",
             action="store_true",

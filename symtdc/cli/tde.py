@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc.cli.args import floats
+from symtdc.cli.args import add_json_report, floats
 
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
 EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
@@ -85,14 +85,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     chk.add_argument(
         "--no-optimise", action="store_true", help="skip the search for the best diagonal Mbar"
     )
-    chk.add_argument(
-        "--json",
-        nargs="?",
-        const="-",
-        default=None,
-        metavar="PATH",
-        help="JSON report to PATH, or to stdout when no PATH is given",
-    )
+    add_json_report(chk)
     return tde
 
 
