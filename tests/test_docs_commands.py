@@ -184,7 +184,7 @@ BLOCKS = collect()
 def test_every_page_with_commands_is_collected():
     """The collector sees the blocks (a broken parser would pass every test vacuously)."""
     pages = {b.page.name for b in BLOCKS}
-    assert {"README.md", "codegen.md", "lmi.md", "sweeps.md"} <= pages
+    assert {"README.md", "codegen.md", "lmi.md", "sweeps.md", "robots.md"} <= pages
     assert sum(len(b.commands) for b in BLOCKS) >= 30
 
 
