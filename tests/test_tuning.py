@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import shutil
@@ -234,7 +235,42 @@ def test_velocity_free_tuning_is_certified_and_twice_as_good(tmp_path) -> None: 
     assert not result["start"]["feasible"]  # the paper's observer fails Lemma 1
     lmi = _cli("lmi", "check", "--observer-gains", "vf/observer.json", cwd=tmp_path)
     assert lmi.returncode == 0, lmi.stdout + lmi.stderr
+    assert "ok   condition 5: sampled-data (h = 0.001 s" in lmi.stdout  # condition 5 checked
+    # the observer that runs is certified: simulate --require-lmi takes the tuned gains
+    sets = [a for s in json.loads((tmp_path / "vf" / "gains.json").read_text())["sets"]
+            for a in ("--set", s)]  # fmt: skip
+    sim = _cli("simulate", "--controller", "velocity-free", "--measurement", "difference",
+               "--encoder-counts", "4096", "--noise-std", "3e-4", "--seed", "1", "--time", "2",
+               *sets, "--require-lmi", "--require-tde", "--quiet", cwd=tmp_path)  # fmt: skip
+    assert sim.returncode == 0, sim.stderr
     mbar = ",".join(repr(x) for x in result["gains"]["Mbar"])
     tde = _cli("tde", "check", "--controller", "velocity-free", "--set", f"Mbar={mbar}",
                "--time", "2", "--no-optimise", cwd=tmp_path)  # fmt: skip
     assert tde.returncode == 0, tde.stdout
+
+
+def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> None:
+    """The tuner's Lemma 1 constraint is simulate --require-lmi's: issue 16's example passes
+    the four printed conditions but its sampled linear part I + hA has spectral radius 1.49
+    (computed here in numpy), so both refuse it; a certified set passes both."""
+    from symtdc.cli.main import _require_lmi
+    from symtdc.cli.tune import lemma1_check
+    from symtdc.overrides import apply_overrides
+
+    exp = Experiment(controller="velocity-free", time=2.0, measurement="difference",
+                     encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
+    res = exp.resolve()
+    check = lemma1_check(res)
+    assert "conditions 1-5" in check.rule and "h = 0.001 s" in check.rule
+    bad = {"T": [10.0], "L1": [2500.0], "L2": [1000.0], "k1": [0.3]}
+    good = {"T": [90.8], "L1": [210.0], "L2": [62.7], "k1": [1.17]}
+    t, l1, l2, h = 10.0, 2500.0, 1000.0, exp.h
+    phi = np.eye(2) + h * np.array([[t - l1, 1.0], [-(t**2) - l2, -t]])
+    assert max(abs(np.linalg.eigvals(phi))) == pytest.approx(1.49, abs=0.01)
+    for changes, holds in ((bad, False), (good, True)):
+        gains = apply_overrides(changes, gains=res.gains, broadcast=True).gains
+        v, text = check(gains)
+        refused = _require_lmi(dataclasses.replace(res, gains=gains))
+        assert (v == 0) is holds and (refused is None) is holds, text
+        if not holds:
+            assert "sampled-data" in text and "sampled-data" in refused

@@ -256,18 +256,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _require_lmi(resolved: object) -> str | None:
     """The failing conditions of Lemma 1 and of the sampled-data condition at the run's h
-    and observer substeps, or None when they all hold."""
-    from symtdc.lmi import Sampling, check_lemma1, lipschitz_bound
-    from symtdc.lmi.box import reference_box
+    and observer substeps, or None when they all hold (the rule of ``symtdc tune``'s
+    Lemma 1 constraint too: symtdc.lmi.run_check)."""
+    from symtdc.lmi.run_check import run_lemma1
 
-    obs = resolved.observer  # type: ignore[attr-defined]
-    n = resolved.params.n  # type: ignore[attr-defined]
-    st = resolved.settings  # type: ignore[attr-defined]
-    # C̄ over the box this run's reference visits (docs/lmi.md §13), as lmi check takes it
-    q_max, dq_max = reference_box(resolved.reference, time=st.time, h=st.h)  # type: ignore[attr-defined]
-    cbar = lipschitz_bound(obs.F, n, model=obs.model, q_max=q_max, dq_max=dq_max).used
-    sampling = Sampling(st.h, obs.substeps)
-    report = check_lemma1(resolved.gains, cbar, sampling=sampling)  # type: ignore[attr-defined]
+    report = run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
     return None if report.holds else report.summary()
 
 

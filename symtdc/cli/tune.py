@@ -66,17 +66,23 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def lemma1_check(resolved: Any) -> Any:
-    """The tuner's Lemma 1 check for the run's observer, or None without an observer."""
+    """The tuner's Lemma 1 check for the run's observer, or None without an observer.
+
+    The check ``simulate --require-lmi`` performs (:func:`symtdc.lmi.run_check.run_lemma1`):
+    the four conditions of Lemma 1 and the sampled-data condition 5 at the run's h and
+    observer substeps, C̄ over the run's reference box. Violation: per failing condition,
+    1e-6 + |margin| / (1 + |margin|) (1 without a margin); 1 when the solver cannot decide.
+    """
     if resolved.observer is None:
         return None
-    from symtdc.lmi import SolverError, check_lemma1, lipschitz_bound
+    from symtdc.lmi import SolverError
+    from symtdc.lmi.run_check import run_lemma1
 
-    obs, n = resolved.observer, resolved.params.n
-    cbar = lipschitz_bound(obs.F, n, model=obs.model).used
+    report_of = run_lemma1(resolved)
 
     def check(gains: Any) -> tuple[float, str]:
         try:
-            rep = check_lemma1(gains, cbar)
+            rep = report_of(gains)
         except (SolverError, ValueError) as exc:
             return 1.0, f"Lemma 1 not decided ({exc})"
         if rep.holds:
@@ -88,6 +94,7 @@ def lemma1_check(resolved: Any) -> Any:
         )
         return float(v), rep.summary()
 
+    check.rule = report_of.rule  # type: ignore[attr-defined]
     return check
 
 

@@ -47,7 +47,9 @@ from symtdc.tuning.objective import TERMS, Objective
 from symtdc.tuning.output import write_convergence, write_gains, write_observer
 from symtdc.tuning.space import FreeGain, SearchSpace
 
-#: Lemma 1 as the tuner needs it: gains -> (violation >= 0, 0 when it holds; one line)
+#: Lemma 1 as the tuner needs it: gains -> (violation >= 0, 0 when it holds; one line);
+#: an attribute ``rule`` (one line), when present, is kept in tune.json and must match on
+#: resume
 Lemma1Check = Callable[[Gains], tuple[float, str]]
 #: constraint components, in the order of the history columns
 CONSTRAINTS: tuple[str, ...] = ("lemma1", "lemma2", "diverged", "tau_excess")
@@ -299,7 +301,9 @@ def tune(
     say = progress or (lambda _m: None)
     outdir = Path(out)
     spec_file, history = outdir / "tune.json", outdir / "history.csv"
-    spec_d = spec.as_dict()
+    # the Lemma 1 rule is part of what a resume must match: a history screened under
+    # another rule (e.g. without the sampled-data condition) is not replayed
+    spec_d = spec.as_dict() | {"lemma1": getattr(lemma1, "rule", None)}
     if outdir.exists() and not outdir.is_dir():
         raise ParameterError(f"--out: {outdir} exists and is not a directory")
     if history.exists() and not resume:
