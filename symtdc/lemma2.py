@@ -163,9 +163,14 @@ class Lemma2Report:
 
 def inertia(model: RobotModel, params: ArmParams, Q: np.ndarray) -> np.ndarray:
     """M(q) at each row of ``Q`` (k × n), as a (k, n, n) array, in one mapped call."""
+    return inertia_at(model, params.pack(), Q)
+
+
+def inertia_at(model: RobotModel, theta: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """M(q, θ) at each row of ``Q`` (k × n) for a packed parameter vector θ, (k, n, n)."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     k, n = Q.shape
-    out = np.asarray(model.M.map(k)(Q.T, params.pack()))  # n × (n k)
+    out = np.asarray(model.M.map(k)(Q.T, theta))  # n × (n k)
     return out.reshape(n, k, n).transpose(1, 0, 2)
 
 
@@ -336,6 +341,12 @@ def worst_norm(Minv: np.ndarray, Mbar: Sequence[float]) -> float:
     return float(_norms(Minv, np.asarray(Mbar, dtype=float)).max())
 
 
+def norm_range(Minv: np.ndarray, Mbar: Sequence[float]) -> tuple[float, float]:
+    """(min, max) of ‖I − M_k⁻¹ diag(M̄)‖₂ over stacked inverses (no refinement)."""
+    norms = _norms(Minv, np.asarray(Mbar, dtype=float))
+    return float(norms.min()), float(norms.max())
+
+
 def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | None:
     """The interval (0, s_max) of factors s for which s·M̄ passes on the samples.
 
@@ -401,7 +412,9 @@ __all__ = [
     "box_samples",
     "check_lemma2",
     "inertia",
+    "inertia_at",
     "inverse_inertia",
+    "norm_range",
     "scale_range",
     "tde_norms",
     "trajectory_samples",

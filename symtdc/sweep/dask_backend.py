@@ -9,6 +9,7 @@ the compiler.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
@@ -24,21 +25,34 @@ def run_on_dask(
     finished: Callable[[list[Row]], None],
 ) -> None:
     """Submit every batch to the cluster at ``scheduler`` and hand back rows as they come."""
-    try:
-        from distributed import Client, as_completed
-    except ImportError:
-        raise ParameterError(
-            "--scheduler: needs Dask distributed; pip install 'symtdc[dask]'"
-        ) from None
-    try:
-        client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise ParameterError(
-            f"--scheduler: cannot reach a Dask scheduler at {scheduler} ({exc})"
-        ) from None
+    client = connect(scheduler)  # a one-line error without distributed or a scheduler
+    from distributed import as_completed
+
     try:
         futures = [client.submit(run_batch, base, b, cache=cache, pure=False) for b in batches]
         for fut in as_completed(futures):
             finished(fut.result())
     finally:
         client.close()
+
+
+def connect(scheduler: str) -> Any:
+    """A Dask client of the cluster at ``scheduler``, or a one-line input error.
+
+    Raises
+    ------
+    ParameterError
+        Dask distributed is not installed, or no scheduler answers at ``scheduler``.
+    """
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ParameterError(
+            "--scheduler: needs Dask distributed; pip install 'symtdc[dask]'"
+        ) from None
+    try:
+        return Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise ParameterError(
+            f"--scheduler: cannot reach a Dask scheduler at {scheduler} ({exc})"
+        ) from None

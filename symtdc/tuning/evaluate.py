@@ -77,7 +77,9 @@ class Evaluator:
         self._pool: Any = None
         self._client: Any = None
         if backend == "dask":
-            self._client = _connect(scheduler)  # type: ignore[arg-type]
+            from symtdc.sweep.dask_backend import connect
+
+            self._client = connect(scheduler)  # type: ignore[arg-type]
             self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
 
     def run(self, cases: Sequence[Case]) -> list[Score]:
@@ -108,19 +110,3 @@ class Evaluator:
         if self._client is not None:
             self._client.close()
             self._client = None
-
-
-def _connect(scheduler: str) -> Any:
-    """A Dask client of the cluster at ``scheduler``, or a one-line input error."""
-    try:
-        from distributed import Client
-    except ImportError:
-        raise ParameterError(
-            "--scheduler: needs Dask distributed; pip install 'symtdc[dask]'"
-        ) from None
-    try:
-        return Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise ParameterError(
-            f"--scheduler: cannot reach a Dask scheduler at {scheduler} ({exc})"
-        ) from None

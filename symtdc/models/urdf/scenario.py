@@ -9,11 +9,12 @@ The rule (docs/robots.md, docs/choices.md):
   (q(0) = q_d(0), dq(0) = 0) with no jump in the desired acceleration either.
 * **M̄.** Half of D*, the diagonal that minimises the worst Lemma 2 norm
   max_k ‖I − M(q_k)⁻¹ D‖₂ over 51 samples q_k of one period (a convex program: the norm
-  is convex in D; cvxpy with Clarabel), rounded to 3 significant digits. The scalar
-  D = m I with m < 2 λ_min(M) satisfies the bound, so the program is feasible, and by
-  convexity ‖I − M⁻¹ D*/2‖ ≤ 1/2 + ‖I − M⁻¹ D*‖/2 < 1 as well. The half is margin for
-  the observer: with D* itself (norm 0.99 on the Panda) the velocity-free loop, whose
-  acceleration estimate lags one more sample, diverges on the Panda within 1.3 s.
+  is convex in D; :func:`symtdc.lemma2.best_diagonal`, cvxpy with Clarabel), rounded
+  to 3 significant digits. The scalar D = m I with m < 2 λ_min(M) satisfies the bound,
+  so the program is feasible, and by convexity ‖I − M⁻¹ D*/2‖ ≤ 1/2 + ‖I − M⁻¹ D*‖/2 < 1
+  as well. The half is margin for the observer: with D* itself (norm 0.99 on the Panda)
+  the velocity-free loop, whose acceleration estimate lags one more sample, diverges on
+  the Panda within 1.3 s.
   ``Robot.Mbar`` in :data:`symtdc.models.urdf.robots.ROBOTS` holds the result and a
   test recomputes it.
 * **K_P, K_D.** Critically damped error dynamics (5) at ω = 10 rad/s: K_P = ω²,
@@ -30,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from symtdc.errors import ParameterError
+from symtdc.lemma2 import best_diagonal, inertia_at, norm_range, trajectory_samples
 from symtdc.models.base import RobotModel
 from symtdc.reference import Reference
 
@@ -124,34 +127,28 @@ def reference_samples(model: RobotModel, samples: int) -> np.ndarray:
 
 
 def inertia_samples(model: RobotModel, Q: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """M(q_k) stacked, shape (samples, n, n)."""
-    n, N = Q.shape
-    out = np.asarray(model.M.map(N)(Q, theta))
-    return out.reshape(n, N, n).transpose(1, 0, 2)
+    """M(q_k) stacked, shape (samples, n, n), for Q of shape (n, samples)."""
+    return inertia_at(model, theta, Q.T)
 
 
 def lemma2_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
-    """(min, max) of ‖I − M⁻¹ M̄‖₂ over the stacked M."""
-    n = Ms.shape[1]
-    D = np.diag(Mbar)
-    norms = [np.linalg.norm(np.eye(n) - np.linalg.solve(M, D), 2) for M in Ms]
-    return float(min(norms)), float(max(norms))
+    """(min, max) of ‖I − M⁻¹ M̄‖₂ over the stacked M (:func:`symtdc.lemma2.norm_range`)."""
+    return norm_range(np.linalg.inv(Ms), Mbar)
 
 
 def design_mbar(model: RobotModel, theta: np.ndarray | None = None) -> np.ndarray:
-    """The diagonal M̄ of the rule (convex program; needs cvxpy and Clarabel)."""
-    import cvxpy as cp
-
+    """The diagonal M̄ of the rule (:func:`symtdc.lemma2.best_diagonal`; needs cvxpy and
+    Clarabel)."""
     th = model.theta_default if theta is None else theta
     Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), th)
-    d = cp.Variable(model.n, nonneg=True)
-    r = cp.Variable()
-    cons = [cp.sigma_max(np.eye(model.n) - np.linalg.inv(M) @ cp.diag(d)) <= r for M in Ms]
+    Minv = np.linalg.inv(Ms)
     with warnings.catch_warnings():  # "may be inaccurate": the bound is rechecked below
         warnings.simplefilter("ignore", UserWarning)
-        cp.Problem(cp.Minimize(r), cons).solve(solver="CLARABEL")
-    best = None if d.value is None else np.maximum(np.asarray(d.value, dtype=float), 0.0)
-    if best is None or not lemma2_range(Ms, best)[1] < 1.0:
+        try:
+            best: np.ndarray | None = best_diagonal(Minv, start=DESIGN_SAMPLES)
+        except ParameterError:
+            best = None
+    if best is None or not norm_range(Minv, best)[1] < 1.0:
         # the solver's answer is not trusted: fall back to the scalar lambda_min(M) I,
         # which meets the bound on every sample (module docstring)
         best = np.full(model.n, min(np.linalg.eigvalsh(M)[0] for M in Ms))
@@ -184,9 +181,8 @@ def lemma2_on(
     samples: int = CHECK_SAMPLES,
 ) -> tuple[float, float]:
     """(min, max) of ‖I − M(q_d(t))⁻¹ M̄‖₂ over ``samples`` times of [0, time]."""
-    t = np.linspace(0.0, float(time), samples)
-    Q = np.asarray(reference.fn.map(samples)(t)[0])
-    return lemma2_range(inertia_samples(model, Q, theta), np.asarray(Mbar, dtype=float))
+    _, Qt = trajectory_samples(reference, float(time), float(time) / (samples - 1))
+    return lemma2_range(inertia_at(model, theta, Qt), np.asarray(Mbar, dtype=float))
 
 
 def lemma2_line(bounds: tuple[float, float]) -> str:
