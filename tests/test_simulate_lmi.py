@@ -33,3 +33,18 @@ def test_observer_gain_options_need_the_observer(tmp_path, capsys):
     assert "needs the observer" in capsys.readouterr().err
     assert main(["simulate", "--controller", "tdc", "--require-lmi", "--quiet"]) == 2
     assert "no observer" in capsys.readouterr().err
+
+
+def test_require_lmi_solver_failure_is_one_line_and_exit_1(monkeypatch, capsys):
+    """A solve that fails decides nothing: one line, exit 1, no run (as lmi check)."""
+    import symtdc.lmi.run_check as run_check
+    from symtdc.lmi.errors import SolverError
+
+    def fail(*_a, **_k):  # type: ignore[no-untyped-def]
+        raise SolverError("sampled-data: max margin: solver CLARABEL failed", "CLARABEL")
+
+    monkeypatch.setattr(run_check, "check_lemma1", fail)
+    args = ["simulate", "--controller", "velocity-free", "--time", "0.2", "--quiet"]
+    assert main([*args, "--require-lmi"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("symtdc: solver failure:") and "Traceback" not in err

@@ -31,7 +31,8 @@ from symtdc.simulation import METRIC_DOCS, SimulationResult
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 2)
 EPILOG = (
-    "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written) or "
+    "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
+    "--require-lmi undecided (a solver failure) or "
     "an output could not be written (a full disk), 2 bad input, 3 check found violations "
     "(--strict, --require-lmi, --require-tde, tde check), 130 interrupted (Ctrl-C)."
 )
@@ -284,7 +285,13 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.require_lmi:
         if resolved.velocity != "observer":
             raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
-        failing = _require_lmi(resolved)
+        from symtdc.lmi.errors import SolverError
+
+        try:
+            failing = _require_lmi(resolved)
+        except SolverError as exc:  # undecided: neither certified nor refused, as lmi check
+            print(f"symtdc: solver failure: {exc}", file=sys.stderr)
+            return EXIT_FAILED
         if failing:
             print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
             return EXIT_VIOLATION  # every input checked before CasADi work
