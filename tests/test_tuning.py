@@ -274,3 +274,18 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
         assert (v == 0) is holds and (refused is None) is holds, text
         if not holds:
             assert "sampled-data" in text and "sampled-data" in refused
+
+
+def test_a_folder_in_use_is_refused_naming_its_holder(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """One writer per output folder (the sweep's lock): a second tune is refused at once."""
+    import os
+
+    from symtdc.sweep.lock import folder_lock
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    with folder_lock(out), pytest.raises(ParameterError, match=rf"in use by .*pid {os.getpid()}"):
+        tune(_spec(), out, backend="serial")
+    assert not (out / "history.csv").exists()
+    # released: the same folder tunes
+    assert tune(_spec(generations=1), out, backend="serial").feasible

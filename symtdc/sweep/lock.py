@@ -38,7 +38,8 @@ def holder(folder: Path) -> str:
 
 @contextlib.contextmanager
 def folder_lock(folder: Path, label: str = "sweep") -> Iterator[None]:
-    """Hold the exclusive lock of ``folder`` for the block.
+    """Hold the exclusive lock of ``folder`` for the block (``label``: the command, as
+    ``sweep`` or ``tune``, named in the error).
 
     Raises
     ------
@@ -50,7 +51,7 @@ def folder_lock(folder: Path, label: str = "sweep") -> Iterator[None]:
         lock.acquire(timeout=0)
     except Timeout:
         raise ParameterError(
-            f"{label}: {folder} is in use by another sweep ({holder(folder)}); wait for it "
+            f"{label}: {folder} is in use by another {label} ({holder(folder)}); wait for it "
             "to finish or choose another --out"
         ) from None
     except OSError as exc:

@@ -41,6 +41,7 @@ from symtdc.experiment import Experiment
 from symtdc.lemma2 import MARGIN_TOL, Region, inverse_inertia, worst_norm
 from symtdc.models import build_model
 from symtdc.sweep.apply import apply_case
+from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.spec import Case
 from symtdc.tuning.evaluate import Evaluator, Score
 from symtdc.tuning.objective import TERMS, Objective
@@ -295,7 +296,8 @@ def tune(
     ``gains.json`` (the tuned gains), ``observer.json`` (the observer's, when there is one),
     ``convergence.png``. Raises
     :class:`~symtdc.errors.ParameterError` for bad input (before any run), and when
-    ``out`` holds another tuning run (or any run without ``resume``).
+    ``out`` holds another tuning run (or any run without ``resume``), or another process
+    holds its lock (:func:`symtdc.sweep.lock.folder_lock`).
     """
     t0 = time.perf_counter()
     say = progress or (lambda _m: None)
@@ -306,6 +308,22 @@ def tune(
     spec_d = spec.as_dict() | {"lemma1": getattr(lemma1, "rule", None)}
     if outdir.exists() and not outdir.is_dir():
         raise ParameterError(f"--out: {outdir} exists and is not a directory")
+    _check_folder(spec_file, history, spec_d, resume)  # before any work
+    settle = spec.objective.settle if spec.objective.needs_traces else None
+    evaluator = Evaluator(spec.base, backend, workers, scheduler, settle)
+    try:
+        search = _Search(spec, evaluator, lemma1, history, say)  # validates the base
+        outdir.mkdir(parents=True, exist_ok=True)
+        with folder_lock(outdir, "tune"):  # one writer; again, now that it is ours
+            _check_folder(spec_file, history, spec_d, resume)
+            res = _search_and_write(search, spec_d, spec_file, resume, t0, say)
+    finally:
+        evaluator.close()
+    return res
+
+
+def _check_folder(spec_file: Path, history: Path, spec_d: Mapping[str, Any], resume: bool) -> None:
+    """Refuse a folder with a history unless resuming, and a resume of another spec."""
     if history.exists() and not resume:
         raise ParameterError(
             f"tune: {history} exists; pass --resume to continue it, or another --out"
@@ -314,21 +332,26 @@ def tune(
         old = json.loads(spec_file.read_text()).get("spec")
         if old != spec_d:
             raise ParameterError(f"tune --resume: {spec_file} describes another tuning run")
-    settle = spec.objective.settle if spec.objective.needs_traces else None
-    evaluator = Evaluator(spec.base, backend, workers, scheduler, settle)
-    try:
-        search = _Search(spec, evaluator, lemma1, history, say)  # validates the base
-        outdir.mkdir(parents=True, exist_ok=True)
-        _write_json(spec_file, {"spec": spec_d})
-        if resume:
-            for rec in read_history(history, search.space.names):
-                search.cache[rec.x] = rec
-        x0 = search.space.start(spec.start)
-        result = _run_de(search, x0, say)
-        best = search.cache[tuple(float(v) for v in result.x)]
-        start = _start_record(search)
-    finally:
-        evaluator.close()
+
+
+def _search_and_write(
+    search: _Search,
+    spec_d: Mapping[str, Any],
+    spec_file: Path,
+    resume: bool,
+    t0: float,
+    say: Callable[[str], None],
+) -> TuneResult:
+    """Run the search in its locked folder and write its files."""
+    spec, history, outdir = search.spec, search.history, spec_file.parent
+    _write_json(spec_file, {"spec": spec_d})
+    if resume:
+        for rec in read_history(history, search.space.names):
+            search.cache[rec.x] = rec
+    x0 = search.space.start(spec.start)
+    result = _run_de(search, x0, say)
+    best = search.cache[tuple(float(v) for v in result.x)]
+    start = _start_record(search)
     gains = search.space.gains(best.x)
     files = [spec_file, history]
     files.append(write_gains(outdir / "gains.json", spec.base.controller, gains, best, spec))
