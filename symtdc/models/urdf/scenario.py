@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtdc.errors import ParameterError
-from symtdc.lemma2 import best_diagonal, inertia_at, norm_range, trajectory_samples
 from symtdc.models.base import RobotModel
 from symtdc.reference import Reference
 
@@ -128,17 +127,23 @@ def reference_samples(model: RobotModel, samples: int) -> np.ndarray:
 
 def inertia_samples(model: RobotModel, Q: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """M(q_k) stacked, shape (samples, n, n), for Q of shape (n, samples)."""
+    from symtdc.lemma2 import inertia_at  # lemma2 loads scipy: not at import (start-up)
+
     return inertia_at(model, theta, Q.T)
 
 
 def lemma2_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
     """(min, max) of ‖I − M⁻¹ M̄‖₂ over the stacked M (:func:`symtdc.lemma2.norm_range`)."""
+    from symtdc.lemma2 import norm_range
+
     return norm_range(np.linalg.inv(Ms), Mbar)
 
 
 def design_mbar(model: RobotModel, theta: np.ndarray | None = None) -> np.ndarray:
     """The diagonal M̄ of the rule (:func:`symtdc.lemma2.best_diagonal`; needs cvxpy and
     Clarabel)."""
+    from symtdc.lemma2 import best_diagonal, norm_range
+
     th = model.theta_default if theta is None else theta
     Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), th)
     Minv = np.linalg.inv(Ms)
@@ -181,8 +186,10 @@ def lemma2_on(
     samples: int = CHECK_SAMPLES,
 ) -> tuple[float, float]:
     """(min, max) of ‖I − M(q_d(t))⁻¹ M̄‖₂ over ``samples`` times of [0, time]."""
+    from symtdc.lemma2 import trajectory_samples
+
     _, Qt = trajectory_samples(reference, float(time), float(time) / (samples - 1))
-    return lemma2_range(inertia_at(model, theta, Qt), np.asarray(Mbar, dtype=float))
+    return lemma2_range(inertia_samples(model, Qt.T, theta), np.asarray(Mbar, dtype=float))
 
 
 def lemma2_line(bounds: tuple[float, float]) -> str:
