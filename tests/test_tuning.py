@@ -169,12 +169,22 @@ def test_cli_tunes_and_rechecks(tmp_path) -> None:  # type: ignore[no-untyped-de
     for name in ("gains.json", "history.csv", "convergence.png", "tune.json", "final_check.json"):
         assert (out / name).stat().st_size > 0
     gains = json.loads((out / "gains.json").read_text())
-    assert gains["controller"] == "tdc" and gains["feasible"]
+    assert gains["format"] == "symtdc-gains/1" and gains["controller"] == "tdc"
+    assert gains["provenance"]["feasible"] and gains["provenance"]["written_by"] == "symtdc tune"
     assert json.loads((out / "final_check.json").read_text())["tde_check"]["holds"]
-    # the written --set options reproduce the tuned gains in simulate
-    sets = [a for s in gains["sets"] for a in ("--set", s)]
-    sim = _cli("simulate", "--time", "0.3", *sets, "--require-tde", "--quiet", cwd=tmp_path)
+    # the toolkit reads the file: simulate --gains runs the tuned gains (and --save-gains
+    # writes them back unchanged); the written --set options give the same gains
+    tuned = json.loads((out / "tune.json").read_text())["result"]["gains"]
+    sim = _cli("simulate", "--time", "0.3", "--gains", "t/gains.json", "--require-tde",
+               "--save-gains", "back.json", "--quiet", cwd=tmp_path)  # fmt: skip
     assert sim.returncode == 0, sim.stderr
+    back = json.loads((tmp_path / "back.json").read_text())["gains"]
+    assert {k: e["value"] for k, e in back.items()} == tuned
+    sets = [a for s in gains["provenance"]["sets"] for a in ("--set", s)]
+    sim = _cli("simulate", "--time", "0.3", *sets, "--save-gains", "sets.json", "--quiet",
+               cwd=tmp_path)  # fmt: skip
+    assert sim.returncode == 0, sim.stderr
+    assert json.loads((tmp_path / "sets.json").read_text())["gains"] == back
 
 
 @pytest.mark.parametrize(
@@ -237,12 +247,13 @@ def test_velocity_free_tuning_is_certified_and_twice_as_good(tmp_path) -> None: 
     assert lmi.returncode == 0, lmi.stdout + lmi.stderr
     assert "ok   condition 5: sampled-data (h = 0.001 s" in lmi.stdout  # condition 5 checked
     # the observer that runs is certified: simulate --require-lmi takes the tuned gains
-    sets = [a for s in json.loads((tmp_path / "vf" / "gains.json").read_text())["sets"]
-            for a in ("--set", s)]  # fmt: skip
     sim = _cli("simulate", "--controller", "velocity-free", "--measurement", "difference",
                "--encoder-counts", "4096", "--noise-std", "3e-4", "--seed", "1", "--time", "2",
-               *sets, "--require-lmi", "--require-tde", "--quiet", cwd=tmp_path)  # fmt: skip
+               "--gains", "vf/gains.json", "--require-lmi", "--require-tde", "--quiet",
+               cwd=tmp_path)  # fmt: skip
     assert sim.returncode == 0, sim.stderr
+    lmi = _cli("lmi", "check", "--gains", "vf/gains.json", cwd=tmp_path)
+    assert lmi.returncode == 0 and "ok   condition 5" in lmi.stdout, lmi.stdout + lmi.stderr
     mbar = ",".join(repr(x) for x in result["gains"]["Mbar"])
     tde = _cli("tde", "check", "--controller", "velocity-free", "--set", f"Mbar={mbar}",
                "--time", "2", "--no-optimise", cwd=tmp_path)  # fmt: skip
@@ -289,3 +300,24 @@ def test_a_folder_in_use_is_refused_naming_its_holder(tmp_path) -> None:  # type
     assert not (out / "history.csv").exists()
     # released: the same folder tunes
     assert tune(_spec(generations=1), out, backend="serial").feasible
+
+
+@pytest.mark.toolchain
+def test_codegen_takes_the_tuned_gains_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """symtdc codegen --gains OUT/gains.json takes the tuned gains file as written: the
+    manifest names it by its hash (h11's tests check that a file's gains are the export's)."""
+    import hashlib
+
+    from codegen_support import require_host_gcc
+
+    require_host_gcc()
+    r = _cli("tune", "--controller", "tdc", "--time", "0.3", "--free", "Mbar=0.01:0.6",
+             "--generations", "1", "--popsize", "2", "--backend", "serial", "--out", "t",
+             "--quiet", cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    g = tmp_path / "t" / "gains.json"
+    cg = _cli("codegen", "--controller", "tdc", "--gains", "t/gains.json", "--out", "cg",
+              cwd=tmp_path)  # fmt: skip
+    assert cg.returncode == 0, cg.stdout + cg.stderr
+    manifest = json.loads((tmp_path / "cg" / "tdc.json").read_text())
+    assert manifest["gains"]["sha256"] == hashlib.sha256(g.read_bytes()).hexdigest()

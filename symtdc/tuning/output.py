@@ -1,9 +1,9 @@
 """What ``symtdc tune`` writes besides its history: the gains file and the convergence plot.
 
-The gains file is written by :func:`write_gains` alone, so it can follow the toolkit's
-gains-file format once that lands (``symtdc.gains_io``); until then it is a JSON object
-with the controller, every gain by name, the free gains and the ``--set`` options that
-reproduce the run.
+The gains file is the toolkit's (``"format": "symtdc-gains/1"``, :mod:`symtdc.gains_io`),
+so ``symtdc simulate --gains``, ``sweep --gains``, ``lmi check --gains`` and ``codegen
+--gains`` read it; its free-form provenance records the tuning (feasibility, objective,
+the ``--set`` options that give the same gains, and the experiment).
 """
 
 from __future__ import annotations
@@ -21,8 +21,7 @@ import matplotlib.pyplot as plt
 
 from symtdc._atomic import write_atomic
 from symtdc.controllers import Gains
-
-FORMAT = "symtdc-tuned-gains/0"
+from symtdc.gains_io import write_gains as write_gains_file
 
 
 def gains_sets(gains: Gains) -> list[str]:
@@ -35,17 +34,15 @@ def gains_sets(gains: Gains) -> list[str]:
 
 
 def write_gains(path: Path, controller: str, gains: Gains, best: Any, spec: Any) -> Path:
-    """The tuned gains as JSON (see the module docstring)."""
-    data = {
-        "format": FORMAT,
-        "controller": controller,
-        "gains": {k: list(v) if isinstance(v, tuple) else v for k, v in gains.values().items()},
+    """The tuned gains as a gains file (see the module docstring)."""
+    provenance = {
+        "written_by": "symtdc tune",
         "feasible": best.feasible,
         "objective": best.objective if math.isfinite(best.objective) else None,
         "sets": gains_sets(gains),
         "experiment": spec.as_dict()["experiment"],
     }
-    return write_atomic(path, json.dumps(data, indent=2) + "\n")
+    return write_gains_file(path, controller, gains, provenance)
 
 
 def write_observer(path: Path, gains: Gains) -> Path | None:
