@@ -181,3 +181,17 @@ def test_paper_removes_the_files_of_studies_it_does_not_run(short_paper):
 
 def test_codegen_report_refuses_a_controller_given_twice(capsys):
     _one_line(capsys, ["codegen", "report", "--controllers", "tdc,tdc"], 2, "tdc given twice")
+
+
+def test_a_closed_pipe_on_stdout_is_no_traceback(tmp_path):
+    """``symtdc ... | true``: the reader is gone before the metrics are printed; like other
+    Unix tools the command ends quietly (exit 1), with no traceback and no error line."""
+    import subprocess
+    import sys
+
+    cmd = f"'{sys.executable}' -m symtdc.cli simulate --time 0.05 --quiet | true"
+    out = subprocess.run(
+        ["bash", "-c", cmd], cwd=tmp_path, capture_output=True, text=True, check=False
+    )
+    assert out.returncode == 0  # the pipeline's, i.e. true's
+    assert out.stderr == ""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -249,6 +250,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C outside a sweep (which reports what it saved)
         print("symtdc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of stdout went away (symtdc ... | head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error at exit
+        return EXIT_FAILED
     except OSError as exc:  # a write that failed after the run (a full disk): one line
         where = f"cannot write {exc.filename}: " if exc.filename else ""
         print(f"symtdc: error: {where}{exc.strerror or exc}", file=sys.stderr)
