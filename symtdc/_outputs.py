@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from symtdc.errors import ParameterError
 
@@ -94,3 +96,17 @@ def check_distinct(paths: dict[str, Path | str | None]) -> None:
                 f"{seen[key]} and {label} both name {str(path)!r}; give each output its own file"
             )
         seen[key] = label
+
+
+def plain(v: Any) -> Any:
+    """A JSON-like copy of ``v``: mappings with text keys, tuples to lists, numpy arrays
+    and scalars to Python lists and numbers."""
+    if isinstance(v, Mapping):
+        return {str(k): plain(x) for k, x in v.items()}
+    if isinstance(v, (tuple, list)):
+        return [plain(x) for x in v]
+    if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:  # numpy arrays
+        return plain(v.tolist())
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):
+        return v.item()
+    return v

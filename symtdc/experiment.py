@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 from symtdc import _validate as v
 from symtdc import limits
+from symtdc._outputs import plain
 from symtdc.controllers import (
     ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
@@ -284,13 +285,6 @@ class Experiment:
     def as_dict(self) -> dict[str, Any]:
         """Every field as plain JSON data, the settings' fields beside the experiment's
         (``integrator`` is the method's name), in the keywords :class:`Experiment` takes."""
-
-        def plain(x: Any) -> Any:
-            if isinstance(x, Mapping):
-                return {str(k): plain(y) for k, y in x.items()}
-            if isinstance(x, (tuple, list)):
-                return [plain(y) for y in x]
-            return x
 
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         del out["settings"]

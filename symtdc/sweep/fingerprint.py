@@ -19,35 +19,23 @@ from typing import Any
 import casadi as ca
 
 from symtdc import __version__
+from symtdc._outputs import plain
 from symtdc.experiment import Experiment, Resolved
 
 #: Experiment fields left out: captured by value in ``gains`` and ``params`` instead
 _BY_VALUE = ("sets", "observer_gains")
 
 
-def _plain(v: Any) -> Any:
-    """JSON-like value: tuples to lists, numpy scalars to floats."""
-    if isinstance(v, Mapping):
-        return {str(k): _plain(x) for k, x in v.items()}
-    if isinstance(v, (tuple, list)):
-        return [_plain(x) for x in v]
-    if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:  # numpy arrays
-        return _plain(v.tolist())
-    if hasattr(v, "item") and not isinstance(v, (str, bytes)):
-        return v.item()
-    return v
-
-
 def fingerprint(base: Experiment, resolved: Resolved) -> dict[str, Any]:
     """The fingerprint of ``base`` without the step hash (module docstring)."""
-    exp = {k: _plain(v) for k, v in base.as_dict().items() if k not in _BY_VALUE}
+    exp = {k: plain(v) for k, v in base.as_dict().items() if k not in _BY_VALUE}
     exp.update(velocity=resolved.velocity, adaptive=resolved.adaptive, friction=resolved.friction)
-    params = {f.name: _plain(getattr(resolved.params, f.name)) for f in fields(resolved.params)}
+    params = {f.name: plain(getattr(resolved.params, f.name)) for f in fields(resolved.params)}
     return {
         "symtdc": __version__,
         "casadi": ca.__version__,
         "experiment": exp,
-        "gains": _plain(resolved.gains.values()),
+        "gains": plain(resolved.gains.values()),
         "params": params,
     }
 
