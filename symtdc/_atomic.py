@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
@@ -43,6 +42,8 @@ def atomic_open(path: str | Path, mode: str = "w", **kw: object) -> Iterator[IO]
 
 @contextlib.contextmanager
 def _replacing(path: Path, mode: str, **kw: object) -> Iterator[IO]:  # type: ignore[type-arg]
+    import tempfile  # imported when a file is written, not by every command at start-up
+
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would

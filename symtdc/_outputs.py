@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -71,6 +70,8 @@ def check_output_dir(label: str, path: Path | str) -> Path:
             f"{label}: cannot create folder {str(path)!r} ({exc.strerror})"
         ) from None
     try:  # a real probe: permissions alone do not tell (e.g. root, read-only mounts)
+        import tempfile
+
         with tempfile.NamedTemporaryFile(dir=path, prefix=".probe-"):
             pass
     except OSError as exc:

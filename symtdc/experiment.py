@@ -469,7 +469,45 @@ class Experiment:
         earlier :meth:`resolve` of this experiment, to skip doing it again.
         """
         self.check_kept()
-        ctrl, model, res = self.build(resolved)
-        return simulate(
-            ctrl, model, res.params, res.settings, res.reference, progress=progress, cache=cache
-        )
+        res = resolved or self.resolve()
+        material = self.plan_material(res)
+        if material is None:
+            ctrl, model, res = self.build(res)
+            return simulate(
+                ctrl, model, res.params, res.settings, res.reference, progress=progress, cache=cache
+            )
+        from symtdc.simulation import plan
+        from symtdc.simulation.run import prepare_native, run_native
+
+        say = progress or (lambda _msg: None)
+        key = plan.plan_key(material)
+        run = plan.load_plan(cache, key, res.settings)
+        if run is None:
+            ctrl, model, res = self.build(res)
+            say(f"building the compiled loop for {res.settings.samples} samples")
+            run = prepare_native(ctrl, model, res.params, res.settings, res.reference, cache)
+            plan.save_plan(cache, key, run)
+        else:
+            say(f"compiled loop and initial state from the run plan {key[:12]} (no build)")
+        say("running")
+        return run_native(run, res.reference, say=say)
+
+    def plan_material(self, resolved: Resolved) -> dict[str, Any] | None:
+        """What a compiled run of this experiment depends on, by value: the key of its
+        run plan (:mod:`symtdc.simulation.plan`). None when its runs are not planned:
+        not compiled, or on a URDF model (built from a file while resolving)."""
+        if not self.settings.compiled or resolved.model is not None:
+            return None
+        res = resolved
+        return {
+            "fields": self.as_dict(),
+            "gains": plain(res.gains.values()),
+            "params": plain(dataclasses.asdict(res.params)),
+            "settings": plain(dataclasses.asdict(res.settings)),
+            "reference": res.reference.text,
+            "friction": res.friction,
+            "velocity": res.velocity,
+            "observer": None if res.observer is None else plain(dataclasses.asdict(res.observer)),
+            "adaptive": res.adaptive,
+            "model": res.model_spec,
+        }

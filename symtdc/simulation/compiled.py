@@ -22,12 +22,8 @@ import functools
 import hashlib
 import json
 import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -126,6 +122,8 @@ def default_cache_dir() -> Path:
 
 @functools.cache
 def _compiler_version(compiler: str) -> str:
+    import subprocess
+
     try:
         exe = find_tool(compiler)
     except ToolchainNotFoundError as exc:
@@ -182,6 +180,11 @@ def _load(entry: Path, name: str, key: str, loader: Loader = _external) -> Any:
 def _build(
     fn: ca.Function, entry: Path, key: str, options: CompilerOptions, extra_c: str = ""
 ) -> None:
+    import shutil  # the build's modules, imported only when a library is built
+    import subprocess
+    import tempfile
+    import uuid
+
     name = fn.name()
     try:
         entry.parent.mkdir(parents=True, exist_ok=True)

@@ -316,32 +316,51 @@ class ClosedLoop:
         encoder_counts: int | None = None,
         reference_values: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Per-sample inputs u_k (:func:`input_layout`), shape (5 n + 2, N), seeded.
+        """Per-sample inputs u_k of this loop (:func:`sample_inputs`)."""
+        return sample_inputs(
+            self.settings, self.controller.n, reference or self.reference, samples,
+            seed=seed, noise_std=noise_std, encoder_counts=encoder_counts,
+            reference_values=reference_values,
+        )  # fmt: skip
 
-        ``samples`` selects a range of k; the noise of sample k does not depend on it.
-        ``reference``, ``seed``, ``noise_std`` and ``encoder_counts`` override the loop's
-        (a sweep's case); ``reference_values`` gives the reference samples precomputed.
-        """
-        N, n = self.settings.samples, self.controller.n
-        ref = reference or self.reference
-        seed = self.settings.seed if seed is None else seed
-        std = self.settings.noise_std if noise_std is None else noise_std
-        ks = range(N)[samples] if samples is not None else range(N)
-        k = np.arange(ks.start, ks.stop, ks.step)
-        t = k * self.settings.h
-        noise = np.zeros((n, k.size))
-        if std > 0 and k.size:
-            # one generator per block of NOISE_BLOCK samples, seeded by (seed, block): the
-            # noise of sample k does not depend on how the horizon is cut into chunks
-            for b in range(k.min() // NOISE_BLOCK, k.max() // NOISE_BLOCK + 1):
-                rng = np.random.default_rng([seed, b])
-                block = rng.normal(0.0, std, (n, NOISE_BLOCK))
-                sel = (k // NOISE_BLOCK) == b
-                noise[:, sel] = block[:, k[sel] % NOISE_BLOCK]
-        counts = self.settings.encoder_counts if encoder_counts is None else encoder_counts
-        quantum = np.full((1, k.size), 2 * math.pi / counts if counts else 0.0)
-        rv = reference_samples(ref, t) if reference_values is None else reference_values
-        return np.vstack([t, noise, rv, quantum])
+
+def sample_inputs(
+    settings: SimSettings,
+    n: int,
+    reference: Reference,
+    samples: slice | None = None,
+    *,
+    seed: int | None = None,
+    noise_std: float | None = None,
+    encoder_counts: int | None = None,
+    reference_values: np.ndarray | None = None,
+) -> np.ndarray:
+    """Per-sample inputs u_k (:func:`input_layout`) of a run of ``settings`` on ``n``
+    joints, shape (5 n + 2, N), seeded; numpy only, no closed loop needed.
+
+    ``samples`` selects a range of k; the noise of sample k does not depend on it.
+    ``seed``, ``noise_std`` and ``encoder_counts`` override the settings' (a sweep's
+    case); ``reference_values`` gives the reference samples precomputed.
+    """
+    N = settings.samples
+    seed = settings.seed if seed is None else seed
+    std = settings.noise_std if noise_std is None else noise_std
+    ks = range(N)[samples] if samples is not None else range(N)
+    k = np.arange(ks.start, ks.stop, ks.step)
+    t = k * settings.h
+    noise = np.zeros((n, k.size))
+    if std > 0 and k.size:
+        # one generator per block of NOISE_BLOCK samples, seeded by (seed, block): the
+        # noise of sample k does not depend on how the horizon is cut into chunks
+        for b in range(k.min() // NOISE_BLOCK, k.max() // NOISE_BLOCK + 1):
+            rng = np.random.default_rng([seed, b])
+            block = rng.normal(0.0, std, (n, NOISE_BLOCK))
+            sel = (k // NOISE_BLOCK) == b
+            noise[:, sel] = block[:, k[sel] % NOISE_BLOCK]
+    counts = settings.encoder_counts if encoder_counts is None else encoder_counts
+    quantum = np.full((1, k.size), 2 * math.pi / counts if counts else 0.0)
+    rv = reference_samples(reference, t) if reference_values is None else reference_values
+    return np.vstack([t, noise, rv, quantum])
 
 
 def reference_samples(reference: Reference, t: np.ndarray) -> np.ndarray:

@@ -231,18 +231,24 @@ class NativeLoop:
         return k
 
 
+def load_native_loop(lib: Path, ns: int, nu: int, ny: int, nacc: int) -> NativeLoop:
+    """The run driver of the library ``lib``, for a step of those sizes (state, input,
+    trace, metric accumulators)."""
+    dll = ctypes.CDLL(str(lib))
+    fn = dll.symtdc_run
+    fn.restype = _LL
+    fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL, _LL]
+    return NativeLoop(dll, ns, nu, ny, nacc)
+
+
 def compile_loop(
     observed: ca.Function, cache: str | Path | None = None, options: CompilerOptions | None = None
 ) -> tuple[NativeLoop, CompiledFunction]:
     """The observed step (:mod:`symtdc.simulation.observed`) in the C run driver."""
 
     def load(_name: str, lib: Path) -> NativeLoop:
-        dll = ctypes.CDLL(str(lib))
-        fn = dll.symtdc_run
-        fn.restype = _LL
-        fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL, _LL]
-        return NativeLoop(
-            dll, observed.numel_in(0), observed.numel_in(1), observed.numel_out(1),
+        return load_native_loop(
+            lib, observed.numel_in(0), observed.numel_in(1), observed.numel_out(1),
             observed.numel_in(4),
         )  # fmt: skip
 
@@ -250,4 +256,12 @@ def compile_loop(
     return compiled.function, compiled
 
 
-__all__ = ["DRIVER", "RUN_DRIVER", "NativeHorizon", "NativeLoop", "compile_horizon", "compile_loop"]
+__all__ = [
+    "DRIVER",
+    "RUN_DRIVER",
+    "NativeHorizon",
+    "NativeLoop",
+    "compile_horizon",
+    "compile_loop",
+    "load_native_loop",
+]

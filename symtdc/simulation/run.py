@@ -20,11 +20,12 @@ import numpy as np
 
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, DivergenceError
+from symtdc.layout import Layout
 from symtdc.limits import check_kept
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop
+from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, sample_inputs
 from symtdc.simulation.metrics import MetricAccumulator, finalise, initial, metric_layout
 from symtdc.simulation.result import SimulationResult
 
@@ -92,9 +93,9 @@ def simulate(
     mode = "compiled" if settings.compiled else ("JIT" if settings.jit else "VM")
     say(f"building a {K}-sample chunk ({mode}) for {N} samples")
     if settings.compiled:
-        native = native_loop(loop, cache)
+        run = native_run(loop, prep, cache)
         say("running")
-        return _simulate_native(loop, native, s0, pvec, theta, prep.meta, say)
+        return run_native(run, reference, pvec, say)
     fn = loop.chunk_function(K, cache)
     say("running")
     log = _Log(loop, settings.log_every)
@@ -126,7 +127,7 @@ def simulate(
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics, count = log.acc.metrics(), log.acc.count
-    return _finish(loop, prep.meta, log.Y, metrics, count, k_bad, failure)
+    return _finish(RunShape.of(loop), prep.meta, log.Y, metrics, count, k_bad, failure)
 
 
 @dataclass(frozen=True)
@@ -180,8 +181,9 @@ def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Pr
     return prep
 
 
-def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
-    """The loop's observed step compiled in its C driver, loaded once per step and cache
+def compiled_loop(loop: ClosedLoop, cache: str | None = None) -> tuple[NativeLoop, Any]:
+    """The loop's observed step compiled in its C driver and its cache entry
+    (:class:`~symtdc.simulation.compiled.CompiledFunction`), loaded once per step and cache
     folder in a process (the cache key is computed on the first call only)."""
     key = (id(loop.step), None if cache is None else str(cache))
     hit = _NATIVE.get(key)
@@ -191,44 +193,120 @@ def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
 
         if len(_NATIVE) >= 16:
             del _NATIVE[next(iter(_NATIVE))]
-        hit = _NATIVE[key] = (loop.step, compile_loop(observed_step(loop), cache)[0])
-    return hit[1]
+        hit = _NATIVE[key] = (loop.step, *compile_loop(observed_step(loop), cache))
+    return hit[1], hit[2]
+
+
+def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
+    """The loop's observed step compiled in its C driver (:func:`compiled_loop`)."""
+    return compiled_loop(loop, cache)[0]
 
 
 #: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
 NATIVE_CHUNK = 16384
 
-#: (id of the step, cache folder) -> (step, its native loop); the step is held
-_NATIVE: dict[tuple[int, str | None], tuple[Any, NativeLoop]] = {}
+#: (id of the step, cache folder) -> (step, its native loop, its cache entry); the step
+#: is held
+_NATIVE: dict[tuple[int, str | None], tuple[Any, NativeLoop, Any]] = {}
 
 
-def _simulate_native(
-    loop: ClosedLoop,
-    native: NativeLoop,
-    s0: np.ndarray,
-    pvec: np.ndarray,
-    theta: np.ndarray,
-    meta: dict[str, Any],
-    say: Callable[[str], None],
+@dataclass(frozen=True)
+class RunShape:
+    """What turns a run's raw output into its result: the layouts and the names.
+
+    Built from a :class:`ClosedLoop` (:meth:`of`) or read back from a run plan
+    (:mod:`symtdc.simulation.plan`); it holds no CasADi object.
+    """
+
+    n: int
+    controller: str
+    model: str
+    trace: Layout
+    state: Layout
+    z: Layout
+    settings: SimSettings
+
+    @classmethod
+    def of(cls, loop: ClosedLoop) -> RunShape:
+        """The shape of ``loop``'s runs."""
+        ctrl = loop.controller
+        return cls(
+            ctrl.n, ctrl.name, loop.model.name, loop.trace, loop.state, ctrl.z_layout,
+            loop.settings,
+        )  # fmt: skip
+
+    def plant_state(self, s: np.ndarray) -> np.ndarray:
+        """x = (q, dq) of a state s."""
+        return np.concatenate([s[self.state.slice("q")], s[self.state.slice("dq")]])
+
+
+@dataclass(frozen=True)
+class NativeRun:
+    """A compiled run before its first sample: the C loop, the initial state, the packed
+    gains and parameters, the result's shape and settings record, and the library's
+    cache key (what :mod:`symtdc.simulation.plan` saves)."""
+
+    native: NativeLoop
+    s0: np.ndarray
+    p: np.ndarray
+    theta: np.ndarray
+    shape: RunShape
+    meta: dict[str, Any]
+    library_key: str
+
+
+def native_run(loop: ClosedLoop, prep: _Prepared, cache: str | None = None) -> NativeRun:
+    """The compiled run of ``loop`` from ``prep`` (compiling the loop on a cold cache)."""
+    native, compiled = compiled_loop(loop, cache)
+    return NativeRun(
+        native, prep.s0, prep.p, prep.theta, RunShape.of(loop), prep.meta, compiled.key
+    )
+
+
+def prepare_native(
+    controller: Controller,
+    model: RobotModel,
+    params: ArmParams,
+    settings: SimSettings,
+    reference: Reference,
+    cache: str | None = None,
+) -> NativeRun:
+    """:func:`simulate`'s compiled run up to its first sample, with its checks."""
+    if params.n != controller.n:
+        raise DimensionError(
+            f"params: controller has {controller.n} joints, params have {params.n}"
+        )
+    check_kept(settings.samples, settings.log_every, controller.n, settings.h)
+    loop = build_closed_loop(controller, model, reference, settings)
+    return native_run(loop, _prepared(loop, params, None), cache)
+
+
+def run_native(
+    run: NativeRun,
+    reference: Reference,
+    pvec: np.ndarray | None = None,
+    say: Callable[[str], None] | None = None,
 ) -> SimulationResult:
     """The compiled run: per chunk one call of the C loop, which accumulates the metrics,
-    tests divergence and keeps every m-th trace column itself."""
-    settings = loop.settings
+    tests divergence and keeps every m-th trace column itself. ``pvec`` replaces the
+    run's gain vector."""
+    say = say or (lambda _msg: None)
+    native, shape = run.native, run.shape
+    settings, n = shape.settings, shape.n
     N, every = settings.samples, settings.log_every
     # chunks hold only the inputs (the C loop keeps the trace), so they may be long
     K = min(max(settings.chunk, NATIVE_CHUNK), N)
-    n = loop.controller.n
-    s = np.array(s0, dtype=float)
+    s = np.array(run.s0, dtype=float)
     acc = initial(n)
-    p = np.ascontiguousarray(pvec, dtype=float)
-    th = np.ascontiguousarray(theta, dtype=float)
+    p = np.ascontiguousarray(run.p if pvec is None else pvec, dtype=float)
+    th = np.ascontiguousarray(run.theta, dtype=float)
     limit = np.array([settings.divergence_limit])
     Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
     k, col, k_bad = 0, 0, None
     last_say = time.perf_counter()
     while k < N:
         m = min(K, N - k)
-        U = _native_inputs(loop, k, m)
+        U = _native_inputs(settings, n, reference, k, m)
         first = (-k) % every
         done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
         col += max(0, -(-(done - first) // every))
@@ -239,11 +317,11 @@ def _simulate_native(
         if time.perf_counter() - last_say > 1.0:  # at most one line a second
             say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
             last_say = time.perf_counter()
-    if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
+    if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics = finalise(acc, n)
     count = round(float(acc[metric_layout(n).slice("count")][0]))
-    return _finish(loop, meta, Y[:, :col], metrics, count, k_bad, None)
+    return _finish(shape, run.meta, Y[:, :col], metrics, count, k_bad, None)
 
 
 #: noise-free inputs of runs up to this many samples are kept for the next run
@@ -252,19 +330,21 @@ _MEMO_SAMPLES = 200_000
 _INPUTS: dict[tuple[int, float, int, int, int], tuple[Reference, np.ndarray]] = {}
 
 
-def _native_inputs(loop: ClosedLoop, k: int, m: int) -> np.ndarray:
+def _native_inputs(
+    settings: SimSettings, n: int, reference: Reference, k: int, m: int
+) -> np.ndarray:
     """Inputs of samples k .. k+m-1, Fortran-ordered. Without noise they depend only on
     the reference, h and the encoder, so a run of the same structure again samples the
     reference once, not once per run."""
-    st = loop.settings
+    st = settings
     if st.noise_std > 0 or st.samples > _MEMO_SAMPLES:
-        return np.asfortranarray(loop.inputs(slice(k, k + m)))
-    key = (id(loop.reference), st.h, k, m, st.encoder_counts)
+        return np.asfortranarray(sample_inputs(st, n, reference, slice(k, k + m)))
+    key = (id(reference), st.h, k, m, st.encoder_counts)
     hit = _INPUTS.pop(key, None)
     if hit is None:
-        U = np.asfortranarray(loop.inputs(slice(k, k + m)))
+        U = np.asfortranarray(sample_inputs(st, n, reference, slice(k, k + m)))
         U.flags.writeable = False
-        hit = (loop.reference, U)
+        hit = (reference, U)
         if len(_INPUTS) >= 8:
             del _INPUTS[next(iter(_INPUTS))]
     _INPUTS[key] = hit
@@ -334,7 +414,7 @@ def _one_by_one(
 
 
 def _finish(
-    loop: ClosedLoop,
+    shape: RunShape,
     meta: dict[str, Any],
     Y: np.ndarray,
     metrics: dict[str, list[float]],
@@ -342,21 +422,21 @@ def _finish(
     k_bad: int | None,
     failure: str | None,
 ) -> SimulationResult:
-    ctrl, settings = loop.controller, loop.settings
-    tr = loop.trace.unpack(Y)
+    settings = shape.settings
+    tr = shape.trace.unpack(Y)
     every = settings.log_every
     t = np.arange(Y.shape[1]) * settings.h * every
     lim = settings.divergence_limit
     signals = {k: tr[k] for k in ("q", "dq", "tau", "qd", "q_meas")}
     signals["e"] = signals["qd"] - signals["q"]
-    z_tr = ctrl.z_layout.unpack(tr["z"].T) if ctrl.z_layout.size else {}
+    z_tr = shape.z.unpack(tr["z"].T) if shape.z.size else {}
     meta = copy.deepcopy(meta)
     t_bad = None if k_bad is None else float(k_bad * settings.h)
     result = SimulationResult(
         t=t,
         signals=signals,
         z=z_tr,
-        z_entries=ctrl.z_layout.entry_names(),
+        z_entries=shape.z.entry_names(),
         metrics=metrics,
         settings=meta,
         diverged_at=t_bad,
@@ -365,7 +445,7 @@ def _finish(
         limit = f"state non-finite or beyond divergence_limit={lim:g} (|q| rad, |dq| rad/s)"
         why = failure if failure else limit
         raise DivergenceError(
-            f"{ctrl.name} on model '{loop.model.name}' diverged at t = {t_bad:.6g} s: {why}; "
+            f"{shape.controller} on model '{shape.model}' diverged at t = {t_bad:.6g} s: {why}; "
             f"the partial trajectory ({count} samples) is kept in the error's .result",
             t_bad,  # type: ignore[arg-type]
             result,

@@ -1,26 +1,37 @@
 """URDF models: Pinocchio parses the file, our recursive algorithms (RNEA, CRBA, ABA in
-CasADi SX) give the symbolic dynamics (docs/robots.md)."""
+CasADi SX) give the symbolic dynamics (docs/robots.md).
+
+The names below are loaded on first use (PEP 562), so that importing the robot table
+(:mod:`symtdc.models.urdf.robots`) does not import the algorithms.
+"""
 
 from __future__ import annotations
 
-from symtdc.models.urdf.load import (
-    INSTALL_HINT,
-    MissingExtraError,
-    import_pinocchio,
-    load_pinocchio,
-    load_urdf,
-)
-from symtdc.models.urdf.model import build_tree_model
-from symtdc.models.urdf.params import URDF_THETA_FIELDS, UrdfParams, urdf_layout
+import importlib
+from typing import Any
 
-__all__ = [
-    "INSTALL_HINT",
-    "URDF_THETA_FIELDS",
-    "MissingExtraError",
-    "UrdfParams",
-    "build_tree_model",
-    "import_pinocchio",
-    "load_pinocchio",
-    "load_urdf",
-    "urdf_layout",
-]
+#: exported name -> the module of this package that defines it
+_EXPORTS = {
+    "INSTALL_HINT": "load",
+    "MissingExtraError": "load",
+    "import_pinocchio": "load",
+    "load_pinocchio": "load",
+    "load_urdf": "load",
+    "build_tree_model": "model",
+    "URDF_THETA_FIELDS": "params",
+    "UrdfParams": "params",
+    "urdf_layout": "params",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

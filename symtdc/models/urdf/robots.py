@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from symtdc.errors import UnknownNameError
 from symtdc.models.base import Friction, RobotModel
-from symtdc.models.urdf.load import INSTALL_HINT, MissingExtraError, load_urdf
-from symtdc.models.urdf.scenario import Scenario, scenario
+
+if TYPE_CHECKING:
+    from symtdc.models.urdf.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,8 @@ def robot_data_dir() -> Path:
     """The ``robots`` folder of the installed example-robot-data wheel."""
     from importlib import metadata
 
+    from symtdc.models.urdf.load import INSTALL_HINT, MissingExtraError
+
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
@@ -123,6 +127,8 @@ def robot(name: str) -> Robot:
 
 def robot_urdf(name: str) -> Path:
     """Path of robot ``name``'s URDF in the installed wheel."""
+    from symtdc.models.urdf.load import INSTALL_HINT, MissingExtraError
+
     path = robot_data_dir() / robot(name).urdf
     if not path.is_file():
         raise MissingExtraError(
@@ -135,6 +141,8 @@ def load_robot(
     name: str, *, friction: Friction = "sign", friction_velocity: float = 1e-3
 ) -> RobotModel:
     """The symbolic model of robot ``name`` (its locked joints frozen, payload frame set)."""
+    from symtdc.models.urdf.load import load_urdf
+
     r = robot(name)
     return load_urdf(
         robot_urdf(name),
@@ -149,4 +157,6 @@ def load_robot(
 
 def robot_scenario(name: str, model: RobotModel | None = None) -> Scenario:
     """The default scenario of robot ``name`` (reference, q0, gains, Lemma 2 check)."""
+    from symtdc.models.urdf.scenario import scenario
+
     return scenario(model if model is not None else load_robot(name), robot(name).Mbar)

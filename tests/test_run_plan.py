@@ -1,0 +1,178 @@
+"""Run plans (symtdc.simulation.plan): a compiled run of a known experiment in a new
+process builds nothing in CasADi, and gives the result the full path gives, bit for bit."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from symtdc.experiment import Experiment
+from symtdc.simulation import plan
+from symtdc.toolchain import have_tool
+
+pytestmark = pytest.mark.skipif(not have_tool("gcc"), reason="needs gcc (compiled runs)")
+
+#: a script run in a fresh process: the experiment's compiled run, with every way of
+#: building in CasADi made to fail when argv[3] is "forbid"; prints the result's arrays
+#: and what the run printed as progress
+SCRIPT = """
+import json, sys
+import numpy as np
+from symtdc.experiment import Experiment
+import symtdc.simulation.loop as loop, symtdc.simulation.run as run
+
+def refuse(*a, **k):
+    raise AssertionError("built the closed loop")
+
+if sys.argv[3] == "forbid":
+    loop.build_closed_loop = run.build_closed_loop = refuse
+    Experiment.build = refuse
+lines = []
+exp = Experiment(**json.loads(sys.argv[1]))
+r = exp.run(cache=sys.argv[2], progress=lines.append)
+np.savez(sys.argv[4], t=r.t, **{f"s_{k}": v for k, v in r.signals.items()},
+         **{f"z_{k}": v for k, v in r.z.items()}, **{f"m_{k}": np.array(v) for k, v in r.metrics.items()})
+print(json.dumps({"lines": lines, "settings": r.settings, "z_entries": r.z_entries}))
+"""
+
+
+def _run(tmp_path: Path, fields: dict, cache: Path, mode: str, tag: str) -> tuple[dict, dict]:
+    out = tmp_path / f"{tag}.npz"
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, json.dumps(fields), str(cache), mode, str(out)],
+        capture_output=True, text=True, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with np.load(out) as z:
+        arrays = {k: z[k] for k in z.files}
+    return json.loads(proc.stdout.splitlines()[-1]), arrays
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"time": 0.5},
+        # the observer, sensor noise (inputs sampled again, seeded) and a kept fraction
+        {"controller": "velocity-free", "time": 0.5, "noise_std": 1e-4, "seed": 3, "log_every": 7},
+    ],
+    ids=["tdc", "velocity-free-noise"],
+)
+def test_a_new_process_runs_the_plan_without_building_and_gets_the_same_result(tmp_path, fields):
+    cache = tmp_path / "cache"
+    fields = {**fields, "compiled": True}
+    cold, a = _run(tmp_path, fields, cache, "build", "cold")
+    assert any("building the compiled loop" in s for s in cold["lines"])
+    assert len(list((cache / "plans").glob("*/*.json"))) == 1
+    warm, b = _run(tmp_path, fields, cache, "forbid", "warm")  # any build raises
+    assert any("from the run plan" in s for s in warm["lines"]), warm["lines"]
+    assert a.keys() == b.keys() and len(a) > 10
+    for k in a:  # the same C loop on the same inputs: equal to the last bit
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
+    assert warm["settings"] == cold["settings"] and warm["z_entries"] == cold["z_entries"]
+
+
+def _plans(cache: Path) -> list[Path]:
+    return sorted((cache / "plans").glob("*/*.json"))
+
+
+def test_another_experiment_gets_another_plan_and_the_same_one_reuses_its_own(tmp_path):
+    cache = tmp_path / "c"
+    a = Experiment(time=0.2, compiled=True)
+    r1 = a.run(cache=str(cache))
+    assert len(_plans(cache)) == 1
+    b = Experiment(time=0.2, compiled=True, sets={"KP": (30.0, 30.0)})
+    r2 = b.run(cache=str(cache))  # same library (gains are inputs), another plan
+    assert len(_plans(cache)) == 2
+    assert r1.metrics != r2.metrics
+    assert len([p for p in cache.glob("*/*") if p.parent.name != "plans"]) == 1  # one library
+    again = a.run(cache=str(cache))
+    assert len(_plans(cache)) == 2
+    assert np.array_equal(again.signals["q"], r1.signals["q"])
+
+
+def test_a_corrupt_plan_or_a_lost_library_means_building_again(tmp_path):
+    cache = tmp_path / "c"
+    exp = Experiment(time=0.2, compiled=True)
+    first = exp.run(cache=str(cache))
+    (path,) = _plans(cache)
+    for garbage in ("{not json", json.dumps({"format": plan.FORMAT}), "[]"):
+        path.write_text(garbage)
+        lines: list[str] = []
+        r = exp.run(cache=str(cache), progress=lines.append)
+        assert any("building the compiled loop" in s for s in lines), garbage
+        assert np.array_equal(r.signals["tau"], first.signals["tau"])
+        assert json.loads(path.read_text())["format"] == plan.FORMAT  # saved again, whole
+    doc = json.loads(path.read_text())
+    lib_key = doc["library_key"]
+    entry = cache / lib_key[:2] / lib_key
+    manifest = json.loads((entry / "manifest.json").read_text())
+    (entry / manifest["library"]).write_bytes(b"not a library")
+    assert plan.load_plan(cache, doc["key"], exp.resolve().settings) is None  # hash checked
+
+
+def test_the_key_covers_the_code_the_compiler_and_every_value(tmp_path, monkeypatch):
+    exp = Experiment(time=0.2, compiled=True)
+    res = exp.resolve()
+    base = plan.plan_key(exp.plan_material(res))
+    assert plan.plan_key(exp.plan_material(res)) == base  # deterministic
+    other = Experiment(time=0.2, compiled=True, sets={"m": (0.5, 0.5000001)})
+    assert plan.plan_key(other.plan_material(other.resolve())) != base  # parameters by value
+    # an edited source file (its size or modification time) gives another key
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "sub" / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(plan, "_PACKAGE", pkg)
+    plan.code_identity.cache_clear()
+    ident = plan.code_identity()
+    os.utime(pkg / "sub" / "a.py", ns=(1, 1))
+    plan.code_identity.cache_clear()
+    assert plan.code_identity() != ident
+    ident = plan.code_identity()
+    (pkg / "sub" / "b.c").write_text("int x;\n")
+    plan.code_identity.cache_clear()
+    assert plan.code_identity() != ident
+    plan.code_identity.cache_clear()
+    monkeypatch.undo()
+    plan.code_identity.cache_clear()
+    # another compiler on PATH gives another key
+    fake = tmp_path / "bin"
+    fake.mkdir()
+    (fake / "gcc").write_text("#!/bin/sh\nexit 0\n")
+    (fake / "gcc").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{fake}{os.pathsep}{os.environ['PATH']}")
+    assert plan.plan_key(exp.plan_material(res)) != base
+
+
+def test_runs_that_are_not_planned(tmp_path):
+    assert Experiment(time=0.2).plan_material(Experiment(time=0.2).resolve()) is None  # VM
+    urdf = Path(__file__).parent / "data" / "paper_2link.urdf"
+    exp = Experiment(time=0.2, compiled=True, model=f"urdf:{urdf}")
+    assert exp.plan_material(exp.resolve()) is None  # built from a file while resolving
+
+
+def test_cli_twice_from_another_folder_with_a_relative_cache_writes_the_same_files(tmp_path):
+    # what a user types: the same command twice, relative paths, default options
+    work = tmp_path / "work"
+    work.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "SYMTDC_CACHE_DIR"}
+    outs = []
+    for tag in ("a", "b"):
+        cmd = [
+            sys.executable, "-m", "symtdc.cli", "simulate", "--compiled", "--time", "0.3",
+            "--cache-dir", "cache", "--csv", f"out/{tag}.csv", "--json", f"out/{tag}.json",
+        ]  # fmt: skip
+        proc = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
+        assert proc.returncode == 0, proc.stderr
+        outs.append(proc)
+    assert "building the compiled loop" in outs[0].stderr
+    assert "from the run plan" in outs[1].stderr
+    assert outs[0].stdout.replace("a.", "b.") == outs[1].stdout  # the same metrics table
+    for ext in ("csv", "json"):
+        assert (work / "out" / f"a.{ext}").read_bytes() == (work / "out" / f"b.{ext}").read_bytes()
+    assert list((work / "cache" / "plans").glob("*/*.json"))
