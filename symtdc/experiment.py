@@ -466,7 +466,9 @@ class Experiment:
         """Resolve, build and simulate; raises DivergenceError with the partial result.
 
         ``cache`` is the directory of compiled code (``compiled=True``); ``resolved`` an
-        earlier :meth:`resolve` of this experiment, to skip doing it again.
+        earlier :meth:`resolve` of this experiment, to skip doing it again. A compiled
+        run saves its run plan in the cache, and a run of the same experiment in another
+        process starts from it without building (:mod:`symtdc.simulation.plan`).
         """
         self.check_kept()
         res = resolved or self.resolve()
