@@ -8,6 +8,7 @@ core of ``symtdc`` never imports up into ``lmi`` or ``codegen``.
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 import tomllib
@@ -119,3 +120,18 @@ def test_wheel_installs_symtdc_alone(tmp_path: Path) -> None:
     assert "symtdc/lmi/check.py" in names
     assert "symtdc/codegen/c/portable_math.c" in names
     assert "symtdc/cli/main.py" in names
+
+
+def test_the_top_level_exports_load_on_first_use() -> None:
+    # symtdc/__init__ is lazy (PEP 562): every name of __all__ resolves, from the module
+    # the table names, and importing the package alone loads neither numpy nor CasADi
+    import symtdc
+
+    assert set(symtdc.__all__) == {*symtdc._EXPORTS, "__version__"}
+    for name, module in symtdc._EXPORTS.items():
+        assert getattr(symtdc, name) is getattr(importlib.import_module(module), name)
+    code = "import sys, symtdc; print(sorted(m for m in ('numpy', 'casadi') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        symtdc.nope  # noqa: B018

@@ -36,8 +36,10 @@ if sys.argv[3] == "forbid":
 lines = []
 exp = Experiment(**json.loads(sys.argv[1]))
 r = exp.run(cache=sys.argv[2], progress=lines.append)
-np.savez(sys.argv[4], t=r.t, **{f"s_{k}": v for k, v in r.signals.items()},
-         **{f"z_{k}": v for k, v in r.z.items()}, **{f"m_{k}": np.array(v) for k, v in r.metrics.items()})
+arrays = {f"s_{k}": v for k, v in r.signals.items()}
+arrays.update({f"z_{k}": v for k, v in r.z.items()})
+arrays.update({f"m_{k}": np.array(v) for k, v in r.metrics.items()})
+np.savez(sys.argv[4], t=r.t, **arrays)
 print(json.dumps({"lines": lines, "settings": r.settings, "z_entries": r.z_entries}))
 """
 
