@@ -92,7 +92,11 @@ class Layout:
 
     def entry_names(self) -> list[str]:
         """Flat names of every entry, in vector order."""
-        return [n for f in self.fields for n in f.entry_names()]
+        return list(self._entry_names)
+
+    @functools.cached_property
+    def _entry_names(self) -> tuple[str, ...]:
+        return tuple(n for f in self.fields for n in f.entry_names())
 
     def unpack(self, vec: np.ndarray) -> dict[str, np.ndarray]:
         """Split a flat vector (or a ``(size, N)`` trajectory) into named blocks.

@@ -169,3 +169,29 @@ def test_compiled_run_keeps_the_metrics_divergence_and_decimation_in_c(
         for key, v in vm.metrics.items():
             np.testing.assert_allclose(c.metrics[key], v, rtol=1e-12, atol=1e-15)
     assert (vm.diverged_at is not None) == (kw.get("model") == "lagrange")
+
+
+def test_each_result_owns_its_settings_record(gcc, tmp_path):
+    # the settings record is memoised per structure and copied into every result: what a
+    # caller does to one result's record must not reach the next result
+    ctrl, model, res = Experiment(time=0.05, compiled=True).build()
+
+    def run():
+        return simulate(ctrl, model, res.params, res.settings, res.reference, cache=str(tmp_path))
+
+    first = run()
+    pristine = json.dumps(first.settings, sort_keys=True)
+
+    def scribble(v):
+        if isinstance(v, dict):
+            for k in list(v):
+                v[k] = scribble(v[k])
+            v["scribbled"] = True
+            return v
+        if isinstance(v, list):
+            v.append("scribbled")
+            return [scribble(x) for x in v]
+        return "scribbled"
+
+    scribble(first.settings)
+    assert json.dumps(run().settings, sort_keys=True) == pristine

@@ -127,7 +127,7 @@ def simulate(
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics, count = log.acc.metrics(), log.acc.count
-    return _finish(RunShape.of(loop), prep.meta, log.Y, metrics, count, k_bad, failure)
+    return _finish(prep.shape, prep.meta, log.Y, metrics, count, k_bad, failure)
 
 
 @dataclass(frozen=True)
@@ -138,6 +138,7 @@ class _Prepared:
     theta: np.ndarray
     p: np.ndarray
     meta: dict[str, Any]
+    shape: RunShape
 
 
 #: (controller, model, params, settings, reference) -> (the objects, their _Prepared)
@@ -171,7 +172,7 @@ def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Pr
         "reference": loop.reference.text,
         "simulation": loop.settings.as_dict(),
     }
-    prep = _Prepared(loop.initial_state(params, z0), params.pack(), ctrl.p, meta)
+    prep = _Prepared(loop.initial_state(params, z0), params.pack(), ctrl.p, meta, RunShape.of(loop))
     for arr in (prep.s0, prep.theta, prep.p):
         arr.flags.writeable = False
     if z0 is None:
@@ -258,9 +259,7 @@ class NativeRun:
 def native_run(loop: ClosedLoop, prep: _Prepared, cache: str | None = None) -> NativeRun:
     """The compiled run of ``loop`` from ``prep`` (compiling the loop on a cold cache)."""
     native, compiled = compiled_loop(loop, cache)
-    return NativeRun(
-        native, prep.s0, prep.p, prep.theta, RunShape.of(loop), prep.meta, compiled.key
-    )
+    return NativeRun(native, prep.s0, prep.p, prep.theta, prep.shape, prep.meta, compiled.key)
 
 
 def prepare_native(
@@ -430,7 +429,7 @@ def _finish(
     signals = {k: tr[k] for k in ("q", "dq", "tau", "qd", "q_meas")}
     signals["e"] = signals["qd"] - signals["q"]
     z_tr = shape.z.unpack(tr["z"].T) if shape.z.size else {}
-    meta = copy.deepcopy(meta)
+    meta = _copy_plain(meta)  # the caller's own: the memoised record stays as it is
     t_bad = None if k_bad is None else float(k_bad * settings.h)
     result = SimulationResult(
         t=t,
@@ -451,3 +450,17 @@ def _finish(
             result,
         )
     return result
+
+
+def _copy_plain(v: Any) -> Any:
+    """A copy of JSON-like data (dicts, lists, tuples of plain values), faster than
+    :func:`copy.deepcopy` on the settings record of every run."""
+    if isinstance(v, dict):
+        return {k: _copy_plain(x) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_copy_plain(x) for x in v]
+    if isinstance(v, tuple):
+        return tuple(_copy_plain(x) for x in v)
+    if v is None or isinstance(v, (str, int, float)):  # bool is an int
+        return v
+    return copy.deepcopy(v)
