@@ -114,7 +114,11 @@ def test_a_corrupt_plan_or_a_lost_library_means_building_again(tmp_path):
     lib_key = doc["library_key"]
     entry = cache / lib_key[:2] / lib_key
     manifest = json.loads((entry / "manifest.json").read_text())
-    (entry / manifest["library"]).write_bytes(b"not a library")
+    # replaced, not written over: this process has the library mapped, and truncating a
+    # mapped file kills the process with SIGBUS when it next touches the pages
+    spoiled = entry / "spoiled"
+    spoiled.write_bytes(b"not a library")
+    os.replace(spoiled, entry / manifest["library"])
     assert plan.load_plan(cache, doc["key"], exp.resolve().settings) is None  # hash checked
 
 
