@@ -92,7 +92,9 @@ def test_local_and_dask_local_cluster_give_identical_rows(tmp_path):
     }  # fmt: skip
     cases = monte_carlo_cases(spec, nominal_values(res.params, res.gains), ("Mbar", "KD", "KP"), 2)
     local = run_sweep(BASE, cases, tmp_path / "local", batch=3, workers=2, progress=False)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False) as cl:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cl:
         remote = run_sweep(
             BASE, cases, tmp_path / "dask", backend="dask", scheduler=cl.scheduler_address,
             batch=3, progress=False,

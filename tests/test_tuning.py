@@ -122,7 +122,9 @@ def test_dask_backend_gives_the_serial_result(done, tmp_path) -> None:  # type: 
         "distributed", reason="needs dask[distributed] (the test extra installs it)"
     )
     _, serial = done
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False) as cl:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cl:
         res = tune(_spec(), tmp_path / "d", backend="dask", scheduler=cl.scheduler_address)
     assert res.best.x == serial.best.x and res.best.objective == serial.best.objective
 
