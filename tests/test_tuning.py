@@ -304,6 +304,29 @@ def test_a_folder_in_use_is_refused_naming_its_holder(tmp_path) -> None:  # type
     assert tune(_spec(generations=1), out, backend="serial").feasible
 
 
+def test_the_final_files_are_written_while_the_folder_is_still_locked(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """``finish`` (symtdc tune's final_check.json) runs under the lock: a second writer is
+    refused while it writes, and its files join the result's."""
+    from symtdc.sweep.lock import folder_lock
+
+    out = tmp_path / "t"
+    seen = []
+
+    def finish(res):  # type: ignore[no-untyped-def]
+        with pytest.raises(ParameterError, match="in use"), folder_lock(out, "tune"):
+            pass
+        path = res.out / "extra.json"
+        path.write_text("{}")
+        seen.append(res.best.objective)
+        return [path]
+
+    res = tune(_spec(generations=1), out, backend="serial", finish=finish)
+    assert seen == [res.best.objective]
+    assert res.files[-1] == out / "extra.json" and (out / "extra.json").exists()
+    with folder_lock(out, "tune"):  # released afterwards
+        pass
+
+
 @pytest.mark.toolchain
 def test_codegen_takes_the_tuned_gains_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """symtdc codegen --gains OUT/gains.json takes the tuned gains file as written: the

@@ -154,20 +154,25 @@ def run(args: argparse.Namespace) -> int:
     )
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
+    checks: dict[str, Any] = {}
+
+    def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
+        from symtdc._atomic import write_atomic
+
+        checks.update(final_check(res, result.gains))
+        path = result.out / "final_check.json"
+        write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
+        return [path]
+
     result = tune(
         spec, args.out, lemma1=lemma1_check(res), backend=backend, workers=args.workers,
-        scheduler=args.scheduler, resume=args.resume, progress=say,
+        scheduler=args.scheduler, resume=args.resume, progress=say, finish=write_checks,
     )  # fmt: skip
-    _report(result, res)
+    _report(result, checks)
     return EXIT_OK if result.feasible else EXIT_VIOLATION
 
 
-def _report(result: Any, res: Any) -> None:
-    checks = final_check(res, result.gains)
-    path = result.out / "final_check.json"
-    from symtdc._atomic import write_atomic
-
-    write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
+def _report(result: Any, checks: dict[str, Any]) -> None:
     b, s = result.best, result.start
     print(f"tuned in {result.seconds:.1f} s: {result.generations} generations, "
           f"{result.evaluations} candidates, {result.simulated} runs")  # fmt: skip
@@ -181,5 +186,5 @@ def _report(result: Any, res: Any) -> None:
     for name in ("lmi_check", "tde_check"):
         if name in checks:
             print(f"{name.replace('_', ' ')}: {checks[name]['summary']}")
-    for f in [*result.files, path]:
+    for f in result.files:
         print(f"wrote {f}")

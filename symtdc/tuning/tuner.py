@@ -289,8 +289,13 @@ def tune(
     scheduler: str | None = None,
     resume: bool = False,
     progress: Callable[[str], None] | None = None,
+    finish: Callable[[TuneResult], list[Path]] | None = None,
 ) -> TuneResult:
     """Tune the free gains of ``spec`` and write the results into ``out``.
+
+    ``finish``, if given, is called with the result while the folder is still locked, and
+    returns the files it wrote there (``symtdc tune``'s final checks), which join the
+    result's ``files``.
 
     Writes ``tune.json`` (the spec, then the result), ``history.csv`` (every candidate),
     ``gains.json`` (the tuned gains), ``observer.json`` (the observer's, when there is one),
@@ -317,6 +322,8 @@ def tune(
         with folder_lock(outdir, "tune"):  # one writer; again, now that it is ours
             _check_folder(spec_file, history, spec_d, resume)
             res = _search_and_write(search, spec_d, spec_file, resume, t0, say)
+            if finish is not None:  # written under the lock, as every other file of the run
+                res = dataclasses.replace(res, files=[*res.files, *finish(res)])
     finally:
         evaluator.close()
     return res
