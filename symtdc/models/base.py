@@ -136,24 +136,42 @@ def ldl_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     """Solve A x = b for symmetric positive definite A by an unrolled LDL^T.
 
     The expression graph grows as n^3 / 6 operations, instead of the combinatorial growth
-    of a symbolic inverse, so forward dynamics stay cheap for n = 6 and beyond. The
-    products E_jk = L_jk D_k are formed once and reused by the later rows.
+    of a symbolic inverse, so forward dynamics stay cheap for n = 6 and beyond.
+
+    Written with N = -L and rho_j = -1 / D_j, so that each pivot costs one division and
+    every use of it is a product: CasADi rewrites x * (1 / D) back into x / D, but keeps
+    x * (-1 / D) a product, and the signs fold into additions (D_j = A_jj + sum_k N_jk
+    E_jk, E_ij = A_ij + sum_k N_ik E_jk, N_ij = E_ij rho_j, y_i = b_i + sum_k N_ik y_k,
+    x_i = sum_k N_ki x_k - y_i rho_i). At n = 6 that is 6 divisions instead of 21, and a
+    pivot divided by parameters only is computed once per sample in a closed-loop step.
+    Each sum starts from its oldest term and ends with the newest, so the chain of
+    dependent operations from one pivot to the next is one division, two products and
+    one addition (docs/models.md, "Forward dynamics").
     """
     n = A.shape[0]
-    L: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]
-    E: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]
-    D: list[ca.SX] = [ca.SX(0)] * n
+    N: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]  # N = -L
+    E: list[list[ca.SX]] = [[ca.SX(0)] * n for _ in range(n)]  # E_ij = L_ij D_j
+    rho: list[ca.SX] = [ca.SX(0)] * n  # -1 / D_j
+
+    def total(first: ca.SX, terms: list[ca.SX]) -> ca.SX:
+        for t in terms:
+            first = first + t
+        return first
+
     for j in range(n):
-        D[j] = A[j, j] - sum((L[j][k] * E[j][k] for k in range(j)), ca.SX(0))
+        rho[j] = -1 / total(A[j, j], [N[j][k] * E[j][k] for k in range(j)])
         for i in range(j + 1, n):
-            E[i][j] = A[i, j] - sum((L[i][k] * E[j][k] for k in range(j)), ca.SX(0))
-            L[i][j] = E[i][j] / D[j]
-    y: list[ca.SX] = [ca.SX(0)] * n
+            E[i][j] = total(A[i, j], [N[i][k] * E[j][k] for k in range(j)])
+            N[i][j] = E[i][j] * rho[j]
+    y: list[ca.SX] = []
     for i in range(n):
-        y[i] = b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))
+        y.append(total(b[i], [N[i][k] * y[k] for k in range(i)]))
     x: list[ca.SX] = [ca.SX(0)] * n
     for i in reversed(range(n)):
-        x[i] = y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+        # x_{i+1}, the newest, last
+        terms = [N[k][i] * x[k] for k in reversed(range(i + 1, n))]
+        yr = y[i] * rho[i]
+        x[i] = total(terms[0] - yr, terms[1:]) if terms else -yr
     return ca.vertcat(*x)
 
 

@@ -50,6 +50,11 @@ from symtdc.models.base import (
     ldl_solve,
     symbols,
 )
+from symtdc.models.chain import chain_forward_dynamics, chain_parameters
+
+#: from this many links forward dynamics use the O(n) recursion of
+#: :mod:`symtdc.models.chain` instead of the dense LDL^T of Mphi (docs/models.md)
+RECURSION_LINKS = 8
 
 
 def christoffel_coriolis(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
@@ -99,14 +104,14 @@ def build_lagrange(
     q, dq, theta, p = symbols(n)
     m, l_, lc, inertia, g = p["m"], p["l"], p["lc"], p["I"], p["g"]
 
-    def r(k: int, a: int) -> ca.SX:
-        return l_[a] if a < k else lc[k]
-
-    # W is symmetric: each entry is built once and used for (a, b) and (b, a)
+    # W_ab = sum_{k >= max(a, b)} m_k r_ka r_kb is l_a beta_b for a < b
+    # (symtdc.models.chain): O(n^2) parameter products instead of O(n^3)
+    beta, w = chain_parameters(m, l_, lc)
     W = [[ca.SX(0)] * n for _ in range(n)]
     for a in range(n):
-        for b in range(a, n):
-            W[a][b] = W[b][a] = sum((m[k] * r(k, a) * r(k, b) for k in range(b, n)), ca.SX(0))
+        W[a][a] = w[a]
+        for b in range(a + 1, n):
+            W[a][b] = W[b][a] = l_[a] * beta[b]
     c, s = _trig(q)
 
     def cos_ab(a: int, b: int) -> ca.SX:
@@ -138,16 +143,21 @@ def build_lagrange(
             hphi[b] = hphi[b] - t * dphi2[a]
     Cdq = ca.vertcat(*_suffix(hphi))
     phi = ca.cumsum(q)
-    Gphi = [c[a, -1] * (g * sum((m[k] * r(k, a) for k in range(a, n)), ca.SX(0)))
-            for a in range(n)]  # fmt: skip
+    Gphi = [c[a, -1] * (g * beta[a]) for a in range(n)]
     G = ca.vertcat(*_suffix(Gphi))
     f = friction_expr(dq, p["Fc"], p["Fv"], friction, friction_velocity)
 
     def solve(tau: ca.SX) -> ca.SX:
         # M ddq = S^T (Mphi S ddq + hphi + Gphi) + f = tau, so Mphi ddphi = S^-T (tau - f)
         # - hphi - Gphi with ddphi = S ddq: the LDL^T of Mphi and first differences,
-        # instead of forming M's suffix sums and factorising M
+        # instead of forming M's suffix sums and factorising M; from RECURSION_LINKS
+        # links the O(n) recursion of symtdc.models.chain instead
         Q = tau - f
+        if n >= RECURSION_LINKS:
+            cphi = [c[a, -1] for a in range(n)]
+            sphi = [s[a, -1] for a in range(n)]
+            d = [w[a] + inertia[a] for a in range(n)]
+            return chain_forward_dynamics(cphi, sphi, dq, Q, l_, beta, d, g)
         rhs = [Q[a] - (Q[a + 1] if a + 1 < n else 0) - hphi[a] - Gphi[a] for a in range(n)]
         Mp = ca.SX(n, n)
         for a in range(n):

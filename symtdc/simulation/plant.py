@@ -62,8 +62,13 @@ class IntegratorOptions:
         v.scalar("reltol", self.reltol, sign="positive")
 
 
-#: a plant whose fused RK4 sample would exceed this many operations is split (below)
-SPLIT_OPERATIONS = 20_000
+#: a plant whose fused RK4 sample would exceed this many operations is split (below).
+#: Besides gcc's time, the split C runs faster from here on: the fused sample's C
+#: (~130 kB at 9 000 operations) no longer fits the instruction cache, one RK4 step's
+#: does. Measured (CPU time of the compiled 10 s run, docs/performance.md, "Links"): 6
+#: links 23 ms split against 27 ms fused, 5 links 17 against 19 ms; 4 links (4 400
+#: operations) 11.9 ms fused against 12.7 ms split
+SPLIT_OPERATIONS = 5_000
 
 
 def splits(model: RobotModel, opts: IntegratorOptions) -> bool:
@@ -91,8 +96,9 @@ def plant_step(
     model without one is one SX Function, or, when ``split`` (default: :func:`splits`;
     never with ``inline``), an MX Function that calls one RK4 step Function ``substeps``
     times and the dynamics once: the generated C then holds one step, not ``substeps``
-    copies of it, which keeps gcc's time in check for many links (at the price of the
-    parameter-only terms being computed once per call instead of once per sample).
+    copies of it, which keeps gcc's time in check for many links and the code within
+    the instruction cache (at the price of the parameter-only terms being computed once
+    per call instead of once per sample).
     """
     h = v.scalar("h", h, sign="positive")
     if opts.name != "rk" and model.friction == "sign":
