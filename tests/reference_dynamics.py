@@ -98,3 +98,24 @@ def n_link_C(q, dq, m, l, lc, inertia, eps=1e-6):
         for j in range(n):
             C[i, j] = sum(0.5 * (dM[k][i, j] + dM[j][i, k] - dM[i][j, k]) * dq[k] for k in range(n))
     return C
+
+
+def n_link_bias(q, dq, m, l, lc, g):
+    """C(q, dq) dq + G(q) of the n-link planar arm from the centre-of-mass accelerations:
+    with ddq = 0 each centre of mass accelerates by a_i = dJ_i/dt dq = -sum_{k<=i}
+    r_ik dphi_k^2 (cos phi_k, sin phi_k), the link's angular acceleration is zero, so
+    the bias is sum_i m_i J_i^T a_i + G (no finite differences: exact to rounding)."""
+    n = len(q)
+    phi, dphi = np.cumsum(q), np.cumsum(dq)
+    _, G = n_link_M_G(q, m, l, lc, np.zeros(n), g)
+    b = np.array(G, dtype=float)
+    for i in range(n):
+        r = [l[k] if k < i else lc[i] for k in range(i + 1)]
+        e = [np.array([np.cos(phi[k]), np.sin(phi[k])]) for k in range(i + 1)]
+        a = -sum(r[k] * dphi[k] ** 2 * e[k] for k in range(i + 1))
+        J = np.zeros((2, n))
+        for j in range(i + 1):
+            for k in range(j, i + 1):
+                J[:, j] += r[k] * np.array([-np.sin(phi[k]), np.cos(phi[k])])
+        b += m[i] * J.T @ a
+    return b
