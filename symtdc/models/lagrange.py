@@ -24,15 +24,19 @@ and the generalized forces transform with S^T, so with q:
 where (S^T X S)_ij = sum_{a >= i, b >= j} X_ab, summed from the last link inward (O(n^2)).
 The cosines and sines come from one sin/cos pair per joint angle q_a (gcc merges each pair
 into one sincos call) and the angle-addition formulas for phi_a and phi_a - phi_b,
-instead of a Hessian of T with its sin^2 + cos^2 left unsimplified. The
-parameter-only products W_ab are the same expressions in every evaluation, so the
-closed-loop step's common-subexpression pass computes them once per sample.
+instead of a Hessian of T with its sin^2 + cos^2 left unsimplified. W_ab is l_a beta_b for
+a < b and the sum over k in Gphi_a is beta_a (symtdc.models.chain.chain_parameters), so
+the parameter-only products are O(n^2); they are the same expressions in every
+evaluation, so the closed-loop step's common-subexpression pass computes them once per
+sample (once per call where the plant is split).
 
 Forward dynamics are solved in phi: M ddq + S^T (hphi + Gphi) + f = tau with M = S^T Mphi S
 is, since S is invertible, Mphi ddphi = S^-T (tau - f) - hphi - Gphi, ddphi = S ddq, where
-S^-T and S^-1 are first differences. So fd factorises Mphi (the same size as M, positive
+S^-T and S^-1 are first differences. So fd solves with Mphi (the same size as M, positive
 definite as the kinetic energy in phi) and never forms M's suffix sums or those of C dq
-and G: 22 % fewer operations per evaluation at n = 6 than factorising M.
+and G: below RECURSION_LINKS links by the dense LDL^T of Mphi (ldl_solve), from there by
+the O(n) recursion of symtdc.models.chain, which Mphi's semiseparable structure allows
+(docs/models.md, "Forward dynamics", says why and where the two cross).
 
 The matrix C(q, dq), used by the model checks only, comes from the Christoffel symbols of
 M (C_ij = sum_k c_ijk dq_k, c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)).
