@@ -63,11 +63,11 @@ class IntegratorOptions:
 
 
 #: a plant whose fused RK4 sample would exceed this many operations is split (below).
-#: Besides gcc's time, the split C runs faster from here on: the fused sample's C
-#: (~130 kB at 9 000 operations) no longer fits the instruction cache, one RK4 step's
-#: does. Measured (CPU time of the compiled 10 s run, docs/performance.md, "Links"): 6
-#: links 23 ms split against 27 ms fused, 5 links 17 against 19 ms; 4 links (4 400
-#: operations) 11.9 ms fused against 12.7 ms split
+#: Besides gcc's time, the split C also runs faster from about here: the fused 6-link
+#: sample is one function of 126 kB of machine code, split its largest is the 29 kB RK4
+#: step. CPU time of the compiled 10 s tdc run: 6 links 23 ms split against 27 ms
+#: fused, 5 links 17 against 19 ms, 4 links (4 400 operations) 12.7 ms split against
+#: 11.9 ms fused (docs/performance.md, "What the numbers say")
 SPLIT_OPERATIONS = 5_000
 
 
