@@ -66,6 +66,14 @@ class CompiledFunction:
     seconds: float
 
 
+#: Options of CasADi's code generator for every cached library. ``static_aux`` and
+#: ``inline_aux`` make its helpers (``casadi_sign``, ``casadi_fabs``, ...) ``static
+#: inline``: exported from a ``-fPIC`` library they could be interposed, so gcc does not
+#: inline them and each use is a call that spills registers (6.6 of 72.9 million
+#: instructions of a 10 s velocity-free run, docs/performance.md). The arithmetic is the
+#: same, so are the results.
+CODEGEN_OPTIONS: dict[str, bool] = {"with_header": False, "static_aux": True, "inline_aux": True}
+
 #: libraries loaded in this process, by (entry, key): the Function and its file name
 _LOADED: dict[tuple[str, str], tuple[Any, str]] = {}
 
@@ -137,6 +145,7 @@ def cache_key(fn: ca.Function, options: CompilerOptions, extra_c: str = "") -> s
     h = hashlib.sha256()
     for part in (
         fn.serialize(),
+        json.dumps(CODEGEN_OPTIONS, sort_keys=True),
         extra_c,
         options.compiler,
         _compiler_version(options.compiler),
@@ -195,7 +204,7 @@ def _build(
             "choose a writable cache folder"
         ) from None
     try:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        cg = ca.CodeGenerator(f"{name}.c", CODEGEN_OPTIONS)
         cg.add(fn)
         cg.generate(str(tmp) + os.sep)
         if extra_c:
@@ -283,6 +292,7 @@ def compile_function(
 
 
 __all__ = [
+    "CODEGEN_OPTIONS",
     "CompiledFunction",
     "CompilerError",
     "CompilerOptions",

@@ -141,7 +141,7 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
     arg[4] = a_in;
     arg[5] = limit;
     res[0] = s_out;
-    res[1] = y;
+    res[1] = Y ? y : 0; /* no trace kept: the step skips writing it */
     res[2] = a_out;
     res[3] = &bad;
     if (SYMTDC_STEP(arg, res, iw, w, 0)) { k = -1; break; }
