@@ -97,3 +97,30 @@ def test_every_sensor_reads_a_field_of_the_closed_loop_state():
     assert fields == ("q", "dq", "a_prev", "z")
     assert {s.state for s in SENSORS.values()} <= set(fields)
     assert list(SENSOR_SIGNALS) == list(SENSORS)
+
+
+def test_the_fold_equals_a_branching_loop_bit_for_bit(samples):
+    """The update starts each reduction at its identity and multiplies the first dtau by
+    0 instead of branching on the first sample; it must give exactly the numbers of the
+    plain definition: start at the first sample, dtau from the second, in sample order."""
+    e, tau = samples
+    e, tau = e[:40].copy(), tau[:40].copy()
+    e[0, 0], e[3, 1], tau[5, 2], tau[6, 2] = 0.0, -0.0, -0.0, 0.0  # zeros of both signs
+    n = e.shape[1]
+    want: dict[str, list[float]] = {k: [] for k in ("mn", "mx", "sq", "tm", "tv", "dsq")}
+    for i in range(n):
+        mn = mx = abs(e[0, i])
+        sq, tm, tv, dsq = e[0, i] * e[0, i], abs(tau[0, i]), 0.0, 0.0
+        for k in range(1, e.shape[0]):
+            mn, mx = min(mn, abs(e[k, i])), max(mx, abs(e[k, i]))
+            sq += e[k, i] * e[k, i]
+            tm = max(tm, abs(tau[k, i]))
+            d = tau[k, i] - tau[k - 1, i]
+            tv, dsq = tv + abs(d), dsq + d * d
+        for key, x in zip(want, (mn, mx, sq, tm, tv, dsq), strict=True):
+            want[key].append(x)
+    got = metric_layout(n).unpack(_fold(e, tau))
+    names = ("e_abs_min", "e_abs_max", "e_sq_sum", "tau_abs_max", "dtau_abs_sum", "dtau_sq_sum")
+    for key, name in zip(want, names, strict=True):
+        assert got[name].tobytes() == np.array(want[key]).tobytes(), name
+    assert got["count"][0] == e.shape[0]

@@ -67,12 +67,14 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
     Accumulator("dtau_sq_sum", "dtau", "sq", "sum"),
 )
 
+#: term -> its value; both are >= 0 (so 0 adds nothing to a sum or a max)
 _TERMS: dict[str, Callable[[Any], Any]] = {"abs": abs, "sq": lambda x: x**2}
-#: reduce -> (combine two values in CasADi, the numpy ufunc that combines and reduces)
-_REDUCE: dict[str, tuple[Callable[..., Any], np.ufunc]] = {
-    "min": (ca.fmin, np.minimum),
-    "max": (ca.fmax, np.maximum),
-    "sum": (operator.add, np.add),
+#: reduce -> (combine two values in CasADi, the numpy ufunc that combines and reduces,
+#: its identity: the running value before any sample)
+_REDUCE: dict[str, tuple[Callable[..., Any], np.ufunc, float]] = {
+    "min": (ca.fmin, np.minimum, np.inf),
+    "max": (ca.fmax, np.maximum, -np.inf),
+    "sum": (operator.add, np.add, 0.0),
 }
 
 
@@ -98,23 +100,40 @@ def _slices(n: int) -> dict[str, slice]:
 
 
 def initial(n: int) -> np.ndarray:
-    """The running state before any sample."""
-    return np.zeros(metric_layout(n).size)
+    """The running state before any sample: each reduction at its identity (+inf for a
+    min, -inf for a max, 0 for a sum), the last torque and the count at 0."""
+    lay = metric_layout(n)
+    out = np.zeros(lay.size)
+    for a in ACCUMULATORS:
+        out[lay.slice(a.name)] = _REDUCE[a.reduce][2]
+    return out
 
 
 def accumulate(acc: Any, e: Any, tau: Any) -> Any:
-    """The running state after one more sample (CasADi expressions, n-vectors e, tau)."""
+    """The running state after one more sample (CasADi expressions, n-vectors e, tau).
+
+    Each reduction starts at its identity (:func:`initial`), so the first sample needs
+    no branch of its own: min(+inf, x) = max(-inf, x) = 0 + x = x exactly. The first
+    sample has no change of tau: a sum of dtau terms adds the term times 0 (finite and
+    >= 0 in every sample that counts, so the product is 0), later ones times 1. That is
+    the arithmetic of choosing a branch with ``if_else``, without computing both
+    branches in every sample, which the generated C does (docs/performance.md).
+    """
     lay = metric_layout(e.numel())
     old = {f: acc[lay.slice(f)] for f in lay.names}
     count = old["count"]
-    first = count < 0.5
+    seen = count > 0.5  # a sample before this one: tau_last is a torque
     signals = {"e": e, "tau": tau, "dtau": tau - old["tau_last"]}
     new = {}
     for a in ACCUMULATORS:
         term = _TERMS[a.term](signals[a.signal])
-        combined = _REDUCE[a.reduce][0](old[a.name], term)
-        # the first sample starts each reduction; it has no change of tau
-        new[a.name] = ca.if_else(first, old[a.name] if a.signal == "dtau" else term, combined)
+        combine = _REDUCE[a.reduce][0]
+        if a.signal != "dtau":
+            new[a.name] = combine(old[a.name], term)
+        elif a.reduce == "sum":
+            new[a.name] = old[a.name] + term * seen
+        else:  # a min or max of dtau starts at the second sample
+            new[a.name] = ca.if_else(seen, combine(old[a.name], term), old[a.name])
     new["tau_last"] = tau
     new["count"] = count + 1
     return ca.vertcat(*(new[f] for f in lay.names))
