@@ -55,13 +55,26 @@ def parallel_reference(
     exe: str | Path, controller: str, processes: int, runs_each: int, seconds: float = 10.0
 ) -> float:
     """Wall time (s) of ``processes`` C processes started together, ``runs_each`` each."""
+    return parallel_reference_runs(exe, controller, processes, runs_each, seconds)["wall_s"]
+
+
+def parallel_reference_runs(
+    exe: str | Path, controller: str, processes: int, runs_each: int, seconds: float = 10.0
+) -> dict[str, float]:
+    """``processes`` C processes started together, ``runs_each`` runs each: ``wall_s``,
+    the wall time until the last one exits, and ``cpu_per_run_s``, their CPU time per
+    run (timed in C): the C's cost per run with every core busy, as in a sweep on a
+    thread pool of as many workers."""
     cmd = [str(exe), controller, str(runs_each), repr(seconds)]
     t0 = time.perf_counter()
-    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL) for _ in range(processes)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True) for _ in range(processes)]
+    outs = [p.communicate()[0] for p in procs]
+    wall = time.perf_counter() - t0
     for p in procs:
-        if p.wait() != 0:
+        if p.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} exited with {p.returncode}")
-    return time.perf_counter() - t0
+    cpu = sum(json.loads(o)["total_cpu_s"] for o in outs)
+    return {"wall_s": wall, "cpu_per_run_s": cpu / (processes * runs_each)}
 
 
 # --- the plain-Python loop: the same arithmetic as reference_loop.c ---------------------
@@ -183,6 +196,7 @@ __all__ = [
     "SOURCE",
     "build_reference",
     "parallel_reference",
+    "parallel_reference_runs",
     "plain_python_run",
     "run_reference",
 ]

@@ -43,10 +43,11 @@ def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
 def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
     """Item 2: ``runs`` Monte Carlo runs of the 10 s velocity-free scenario, compiled,
     warm cache, on the thread pool and on the process pool (all cores), against the C
-    reference: one C process running ``runs / 2`` (its CPU time per run) and two C
-    processes running ``runs / 2`` each at once (wall time on 2 cores), each measured
-    just before and just after the thread-pool sweep and averaged."""
-    from symtdc.benchmark.reference import parallel_reference, run_reference
+    reference: one C process running ``runs / 2`` (its CPU time per run, the C alone)
+    and two C processes running ``runs / 2`` each at once (their wall time, and their CPU
+    time per run: the C with both cores busy, as the sweep's two threads keep them),
+    each measured just before and just after the thread-pool sweep and averaged."""
+    from symtdc.benchmark.reference import parallel_reference_runs, run_reference
     from symtdc.sweep import run_sweep
 
     base, cases = _monte_carlo(runs)
@@ -55,7 +56,7 @@ def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
     out: dict[str, Any] = {"runs": runs, "workers": os.cpu_count()}
     half = runs // 2
     c_cpu = [run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half]
-    c_two = [parallel_reference(exe, "velocity-free", 2, half)]
+    c_two = [parallel_reference_runs(exe, "velocity-free", 2, half)]
     for backend in ("thread", "process"):
         d = tempfile.mkdtemp(prefix="symtdc-bench-")
         c0, k0, t0 = cpu_self(), cpu_children(), time.perf_counter()
@@ -65,10 +66,15 @@ def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
         out[f"{backend}_diverged"] = r.diverged
         if backend == "thread":  # the C again, right after: the load of both halves
             c_cpu.append(run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half)
-            c_two.append(parallel_reference(exe, "velocity-free", 2, half))
+            c_two.append(parallel_reference_runs(exe, "velocity-free", 2, half))
     out["c_cpu_per_run_s"] = float(np.mean(c_cpu))
-    out["c_two_processes_wall_s"] = float(np.mean(c_two))
-    out["c_measurements"] = {"cpu_per_run_s": c_cpu, "two_processes_wall_s": c_two}
+    out["c_two_processes_wall_s"] = float(np.mean([c["wall_s"] for c in c_two]))
+    out["c_two_processes_cpu_per_run_s"] = float(np.mean([c["cpu_per_run_s"] for c in c_two]))
+    out["c_measurements"] = {
+        "cpu_per_run_s": c_cpu,
+        "two_processes_wall_s": [c["wall_s"] for c in c_two],
+        "two_processes_cpu_per_run_s": [c["cpu_per_run_s"] for c in c_two],
+    }
     out["thread_cpu_per_run_s"] = out["thread_cpu_s"] / runs
     return out
 

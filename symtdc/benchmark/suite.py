@@ -91,8 +91,8 @@ def run_suite(
     log(
         f"{runs} Monte Carlo runs: thread {b['thread_wall_s']:.2f} s wall, "
         f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms CPU per run (C {b['c_cpu_per_run_s'] * 1e3:.2f}"
-        f" ms); process {b['process_wall_s']:.2f} s; two C processes "
-        f"{b['c_two_processes_wall_s']:.2f} s"
+        f" ms alone, {b['c_two_processes_cpu_per_run_s'] * 1e3:.2f} ms two at once); process "
+        f"{b['process_wall_s']:.2f} s; two C processes {b['c_two_processes_wall_s']:.2f} s"
     )
     lengths = [1.0, 3.0, 10.0] if quick else [1.0, 3.0, 10.0, 30.0, 100.0]
     data["scaling_horizon"] = horizon_scaling(lengths, cache, max(1, repeats // 2))
@@ -199,8 +199,9 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"{b['workers']} workers): thread pool {b['thread_wall_s']:.2f} s wall, "
         f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms CPU per run; process pool "
         f"{b['process_wall_s']:.2f} s wall, {b['process_cpu_s'] / b['runs'] * 1e3:.2f} ms CPU "
-        f"per run. The C reference: {b['c_cpu_per_run_s'] * 1e3:.2f} ms CPU per run; two C "
-        f"processes of {b['runs'] // 2} runs each: {b['c_two_processes_wall_s']:.2f} s wall.",
+        f"per run. The C reference: {b['c_cpu_per_run_s'] * 1e3:.2f} ms CPU per run alone; two C "
+        f"processes of {b['runs'] // 2} runs each at once: {b['c_two_processes_wall_s']:.2f} s "
+        f"wall, {b['c_two_processes_cpu_per_run_s'] * 1e3:.2f} ms CPU per run.",
         "",
         f"Horizon exponent {data['scaling_horizon']['exponent']:.3f}. Sweep wall time "
         f"{data['scaling_batch']['fixed_s']:.2f} s + {data['scaling_batch']['per_run_s'] * 1e3:.2f}"

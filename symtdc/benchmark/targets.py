@@ -81,16 +81,20 @@ def targets(data: dict[str, Any]) -> list[Target]:
         )
     b = data.get("batch")
     if b is not None:
-        runs = b["runs"]
+        runs, cpu, alone = b["runs"], b["thread_cpu_per_run_s"], b["c_cpu_per_run_s"]
+        busy = b.get("c_two_processes_cpu_per_run_s")  # absent in runs before 2026-12-15
         rows.append(
             _row(
                 f"{runs}-run Monte Carlo sweep, compiled, warm: CPU per run",
                 "<= 1.3x the C",
-                f"{b['thread_cpu_per_run_s'] * 1e3:.2f} ms vs C "
-                f"{b['c_cpu_per_run_s'] * 1e3:.2f} ms",
-                b["thread_cpu_per_run_s"] / b["c_cpu_per_run_s"],
+                f"{cpu * 1e3:.2f} ms vs C {alone * 1e3:.2f} ms"
+                if busy is None
+                else f"{cpu * 1e3:.2f} ms vs C {busy * 1e3:.2f} ms with both cores busy "
+                f"(two C processes at once); vs {alone * 1e3:.2f} ms for one C process "
+                f"alone: {cpu / alone:.2f}x",
+                cpu / (alone if busy is None else busy),
                 1.3,
-                "CPU time",
+                "CPU time" if busy is None else "CPU time, against the C on as many cores",
             )
         )
         c2 = b["c_two_processes_wall_s"]
