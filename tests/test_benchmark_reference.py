@@ -59,3 +59,29 @@ def test_plain_python_loop_matches_simulate(simulated, controller):
     assert not p["diverged"]
     assert_allclose(p["e_abs_max"], r.metrics["e_abs_max"], rtol=1e-9, atol=0)
     assert_allclose(p["e_rms"], r.metrics["e_rms"], rtol=1e-9, atol=0)
+
+
+@pytest.mark.toolchain
+def test_parallel_c_processes_report_their_cpu_per_run(gcc, exe):
+    from symtdc.benchmark.reference import parallel_reference_runs
+
+    one = run_reference(exe, "tdc", runs=3, seconds=0.2)
+    two = parallel_reference_runs(exe, "tdc", 2, 3, seconds=0.2)
+    assert two["wall_s"] > 0 and two["cpu_per_run_s"] > 0
+    # each run of 200 samples costs the same work in one process or two: within the
+    # load's spread, not off by the factor 2 or 3 of a wrong divisor
+    assert 0.25 < two["cpu_per_run_s"] / (one["total_cpu_s"] / 3) < 4
+
+
+def test_the_sweep_cpu_target_is_judged_against_the_c_on_as_many_cores():
+    from symtdc.benchmark.targets import targets
+
+    b = {
+        "runs": 1000, "workers": 2, "thread_wall_s": 3.0, "thread_cpu_per_run_s": 6e-3,
+        "c_cpu_per_run_s": 4e-3, "c_two_processes_wall_s": 3.0,
+    }  # fmt: skip
+    (alone, _) = targets({"batch": b})  # a run saved before the two-process CPU time
+    assert alone.ratio == pytest.approx(1.5) and not alone.met
+    (busy, _) = targets({"batch": {**b, "c_two_processes_cpu_per_run_s": 5e-3}})
+    assert busy.ratio == pytest.approx(1.2) and busy.met
+    assert "1.50x" in busy.measured  # the one-process ratio stays in view

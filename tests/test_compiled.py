@@ -195,3 +195,50 @@ def test_each_result_owns_its_settings_record(gcc, tmp_path):
 
     scribble(first.settings)
     assert json.dumps(run().settings, sort_keys=True) == pristine
+
+
+@pytest.mark.toolchain
+def test_the_run_loop_without_a_trace_keeps_state_and_metrics_bit_for_bit(gcc, tmp_path):
+    # a sweep passes no trace buffer and the step then skips writing the trace; the state
+    # and the running metrics must not depend on it (noise and quantization on: every
+    # branch of the measurement runs)
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.run import native_loop
+
+    ctrl, model, res = _built(noise_std=1e-4, encoder_counts=4096, compiled=True)
+    loop = build_closed_loop(ctrl, model, res.reference, res.settings)
+    native = native_loop(loop, str(tmp_path))
+    s0, p, th = loop.initial_state(res.params), ctrl.p.copy(), res.params.pack()
+    U = np.asfortranarray(loop.inputs(slice(0, res.settings.samples)))
+    limit = np.array([res.settings.divergence_limit])
+    runs = []
+    for keep in (True, False):
+        s, acc = s0.copy(), initial(ctrl.n)
+        Y = np.full((loop.trace.size, U.shape[1]), np.nan) if keep else None
+        done = native.run(s, U, p, th, limit, acc, Y)
+        runs.append((done, s.tobytes(), acc.tobytes(), Y))
+    assert runs[0][:3] == runs[1][:3]
+    assert runs[0][0] == U.shape[1] and np.isfinite(runs[0][3]).all()
+
+
+@pytest.mark.toolchain
+def test_generated_helpers_are_static_inline(gcc, tmp_path):
+    # exported from a -fPIC library, casadi_sign & co. would be calls (about 10 % of the
+    # instructions of a compiled run, docs/performance.md); the cached C must keep them
+    # static inline, and the option is part of the cache key
+    from symtdc.simulation.compiled import CODEGEN_OPTIONS, CompilerOptions, cache_key
+
+    ctrl, model, res = _built()
+    loop = build_closed_loop(ctrl, model, res.reference, res.settings)
+    got = compile_function(loop.step, tmp_path)
+    source = (got.path / f"{loop.step.name()}.c").read_text()
+    assert "static inline casadi_real casadi_sign(" in source
+    assert "\ncasadi_real casadi_sign(" not in source
+    key = cache_key(loop.step, CompilerOptions())
+    saved = dict(CODEGEN_OPTIONS)
+    try:
+        CODEGEN_OPTIONS["inline_aux"] = False
+        assert cache_key(loop.step, CompilerOptions()) != key
+    finally:
+        CODEGEN_OPTIONS.clear()
+        CODEGEN_OPTIONS.update(saved)
