@@ -130,16 +130,23 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
   casadi_real* res[SYMTDC_SZ_RES];
   casadi_int iw[SYMTDC_SZ_IW];
   casadi_real w[SYMTDC_SZ_W];
-  casadi_real s2[SYMTDC_NS], acc2[SYMTDC_NACC], y[SYMTDC_NY], bad;
-  casadi_real *s_in = s, *s_out = s2, *a_in = acc, *a_out = acc2, *tmp;
+  /* the loop reads and writes only these copies, on this thread's stack: the caller's
+     small arrays may share cache lines with those of a case running on another core */
+  casadi_real s1[SYMTDC_NS], s2[SYMTDC_NS], acc1[SYMTDC_NACC], acc2[SYMTDC_NACC];
+  casadi_real pl[SYMTDC_NP + 1], thl[SYMTDC_NTH + 1], lim = *limit, y[SYMTDC_NY], bad;
+  casadi_real *s_in = s1, *s_out = s2, *a_in = acc1, *a_out = acc2, *tmp;
   long long k, i, col = 0;
+  for (i = 0; i < SYMTDC_NS; ++i) s1[i] = s[i];
+  for (i = 0; i < SYMTDC_NACC; ++i) acc1[i] = acc[i];
+  for (i = 0; i < SYMTDC_NP; ++i) pl[i] = p[i];
+  for (i = 0; i < SYMTDC_NTH; ++i) thl[i] = th[i];
   for (k = 0; k < N; ++k) {
     arg[0] = s_in;
     arg[1] = U + k * SYMTDC_NU;
-    arg[2] = p;
-    arg[3] = th;
+    arg[2] = pl;
+    arg[3] = thl;
     arg[4] = a_in;
-    arg[5] = limit;
+    arg[5] = &lim;
     res[0] = s_out;
     res[1] = Y ? y : 0; /* no trace kept: the step skips writing it */
     res[2] = a_out;
@@ -153,8 +160,8 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
     tmp = s_in; s_in = s_out; s_out = tmp;
     tmp = a_in; a_in = a_out; a_out = tmp;
   }
-  if (s_in != s) for (i = 0; i < SYMTDC_NS; ++i) s[i] = s_in[i];
-  if (a_in != acc) for (i = 0; i < SYMTDC_NACC; ++i) acc[i] = a_in[i];
+  for (i = 0; i < SYMTDC_NS; ++i) s[i] = s_in[i];
+  for (i = 0; i < SYMTDC_NACC; ++i) acc[i] = a_in[i];
   return k;
 }
 """
@@ -170,6 +177,8 @@ def _run_driver(observed: ca.Function) -> str:
         "NU": observed.numel_in(1),
         "NY": observed.numel_out(1),
         "NACC": observed.numel_in(4),
+        "NP": observed.numel_in(2),
+        "NTH": observed.numel_in(3),
     }
     defines = "".join(f"#define SYMTDC_{k} {v}\n" for k, v in sizes.items())
     return defines + f"#define SYMTDC_STEP {observed.name()}\n" + RUN_DRIVER
