@@ -85,3 +85,7 @@ def test_the_sweep_cpu_target_is_judged_against_the_c_on_as_many_cores():
     (busy, _) = targets({"batch": {**b, "c_two_processes_cpu_per_run_s": 5e-3}})
     assert busy.ratio == pytest.approx(1.2) and busy.met
     assert "1.50x" in busy.measured  # the one-process ratio stays in view
+    rounds = {"rounds": 3, "thread_cpu_to_c_busy_paired": 1.1, "thread_cpu_to_c_alone_paired": 1.4}
+    (paired, _) = targets({"batch": {**b, "c_two_processes_cpu_per_run_s": 5e-3, **rounds}})
+    assert paired.ratio == pytest.approx(1.1) and "1.40x" in paired.measured
+    assert "median of 3 paired ratios" in paired.judged_on

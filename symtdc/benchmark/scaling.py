@@ -40,42 +40,72 @@ def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
     return base, monte_carlo_cases(spec, nominal_values(res.params, res.gains), names, 2)
 
 
-def batch_throughput(runs: int, cache: str, exe: str | Path) -> dict[str, Any]:
+def batch_throughput(runs: int, cache: str, exe: str | Path, rounds: int = 3) -> dict[str, Any]:
     """Item 2: ``runs`` Monte Carlo runs of the 10 s velocity-free scenario, compiled,
-    warm cache, on the thread pool and on the process pool (all cores), against the C
-    reference: one C process running ``runs / 2`` (its CPU time per run, the C alone)
-    and two C processes running ``runs / 2`` each at once (their wall time, and their CPU
-    time per run: the C with both cores busy, as the sweep's two threads keep them),
-    each measured just before and just after the thread-pool sweep and averaged."""
+    warm cache, on the thread pool (``rounds`` times) and on the process pool (all
+    cores), against the C reference: one C process running ``runs / 2`` (its CPU time per
+    run, the C alone) and two C processes running ``runs / 2`` each at once (their wall
+    time, and their CPU time per run: the C with both cores busy, as the sweep's two
+    threads keep them). The C is measured before the first thread-pool sweep and after
+    each; each sweep is paired with the mean of the C measured just before and just after
+    it, and the ``*_paired`` ratios are the medians over the rounds (the machine's load
+    changes between rounds, and falls on both sides of a pair alike)."""
     from symtdc.benchmark.reference import parallel_reference_runs, run_reference
     from symtdc.sweep import run_sweep
 
     base, cases = _monte_carlo(runs)
     warm = tempfile.mkdtemp(prefix="symtdc-bench-")
     run_sweep(base, cases[:2], Path(warm) / "warm", cache=cache, progress=False)  # compiles
-    out: dict[str, Any] = {"runs": runs, "workers": os.cpu_count()}
-    half = runs // 2
-    c_cpu = [run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half]
-    c_two = [parallel_reference_runs(exe, "velocity-free", 2, half)]
-    for backend in ("thread", "process"):
+    out: dict[str, Any] = {"runs": runs, "workers": os.cpu_count(), "rounds": rounds}
+    half = max(runs // 2, 1)
+    c_cpu: list[float] = []
+    c_two: list[dict[str, float]] = []
+
+    def measure_c() -> None:
+        c_cpu.append(run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half)
+        c_two.append(parallel_reference_runs(exe, "velocity-free", 2, half))
+
+    def sweep(backend: str) -> tuple[float, float, int]:
         d = tempfile.mkdtemp(prefix="symtdc-bench-")
         c0, k0, t0 = cpu_self(), cpu_children(), time.perf_counter()
         r = run_sweep(base, cases, Path(d) / "s", backend=backend, cache=cache, progress=False)
-        out[f"{backend}_wall_s"] = time.perf_counter() - t0
-        out[f"{backend}_cpu_s"] = cpu_self() - c0 + (cpu_children() - k0)
-        out[f"{backend}_diverged"] = r.diverged
-        if backend == "thread":  # the C again, right after: the load of both halves
-            c_cpu.append(run_reference(exe, "velocity-free", runs=half)["total_cpu_s"] / half)
-            c_two.append(parallel_reference_runs(exe, "velocity-free", 2, half))
-    out["c_cpu_per_run_s"] = float(np.mean(c_cpu))
-    out["c_two_processes_wall_s"] = float(np.mean([c["wall_s"] for c in c_two]))
-    out["c_two_processes_cpu_per_run_s"] = float(np.mean([c["cpu_per_run_s"] for c in c_two]))
+        return time.perf_counter() - t0, cpu_self() - c0 + (cpu_children() - k0), r.diverged
+
+    measure_c()
+    walls, cpus = [], []
+    for _ in range(rounds):
+        wall, cpu, out["thread_diverged"] = sweep("thread")
+        walls.append(wall)
+        cpus.append(cpu / runs)
+        measure_c()  # the C again, right after: the load of both halves
+
+    def around(values: list[float], j: int) -> float:  # mean of before and after round j
+        return (values[j] + values[j + 1]) / 2
+
+    busy = [c["cpu_per_run_s"] for c in c_two]
+    two_wall = [c["wall_s"] for c in c_two]
+    out["thread_cpu_to_c_busy_paired"] = float(
+        np.median([cpus[j] / around(busy, j) for j in range(rounds)])
+    )
+    out["thread_cpu_to_c_alone_paired"] = float(
+        np.median([cpus[j] / around(c_cpu, j) for j in range(rounds)])
+    )
+    out["thread_wall_to_limit_paired"] = float(
+        np.median([walls[j] / (1.3 * around(two_wall, j) + 0.5) for j in range(rounds)])
+    )
+    out["thread_wall_s"] = float(np.median(walls))
+    out["thread_cpu_per_run_s"] = float(np.median(cpus))
+    out["thread_cpu_s"] = out["thread_cpu_per_run_s"] * runs
+    out["thread_rounds"] = {"wall_s": walls, "cpu_per_run_s": cpus}
+    out["process_wall_s"], out["process_cpu_s"], out["process_diverged"] = sweep("process")
+    out["c_cpu_per_run_s"] = float(np.median(c_cpu))
+    out["c_two_processes_wall_s"] = float(np.median(two_wall))
+    out["c_two_processes_cpu_per_run_s"] = float(np.median(busy))
     out["c_measurements"] = {
         "cpu_per_run_s": c_cpu,
-        "two_processes_wall_s": [c["wall_s"] for c in c_two],
-        "two_processes_cpu_per_run_s": [c["cpu_per_run_s"] for c in c_two],
+        "two_processes_wall_s": two_wall,
+        "two_processes_cpu_per_run_s": busy,
     }
-    out["thread_cpu_per_run_s"] = out["thread_cpu_s"] / runs
     return out
 
 

@@ -83,18 +83,29 @@ def targets(data: dict[str, Any]) -> list[Target]:
     if b is not None:
         runs, cpu, alone = b["runs"], b["thread_cpu_per_run_s"], b["c_cpu_per_run_s"]
         busy = b.get("c_two_processes_cpu_per_run_s")  # absent in runs before 2026-12-15
+        paired = "thread_cpu_to_c_busy_paired" in b
+        if busy is None:
+            measured, ratio, on = f"{cpu * 1e3:.2f} ms vs C {alone * 1e3:.2f} ms", cpu / alone, ""
+        else:
+            to_alone = b["thread_cpu_to_c_alone_paired"] if paired else cpu / alone
+            measured = (
+                f"{cpu * 1e3:.2f} ms vs C {busy * 1e3:.2f} ms with both cores busy (two C "
+                f"processes at once); one C process alone {alone * 1e3:.2f} ms: "
+                f"{to_alone:.2f}x"
+            )
+            ratio = b["thread_cpu_to_c_busy_paired"] if paired else cpu / busy
+            on = ", against the C on as many cores"
+        if paired:
+            measured += f" (medians of {b['rounds']} rounds)"
+            on += f", median of {b['rounds']} paired ratios"
         rows.append(
             _row(
                 f"{runs}-run Monte Carlo sweep, compiled, warm: CPU per run",
                 "<= 1.3x the C",
-                f"{cpu * 1e3:.2f} ms vs C {alone * 1e3:.2f} ms"
-                if busy is None
-                else f"{cpu * 1e3:.2f} ms vs C {busy * 1e3:.2f} ms with both cores busy "
-                f"(two C processes at once); vs {alone * 1e3:.2f} ms for one C process "
-                f"alone: {cpu / alone:.2f}x",
-                cpu / (alone if busy is None else busy),
+                measured,
+                ratio,
                 1.3,
-                "CPU time" if busy is None else "CPU time, against the C on as many cores",
+                "CPU time" + on,
             )
         )
         c2 = b["c_two_processes_wall_s"]
@@ -104,9 +115,9 @@ def targets(data: dict[str, Any]) -> list[Target]:
                 f"{runs}-run sweep: wall on {b['workers']} cores (thread pool)",
                 "<= 1.3x two C processes of runs/2 each, + 0.5 s",
                 f"{b['thread_wall_s']:.2f} s vs C {c2:.2f} s (limit {limit:.2f} s)",
-                b["thread_wall_s"] / limit,
+                b.get("thread_wall_to_limit_paired", b["thread_wall_s"] / limit),
                 1.0,
-                "wall time",
+                "wall time" + (f", median of {b['rounds']} paired ratios" if paired else ""),
             )
         )
     ln = data.get("scaling_links")
