@@ -96,11 +96,13 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
 
     run_compiled()  # warm: builds nothing more, loads the library once
     c_wall, c_cpu, s_wall, s_cpu = [], [], [], []
-    for _ in range(2 * repeats):  # alternate, so the machine's load falls on both
+    # alternate, so the machine's load falls on both; each side the median of three runs
+    # (the C's inside its process), so one run slowed by the machine counts on neither
+    for _ in range(3 * repeats):
         c = run_reference(exe, controller, runs=3)
         c_wall.append(c["median_s"])
         c_cpu.append(c["median_cpu_s"])
-        w, u = wall_and_cpu(run_compiled, 1)
+        w, u = wall_and_cpu(run_compiled, 3)
         s_wall.append(w)
         s_cpu.append(u)
     native = native_loop(loop, cache)
