@@ -46,6 +46,19 @@ def add_json_report(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_sets(
+    p: argparse.ArgumentParser,
+    help: str,
+    flag: str = "--set",
+    *,
+    dest: str = "sets",
+    metavar: str = "NAME=VALUES",
+) -> None:
+    """The repeatable ``--set NAME=VALUES`` option of every command (read back by
+    :func:`symtdc.overrides.parse_sets`); ``help`` says which names it takes."""
+    p.add_argument(flag, dest=dest, action="append", default=None, metavar=metavar, help=help)
+
+
 def _dest(f: dataclasses.Field[Any]) -> str:
     return flag_of(f).lstrip("-").replace("-", "_")
 
@@ -58,7 +71,8 @@ def add_options(p: argparse.ArgumentParser, cls: type) -> None:
         if opt.kind in ("switch", "inverse"):
             kw["action"] = "store_true"
         elif opt.kind == "sets":
-            kw.update(action="append", default=None, metavar=opt.metavar)
+            add_sets(p, opt.help, flag_of(f), dest=kw["dest"], metavar=opt.metavar)
+            continue
         else:
             default = default_of(f)
             kw.update(

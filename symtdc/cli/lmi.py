@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from symtdc._atomic import write_atomic
-from symtdc.cli.args import add_json_report, floats
+from symtdc.cli.args import add_json_report, add_sets, floats
 from symtdc.controllers import F_VARIANTS
 from symtdc.models import MODEL_NAMES
 
@@ -44,13 +44,9 @@ def _gains_args(p: argparse.ArgumentParser) -> None:
         "--save-gains), or of an older 'symtdc lmi design --json' report; --set applies "
         "after it (--observer-gains is the older name)",
     )
-    p.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=None,
-        metavar="NAME=VALUES",
-        help="override an observer gain (T, L1, L2, chi: one value per joint; k1, k2, k3, "
+    add_sets(
+        p,
+        "override an observer gain (T, L1, L2, chi: one value per joint; k1, k2, k3, "
         "gamma: one value), e.g. --set L1=5,5; repeatable",
     )
 

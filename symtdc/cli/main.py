@@ -21,6 +21,7 @@ from symtdc._outputs import check_distinct, check_output_path, plot_formats
 from symtdc.cli.args import (
     add_experiment_arguments,
     add_json_report,
+    add_sets,
     experiment_from_args,
     folder,
 )
@@ -175,13 +176,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         chk.add_argument(
             "--tau-max", type=float, default=Box.tau_max, help="box: |tau_i| <= TAU_MAX (N m)"
         )
-        chk.add_argument(
-            "--set",
-            dest="sets",
-            action="append",
-            default=None,
-            metavar="NAME=VALUES",
-            help="override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
+        add_sets(
+            chk,
+            "override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
             "payload_m, payload_c, payload_I, g); repeatable",
         )
         add_json_report(chk)

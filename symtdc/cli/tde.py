@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc.cli.args import add_json_report, floats
+from symtdc.cli.args import add_json_report, add_sets, floats
 
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
 EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
@@ -58,13 +58,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default="tdc",
         help="take Mbar from this controller's preset gains (a robot's: its scenario's)",
     )
-    chk.add_argument(
-        "--set",
-        dest="sets",
-        action="append",
-        default=None,
-        metavar="NAME=VALUES",
-        help="Mbar (one value per joint) or an arm parameter of the model, "
+    add_sets(
+        chk,
+        "Mbar (one value per joint) or an arm parameter of the model, "
         "e.g. --set Mbar=1,0.9; repeatable",
     )
     chk.add_argument(
