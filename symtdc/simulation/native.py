@@ -47,18 +47,24 @@ int symtdc_horizon(const casadi_real* s0, const casadi_real* U, const casadi_rea
 """
 
 
-def _driver(step: ca.Function) -> str:
-    sizes = {
-        "SZ_ARG": max(step.sz_arg(), 4),
-        "SZ_RES": max(step.sz_res(), 2),
-        "SZ_IW": max(step.sz_iw(), 1),
-        "SZ_W": max(step.sz_w(), 1),
-        "NS": step.numel_in(0),
-        "NU": step.numel_in(1),
-        "NY": step.numel_out(1),
+def _source(fn: ca.Function, driver: str, args: int, results: int, **sizes: int) -> str:
+    """``driver`` with its ``SYMTDC_*`` defines for ``fn``: work sizes (at least ``args``
+    argument and ``results`` result pointers), the entries of ``sizes``, and the step's
+    name."""
+    work = {
+        "SZ_ARG": max(fn.sz_arg(), args),
+        "SZ_RES": max(fn.sz_res(), results),
+        "SZ_IW": max(fn.sz_iw(), 1),
+        "SZ_W": max(fn.sz_w(), 1),
     }
-    defines = "".join(f"#define SYMTDC_{k} {v}\n" for k, v in sizes.items())
-    return defines + f"#define SYMTDC_STEP {step.name()}\n" + DRIVER
+    defines = "".join(f"#define SYMTDC_{k} {v}\n" for k, v in {**work, **sizes}.items())
+    return defines + f"#define SYMTDC_STEP {fn.name()}\n" + driver
+
+
+def _driver(step: ca.Function) -> str:
+    return _source(
+        step, DRIVER, 4, 2, NS=step.numel_in(0), NU=step.numel_in(1), NY=step.numel_out(1)
+    )
 
 
 @dataclass(frozen=True)
@@ -168,20 +174,11 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
 
 
 def _run_driver(observed: ca.Function) -> str:
-    sizes = {
-        "SZ_ARG": max(observed.sz_arg(), 6),
-        "SZ_RES": max(observed.sz_res(), 4),
-        "SZ_IW": max(observed.sz_iw(), 1),
-        "SZ_W": max(observed.sz_w(), 1),
-        "NS": observed.numel_in(0),
-        "NU": observed.numel_in(1),
-        "NY": observed.numel_out(1),
-        "NACC": observed.numel_in(4),
-        "NP": observed.numel_in(2),
-        "NTH": observed.numel_in(3),
-    }
-    defines = "".join(f"#define SYMTDC_{k} {v}\n" for k, v in sizes.items())
-    return defines + f"#define SYMTDC_STEP {observed.name()}\n" + RUN_DRIVER
+    return _source(
+        observed, RUN_DRIVER, 6, 4,
+        NS=observed.numel_in(0), NU=observed.numel_in(1), NY=observed.numel_out(1),
+        NACC=observed.numel_in(4), NP=observed.numel_in(2), NTH=observed.numel_in(3),
+    )  # fmt: skip
 
 
 _VP = ctypes.c_void_p
