@@ -99,6 +99,14 @@ def state_layout(n: int, nz: int) -> Layout:
     )
 
 
+def plant_state(state: Layout, s: Any) -> Any:
+    """x = (q, dq) of a closed-loop state s of layout ``state`` (:func:`state_layout`), or
+    of each column of a (size, B) array of states."""
+    import numpy as np
+
+    return np.concatenate([s[state.slice("q")], s[state.slice("dq")]])
+
+
 @functools.cache
 def input_layout(n: int) -> Layout:
     """Layout of the per-sample input column u_k of the closed-loop step."""

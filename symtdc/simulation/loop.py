@@ -34,7 +34,13 @@ from symtdc.models.base import RobotModel
 from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.signals import input_layout, read_sensors, state_layout, trace_layout
+from symtdc.signals import (
+    input_layout,
+    plant_state,
+    read_sensors,
+    state_layout,
+    trace_layout,
+)
 from symtdc.simulation.plant import IntegratorOptions, plant_step, splits
 from symtdc.toolchain import have_tool
 
@@ -208,8 +214,7 @@ class ClosedLoop:
 
     def plant_state(self, s: np.ndarray) -> np.ndarray:
         """x = (q, dq) of a state s, or of each column of a (size, B) array of states."""
-        sl = self.state
-        return np.concatenate([s[sl.slice("q")], s[sl.slice("dq")]])
+        return plant_state(self.state, s)
 
     def horizon(self, samples: int | None = None, jit: bool | None = None) -> ca.Function:
         """``mapaccum`` of the step over N samples, JIT-compiled if asked."""

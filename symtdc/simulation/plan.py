@@ -31,7 +31,6 @@ import functools
 import hashlib
 import json
 import os
-import shutil
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -39,8 +38,10 @@ from typing import Any
 import numpy as np
 
 from symtdc._atomic import write_atomic
+from symtdc.errors import ToolchainNotFoundError
 from symtdc.layout import Field, Layout
 from symtdc.simulation.loop import SimSettings
+from symtdc.toolchain import find_tool
 
 #: format tag of the plan files
 FORMAT = "symtdc-plan/1"
@@ -66,11 +67,12 @@ def code_identity() -> str:
 
 
 def _compiler_identity(compiler: str) -> str:
-    exe = shutil.which(compiler)
-    if exe is None:
+    try:
+        exe = Path(find_tool(compiler)).resolve()
+    except ToolchainNotFoundError:
         return f"{compiler}: not found"
-    st = Path(exe).resolve().stat()
-    return f"{Path(exe).resolve()}:{st.st_size}:{st.st_mtime_ns}"
+    st = exe.stat()
+    return f"{exe}:{st.st_size}:{st.st_mtime_ns}"
 
 
 def plan_key(material: Mapping[str, Any]) -> str:

@@ -25,6 +25,7 @@ from symtdc.limits import check_kept
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
+from symtdc.signals import plant_state
 from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, sample_inputs
 from symtdc.simulation.metrics import MetricAccumulator, finalise, initial, metric_layout
 from symtdc.simulation.result import SimulationResult
@@ -77,13 +78,8 @@ def simulate(
     settings = settings or SimSettings(h=controller.h)
     params = params or ArmParams.default(controller.n)
     reference = reference or Reference.sine(controller.n)
-    if params.n != controller.n:
-        raise DimensionError(
-            f"params: controller has {controller.n} joints, params have {params.n}"
-        )
     say = progress or (lambda _msg: None)
-    check_kept(settings.samples, settings.log_every, controller.n, settings.h)
-    loop = build_closed_loop(controller, model, reference, settings)
+    loop = _checked_loop(controller, model, params, settings, reference)
     prep = _prepared(loop, params, z0)
     # a raw gain vector is validated like the gains dataclass it stands for
     pvec = prep.p if p is None else controller.gains.from_p(p).pack()
@@ -238,7 +234,7 @@ class RunShape:
 
     def plant_state(self, s: np.ndarray) -> np.ndarray:
         """x = (q, dq) of a state s."""
-        return np.concatenate([s[self.state.slice("q")], s[self.state.slice("dq")]])
+        return plant_state(self.state, s)
 
 
 @dataclass(frozen=True)
@@ -271,13 +267,25 @@ def prepare_native(
     cache: str | None = None,
 ) -> NativeRun:
     """:func:`simulate`'s compiled run up to its first sample, with its checks."""
+    loop = _checked_loop(controller, model, params, settings, reference)
+    return native_run(loop, _prepared(loop, params, None), cache)
+
+
+def _checked_loop(
+    controller: Controller,
+    model: RobotModel,
+    params: ArmParams,
+    settings: SimSettings,
+    reference: Reference,
+) -> ClosedLoop:
+    """The closed loop of a run, after the checks that come before building it: the
+    parameters' joint count, and the memory of the samples the run keeps."""
     if params.n != controller.n:
         raise DimensionError(
             f"params: controller has {controller.n} joints, params have {params.n}"
         )
     check_kept(settings.samples, settings.log_every, controller.n, settings.h)
-    loop = build_closed_loop(controller, model, reference, settings)
-    return native_run(loop, _prepared(loop, params, None), cache)
+    return build_closed_loop(controller, model, reference, settings)
 
 
 def run_native(
