@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -309,3 +310,21 @@ def test_simulate_imports_nothing_it_does_not_use(tmp_path):
         capture_output=True, text=True, check=True, cwd=tmp_path,
     )  # fmt: skip
     assert out.stdout.split("\n")[-2] == "0 []", out.stdout
+
+
+def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise(tmp_path):
+    # docs/simulation.md, "BLAS threads": set by the command line before numpy loads, a
+    # user's own value kept, and nothing set by importing the library
+    code = "import os, sys\nimport {mod}\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))\n"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+
+    def value(mod, extra=None):
+        out = subprocess.run(
+            [sys.executable, "-c", code.format(mod=mod)], capture_output=True, text=True,
+            check=True, cwd=tmp_path, env={**env, **(extra or {})},
+        )  # fmt: skip
+        return out.stdout.strip()
+
+    assert value("symtdc.cli.main") == "1"
+    assert value("symtdc.cli.main", {"OPENBLAS_NUM_THREADS": "4"}) == "4"
+    assert value("symtdc") == "None"
