@@ -313,8 +313,8 @@ def test_simulate_imports_nothing_it_does_not_use(tmp_path):
 
 
 def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise(tmp_path):
-    # docs/simulation.md, "BLAS threads": set by the command line before numpy loads, a
-    # user's own value kept, and nothing set by importing the library
+    # docs/simulation.md, "Chunks, compiled code and long runs" (BLAS threads): set by the
+    # command line before numpy loads, a user's own value kept, nothing set by the library
     code = "import os, sys\nimport {mod}\nprint(os.environ.get('OPENBLAS_NUM_THREADS'))\n"
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
 
