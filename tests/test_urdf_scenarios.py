@@ -1,5 +1,6 @@
-"""Default scenarios of the robots: the table's M̄ is the rule's, the reference stays in
-the joint limits and starts at rest, and Lemma 2 holds on it."""
+"""Default scenarios of the robots: the table's M̄ and observer gains are the rule's, the
+reference stays in the joint limits and starts at rest, Lemma 2, the sampled TDE loop
+condition and Lemma 1 hold on it."""
 
 from __future__ import annotations
 
@@ -7,8 +8,19 @@ import numpy as np
 import pytest
 
 from symtdc.models.urdf.robots import ROBOTS, load_robot, robot_scenario
-from symtdc.models.urdf.scenario import CHECK_SAMPLES, PERIOD, design_mbar
+from symtdc.models.urdf.scenario import (
+    CHECK_SAMPLES,
+    DESIGN_SAMPLES,
+    LAM_MARGIN,
+    PERIOD,
+    design_mbar,
+    design_observer,
+    inertia_samples,
+    loop_limit,
+    reference_samples,
+)
 from symtdc.reference import Reference
+from symtdc.sampled_tde import eig_range
 
 pytest.importorskip("pinocchio")
 
@@ -21,10 +33,51 @@ def robot(request):
 
 
 def test_table_mbar_is_the_rule(robot):
-    """Recompute the convex design; the table keeps it to 3 significant digits (1 % leaves
-    room for the solver's last digits)."""
+    """Recompute the convex design. Its optimum (λ_min, the Lemma 2 margin) is unique, its
+    M̄ need not be (entries off the binding constraints are free): so the table's M̄ must
+    reach the recomputed optimum to 2 % (3-digit rounding and the solver's last digits)
+    and keep λ_max within the design's bound (0.5 % for the rounding)."""
     name, model, _ = robot
-    np.testing.assert_allclose(design_mbar(model), ROBOTS[name].Mbar, rtol=1e-2)
+    lam = LAM_MARGIN * loop_limit(model.n, ROBOTS[name].observer)
+    Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), model.theta_default)
+    best = eig_range(Ms, design_mbar(model, lam))
+    table = eig_range(Ms, np.array(ROBOTS[name].Mbar))
+    assert table[0] == pytest.approx(best[0], rel=2e-2)
+    assert table[1] <= lam * 1.005 and best[1] <= lam * 1.005
+
+
+def test_table_mbar_meets_the_sampled_loop(robot):
+    """On the 401 check samples every eigenvalue of M⁻¹M̄ stays below λ_lim of the
+    velocity-free loop on encoders, with the table's own observer gains."""
+    name, model, _ = robot
+    lim = loop_limit(model.n, ROBOTS[name].observer)
+    Ms = inertia_samples(model, reference_samples(model, CHECK_SAMPLES), model.theta_default)
+    lo, hi = eig_range(Ms, np.array(ROBOTS[name].Mbar))
+    assert 0 < lo and hi < lim < 1
+
+
+def test_table_observer_passes_lemma1(robot):
+    """The stored (rounded) observer gains pass all five conditions at h = 1 ms."""
+    from symtdc.controllers import ObserverGains
+    from symtdc.lmi import check_lemma1
+    from symtdc.lmi.sampling import Sampling
+
+    name, model, _ = robot
+    og = ObserverGains.default(model.n).replace(**ROBOTS[name].observer)
+    rep = check_lemma1(og, 0.0, sampling=Sampling(1e-3, 1))
+    assert rep.holds, rep.failing
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", sorted({len(r.Mbar) for r in ROBOTS.values()}))
+def test_table_observer_is_the_design(n):
+    """``lmi design`` for n joints (C̄ = 0, h = 1 ms, one substep) gives the table's gains
+    to its 4 significant digits (rtol 1e-3: the solver's last digits)."""
+    got = design_observer(n)
+    for r in ROBOTS.values():
+        if len(r.Mbar) == n:
+            for k, x in r.observer.items():
+                np.testing.assert_allclose(got[k], x, rtol=1e-3, err_msg=f"{r.name} {k}")
 
 
 def test_lemma2_holds_on_the_reference(robot):

@@ -341,6 +341,7 @@ def _simulate(args: argparse.Namespace) -> int:
             resolved.params.pack(),
         )
         print(lemma2_line(bounds))
+        _print_certificates(exp, resolved)
     try:
         result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
@@ -350,6 +351,23 @@ def _simulate(args: argparse.Namespace) -> int:
     _write_outputs(result, args)
     _print_metrics(result)
     return status
+
+
+def _print_certificates(exp: object, resolved: object) -> None:
+    """Lemma 1 and the sampled TDE loop beside Lemma 2 (URDF models; docs/robots.md)."""
+    from symtdc.lemma2 import trajectory_samples
+    from symtdc.models.urdf.scenario import certificate_lines, inertia_samples
+    from symtdc.sampled_tde import eig_range
+
+    s = resolved.settings
+    _, Qt = trajectory_samples(resolved.reference, float(s.time), float(s.time) / 400)
+    Ms = inertia_samples(resolved.model, Qt.T, resolved.params.pack())
+    lam = eig_range(Ms, resolved.gains.values()["Mbar"])
+    for line in certificate_lines(
+        exp.controller, resolved.gains, resolved.velocity, exp.measurement,
+        resolved.observer, s.h, exp.delay_steps, lam,
+    ):  # fmt: skip
+        print(line)
 
 
 def _save_gains(path: Path, exp: object, resolved: object) -> None:

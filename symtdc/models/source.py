@@ -103,13 +103,16 @@ def model_scenario(spec: str, model: RobotModel) -> Any:
     if spec.startswith(ROBOT_PREFIX):
         from symtdc.models.urdf.robots import robot
 
-        return scenario(model, robot(spec[len(ROBOT_PREFIX) :]).Mbar)
-    return scenario(model, _file_mbar(spec))
+        r = robot(spec[len(ROBOT_PREFIX) :])
+        return scenario(model, r.Mbar, r.observer)
+    Mbar, observer = _file_gains(spec)
+    return scenario(model, Mbar, observer)
 
 
 @functools.lru_cache(maxsize=16)
-def _file_mbar(spec: str) -> tuple[float, ...]:
-    """M̄ of the scenario rule for a URDF file (depends on M only, not on friction)."""
-    from symtdc.models.urdf.scenario import design_mbar
+def _file_gains(spec: str) -> tuple[tuple[float, ...], dict[str, Any]]:
+    """M̄ and observer gains of the scenario rule for a URDF file (they depend on M and
+    n only, not on friction)."""
+    from symtdc.models.urdf.scenario import design_scenario_gains
 
-    return tuple(float(x) for x in design_mbar(load_model(spec)))
+    return design_scenario_gains(load_model(spec))

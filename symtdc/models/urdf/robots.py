@@ -39,6 +39,10 @@ class Robot:
         :mod:`symtdc.models.urdf.scenario` (a test recomputes it).
     description
         One line for ``--help`` and docs/robots.md.
+    observer
+        The scenario's observer gains T, L1, L2 (diagonals) and k1, designed by
+        ``symtdc lmi design --robot NAME`` and rounded to 4 significant digits, k1 up
+        (:mod:`symtdc.models.urdf.scenario`; a test recomputes them and checks Lemma 1).
     """
 
     name: str
@@ -48,6 +52,7 @@ class Robot:
     payload_frame: str | None
     Mbar: tuple[float, ...]
     description: str
+    observer: dict[str, tuple[float, ...] | float]
 
 
 ROBOTS: dict[str, Robot] = {
@@ -59,8 +64,14 @@ ROBOTS: dict[str, Robot] = {
             ("panda_finger_joint1", "panda_finger_joint2"),
             (0.02, 0.02),
             "panda_hand_tcp",
-            (0.0176, 0.0229, 0.0177, 0.0216, 0.00922, 0.0145, 0.00223),
+            (0.0127, 0.0183, 0.013, 0.0231, 0.00732, 0.0143, 0.000862),
             "Franka Emika Panda, 7 joints, fingers locked half open",
+            {
+                "T": (42.33, 42.33, 42.33, 42.33, 42.33, 42.33, 42.33),
+                "L1": (1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0),
+                "L2": (518.0, 518.5, 518.5, 518.5, 518.5, 518.5, 518.5),
+                "k1": 0.0422,
+            },
         ),
         Robot(
             "ur5",
@@ -68,8 +79,14 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             "tool0",
-            (0.283, 0.116, 0.0975, 0.0463, 0.132, 0.00903),
+            (0.46, 0.137, 0.0861, 0.0224, 0.115, 0.00845),
             "Universal Robots UR5, 6 joints",
+            {
+                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
+                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
+                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
+                "k1": 0.0422,
+            },
         ),
         Robot(
             "ur10",
@@ -77,8 +94,14 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             "tool0",
-            (0.978, 0.241, 0.208, 0.00512, 0.00301, 0.000247),
+            (0.815, 0.273, 0.207, 0.00547, 0.00265, 0.000223),
             "Universal Robots UR10, 6 joints",
+            {
+                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
+                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
+                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
+                "k1": 0.0422,
+            },
         ),
         Robot(
             "z1",
@@ -86,8 +109,14 @@ ROBOTS: dict[str, Robot] = {
             ("jointGripper",),
             (0.0,),
             "gripperMover",
-            (0.00344, 0.00853, 0.00617, 0.00568, 0.00311, 0.000352),
+            (0.00397, 0.00775, 0.00562, 0.0046, 0.00322, 5.58e-05),
             "Unitree Z1, 6 joints, gripper locked closed",
+            {
+                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
+                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
+                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
+                "k1": 0.0422,
+            },
         ),
         Robot(
             "double_pendulum",
@@ -95,8 +124,9 @@ ROBOTS: dict[str, Robot] = {
             (),
             (),
             None,
-            (0.000369, 0.000369),
+            (0.000295, 0.000274),
             "double pendulum, 2 revolute joints about x",
+            {"T": (22.63, 22.63), "L1": (1014.0, 1014.0), "L2": (140.6, 140.6), "k1": 0.0422},
         ),
     )
 }
@@ -159,4 +189,5 @@ def robot_scenario(name: str, model: RobotModel | None = None) -> Scenario:
     """The default scenario of robot ``name`` (reference, q0, gains, Lemma 2 check)."""
     from symtdc.models.urdf.scenario import scenario
 
-    return scenario(model if model is not None else load_robot(name), robot(name).Mbar)
+    r = robot(name)
+    return scenario(model if model is not None else load_robot(name), r.Mbar, r.observer)

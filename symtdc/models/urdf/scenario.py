@@ -7,16 +7,22 @@ The rule (docs/robots.md, docs/choices.md):
   q_d,i(t) = q_lo,i + A_i s(t), s(t) = (1 - cos(2 pi t / T_p))^2 / 4, period T_p = 5 s.
   s(0) = s'(0) = s''(0) = 0, so the robot starts at rest on the reference
   (q(0) = q_d(0), dq(0) = 0) with no jump in the desired acceleration either.
-* **M̄.** Half of D*, the diagonal that minimises the worst Lemma 2 norm
-  max_k ‖I − M(q_k)⁻¹ D‖₂ over 51 samples q_k of one period (a convex program: the norm
-  is convex in D; :func:`symtdc.lemma2.best_diagonal`, cvxpy with Clarabel), rounded
-  to 3 significant digits. The scalar D = m I with m < 2 λ_min(M) satisfies the bound,
-  so the program is feasible, and by convexity ‖I − M⁻¹ D*/2‖ ≤ 1/2 + ‖I − M⁻¹ D*‖/2 < 1
-  as well. The half is margin for the observer: with D* itself (norm 0.99 on the Panda)
-  the velocity-free loop, whose acceleration estimate lags one more sample, diverges on
-  the Panda within 1.3 s.
-  ``Robot.Mbar`` in :data:`symtdc.models.urdf.robots.ROBOTS` holds the result and a
-  test recomputes it.
+* **Observer gains.** ``symtdc lmi design`` for n joints at h = 1 ms, one substep,
+  F = paper (C̄ = 0: F does not depend on x̂2, docs/lmi.md §8), all five conditions of
+  Lemma 1 (:func:`design_observer`); rounded to 4 significant digits, k1 up.
+* **M̄.** The diagonal that minimises the worst Lemma 2 norm max_k ‖I − M(q_k)⁻¹ M̄‖₂
+  over 51 samples q_k of one period **subject to** the sampled TDE loop condition of the
+  deployed velocity-free loop (observer on ``difference``, the designed observer gains;
+  :mod:`symtdc.sampled_tde`): every eigenvalue of M(q_k)⁻¹M̄ ≤ 0.98 λ_lim, where λ_lim
+  is the largest eigenvalue for which that loop is stable (0.73 at h = 1 ms), i.e.
+  M̄ ⪯ 0.98 λ_lim M_k. Both the norm and the constraint are convex in M̄ (an SDP, cvxpy
+  with Clarabel), and s D*/2 of the unconstrained optimum D* is feasible for small s
+  (‖I − sX‖ ≤ 1 − s + s‖I − X‖); rounded to 3 significant digits. The former rule
+  (half the unconstrained optimum) put λ_max at 0.98 on the Panda and the double
+  pendulum, where the velocity-free loop on encoders diverges (docs/robots.md,
+  "Why velocity-free diverged on encoders").
+  ``Robot.Mbar`` and ``Robot.observer`` in :data:`symtdc.models.urdf.robots.ROBOTS`
+  hold the results and a test recomputes them.
 * **K_P, K_D.** Critically damped error dynamics (5) at ω = 10 rad/s: K_P = ω²,
   K_D = 2ω on every joint (tdc; the other TDC laws keep their defaults). For a law
   without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
@@ -28,6 +34,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +47,11 @@ BAND = 1.0
 OMEGA = 10.0
 DESIGN_SAMPLES = 51
 CHECK_SAMPLES = 401
+#: sample time and observer substeps the scenario's observer is designed for
+H = 1e-3
+SUBSTEPS = 1
+#: the largest eigenvalue of M⁻¹M̄ the M̄ design allows, as a fraction of λ_lim
+LAM_MARGIN = 0.98
 
 
 @dataclass(frozen=True)
@@ -60,6 +72,10 @@ class Scenario:
         Diagonal of M(q0), for gains in torque units.
     lemma2
         (min, max) of ‖I − M(q)⁻¹ M̄‖₂ over the reference; Lemma 2 needs max < 1.
+    Mdiag
+        Diagonal of M(q0), for gains in torque units.
+    observer
+        The observer gains (T, L1, L2, k1 by name) of the scenario, () for none.
     """
 
     reference: str
@@ -70,11 +86,13 @@ class Scenario:
     KD: tuple[float, ...]
     lemma2: tuple[float, float]
     Mdiag: tuple[float, ...] = ()
+    observer: tuple[tuple[str, Any], ...] = ()
 
     def gains_for(self, names: tuple[str, ...]) -> dict[str, tuple[float, ...]]:
         """The scenario's values for a gains class with these field names (docstring rule)."""
+        obs = {k: x for k, x in self.observer if k in names}
         if "Mbar" in names:
-            out = {"Mbar": self.Mbar}
+            out = {"Mbar": self.Mbar, **obs}
             if "KP" in names and "KD" in names:
                 out.update(KP=self.KP, KD=self.KD)
             return out
@@ -82,8 +100,9 @@ class Scenario:
             return {
                 "KP": tuple(OMEGA**2 * m for m in self.Mdiag),
                 "KD": tuple(2 * OMEGA * m for m in self.Mdiag),
+                **obs,
             }
-        return {}
+        return obs
 
     @property
     def lemma2_holds(self) -> bool:
@@ -139,29 +158,92 @@ def lemma2_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
     return norm_range(np.linalg.inv(Ms), Mbar)
 
 
-def design_mbar(model: RobotModel, theta: np.ndarray | None = None) -> np.ndarray:
-    """The diagonal M̄ of the rule (:func:`symtdc.lemma2.best_diagonal`; needs cvxpy and
-    Clarabel)."""
-    from symtdc.lemma2 import best_diagonal, norm_range
+def design_observer(n: int, solver: str = "CLARABEL") -> dict[str, Any]:
+    """The scenario's observer gains for n joints (module docstring): T, L1, L2, k1 as
+    ``symtdc lmi design --links n`` finds them, rounded to 4 significant digits, k1 up."""
+    import math
+
+    from symtdc.controllers.observer import ObserverGains
+    from symtdc.lmi.design import DesignSpec, design_gains
+
+    res = design_gains(
+        ObserverGains.default(n), DesignSpec(lipschitz=0.0, h=H, substeps=SUBSTEPS),
+        search_T=True, solver=solver,
+    )  # fmt: skip
+    if not res.ok or res.gains is None:
+        raise ParameterError(f"observer design for n = {n}: no gains pass Lemma 1")
+    g = res.gains
+
+    def r4(x: tuple[float, ...]) -> tuple[float, ...]:
+        return tuple(float(f"{v:.4g}") for v in x)
+
+    return {"T": r4(g.T), "L1": r4(g.L1), "L2": r4(g.L2), "k1": math.ceil(g.k1 * 1e4) / 1e4}
+
+
+def loop_limit(n: int, observer: dict[str, Any]) -> float:
+    """λ_lim: the largest eigenvalue of M⁻¹M̄ for which the velocity-free loop on the
+    observer with ``difference`` sensing and these observer gains is stable
+    (:func:`symtdc.sampled_tde.stable_limit`)."""
+    from symtdc.controllers.table import gains_class
+    from symtdc.sampled_tde import one_joint_loops, stable_limit
+
+    gains = gains_class("velocity-free", "observer").default(n).replace(**observer)
+    loops = one_joint_loops(
+        "velocity-free", gains, velocity="observer", measurement="difference", h=H
+    )
+    limit = stable_limit(loops, 0.1)
+    return 2.0 if limit is None else limit
+
+
+def design_mbar(
+    model: RobotModel, lam_max: float, theta: np.ndarray | None = None
+) -> np.ndarray:
+    """The diagonal M̄ of the rule: min worst Lemma 2 norm with every eigenvalue of
+    M⁻¹M̄ ≤ ``lam_max`` on the design samples (module docstring; cvxpy, Clarabel).
+    Feasible: s D*/2 of the unconstrained optimum D* meets both for s small enough."""
+    import cvxpy as cp
 
     th = model.theta_default if theta is None else theta
     Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), th)
     Minv = np.linalg.inv(Ms)
-    with warnings.catch_warnings():  # "may be inaccurate": the bound is rechecked below
+    eye = np.eye(model.n)
+    d = cp.Variable(model.n, pos=True)
+    t = cp.Variable()
+    cons = []
+    for M, Mi in zip(Ms, Minv, strict=True):
+        cons += [cp.sigma_max(eye - Mi @ cp.diag(d)) <= t, lam_max * M - cp.diag(d) >> 0]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    with warnings.catch_warnings():  # "may be inaccurate": the bounds are rechecked
         warnings.simplefilter("ignore", UserWarning)
-        try:
-            best: np.ndarray | None = best_diagonal(Minv, start=DESIGN_SAMPLES)
-        except ParameterError:
-            best = None
-    if best is None or not norm_range(Minv, best)[1] < 1.0:
-        # the solver's answer is not trusted: fall back to the scalar lambda_min(M) I,
-        # which meets the bound on every sample (module docstring)
-        best = np.full(model.n, min(np.linalg.eigvalsh(M)[0] for M in Ms))
-    return np.array([float(f"{0.5 * x:.3g}") for x in best])
+        prob.solve(solver="CLARABEL")
+    if d.value is None or t.value is None or not float(t.value) < 1:
+        raise ParameterError(f"M̄ design: the program failed ({prob.status})")
+    return np.array([float(f"{x:.3g}") for x in np.asarray(d.value, dtype=float)])
 
 
-def scenario(model: RobotModel, Mbar: tuple[float, ...]) -> Scenario:
-    """The scenario of the rule on ``model`` with the designed ``Mbar``."""
+def observer_for(n: int) -> dict[str, Any]:
+    """The observer gains of the rule for n joints. The design depends on n only (C̄ = 0,
+    h and substeps fixed), so a robot of the table with n joints already holds it (a test
+    recomputes the table); other n are designed here."""
+    from symtdc.models.urdf.robots import ROBOTS
+
+    for r in ROBOTS.values():
+        if len(r.Mbar) == n:
+            return dict(r.observer)
+    return design_observer(n)
+
+
+def design_scenario_gains(model: RobotModel) -> tuple[tuple[float, ...], dict[str, Any]]:
+    """(M̄, observer gains) of the rule for ``model`` (module docstring)."""
+    observer = observer_for(model.n)
+    lam = LAM_MARGIN * loop_limit(model.n, observer)
+    return tuple(float(x) for x in design_mbar(model, lam)), observer
+
+
+def scenario(
+    model: RobotModel, Mbar: tuple[float, ...], observer: dict[str, Any] | None = None
+) -> Scenario:
+    """The scenario of the rule on ``model`` with the designed ``Mbar`` and observer."""
     n = model.n
     Q = reference_samples(model, CHECK_SAMPLES)
     Ms = inertia_samples(model, Q, model.theta_default)
@@ -174,6 +256,7 @@ def scenario(model: RobotModel, Mbar: tuple[float, ...]) -> Scenario:
         KD=(2 * OMEGA,) * n,
         lemma2=lemma2_range(Ms, np.asarray(Mbar, dtype=float)),
         Mdiag=tuple(float(x) for x in np.diag(Ms[0])),
+        observer=tuple(sorted((observer or {}).items())),
     )
 
 
@@ -197,3 +280,38 @@ def lemma2_line(bounds: tuple[float, float]) -> str:
     lo, hi = bounds
     verdict = "holds" if hi < 1.0 else "FAILS (max >= 1)"
     return f"Lemma 2 on the reference: ||I - M(q)^-1 Mbar||_2 in [{lo:.4f}, {hi:.4f}]: {verdict}"
+
+
+def certificate_lines(
+    controller: str,
+    gains: Any,
+    velocity: str,
+    measurement: str,
+    observer: Any,
+    h: float,
+    delay_steps: int,
+    lam_range: tuple[float, float],
+) -> list[str]:
+    """Lemma 1 (five conditions, for a run on the observer) and the sampled TDE loop
+    condition of the run's own controller, gains, sensing and M(q) range: the lines
+    ``simulate`` prints beside Lemma 2's."""
+    from symtdc.sampled_tde import check_loop, one_joint_loops
+
+    lines = []
+    build: dict[str, Any] = {"velocity": velocity, "measurement": measurement, "h": h}
+    build["delay_steps"] = delay_steps
+    if velocity == "observer":
+        from symtdc.lmi import check_lemma1
+        from symtdc.lmi.sampling import Sampling
+
+        rep = check_lemma1(gains.observer, 0.0, sampling=Sampling(h, observer.substeps))
+        verdict = "holds" if rep.holds else f"FAILS (conditions {list(rep.failing)})"
+        lines.append(
+            f"Lemma 1 for the observer (5 conditions, Cbar = 0 for F = {observer.F}, "
+            f"h = {h:g} s, {observer.substeps} substep(s)): {verdict}"
+        )
+        build["observer"] = observer
+    loops = one_joint_loops(controller, gains, **build)
+    front = f"{velocity}/{measurement}"
+    lines.append(check_loop(loops, lam_range, front).line())
+    return lines
