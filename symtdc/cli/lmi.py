@@ -27,6 +27,13 @@ def _gains_args(p: argparse.ArgumentParser) -> None:
         "--links", type=int, default=None, help="number of joints n (default 2, or the file's)"
     )
     p.add_argument(
+        "--robot",
+        choices=_robot_names(),
+        default=None,
+        help="a robot of example-robot-data: n, the observer gains and M̄ of its default "
+        "scenario, and the box of its reference (docs/robots.md)",
+    )
+    p.add_argument(
         "--preset",
         choices=("default", "paper"),
         default="default",
@@ -70,9 +77,11 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
         )
     p.add_argument(
         "--model",
-        choices=MODEL_NAMES,
+        type=_model_name,
         default=None,
-        help="model inside F = model (default: printed for n = 2, lagrange otherwise)",
+        help="model inside F = model (default: printed for n = 2, lagrange otherwise), "
+        "or 'urdf:PATH': a URDF arm with its default scenario, like --robot (F = paper "
+        "or tde only)",
     )
     p.add_argument(
         "--q-max",
@@ -235,6 +244,48 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return lmi
 
 
+def _robot_names() -> tuple[str, ...]:
+    from symtdc.models.urdf.robots import ROBOT_NAMES
+
+    return ROBOT_NAMES
+
+
+def _model_name(text: str) -> str:
+    if text in MODEL_NAMES or text.startswith("urdf:"):
+        return text
+    raise argparse.ArgumentTypeError(
+        f"unknown model {text!r}; expected one of {list(MODEL_NAMES)} or urdf:PATH"
+    )
+
+
+def _plant_scenario(args: argparse.Namespace) -> Any:
+    """The URDF arm's default scenario for --robot or --model urdf:PATH (None without);
+    its reference and horizon become the box's (docs/lmi.md §8)."""
+    from symtdc.errors import ParameterError
+
+    robot = getattr(args, "robot", None)
+    model = getattr(args, "model", None)
+    urdf = model is not None and model.startswith("urdf:")
+    if robot is None and not urdf:
+        return None
+    if robot is not None and urdf:
+        raise ParameterError(f"--robot {robot} and --model {model}: give one of them")
+    if getattr(args, "F", None) == "model":
+        raise ParameterError(
+            "--F model is built on the planar arms; a URDF arm's observer runs F = paper "
+            "or tde (Cbar = 0)"
+        )
+    from symtdc.models.source import ROBOT_PREFIX, check_spec, load_model, model_scenario
+
+    spec = check_spec(ROBOT_PREFIX + robot if robot is not None else model)
+    plant = load_model(spec, None)
+    scen = model_scenario(spec, plant)
+    if args.reference == "sin(2*pi*t)":
+        args.reference, args.time = scen.reference, scen.time
+    args.model = None  # F = paper / tde: no model inside F
+    return scen
+
+
 def _controllers() -> tuple[str, ...]:
     from symtdc.controllers import CONTROLLER_NAMES
 
@@ -277,6 +328,16 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     n = None if args.links is None else v.positive_int("--links", args.links)
     wanted = getattr(args, "controller", None)
     path, gf = args.gains_file, None
+    scen = _plant_scenario(args)
+    if scen is not None and path is None:
+        n_arm = len(scen.q0)
+        if n is not None and n != n_arm:
+            raise DimensionError(f"--links {n}: the arm has {n_arm} joints")
+        controller = wanted or "velocity-free"
+        full = gains_class(controller, "observer").default(n_arm)
+        full = full.replace(**scen.gains_for(full.layout().names))
+        obs = apply_overrides(parse_sets(args.sets or []), gains=full.observer).gains
+        return obs, full.replace(**obs.values()), controller, None
     if path is not None and is_gains_file(path):
         gf = read_gains(path)
         controller = wanted or gf.controller
