@@ -45,7 +45,8 @@ class Region:
         Sampling step of the trajectory (s).
     q_max
         Half-widths of the box |q_i| ≤ q_max_i (rad), one per joint or one for all;
-        ``None`` takes the box the trajectory spans (per joint, the largest |q_d,i|).
+        ``None`` takes the box the trajectory spans: per joint, [min q_d,i, max q_d,i]
+        (|q_i| ≤ 1 for q_d = sin 2πt; a robot's band, docs/robots.md).
     samples
         Random configurations drawn in the box (plus its centre and corners, n ≤ 10).
     seed
@@ -88,7 +89,9 @@ class Lemma2Report:
     trajectory, box
         Worst norm over the trajectory and over the box, with where it occurs.
     box_q_max
-        Half-widths of the box used (rad).
+        Largest |q_i| in the box used (rad), per joint.
+    box_lo, box_hi
+        The box used, per joint (rad).
     best_norm
         Smallest norm over every sample (the fastest TDE loop).
     scale
@@ -111,6 +114,8 @@ class Lemma2Report:
     optimal_Mbar: tuple[float, ...] | None
     optimal_norm: float | None
     samples: int
+    box_lo: tuple[float, ...] = ()
+    box_hi: tuple[float, ...] = ()
 
     @property
     def worst(self) -> Worst:
@@ -152,7 +157,12 @@ class Lemma2Report:
             "margin": self.margin,
             "worst": worst(self.worst),
             "trajectory": worst(self.trajectory),
-            "box": {**worst(self.box), "q_max": list(self.box_q_max)},
+            "box": {
+                **worst(self.box),
+                "q_max": list(self.box_q_max),
+                "lo": list(self.box_lo),
+                "hi": list(self.box_hi),
+            },
             "best_norm": self.best_norm,
             "scale_range": None if self.scale is None else list(self.scale),
             "optimal_Mbar": None if self.optimal_Mbar is None else list(self.optimal_Mbar),
@@ -195,15 +205,20 @@ def trajectory_samples(
     return t, qd
 
 
-def box_samples(q_max: Sequence[float], samples: int, seed: int) -> np.ndarray:
-    """Uniform samples of the box |q_i| ≤ q_max_i, with its centre and (n ≤ 10) corners."""
-    qm = np.asarray(q_max, dtype=float)
-    n = qm.size
+def box_samples(
+    q_max: Sequence[float], samples: int, seed: int, lo: Sequence[float] | None = None
+) -> np.ndarray:
+    """Uniform samples of the box |q_i| ≤ q_max_i, with its centre and (n ≤ 10) corners;
+    with ``lo``, of the box lo_i ≤ q_i ≤ q_max_i instead."""
+    hi = np.asarray(q_max, dtype=float)
+    low = -hi if lo is None else np.asarray(lo, dtype=float)
+    n = hi.size
     rng = np.random.default_rng(seed)
-    pts = [np.zeros((1, n)), rng.uniform(-qm, qm, size=(samples, n))]
+    mid, half = 0.5 * (low + hi), 0.5 * (hi - low)
+    pts = [mid[None, :], rng.uniform(low, hi, size=(samples, n))]
     if n <= 10:
         corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * n, indexing="ij")).reshape(n, -1).T
-        pts.append(corners * qm)
+        pts.append(mid + corners * half)
     return np.vstack(pts)
 
 
@@ -246,17 +261,18 @@ def check_lemma2(
         raise ParameterError(f"reference: {reference.n} joints, model has {n}")
     t, Qt = trajectory_samples(reference, region.time, region.step)
     if region.q_max is None:
-        q_max = np.abs(Qt).max(axis=0)
+        lo, hi = Qt.min(axis=0), Qt.max(axis=0)
     else:
-        q_max = np.broadcast_to(np.asarray(region.q_max, dtype=float), (n,)).copy()
         if len(region.q_max) not in (1, n):
             raise ParameterError(f"q_max: expected 1 or {n} values, got {len(region.q_max)}")
-    Qb = box_samples(q_max, region.samples, region.seed)
+        hi = np.broadcast_to(np.asarray(region.q_max, dtype=float), (n,)).copy()
+        lo = -hi
+    Qb = box_samples(hi, region.samples, region.seed, lo)
     Minv_t = np.linalg.inv(inertia(model, params, Qt))
     Minv_b = np.linalg.inv(inertia(model, params, Qb))
     nt, nb = _norms(Minv_t, mbar), _norms(Minv_b, mbar)
     traj = _refine_trajectory(model, params, mbar, reference, t, Qt, nt, region)
-    box = _refine_box(model, params, mbar, Qb, nb, q_max)
+    box = _refine_box(model, params, mbar, Qb, nb, lo, hi)
     refined = np.linalg.inv(inertia(model, params, np.array([traj.q, box.q])))
     Minv = np.concatenate([Minv_t, Minv_b, refined])
     scale = scale_range(Minv, mbar)
@@ -271,12 +287,14 @@ def check_lemma2(
         Mbar=tuple(float(x) for x in mbar),
         trajectory=traj,
         box=box,
-        box_q_max=tuple(float(x) for x in q_max),
+        box_q_max=tuple(float(x) for x in np.maximum(np.abs(lo), np.abs(hi))),
         best_norm=float(min(nt.min(), nb.min())),
         scale=scale,
         optimal_Mbar=opt_mbar,
         optimal_norm=opt_norm,
         samples=int(nt.size + nb.size),
+        box_lo=tuple(float(x) for x in lo),
+        box_hi=tuple(float(x) for x in hi),
     )
 
 
@@ -298,7 +316,7 @@ def _refine_trajectory(model, params, mbar, reference, t, Qt, nt, region) -> Wor
     return Worst(best, tuple(float(x) for x in q), best_t)
 
 
-def _refine_box(model, params, mbar, Qb, nb, q_max) -> Worst:  # type: ignore[no-untyped-def]
+def _refine_box(model, params, mbar, Qb, nb, lo, hi) -> Worst:  # type: ignore[no-untyped-def]
     """The worst box sample, refined by a bounded local search (L-BFGS-B)."""
     k = int(np.argmax(nb))
     q0, best = Qb[k], float(nb[k])
@@ -307,11 +325,11 @@ def _refine_box(model, params, mbar, Qb, nb, q_max) -> Worst:  # type: ignore[no
         return -float(tde_norms(model, params, mbar, q.reshape(1, -1))[0])
 
     res = optimize.minimize(
-        neg, q0, method="L-BFGS-B", bounds=list(zip(-q_max, q_max, strict=True))
+        neg, q0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))
     )
     if res.success or np.isfinite(res.fun):
         if -res.fun > best:
-            q0, best = np.clip(res.x, -q_max, q_max), float(-res.fun)
+            q0, best = np.clip(res.x, lo, hi), float(-res.fun)
     return Worst(best, tuple(float(x) for x in q0), None)
 
 

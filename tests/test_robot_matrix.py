@@ -19,7 +19,7 @@ OLD_DP_MBAR = (0.000369, 0.000369)
 
 
 def _doc_table() -> dict[tuple[str, str], list[str]]:
-    text = DOC.read_text().split("## Stability matrix", 1)[1]
+    text = DOC.read_text().split("## Stability matrix", 1)[1].split("No run diverges", 1)[0]
     rows = {}
     for line in text.splitlines():
         m = re.match(r"\| (\w+) \| (ideal|difference) \| (.*) \|$", line)

@@ -137,3 +137,56 @@ def test_lmi_check_and_design_for_robot_sizes(n, elsewhere, capsys):
     assert main(["lmi", "design", "--links", str(n), "--json", "obs.json"]) == 0
     gains = json.loads((elsewhere / "obs.json").read_text())["gains"]
     assert len(gains["T"]) == n
+
+
+def test_simulate_robot_reports_three_certificates(elsewhere, capsys):
+    """velocity-free on the double pendulum's scenario: Lemma 2, Lemma 1 (five
+    conditions) and the sampled TDE loop, all holding with the scenario's gains; with the
+    paper's observer gains Lemma 1 fails and the line says so."""
+    argv = ["simulate", "--robot", "double_pendulum", "--controller", "velocity-free",
+            "--measurement", "difference", "--time", "0.1", "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    lines = {ln.split(":")[0].split(" (")[0]: ln for ln in out.splitlines() if ":" in ln}
+    assert lines["Lemma 2 on the reference"].endswith("holds")
+    assert lines["Lemma 1 for the observer"].endswith("holds")
+    assert lines["sampled TDE loop"].endswith("holds")
+    assert "(observer/difference)" in lines["sampled TDE loop"]
+    assert main([*argv, "--set", "T=0.01,0.1", "--set", "k1=1e-4"]) == 0
+    out = capsys.readouterr().out
+    assert "Lemma 1 for the observer" in out
+    assert "FAILS (conditions" in out
+
+
+@pytest.mark.parametrize("name", ["double_pendulum"])
+def test_lmi_and_tde_check_robot_default_scenario(name, elsewhere, capsys):
+    """Done-when of issue 20: both checks exit 0 on the robot's default scenario."""
+    assert main(["lmi", "check", "--robot", name]) == 0
+    out = capsys.readouterr().out
+    assert "Lemma 1 with the sampled-data condition holds" in out and "Cbar = 0" in out
+    assert main(["tde", "check", "--robot", name]) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["panda", "ur5", "ur10", "z1"])
+def test_lmi_and_tde_check_every_robot(name, elsewhere, capsys):
+    assert main(["lmi", "check", "--robot", name]) == 0
+    assert main(["tde", "check", "--robot", name]) == 0
+
+
+def test_lmi_robot_bad_input_is_one_line(elsewhere, capsys):
+    assert main(["lmi", "check", "--robot", "panda", "--F", "model"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "planar arms" in err[0]
+    assert main(["lmi", "check", "--robot", "panda", "--model", f"urdf:{ARM4}"]) == 2
+    assert "give one of them" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_lmi_design_urdf_model(elsewhere, capsys):
+    """--model urdf:PATH: n from the file, its scenario's gains as the start, and the
+    designed gains pass (n = 4, a size the robot table does not hold: designed here)."""
+    shutil.copy(ARM4, elsewhere / "arm4.urdf")
+    assert main(["lmi", "design", "--model", "urdf:arm4.urdf", "--json", "d.json"]) == 0
+    gains = json.loads((elsewhere / "d.json").read_text())["gains"]
+    assert len(gains["T"]) == 4

@@ -32,18 +32,29 @@ def robot(request):
     return name, model, robot_scenario(name, model)
 
 
+@pytest.mark.slow
 def test_table_mbar_is_the_rule(robot):
-    """Recompute the convex design. Its optimum (λ_min, the Lemma 2 margin) is unique, its
-    M̄ need not be (entries off the binding constraints are free): so the table's M̄ must
-    reach the recomputed optimum to 2 % (3-digit rounding and the solver's last digits)
-    and keep λ_max within the design's bound (0.5 % for the rounding)."""
+    """Recompute the convex design (slow: the box's cutting planes take 40 s on the
+    Panda). Its optimum (the worst Lemma 2 norm) is unique, its M̄ need not be (entries
+    off the binding constraints are free): so the table's M̄ must reach the recomputed
+    worst norm to 1e-3 (3-digit rounding, the solver's last digits) on the design
+    samples and the box, and keep λ_max within the design's bound (0.5 % for the
+    rounding)."""
+    from symtdc.lemma2 import box_samples, inertia_at, worst_norm
+    from symtdc.models.urdf.scenario import BOX_SAMPLES, band
+
     name, model, _ = robot
     lam = LAM_MARGIN * loop_limit(model.n, ROBOTS[name].observer)
-    Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), model.theta_default)
-    best = eig_range(Ms, design_mbar(model, lam))
-    table = eig_range(Ms, np.array(ROBOTS[name].Mbar))
-    assert table[0] == pytest.approx(best[0], rel=2e-2)
-    assert table[1] <= lam * 1.005 and best[1] <= lam * 1.005
+    th = model.theta_default
+    Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), th)
+    lo, width = band(model)
+    Mb = inertia_at(model, th, box_samples(lo + width, BOX_SAMPLES, 0, lo))
+    Minv = np.linalg.inv(np.concatenate([Ms, Mb]))
+    best = design_mbar(model, lam)
+    table = np.array(ROBOTS[name].Mbar)
+    assert worst_norm(Minv, table) == pytest.approx(worst_norm(Minv, best), abs=1e-3)
+    assert worst_norm(Minv, table) < 1
+    assert eig_range(Ms, table)[1] <= lam * 1.005 and eig_range(Ms, best)[1] <= lam * 1.005
 
 
 def test_table_mbar_meets_the_sampled_loop(robot):

@@ -171,7 +171,9 @@ def render(report: Any) -> str:
     for label, w in (("trajectory", report.trajectory), ("box", report.box)):
         where = f"t = {w.t:.4g} s, " if w.t is not None else ""
         lines.append(f"  {label:<10} worst {w.norm:.4f} at {where}q = {_vec(w.q)}")
-    lines.append(f"  box        |q_i| <= {_vec(report.box_q_max)} rad, {report.samples} samples")
+    pairs = zip(report.box_lo, report.box_hi, strict=True)
+    box = " x ".join(f"[{a:.4g}, {b:.4g}]" for a, b in pairs)
+    lines.append(f"  box        q in {box} rad, {report.samples} samples")
     lines.append(f"  best norm  {report.best_norm:.4f}; margin 1 - worst = {report.margin:.4f}")
     if report.scale is None:
         lines.append("  scale      no factor s makes s*Mbar pass")

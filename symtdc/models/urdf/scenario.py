@@ -47,6 +47,8 @@ BAND = 1.0
 OMEGA = 10.0
 DESIGN_SAMPLES = 51
 CHECK_SAMPLES = 401
+#: box samples of the M̄ design: those of ``symtdc tde check`` (its default count)
+BOX_SAMPLES = 2000
 #: sample time and observer substeps the scenario's observer is designed for
 H = 1e-3
 SUBSTEPS = 1
@@ -198,27 +200,61 @@ def loop_limit(n: int, observer: dict[str, Any]) -> float:
 def design_mbar(
     model: RobotModel, lam_max: float, theta: np.ndarray | None = None
 ) -> np.ndarray:
-    """The diagonal M̄ of the rule: min worst Lemma 2 norm with every eigenvalue of
-    M⁻¹M̄ ≤ ``lam_max`` on the design samples (module docstring; cvxpy, Clarabel).
-    Feasible: s D*/2 of the unconstrained optimum D* meets both for s small enough."""
+    """The diagonal M̄ of the rule: min worst Lemma 2 norm over the design samples and
+    the box the reference spans, with every eigenvalue of M⁻¹M̄ ≤ ``lam_max`` on the
+    design samples (module docstring; cvxpy, Clarabel). Feasible: s D*/2 of the
+    unconstrained optimum D* meets both for s small enough.
+
+    The box enters by cutting planes: its samples as ``symtdc tde check`` draws them
+    (:func:`symtdc.lemma2.box_samples`, same count and seed), and each round adds the 20
+    worst and the worst refined by L-BFGS-B, until no box point exceeds the optimum by
+    more than 1e-6 (at most 8 rounds).
+    """
     import cvxpy as cp
+    from scipy import optimize
+
+    from symtdc.lemma2 import _norms, box_samples, inertia_at
 
     th = model.theta_default if theta is None else theta
     Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), th)
-    Minv = np.linalg.inv(Ms)
+    lo, width = band(model)
+    Qb = box_samples(lo + width, BOX_SAMPLES, 0, lo)  # the band: the span of q_d
+    Minv_b = np.linalg.inv(inertia_at(model, th, Qb))
     eye = np.eye(model.n)
     d = cp.Variable(model.n, pos=True)
     t = cp.Variable()
-    cons = []
-    for M, Mi in zip(Ms, Minv, strict=True):
-        cons += [cp.sigma_max(eye - Mi @ cp.diag(d)) <= t, lam_max * M - cp.diag(d) >> 0]
-    prob = cp.Problem(cp.Minimize(t), cons)
-    with warnings.catch_warnings():  # "may be inaccurate": the bounds are rechecked
-        warnings.simplefilter("ignore", UserWarning)
-        prob.solve(solver="CLARABEL")
-    if d.value is None or t.value is None or not float(t.value) < 1:
-        raise ParameterError(f"M̄ design: the program failed ({prob.status})")
-    return np.array([float(f"{x:.3g}") for x in np.asarray(d.value, dtype=float)])
+    base = []
+    for M in Ms:
+        Mi = np.linalg.inv(M)
+        base += [cp.sigma_max(eye - Mi @ cp.diag(d)) <= t, lam_max * M - cp.diag(d) >> 0]
+    cuts: list[np.ndarray] = []
+    best = None
+    for _ in range(8):
+        cons = base + [cp.sigma_max(eye - Mi @ cp.diag(d)) <= t for Mi in cuts]
+        prob = cp.Problem(cp.Minimize(t), cons)
+        with warnings.catch_warnings():  # "may be inaccurate": the bounds are rechecked
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL")
+        if d.value is None or t.value is None or not float(t.value) < 1:
+            raise ParameterError(f"M̄ design: the program failed ({prob.status})")
+        best = np.maximum(np.asarray(d.value, dtype=float), 1e-12)
+        nb = _norms(Minv_b, best)
+        k = int(np.argmax(nb))
+
+        def neg(q: np.ndarray, mbar: np.ndarray = best) -> float:
+            Mi = np.linalg.inv(inertia_at(model, th, q.reshape(1, -1)))
+            return -float(_norms(Mi, mbar)[0])
+
+        res = optimize.minimize(
+            neg, Qb[k], method="L-BFGS-B", bounds=list(zip(lo, lo + width, strict=True))
+        )
+        refined = np.clip(res.x, lo, lo + width)
+        if max(nb[k], -float(res.fun)) <= float(t.value) + 1e-6:
+            break
+        cuts += [Minv_b[j] for j in np.argsort(nb)[::-1][:20]]
+        cuts.append(np.linalg.inv(inertia_at(model, th, refined.reshape(1, -1)))[0])
+    assert best is not None
+    return np.array([float(f"{x:.3g}") for x in best])
 
 
 def observer_for(n: int) -> dict[str, Any]:
