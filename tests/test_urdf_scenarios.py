@@ -13,10 +13,12 @@ from symtdc.models.urdf.scenario import (
     DESIGN_SAMPLES,
     LAM_MARGIN,
     PERIOD,
+    design_ks,
     design_mbar,
     design_observer,
     inertia_samples,
     loop_limit,
+    lower_limit_at,
     reference_samples,
 )
 from symtdc.reference import Reference
@@ -58,13 +60,23 @@ def test_table_mbar_is_the_rule(robot):
 
 
 def test_table_mbar_meets_the_sampled_loop(robot):
-    """On the 401 check samples every eigenvalue of M⁻¹M̄ stays below λ_lim of the
-    velocity-free loop on encoders, with the table's own observer gains."""
+    """On the 401 check samples every eigenvalue of M⁻¹M̄ lies inside the stable interval
+    (λ_lo, λ_lim) of the velocity-free loop on encoders, with the table's own observer
+    gains and K_S, and λ_lo has the design's factor 2 of room below the smallest."""
     name, model, _ = robot
-    lim = loop_limit(model.n, ROBOTS[name].observer)
+    r = ROBOTS[name]
+    lim = loop_limit(model.n, r.observer)
+    low = lower_limit_at(model.n, r.observer, r.KS)
     Ms = inertia_samples(model, reference_samples(model, CHECK_SAMPLES), model.theta_default)
-    lo, hi = eig_range(Ms, np.array(ROBOTS[name].Mbar))
-    assert 0 < lo and hi < lim < 1
+    lo, hi = eig_range(Ms, np.array(r.Mbar))
+    assert low <= 0.5 * lo * 1.01 and hi < lim < 1
+
+
+def test_table_ks_is_the_rule(robot):
+    """Recompute K_S (bisection on the loop's lower limit; 2 digits, rounded down)."""
+    name, model, _ = robot
+    r = ROBOTS[name]
+    assert design_ks(model, r.Mbar, r.observer) == r.KS
 
 
 def test_table_observer_passes_lemma1(robot):

@@ -104,15 +104,15 @@ def model_scenario(spec: str, model: RobotModel) -> Any:
         from symtdc.models.urdf.robots import robot
 
         r = robot(spec[len(ROBOT_PREFIX) :])
-        return scenario(model, r.Mbar, r.observer)
-    Mbar, observer = _file_gains(spec)
-    return scenario(model, Mbar, observer)
+        return scenario(model, r.Mbar, r.observer, r.KS)
+    Mbar, observer, KS = _file_gains(spec)
+    return scenario(model, Mbar, observer, KS)
 
 
 @functools.lru_cache(maxsize=16)
-def _file_gains(spec: str) -> tuple[tuple[float, ...], dict[str, Any]]:
-    """M̄ and observer gains of the scenario rule for a URDF file (they depend on M and
-    n only, not on friction)."""
+def _file_gains(spec: str) -> tuple[tuple[float, ...], dict[str, Any], float]:
+    """M̄, observer gains and K_S of the scenario rule for a URDF file (they depend on M
+    and n only, not on friction)."""
     from symtdc.models.urdf.scenario import design_scenario_gains
 
     return design_scenario_gains(load_model(spec))

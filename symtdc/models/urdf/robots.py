@@ -43,6 +43,9 @@ class Robot:
         The scenario's observer gains T, L1, L2 (diagonals) and k1, designed by
         ``symtdc lmi design --robot NAME`` and rounded to 4 significant digits, k1 up
         (:mod:`symtdc.models.urdf.scenario`; a test recomputes them and checks Lemma 1).
+    KS
+        K_S (every joint) of the laws with pole-placement gains, by the rule of
+        :mod:`symtdc.models.urdf.scenario` (a test recomputes it).
     """
 
     name: str
@@ -53,6 +56,7 @@ class Robot:
     Mbar: tuple[float, ...]
     description: str
     observer: dict[str, tuple[float, ...] | float]
+    KS: float
 
 
 ROBOTS: dict[str, Robot] = {
@@ -72,6 +76,7 @@ ROBOTS: dict[str, Robot] = {
                 "L2": (518.0, 518.5, 518.5, 518.5, 518.5, 518.5, 518.5),
                 "k1": 0.0422,
             },
+            1.9,
         ),
         Robot(
             "ur5",
@@ -87,6 +92,7 @@ ROBOTS: dict[str, Robot] = {
                 "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
                 "k1": 0.0422,
             },
+            5.0,
         ),
         Robot(
             "ur10",
@@ -102,6 +108,7 @@ ROBOTS: dict[str, Robot] = {
                 "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
                 "k1": 0.0422,
             },
+            5.0,
         ),
         Robot(
             "z1",
@@ -117,6 +124,7 @@ ROBOTS: dict[str, Robot] = {
                 "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
                 "k1": 0.0422,
             },
+            3.2,
         ),
         Robot(
             "double_pendulum",
@@ -127,6 +135,7 @@ ROBOTS: dict[str, Robot] = {
             (0.000295, 0.000274),
             "double pendulum, 2 revolute joints about x",
             {"T": (22.63, 22.63), "L1": (1014.0, 1014.0), "L2": (140.6, 140.6), "k1": 0.0422},
+            5.0,
         ),
     )
 }
@@ -190,4 +199,4 @@ def robot_scenario(name: str, model: RobotModel | None = None) -> Scenario:
     from symtdc.models.urdf.scenario import scenario
 
     r = robot(name)
-    return scenario(model if model is not None else load_robot(name), r.Mbar, r.observer)
+    return scenario(model if model is not None else load_robot(name), r.Mbar, r.observer, r.KS)

@@ -23,6 +23,13 @@ The rule (docs/robots.md, docs/choices.md):
   "Why velocity-free diverged on encoders").
   ``Robot.Mbar`` and ``Robot.observer`` in :data:`symtdc.models.urdf.robots.ROBOTS`
   hold the results and a test recomputes them.
+* **K_S** (laws with pole-placement gains: agsm, ge, age, velocity-free): the largest
+  K_S ≤ 5 (the preset) for which the lower end λ_lo of the same loop's stable interval is
+  at most half the smallest eigenvalue of M(q_k)⁻¹M̄ on the design samples. Below λ_lo
+  the estimate (time constant h / λ) is slower than the error dynamics and a slow mode
+  grows; λ_lo grows with K_S (about 0.0008 K_S at h = 1 ms). The half leaves room for a
+  payload (2 kg on the Panda lowers the smallest eigenvalue from 0.0035 to 0.0022).
+  ``Robot.KS`` holds it, 2 significant digits rounded down, and a test recomputes it.
 * **K_P, K_D.** Critically damped error dynamics (5) at ω = 10 rad/s: K_P = ω²,
   K_D = 2ω on every joint (tdc; the other TDC laws keep their defaults). For a law
   without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
@@ -54,6 +61,10 @@ H = 1e-3
 SUBSTEPS = 1
 #: the largest eigenvalue of M⁻¹M̄ the M̄ design allows, as a fraction of λ_lim
 LAM_MARGIN = 0.98
+#: K_S keeps the loop's lower limit λ_lo at most this fraction of the smallest eigenvalue
+LOW_MARGIN = 0.5
+#: K_S of the law's preset for n != 2 (joint 1's of the paper), the largest K_S allowed
+KS_PRESET = 5.0
 
 
 @dataclass(frozen=True)
@@ -78,6 +89,8 @@ class Scenario:
         Diagonal of M(q0), for gains in torque units.
     observer
         The observer gains (T, L1, L2, k1 by name) of the scenario, () for none.
+    KS
+        Diagonal K_S of the laws with pole-placement gains, () for their preset.
     """
 
     reference: str
@@ -89,10 +102,13 @@ class Scenario:
     lemma2: tuple[float, float]
     Mdiag: tuple[float, ...] = ()
     observer: tuple[tuple[str, Any], ...] = ()
+    KS: tuple[float, ...] = ()
 
     def gains_for(self, names: tuple[str, ...]) -> dict[str, tuple[float, ...]]:
         """The scenario's values for a gains class with these field names (docstring rule)."""
         obs = {k: x for k, x in self.observer if k in names}
+        if "KS" in names and self.KS:
+            obs["KS"] = self.KS
         if "Mbar" in names:
             out = {"Mbar": self.Mbar, **obs}
             if "KP" in names and "KD" in names:
@@ -269,17 +285,56 @@ def observer_for(n: int) -> dict[str, Any]:
     return design_observer(n)
 
 
-def design_scenario_gains(model: RobotModel) -> tuple[tuple[float, ...], dict[str, Any]]:
-    """(M̄, observer gains) of the rule for ``model`` (module docstring)."""
+def lower_limit_at(n: int, observer: dict[str, Any], KS: float) -> float:
+    """λ_lo: the smallest eigenvalue of M⁻¹M̄ from which the velocity-free loop on the
+    observer with ``difference`` sensing, these observer gains and this K_S is stable
+    (:func:`symtdc.sampled_tde.lower_limit`)."""
+    from symtdc.controllers.table import gains_class
+    from symtdc.sampled_tde import lower_limit, one_joint_loops
+
+    gains = gains_class("velocity-free", "observer").default(n).replace(**observer)
+    gains = gains.replace(KS=(KS,) * n)
+    loops = one_joint_loops(
+        "velocity-free", gains, velocity="observer", measurement="difference", h=H
+    )
+    return lower_limit(loops, 0.1)
+
+
+def design_ks(model: RobotModel, Mbar: tuple[float, ...], observer: dict[str, Any]) -> float:
+    """K_S of the rule: the largest K_S ≤ 5 with λ_lo(K_S) ≤ ½ λ_min(M⁻¹M̄) on the design
+    samples (module docstring); bisection (λ_lo grows with K_S), 2 significant digits,
+    rounded down."""
+    from symtdc.sampled_tde import eig_range
+
+    Ms = inertia_samples(model, reference_samples(model, DESIGN_SAMPLES), model.theta_default)
+    target = LOW_MARGIN * eig_range(Ms, np.asarray(Mbar, dtype=float))[0]
+    if lower_limit_at(model.n, observer, KS_PRESET) <= target:
+        return KS_PRESET
+    a, b = 0.0, KS_PRESET
+    for _ in range(20):
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if lower_limit_at(model.n, observer, mid) <= target else (a, mid)
+    digits = 10 ** (np.floor(np.log10(a)) - 1)
+    return float(f"{np.floor(a / digits) * digits:.2g}")
+
+
+def design_scenario_gains(
+    model: RobotModel,
+) -> tuple[tuple[float, ...], dict[str, Any], float]:
+    """(M̄, observer gains, K_S) of the rule for ``model`` (module docstring)."""
     observer = observer_for(model.n)
     lam = LAM_MARGIN * loop_limit(model.n, observer)
-    return tuple(float(x) for x in design_mbar(model, lam)), observer
+    Mbar = tuple(float(x) for x in design_mbar(model, lam))
+    return Mbar, observer, design_ks(model, Mbar, observer)
 
 
 def scenario(
-    model: RobotModel, Mbar: tuple[float, ...], observer: dict[str, Any] | None = None
+    model: RobotModel,
+    Mbar: tuple[float, ...],
+    observer: dict[str, Any] | None = None,
+    KS: float | None = None,
 ) -> Scenario:
-    """The scenario of the rule on ``model`` with the designed ``Mbar`` and observer."""
+    """The scenario of the rule on ``model`` with the designed ``Mbar``, observer and K_S."""
     n = model.n
     Q = reference_samples(model, CHECK_SAMPLES)
     Ms = inertia_samples(model, Q, model.theta_default)
@@ -293,6 +348,7 @@ def scenario(
         lemma2=lemma2_range(Ms, np.asarray(Mbar, dtype=float)),
         Mdiag=tuple(float(x) for x in np.diag(Ms[0])),
         observer=tuple(sorted((observer or {}).items())),
+        KS=() if KS is None else (float(KS),) * n,
     )
 
 
