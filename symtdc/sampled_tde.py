@@ -19,7 +19,9 @@ gains at K̂ = 0 drop out: their derivative is 0 there), closed with the exact
 zero-order-hold double integrator. States that feed nothing back (an adaptive gain at
 K̂ = 0, a flag) are removed first: their eigenvalue is the adaptation's own, not the
 loop's. The condition is ρ < 1 of what remains, on a grid of λ over the range the
-reference visits.
+reference visits. Gains that differ between joints break the exact decoupling; then each
+distinct joint's one-joint loop is checked and the worst is reported (a reading, not a
+proof: the robots' designed observer gains differ in their fourth digit at most).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.controllers.base import Controller, Gains
+from symtdc.errors import DimensionError
 
 #: λ grid points between the smallest and largest eigenvalue on the reference
 GRID = 64
@@ -65,7 +68,7 @@ def loop_function(ctrl: Controller, p: np.ndarray) -> Any:
     import casadi as ca
 
     if ctrl.n != 1:
-        raise ValueError(f"loop_function: needs a one-joint controller, got n = {ctrl.n}")
+        raise DimensionError(f"loop_function: needs a one-joint controller, got n = {ctrl.n}")
     h = ctrl.h
     mbar = float(p[ctrl.p_layout.slice("Mbar")][0])
     lam = ca.SX.sym("lam")
