@@ -12,6 +12,7 @@ from symtdc.models.urdf.scenario import (
     CHECK_SAMPLES,
     DESIGN_SAMPLES,
     LAM_MARGIN,
+    OBSERVER_BY_N,
     PERIOD,
     design_ks,
     design_mbar,
@@ -92,15 +93,25 @@ def test_table_observer_passes_lemma1(robot):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("n", sorted({len(r.Mbar) for r in ROBOTS.values()}))
+@pytest.mark.parametrize("n", sorted(OBSERVER_BY_N))
 def test_table_observer_is_the_design(n):
     """``lmi design`` for n joints (C̄ = 0, h = 1 ms, one substep) gives the table's gains
     to its 4 significant digits (rtol 1e-3: the solver's last digits)."""
     got = design_observer(n)
-    for r in ROBOTS.values():
-        if len(r.Mbar) == n:
-            for k, x in r.observer.items():
-                np.testing.assert_allclose(got[k], x, rtol=1e-3, err_msg=f"{r.name} {k}")
+    for k, x in OBSERVER_BY_N[n].items():
+        np.testing.assert_allclose(got[k], x, rtol=1e-3, err_msg=f"n = {n}, {k}")
+
+
+@pytest.mark.parametrize("n", sorted(OBSERVER_BY_N))
+def test_observer_table_passes_lemma1(n):
+    """Every stored design passes all five conditions at h = 1 ms (fast: a check, no
+    design)."""
+    from symtdc.controllers import ObserverGains
+    from symtdc.lmi import check_lemma1
+    from symtdc.lmi.sampling import Sampling
+
+    og = ObserverGains.default(n).replace(**OBSERVER_BY_N[n])
+    assert check_lemma1(og, 0.0, sampling=Sampling(1e-3, 1)).holds
 
 
 def test_lemma2_holds_on_the_reference(robot):

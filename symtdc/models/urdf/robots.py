@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from symtdc.errors import UnknownNameError
 from symtdc.models.base import Friction, RobotModel
@@ -39,10 +39,6 @@ class Robot:
         :mod:`symtdc.models.urdf.scenario` (a test recomputes it).
     description
         One line for ``--help`` and docs/robots.md.
-    observer
-        The scenario's observer gains T, L1, L2 (diagonals) and k1, designed by
-        ``symtdc lmi design --robot NAME`` and rounded to 4 significant digits, k1 up
-        (:mod:`symtdc.models.urdf.scenario`; a test recomputes them and checks Lemma 1).
     KS
         K_S (every joint) of the laws with pole-placement gains, by the rule of
         :mod:`symtdc.models.urdf.scenario` (a test recomputes it).
@@ -55,8 +51,15 @@ class Robot:
     payload_frame: str | None
     Mbar: tuple[float, ...]
     description: str
-    observer: dict[str, tuple[float, ...] | float]
     KS: float
+
+    @property
+    def observer(self) -> dict[str, Any]:
+        """The scenario's observer gains (T, L1, L2, k1): the design for its joint count,
+        :data:`symtdc.models.urdf.scenario.OBSERVER_BY_N`."""
+        from symtdc.models.urdf.scenario import observer_for
+
+        return observer_for(len(self.Mbar))
 
 
 ROBOTS: dict[str, Robot] = {
@@ -70,12 +73,6 @@ ROBOTS: dict[str, Robot] = {
             "panda_hand_tcp",
             (0.0128, 0.0174, 0.0129, 0.0208, 0.00735, 0.0138, 0.00175),
             "Franka Emika Panda, 7 joints, fingers locked half open",
-            {
-                "T": (42.33, 42.33, 42.33, 42.33, 42.33, 42.33, 42.33),
-                "L1": (1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0),
-                "L2": (518.0, 518.5, 518.5, 518.5, 518.5, 518.5, 518.5),
-                "k1": 0.0422,
-            },
             1.9,
         ),
         Robot(
@@ -86,12 +83,6 @@ ROBOTS: dict[str, Robot] = {
             "tool0",
             (0.46, 0.137, 0.086, 0.0228, 0.152, 0.00839),
             "Universal Robots UR5, 6 joints",
-            {
-                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
-                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
-                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
-                "k1": 0.0422,
-            },
             5.0,
         ),
         Robot(
@@ -102,12 +93,6 @@ ROBOTS: dict[str, Robot] = {
             "tool0",
             (0.889, 0.272, 0.208, 0.00503, 0.0035, 0.00025),
             "Universal Robots UR10, 6 joints",
-            {
-                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
-                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
-                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
-                "k1": 0.0422,
-            },
             5.0,
         ),
         Robot(
@@ -118,12 +103,6 @@ ROBOTS: dict[str, Robot] = {
             "gripperMover",
             (0.00308, 0.00779, 0.00561, 0.00459, 0.00286, 0.000171),
             "Unitree Z1, 6 joints, gripper locked closed",
-            {
-                "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
-                "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
-                "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
-                "k1": 0.0422,
-            },
             3.2,
         ),
         Robot(
@@ -134,7 +113,6 @@ ROBOTS: dict[str, Robot] = {
             None,
             (0.000295, 0.000274),
             "double pendulum, 2 revolute joints about x",
-            {"T": (22.63, 22.63), "L1": (1014.0, 1014.0), "L2": (140.6, 140.6), "k1": 0.0422},
             5.0,
         ),
     )

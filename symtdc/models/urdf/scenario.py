@@ -21,8 +21,8 @@ The rule (docs/robots.md, docs/choices.md):
   (half the unconstrained optimum) put λ_max at 0.98 on the Panda and the double
   pendulum, where the velocity-free loop on encoders diverges (docs/robots.md,
   "Why velocity-free diverged on encoders").
-  ``Robot.Mbar`` and ``Robot.observer`` in :data:`symtdc.models.urdf.robots.ROBOTS`
-  hold the results and a test recomputes them.
+  ``Robot.Mbar`` in :data:`symtdc.models.urdf.robots.ROBOTS` and :data:`OBSERVER_BY_N`
+  hold the results and tests recompute them.
 * **K_S** (laws with pole-placement gains: agsm, ge, age, velocity-free): the largest
   K_S ≤ 5 (the preset) for which the lower end λ_lo of the same loop's stable interval is
   at most half the smallest eigenvalue of M(q_k)⁻¹M̄ on the design samples. Below λ_lo
@@ -61,6 +61,58 @@ H = 1e-3
 SUBSTEPS = 1
 #: the largest eigenvalue of M⁻¹M̄ the M̄ design allows, as a fraction of λ_lim
 LAM_MARGIN = 0.98
+#: the observer gains of the rule for n = 1 … 8 joints (``symtdc lmi design --links n``:
+#: C̄ = 0, h = 1 ms, one substep; 4 significant digits, k1 up); a test recomputes them
+OBSERVER_BY_N: dict[int, dict[str, Any]] = {
+    1: {
+        "T": (16.0,),
+        "L1": (807.4,),
+        "L2": (35.43,),
+        "k1": 0.0422,
+    },
+    2: {
+        "T": (22.63, 22.63),
+        "L1": (1014.0, 1014.0),
+        "L2": (140.6, 140.6),
+        "k1": 0.0422,
+    },
+    3: {
+        "T": (27.71, 27.71, 27.71),
+        "L1": (1019.0, 1020.0, 1020.0),
+        "L2": (145.7, 146.1, 146.1),
+        "k1": 0.0422,
+    },
+    4: {
+        "T": (32.0, 32.0, 32.0, 32.0),
+        "L1": (1057.0, 1057.0, 1057.0, 1057.0),
+        "L2": (278.2, 279.3, 279.3, 279.3),
+        "k1": 0.0422,
+    },
+    5: {
+        "T": (35.78, 35.78, 35.78, 35.78, 35.78),
+        "L1": (1026.0, 1024.0, 1024.0, 1024.0, 1024.0),
+        "L2": (285.1, 292.2, 292.2, 292.2, 292.2),
+        "k1": 0.0422,
+    },
+    6: {
+        "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
+        "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
+        "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
+        "k1": 0.0422,
+    },
+    7: {
+        "T": (42.33, 42.33, 42.33, 42.33, 42.33, 42.33, 42.33),
+        "L1": (1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0),
+        "L2": (518.0, 518.5, 518.5, 518.5, 518.5, 518.5, 518.5),
+        "k1": 0.0422,
+    },
+    8: {
+        "T": (45.25, 45.25, 45.25, 45.25, 45.25, 45.25, 45.25, 45.25),
+        "L1": (1121.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0),
+        "L2": (313.7, 365.5, 365.5, 365.5, 365.5, 365.5, 365.5, 365.5),
+        "k1": 0.0422,
+    },
+}
 #: K_S keeps the loop's lower limit λ_lo at most this fraction of the smallest eigenvalue
 LOW_MARGIN = 0.5
 #: K_S of the law's preset for n != 2 (joint 1's of the paper), the largest K_S allowed
@@ -275,13 +327,10 @@ def design_mbar(
 
 def observer_for(n: int) -> dict[str, Any]:
     """The observer gains of the rule for n joints. The design depends on n only (C̄ = 0,
-    h and substeps fixed), so a robot of the table with n joints already holds it (a test
-    recomputes the table); other n are designed here."""
-    from symtdc.models.urdf.robots import ROBOTS
-
-    for r in ROBOTS.values():
-        if len(r.Mbar) == n:
-            return dict(r.observer)
+    h and substeps fixed): :data:`OBSERVER_BY_N` holds it for n ≤ 8 (a test recomputes
+    the table); larger n are designed here."""
+    if n in OBSERVER_BY_N:
+        return dict(OBSERVER_BY_N[n])
     return design_observer(n)
 
 
