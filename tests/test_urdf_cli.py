@@ -9,6 +9,7 @@ import shutil
 import sys
 from importlib import metadata
 
+import numpy as np
 import pytest
 
 from symtdc.cli.main import main
@@ -190,3 +191,26 @@ def test_lmi_design_urdf_model(elsewhere, capsys):
     assert main(["lmi", "design", "--model", "urdf:arm4.urdf", "--json", "d.json"]) == 0
     gains = json.loads((elsewhere / "d.json").read_text())["gains"]
     assert len(gains["T"]) == 4
+
+
+def test_lmi_design_robot_reproduces_the_scenario(elsewhere, capsys):
+    """``lmi design --robot`` designs from the preset, as the scenario's observer gains
+    were: it gives the table's gains (rtol 1e-3: their 4 digits; k1 rounded up), keeps the
+    scenario's law gains in the file, and names the robot in the command that runs them."""
+    from symtdc.models.urdf.robots import ROBOTS
+
+    assert main(["lmi", "design", "--robot", "double_pendulum", "--save-gains", "g.json"]) == 0
+    assert "next: symtdc simulate --controller velocity-free --robot double_pendulum" in (
+        capsys.readouterr().out
+    )
+    data = json.loads((elsewhere / "g.json").read_text())
+    r = ROBOTS["double_pendulum"]
+    for k, x in r.observer.items():
+        got = data["observer"][k]["value"]
+        if k == "k1":  # the table rounds k1 up to 1e-4
+            assert 0 <= x - got < 1e-4
+        else:
+            np.testing.assert_allclose(got, x, rtol=1e-3)
+    assert data["gains"]["Mbar"]["value"] == list(r.Mbar)
+    assert main(["simulate", "--robot", "double_pendulum", "--controller", "velocity-free",
+                 "--gains", "g.json", "--time", "0.2", "--quiet"]) == 0  # fmt: skip

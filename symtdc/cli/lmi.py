@@ -282,6 +282,8 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
     scen = model_scenario(spec, plant)
     if args.reference == "sin(2*pi*t)":
         args.reference, args.time = scen.reference, scen.time
+        args.reference_from_arm = True
+    args.arm_flag = f"--robot {robot}" if robot is not None else f"--model {model}"
     args.model = None  # F = paper / tde: no model inside F
     return scen
 
@@ -336,7 +338,12 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
         controller = wanted or "velocity-free"
         full = gains_class(controller, "observer").default(n_arm)
         full = full.replace(**scen.gains_for(full.layout().names))
-        obs = apply_overrides(parse_sets(args.sets or []), gains=full.observer).gains
+        # check: the scenario's observer gains; design: from the preset, as the scenario's
+        # own gains were designed (docs/robots.md), with the scenario's law gains
+        start = full.observer if args.lmi_command == "check" else None
+        if start is None:
+            start = preset_gains(args.preset, n_arm)
+        obs = apply_overrides(parse_sets(args.sets or []), gains=start).gains
         return obs, full.replace(**obs.values()), controller, None
     if path is not None and is_gains_file(path):
         gf = read_gains(path)
@@ -515,6 +522,8 @@ def _design(args: argparse.Namespace) -> int:
 def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-free") -> str:
     """The simulate command that runs the designed observer as it was certified."""
     cmd = [f"symtdc simulate --controller {controller}"]
+    if getattr(args, "arm_flag", None):
+        cmd.append(args.arm_flag)
     if args.F == "model":
         cmd.append("--observer-f model")
     if res.sampling is not None:
@@ -522,10 +531,11 @@ def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-f
             cmd.append(f"--observer-substeps {res.sampling.substeps}")
         if res.sampling.h != 1e-3:
             cmd.append(f"--step {res.sampling.h:g}")
-    if args.reference != "sin(2*pi*t)":
-        cmd.append(f"--reference '{args.reference}'")
-    if args.time != 10.0:
-        cmd.append(f"--time {args.time:g}")
+    if not getattr(args, "reference_from_arm", False):
+        if args.reference != "sin(2*pi*t)":
+            cmd.append(f"--reference '{args.reference}'")
+        if args.time != 10.0:
+            cmd.append(f"--time {args.time:g}")
     if args.save_gains is not None:
         cmd.append(f"--gains {args.save_gains}")
     else:
