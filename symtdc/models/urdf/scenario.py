@@ -9,9 +9,11 @@ The rule (docs/robots.md, docs/choices.md):
   (q(0) = q_d(0), dq(0) = 0) with no jump in the desired acceleration either.
 * **Observer gains.** ``symtdc lmi design`` for n joints at h = 1 ms, one substep,
   F = paper (C̄ = 0: F does not depend on x̂2, docs/lmi.md §8), all five conditions of
-  Lemma 1 (:func:`design_observer`); rounded to 4 significant digits, k1 up.
+  Lemma 1 (:func:`design_observer`); rounded to 4 significant digits, k1 up to 1e-4.
+  The design depends on n only: :data:`OBSERVER_BY_N` holds it for n ≤ 8.
 * **M̄.** The diagonal that minimises the worst Lemma 2 norm max_k ‖I − M(q_k)⁻¹ M̄‖₂
-  over 51 samples q_k of one period **subject to** the sampled TDE loop condition of the
+  over 51 samples q_k of one period and over the box the reference spans (the samples of
+  ``symtdc tde check``, by cutting planes) **subject to** the sampled TDE loop condition of the
   deployed velocity-free loop (observer on ``difference``, the designed observer gains;
   :mod:`symtdc.sampled_tde`): every eigenvalue of M(q_k)⁻¹M̄ ≤ 0.98 λ_lim, where λ_lim
   is the largest eigenvalue for which that loop is stable (0.73 at h = 1 ms), i.e.
@@ -31,10 +33,11 @@ The rule (docs/robots.md, docs/choices.md):
   payload (2 kg on the Panda lowers the smallest eigenvalue from 0.0035 to 0.0022).
   ``Robot.KS`` holds it, 2 significant digits rounded down, and a test recomputes it.
 * **K_P, K_D.** Critically damped error dynamics (5) at ω = 10 rad/s: K_P = ω²,
-  K_D = 2ω on every joint (tdc; the other TDC laws keep their defaults). For a law
+  K_D = 2ω on every joint (tdc; the other TDC laws keep their β and K_S of the rule). For a law
   without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
   diagonal of M(q_d(0)), K_P = ω² M_ii, K_D = 2ω M_ii.
-* **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported.
+* **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported;
+  ``simulate`` adds Lemma 1 and the sampled TDE loop (:func:`certificate_lines`).
 """
 
 from __future__ import annotations
