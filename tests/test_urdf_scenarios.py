@@ -16,7 +16,6 @@ from symtdc.models.urdf.scenario import (
     PERIOD,
     design_ks,
     design_mbar,
-    design_observer,
     inertia_samples,
     loop_limit,
     lower_limit_at,
@@ -97,6 +96,8 @@ def test_table_observer_passes_lemma1(robot):
 def test_table_observer_is_the_design(n):
     """``lmi design`` for n joints (C̄ = 0, h = 1 ms, one substep) gives the table's gains
     to its 4 significant digits (rtol 1e-3: the solver's last digits)."""
+    from symtdc.lmi.robots import design_observer
+
     got = design_observer(n)
     for k, x in OBSERVER_BY_N[n].items():
         np.testing.assert_allclose(got[k], x, rtol=1e-3, err_msg=f"n = {n}, {k}")

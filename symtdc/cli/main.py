@@ -355,8 +355,9 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _print_certificates(exp: object, resolved: object) -> None:
     """Lemma 1 and the sampled TDE loop beside Lemma 2 (URDF models; docs/robots.md)."""
+    from symtdc.cli.certificates import certificate_lines
     from symtdc.lemma2 import trajectory_samples
-    from symtdc.models.urdf.scenario import certificate_lines, inertia_samples
+    from symtdc.models.urdf.scenario import inertia_samples
     from symtdc.sampled_tde import eig_range
 
     s = resolved.settings

@@ -9,8 +9,8 @@ The rule (docs/robots.md, docs/choices.md):
   (q(0) = q_d(0), dq(0) = 0) with no jump in the desired acceleration either.
 * **Observer gains.** ``symtdc lmi design`` for n joints at h = 1 ms, one substep,
   F = paper (C̄ = 0: F does not depend on x̂2, docs/lmi.md §8), all five conditions of
-  Lemma 1 (:func:`design_observer`); rounded to 4 significant digits, k1 up to 1e-4.
-  The design depends on n only: :data:`OBSERVER_BY_N` holds it for n ≤ 8.
+  Lemma 1 (:func:`symtdc.lmi.robots.design_observer`); rounded to 4 significant digits,
+  k1 up to 1e-4. The design depends on n only: :data:`OBSERVER_BY_N` holds it for n ≤ 8.
 * **M̄.** The diagonal that minimises the worst Lemma 2 norm max_k ‖I − M(q_k)⁻¹ M̄‖₂
   over 51 samples q_k of one period and over the box the reference spans (the samples of
   ``symtdc tde check``, by cutting planes) **subject to** the sampled TDE loop condition of the
@@ -37,7 +37,7 @@ The rule (docs/robots.md, docs/choices.md):
   without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
   diagonal of M(q_d(0)), K_P = ω² M_ii, K_D = 2ω M_ii.
 * **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported;
-  ``simulate`` adds Lemma 1 and the sampled TDE loop (:func:`certificate_lines`).
+  ``simulate`` adds Lemma 1 and the sampled TDE loop (:mod:`symtdc.cli.certificates`).
 """
 
 from __future__ import annotations
@@ -231,28 +231,6 @@ def lemma2_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
     return norm_range(np.linalg.inv(Ms), Mbar)
 
 
-def design_observer(n: int, solver: str = "CLARABEL") -> dict[str, Any]:
-    """The scenario's observer gains for n joints (module docstring): T, L1, L2, k1 as
-    ``symtdc lmi design --links n`` finds them, rounded to 4 significant digits, k1 up."""
-    import math
-
-    from symtdc.controllers.observer import ObserverGains
-    from symtdc.lmi.design import DesignSpec, design_gains
-
-    res = design_gains(
-        ObserverGains.default(n), DesignSpec(lipschitz=0.0, h=H, substeps=SUBSTEPS),
-        search_T=True, solver=solver,
-    )  # fmt: skip
-    if not res.ok or res.gains is None:
-        raise ParameterError(f"observer design for n = {n}: no gains pass Lemma 1")
-    g = res.gains
-
-    def r4(x: tuple[float, ...]) -> tuple[float, ...]:
-        return tuple(float(f"{v:.4g}") for v in x)
-
-    return {"T": r4(g.T), "L1": r4(g.L1), "L2": r4(g.L2), "k1": math.ceil(g.k1 * 1e4) / 1e4}
-
-
 def loop_limit(n: int, observer: dict[str, Any]) -> float:
     """λ_lim: the largest eigenvalue of M⁻¹M̄ for which the velocity-free loop on the
     observer with ``difference`` sensing and these observer gains is stable
@@ -331,10 +309,11 @@ def design_mbar(
 def observer_for(n: int) -> dict[str, Any]:
     """The observer gains of the rule for n joints. The design depends on n only (C̄ = 0,
     h and substeps fixed): :data:`OBSERVER_BY_N` holds it for n ≤ 8 (a test recomputes
-    the table); larger n are designed here."""
+    the table with :func:`symtdc.lmi.robots.design_observer`); for larger n, {} (the
+    preset, uncertified: ``symtdc lmi design --links n`` designs them)."""
     if n in OBSERVER_BY_N:
         return dict(OBSERVER_BY_N[n])
-    return design_observer(n)
+    return {}
 
 
 def lower_limit_at(n: int, observer: dict[str, Any], KS: float) -> float:
@@ -425,37 +404,3 @@ def lemma2_line(bounds: tuple[float, float]) -> str:
     verdict = "holds" if hi < 1.0 else "FAILS (max >= 1)"
     return f"Lemma 2 on the reference: ||I - M(q)^-1 Mbar||_2 in [{lo:.4f}, {hi:.4f}]: {verdict}"
 
-
-def certificate_lines(
-    controller: str,
-    gains: Any,
-    velocity: str,
-    measurement: str,
-    observer: Any,
-    h: float,
-    delay_steps: int,
-    lam_range: tuple[float, float],
-) -> list[str]:
-    """Lemma 1 (five conditions, for a run on the observer) and the sampled TDE loop
-    condition of the run's own controller, gains, sensing and M(q) range: the lines
-    ``simulate`` prints beside Lemma 2's."""
-    from symtdc.sampled_tde import check_loop, one_joint_loops
-
-    lines = []
-    build: dict[str, Any] = {"velocity": velocity, "measurement": measurement, "h": h}
-    build["delay_steps"] = delay_steps
-    if velocity == "observer":
-        from symtdc.lmi import check_lemma1
-        from symtdc.lmi.sampling import Sampling
-
-        rep = check_lemma1(gains.observer, 0.0, sampling=Sampling(h, observer.substeps))
-        verdict = "holds" if rep.holds else f"FAILS (conditions {list(rep.failing)})"
-        lines.append(
-            f"Lemma 1 for the observer (5 conditions, Cbar = 0 for F = {observer.F}, "
-            f"h = {h:g} s, {observer.substeps} substep(s)): {verdict}"
-        )
-        build["observer"] = observer
-    loops = one_joint_loops(controller, gains, **build)
-    front = f"{velocity}/{measurement}"
-    lines.append(check_loop(loops, lam_range, front).line())
-    return lines
