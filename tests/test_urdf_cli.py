@@ -181,6 +181,8 @@ def test_lmi_robot_bad_input_is_one_line(elsewhere, capsys):
     assert len(err) == 1 and "planar arms" in err[0]
     assert main(["lmi", "check", "--robot", "panda", "--model", f"urdf:{ARM4}"]) == 2
     assert "give one of them" in capsys.readouterr().err
+    assert main(["lmi", "lipschitz", "--model", f"urdf:{ARM4}"]) == 2
+    assert "planar arms" in capsys.readouterr().err
 
 
 @pytest.mark.slow

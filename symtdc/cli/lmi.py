@@ -464,6 +464,13 @@ def _lipschitz(args: argparse.Namespace) -> int:
     from symtdc import _validate as v
 
     n = v.positive_int("--links", args.links)
+    if args.model is not None and args.model.startswith("urdf:"):
+        from symtdc.errors import ParameterError
+
+        raise ParameterError(
+            f"--model {args.model}: F = model is built on the planar arms; a URDF arm's "
+            "observer runs F = paper or tde, whose Cbar is 0"
+        )
     _check_paths(args)
     rep = _lipschitz_report(args, args.F, n)
     if not _out_json(args.json, rep.as_dict()):
