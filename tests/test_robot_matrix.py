@@ -11,11 +11,43 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from symtdc.models.urdf.matrix import ARMS, MEASUREMENTS, cell_text, run_cell, run_matrix
+from symtdc.cli.robot_matrix import ARMS, MEASUREMENTS, cell_text, run_cell, run_matrix
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "robots.md"
 #: the divergence of the former design: double pendulum, velocity-free, encoders
 OLD_DP_MBAR = (0.000369, 0.000369)
+
+
+def _doc_certificates() -> dict[str, list[str]]:
+    text = DOC.read_text().split("## Stability matrix", 1)[1].split("No run diverges", 1)[0]
+    rows = {}
+    for line in text.splitlines():
+        m = re.match(r"\| (\w+) \| ([0-9.]+) \| (.*) \|$", line)
+        if m:
+            rows[m.group(1)] = [m.group(2), *[c.strip() for c in m.group(3).split("|")]]
+    return rows
+
+
+def _check_certificate_row(robot: str) -> None:
+    """The docs' row of ``robot`` is the recomputed one (same 4–6 printed digits)."""
+    from symtdc.cli.robot_matrix import certificates, certificates_table
+
+    want = certificates_table([certificates(robot)]).splitlines()[-1]
+    row = _doc_certificates()[robot]
+    assert want == f"| {robot} | " + " | ".join(row) + " |"
+    c = certificates(robot)
+    assert c.lemma1_holds and c.lemma2[1] < 1 and c.radius < 1
+    assert c.stable[0] < c.lam_range[0] and c.lam_range[1] < c.stable[1]
+
+
+def test_docs_certificates_double_pendulum():
+    _check_certificate_row("double_pendulum")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["panda", "ur5", "ur10", "z1"])
+def test_docs_certificates(robot):
+    _check_certificate_row(robot)
 
 
 def _doc_table() -> dict[tuple[str, str], list[str]]:

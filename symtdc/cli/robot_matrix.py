@@ -1,0 +1,161 @@
+"""The stability matrix of docs/robots.md: every arm × controller × measurement, 10 s.
+
+``.venv/bin/python -m symtdc.cli.robot_matrix`` runs the paper's arm and every robot
+of :data:`~symtdc.models.urdf.robots.ROBOTS` with every controller of the table on its
+default velocity source (velocity-free on its observer) and each measurement, compiled,
+over the scenario's horizon, and prints the tables of docs/robots.md ("Stability
+matrix"): the largest e_abs_max over the joints, or the time of divergence, and each
+robot's certificates for its velocity-free loop on encoders (Lemma 2, Lemma 1, the
+sampled TDE loop). ``tests/test_robot_matrix.py`` recomputes both and checks the docs'
+numbers against them.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+ARMS: tuple[str, ...] = ("paper", "panda", "ur5", "ur10", "z1", "double_pendulum")
+MEASUREMENTS: tuple[str, ...] = ("ideal", "difference")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run: the largest e_abs_max (rad) and the divergence time (None: none)."""
+
+    arm: str
+    controller: str
+    measurement: str
+    e_max: float
+    diverged_at: float | None
+
+
+def run_cell(arm: str, controller: str, measurement: str, cache: str | None = None) -> Cell:
+    """One 10 s compiled run of the matrix (``arm`` "paper": the default model)."""
+    from symtdc.errors import DivergenceError
+    from symtdc.experiment import Experiment
+
+    kw: dict[str, object] = {"controller": controller, "measurement": measurement}
+    if arm != "paper":
+        kw["robot"] = arm
+    try:
+        res = Experiment(compiled=True, time=10.0, **kw).run(cache=cache)
+        at = None
+    except DivergenceError as exc:
+        res, at = exc.result, exc.time
+    return Cell(arm, controller, measurement, float(max(res.metrics["e_abs_max"])), at)
+
+
+def run_matrix(arms: tuple[str, ...] = ARMS, cache: str | None = None) -> list[Cell]:
+    """Every cell of the matrix for ``arms``."""
+    from symtdc.controllers.table import CONTROLLER_NAMES
+
+    return [
+        run_cell(a, c, m, cache) for a in arms for c in CONTROLLER_NAMES for m in MEASUREMENTS
+    ]
+
+
+def cell_text(cell: Cell) -> str:
+    """3 significant digits, or the divergence."""
+    if cell.diverged_at is not None:
+        return f"diverged at {cell.diverged_at:.2f} s"
+    return f"{cell.e_max:.3g}"
+
+
+def table(cells: list[Cell]) -> str:
+    """The markdown table: one row per arm and measurement, one column per controller."""
+    from symtdc.controllers.table import CONTROLLER_NAMES
+
+    by = {(c.arm, c.controller, c.measurement): c for c in cells}
+    lines = [
+        "| arm | measurement | " + " | ".join(CONTROLLER_NAMES) + " |",
+        "|---|---|" + "---|" * len(CONTROLLER_NAMES),
+    ]
+    for arm in dict.fromkeys(c.arm for c in cells):
+        for m in MEASUREMENTS:
+            row = [cell_text(by[(arm, c, m)]) for c in CONTROLLER_NAMES]
+            lines.append(f"| {arm} | {m} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Certificates:
+    """A robot's certificates for velocity-free on its observer with ``difference``."""
+
+    robot: str
+    KS: float
+    lemma2: tuple[float, float]
+    lemma1_holds: bool
+    eta: float
+    lam_range: tuple[float, float]
+    stable: tuple[float, float]
+    radius: float
+
+
+def certificates(robot: str) -> Certificates:
+    """The certificates ``simulate --robot ROBOT --controller velocity-free --measurement
+    difference`` reports, as numbers."""
+    from symtdc.experiment import Experiment
+    from symtdc.lemma2 import trajectory_samples
+    from symtdc.lmi import check_lemma1
+    from symtdc.lmi.sampling import Sampling
+    from symtdc.models.urdf.robots import ROBOTS
+    from symtdc.models.urdf.scenario import inertia_samples, lemma2_range
+    from symtdc.sampled_tde import check_loop, eig_range, one_joint_loops
+
+    exp = Experiment(robot=robot, controller="velocity-free", measurement="difference")
+    res = exp.resolve()
+    s = res.settings
+    _, Qt = trajectory_samples(res.reference, float(s.time), float(s.time) / 400)
+    Ms = inertia_samples(res.model, Qt.T, res.params.pack())
+    Mbar = np.asarray(res.gains.values()["Mbar"], dtype=float)
+    lam = eig_range(Ms, Mbar)
+    rep = check_lemma1(res.gains.observer, 0.0, sampling=Sampling(s.h, res.observer.substeps))
+    loops = one_joint_loops(
+        "velocity-free", res.gains, velocity="observer", measurement="difference", h=s.h,
+        observer=res.observer,
+    )  # fmt: skip
+    loop = check_loop(loops, lam, "observer/difference")
+    assert loop.lam_lower is not None and loop.lam_limit is not None
+    return Certificates(
+        robot, ROBOTS[robot].KS, lemma2_range(Ms, Mbar), rep.holds, _eta(rep), lam,
+        (loop.lam_lower, loop.lam_limit), loop.radius,
+    )  # fmt: skip
+
+
+def _eta(report: object) -> float:
+    """Condition 3's margin η = k1 − R of a Lemma 1 report."""
+    cond = next(c for c in report.conditions if c.name == "3")  # type: ignore[attr-defined]
+    return float(cond.margin)
+
+
+def certificates_table(rows: list[Certificates]) -> str:
+    """The markdown table of :func:`certificates` for each robot."""
+    lines = [
+        "| robot | K_S | Lemma 2: ‖I − M⁻¹M̄‖₂ | Lemma 1 (5 conditions): η = k1 − R "
+        "| eig(M⁻¹M̄) | loop stable for eig in | spectral radius |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in rows:
+        verdict = "holds" if c.lemma1_holds else "fails"
+        lines.append(
+            f"| {c.robot} | {c.KS:g} | {c.lemma2[0]:.4f} – {c.lemma2[1]:.4f} "
+            f"| {verdict}, {c.eta:.4f} | {c.lam_range[0]:.4f} – {c.lam_range[1]:.4f} "
+            f"| ({c.stable[0]:.4f}, {c.stable[1]:.4f}) | {c.radius:.6f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print both tables for the arms named in ``argv`` (default: all)."""
+    arms = tuple(argv) if argv else ARMS
+    print(table(run_matrix(arms)))
+    print()
+    print(certificates_table([certificates(a) for a in arms if a != "paper"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
