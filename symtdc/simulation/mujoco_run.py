@@ -1,0 +1,214 @@
+"""A closed-loop run on the MuJoCo plant, with symtdc's sensors, metrics and checks.
+
+At sample k the sensor reads MuJoCo's state exactly as :func:`symtdc.simulation.loop`
+reads its own plant's: q through the noise and encoder model of the run's inputs u_k
+(:func:`~symtdc.simulation.loop.sample_inputs`), dq as it is, and a_prev, the plant's
+acceleration at the end of the last interval under the torque applied over it (one
+``mj_forward`` after the interval, only when the controller's y asks for
+``ddq_prev``). The controller's compiled step (:mod:`symtdc.realtime`) gives tau_k,
+held over [t_k, t_k + h) as ``qfrc_applied`` through ``substeps`` MuJoCo steps. The
+trace, the metrics (:mod:`symtdc.simulation.metrics`), the divergence check and the
+result are those of :mod:`symtdc.simulation.run`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from symtdc.controllers.base import Controller
+from symtdc.reference import Reference
+from symtdc.signals import read_sensors, state_layout, trace_layout
+from symtdc.simulation.loop import SimSettings, sample_inputs
+from symtdc.simulation.metrics import MetricAccumulator
+from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
+from symtdc.simulation.plant_options import PlantOptions, require_mujoco
+from symtdc.simulation.result import SimulationResult
+from symtdc.simulation.run import RunShape, _finish, _first_bad, _finite_within
+
+
+class MujocoPlant:
+    """An ``MjModel`` and its ``MjData`` stepped by a zero-order hold of the torque.
+
+    Parameters
+    ----------
+    model
+        The compiled ``MjModel`` (:func:`build_mujoco_model`).
+    qadr, vadr
+        qpos and qvel addresses of the controller's joints, in its order.
+    substeps
+        MuJoCo steps per sample.
+    """
+
+    def __init__(self, model: Any, qadr: np.ndarray, vadr: np.ndarray, substeps: int) -> None:
+        mujoco = require_mujoco()
+        self.mj = mujoco
+        self.model = model
+        self.data = mujoco.MjData(model)  # type: ignore[attr-defined]
+        self.qadr, self.vadr, self.substeps = qadr, vadr, substeps
+        self.n = qadr.size
+
+    def reset(self, q0: np.ndarray, dq0: np.ndarray) -> np.ndarray:
+        """Set x(0) and return the acceleration under zero torque there."""
+        d = self.data
+        self.mj.mj_resetData(self.model, d)  # type: ignore[attr-defined]
+        d.qpos[self.qadr] = q0
+        d.qvel[self.vadr] = dq0
+        d.qfrc_applied[:] = 0.0
+        return self.acceleration()
+
+    def acceleration(self) -> np.ndarray:
+        """ddq at the current state under the current torque (one ``mj_forward``)."""
+        self.mj.mj_forward(self.model, self.data)  # type: ignore[attr-defined]
+        return self.data.qacc[self.vadr].copy()
+
+    def step(self, tau: np.ndarray) -> None:
+        """Hold ``tau`` over one sample."""
+        self.data.qfrc_applied[self.vadr] = tau
+        self.mj.mj_step(self.model, self.data, nstep=self.substeps)  # type: ignore[attr-defined]
+
+
+class CasadiController:
+    """Stand-in of :class:`symtdc.realtime.RealtimeController` (same ``reset``, ``step``,
+    ``state``), calling the CasADi step Function; used where the compiled controller
+    cannot be built."""
+
+    def __init__(self, controller: Controller, p: np.ndarray | None = None) -> None:
+        self.controller = controller
+        self.p = controller.p if p is None else np.asarray(p, dtype=float)
+        self.y_layout, self.r_layout = controller.y_layout, controller.r_layout
+        self._z = controller.z0()
+
+    def reset(self) -> None:
+        """The controller's initial memory."""
+        self._z = self.controller.z0()
+
+    @property
+    def state(self) -> np.ndarray:
+        """The memory z entering the next step."""
+        return self._z
+
+    def step(self, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """tau of one sample; advances z."""
+        tau, zn = self.controller.step(self._z, y, r, self.p)
+        self._z = np.asarray(zn, dtype=float).ravel()
+        return np.asarray(tau, dtype=float).ravel()
+
+
+def plant_for(
+    source: PlantSource,
+    theta: Any,
+    options: PlantOptions,
+    settings: SimSettings,
+) -> MujocoPlant:
+    """The MuJoCo plant of a run (:func:`build_mujoco_model`)."""
+    m, qadr, vadr = build_mujoco_model(
+        source, theta, options, settings.h, settings.integrator.substeps
+    )
+    return MujocoPlant(m, qadr, vadr, options.substeps(settings.h, settings.integrator.substeps))
+
+
+def simulate_mujoco(
+    controller: Controller,
+    runner: Any,
+    plant: MujocoPlant,
+    settings: SimSettings,
+    reference: Reference,
+    meta: dict[str, Any],
+    progress: Callable[[str], None] | None = None,
+) -> SimulationResult:
+    """Run ``runner`` (a :class:`~symtdc.realtime.RealtimeController` or
+    :class:`CasadiController` of ``controller``) on ``plant``.
+
+    Raises
+    ------
+    DivergenceError
+        As :func:`symtdc.simulation.simulate`: the state non-finite or beyond
+        ``settings.divergence_limit``, with the partial result.
+    """
+    say = progress or (lambda _msg: None)
+    n, N = controller.n, settings.samples
+    trace = trace_layout(controller)
+    shape = RunShape(
+        n, controller.name, meta["model"]["name"], trace,
+        state_layout(n, controller.z_layout.size), controller.z_layout, settings,
+    )  # fmt: skip
+    q0 = np.asarray(reference.fn(0.0)[0]).ravel() if settings.q0 is None else np.array(settings.q0)
+    dq0 = np.zeros(n) if settings.dq0 is None else np.array(settings.dq0)
+    runner.reset()
+    a_prev = plant.reset(q0, dq0)
+    need_a = "ddq_prev" in controller.y_layout.names
+    K = min(settings.chunk, N)
+    every = settings.log_every
+    acc = MetricAccumulator(n)
+    cols: list[np.ndarray] = []
+    tsl = {k: trace.slice(k) for k in trace.names}
+    lim = settings.divergence_limit
+    d = plant.data
+    qadr, vadr = plant.qadr, plant.vadr
+    y_names = controller.y_layout.names
+    k, k_bad = 0, None
+    last_say = time.perf_counter()
+    say("running on MuJoCo")
+    while k < N:
+        m = min(K, N - k)
+        U = sample_inputs(settings, n, reference, slice(k, k + m))
+        q_noisy = U[1 : 1 + n] + 0.0  # noise; q added per sample
+        R = U[1 + n : 1 + 4 * n].T.copy()
+        quantum = float(U[-1, 0])
+        Y = np.empty((trace.size, m))
+        for j in range(m):
+            q = d.qpos[qadr]
+            dq = d.qvel[vadr]
+            qm = q + q_noisy[:, j]
+            if quantum > 0:
+                qm = quantum * np.floor(qm / quantum + 0.5)
+            if len(y_names) == 1:
+                y = qm
+            else:
+                y = np.concatenate(
+                    read_sensors(controller.y_layout, {"q": qm, "dq": dq, "a_prev": a_prev})
+                )
+            col = Y[:, j]
+            col[tsl["z"]] = runner.state
+            tau = runner.step(y, R[j])
+            col[tsl["q"]] = q
+            col[tsl["dq"]] = dq
+            col[tsl["tau"]] = tau
+            col[tsl["qd"]] = R[j, :n]
+            col[tsl["q_meas"]] = qm
+            plant.step(tau)
+            if need_a:
+                a_prev = plant.acceleration()
+        bad = _first_bad_trace(trace, Y, lim)
+        if bad is not None:
+            Y = Y[:, :bad]
+            k_bad = k + bad
+        acc.add(Y[tsl["qd"]].T - Y[tsl["q"]].T, Y[tsl["tau"]].T)
+        first = (-k) % every
+        cols.append(Y[:, first::every].copy() if every > 1 else Y)
+        if k_bad is not None:
+            break
+        k += m
+        if time.perf_counter() - last_say > 1.0:
+            say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
+            last_say = time.perf_counter()
+    x_end = np.concatenate([d.qpos[qadr], d.qvel[vadr]])
+    if k_bad is None and not _finite_within(x_end, lim):
+        k_bad = N
+    Yall = np.hstack(cols) if cols else np.zeros((trace.size, 0))
+    return _finish(shape, meta, Yall, acc.metrics(), acc.count, k_bad, None)
+
+
+class _TraceOnly:
+    """What :func:`symtdc.simulation.run._first_bad` reads of a loop: its trace layout."""
+
+    def __init__(self, trace: Any) -> None:
+        self.trace = trace
+
+
+def _first_bad_trace(trace: Any, Y: np.ndarray, lim: float) -> int | None:
+    return _first_bad(_TraceOnly(trace), Y, lim)  # type: ignore[arg-type]
