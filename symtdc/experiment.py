@@ -52,6 +52,7 @@ from symtdc.simulation import (
     SimulationResult,
     simulate,
 )
+from symtdc.simulation.plant_options import PlantOptions
 
 FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
 #: q_d(t) of the planar arms when ``reference`` is not given
@@ -147,6 +148,10 @@ class Experiment:
     settings
         Horizon, sample time, integrator, initial state, sensor noise, compilation
         (:class:`symtdc.simulation.SimSettings`).
+    plant
+        The plant: symtdc's own, or MuJoCo with unmodeled dynamics
+        (:class:`symtdc.simulation.plant_options.PlantOptions`; a plant name is short for
+        ``PlantOptions(name=...)``).
     """
 
     controller: str = option(
@@ -257,8 +262,11 @@ class Experiment:
         "filling it from the first measurement (docs/simulation.md)",
     )
     settings: SimSettings = dataclasses.field(default_factory=SimSettings)
+    plant: PlantOptions = dataclasses.field(default_factory=PlantOptions)
 
     def __init__(self, settings: SimSettings | None = None, **fields: Any) -> None:
+        if isinstance(fields.get("plant"), str):
+            fields["plant"] = PlantOptions(name=fields["plant"])
         own = {f.name: f for f in dataclasses.fields(self) if f.name != "settings"}
         sim = {k: fields.pop(k) for k in list(fields) if k in SETTINGS_NAMES}
         integ = {INTEGRATOR_NAMES[k]: fields.pop(k) for k in list(fields) if k in INTEGRATOR_NAMES}
@@ -288,6 +296,7 @@ class Experiment:
 
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         del out["settings"]
+        out["plant"] = self.plant.as_dict()
         for f in dataclasses.fields(self.settings):
             if f.name != "integrator":
                 out[f.name] = plain(getattr(self.settings, f.name))
@@ -308,6 +317,10 @@ class Experiment:
             raise ParameterError(
                 f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
             )
+        if self.plant.mujoco:  # the missing extra before anything is loaded
+            from symtdc.simulation.plant_options import require_mujoco
+
+            require_mujoco()
         spec = check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
         settings = self.settings
         method = settings.integrator.name
@@ -382,7 +395,7 @@ class Experiment:
                 f"reference (--reference): q_d(t) = {ref_text!r} or its derivatives are "
                 f"not finite at t = {t_bad:g} s, inside the horizon 0 .. {settings.time:g} s"
             )
-        return Resolved(
+        out = Resolved(
             gains,
             params,
             settings,
@@ -396,6 +409,11 @@ class Experiment:
             scen,
             gains_file,
         )
+        if self.plant.mujoco:
+            from symtdc.simulation.mujoco_experiment import check_mujoco
+
+            check_mujoco(self, out)
+        return out
 
     def _gains_from_file(
         self, gains: Gains, velocity: str, n: int
@@ -472,6 +490,10 @@ class Experiment:
         """
         self.check_kept()
         res = resolved or self.resolve()
+        if self.plant.mujoco:
+            from symtdc.simulation.mujoco_experiment import run_on_mujoco
+
+            return run_on_mujoco(self, res, progress, cache)
         material = self.plan_material(res)
         if material is None:
             ctrl, model, res = self.build(res)
@@ -498,7 +520,7 @@ class Experiment:
         """What a compiled run of this experiment depends on, by value: the key of its
         run plan (:mod:`symtdc.simulation.plan`). None when its runs are not planned:
         not compiled, or on a URDF model (built from a file while resolving)."""
-        if not self.settings.compiled or resolved.model is not None:
+        if not self.settings.compiled or resolved.model is not None or self.plant.mujoco:
             return None
         res = resolved
         return {

@@ -15,6 +15,7 @@ from symtdc.experiment import Experiment
 from symtdc.options import default_of, flag_of, options_of
 from symtdc.overrides import parse_sets
 from symtdc.simulation import IntegratorOptions, SimSettings
+from symtdc.simulation.plant_options import PlantOptions
 
 
 def floats(text: str) -> list[float]:
@@ -107,6 +108,7 @@ def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
     add_options(p, Experiment)
     add_options(p, SimSettings)
     add_options(p, IntegratorOptions)
+    add_options(p, PlantOptions)
     p.add_argument(
         "--cache-dir",
         default=None,
@@ -120,7 +122,8 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
     with _flags_in_messages(SimSettings, IntegratorOptions):
         integrator = IntegratorOptions(**read_options(args, IntegratorOptions))
         settings = SimSettings(integrator=integrator, **read_options(args, SimSettings))
-    return Experiment(settings=settings, **read_options(args, Experiment))
+        plant = PlantOptions(**read_options(args, PlantOptions))
+    return Experiment(settings=settings, plant=plant, **read_options(args, Experiment))
 
 
 @contextlib.contextmanager

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.models.urdf.params import payload_inertia_matrix
 from symtdc.simulation.plant_options import (
     MUJOCO_INTEGRATORS,
     PlantOptions,
@@ -149,6 +150,15 @@ def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+def _quat_of(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation matrix."""
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    return np.array([w, x, y, z])
+
+
 def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
     R = np.array(
@@ -186,10 +196,16 @@ def _payload(spec: Any, body_name: str, mass: float, com: Any, I6: Any, label: s
         names = [b.name for b in spec.bodies if b.name]
         raise UnknownNameError(f"{label}: no MuJoCo body {body_name!r}; bodies are {names}")
     child = body.add_body(name=f"symtdc_{label}_{body_name}", pos=list(com))
-    xx, yy, zz, xy, xz, yz = (float(x) for x in I6)
     child.mass = mass
-    child.fullinertia = [xx, yy, zz, xy, xz, yz]
     child.explicitinertial = True
+    w, V = np.linalg.eigh(payload_inertia_matrix(np.asarray(I6, dtype=float)))
+    if w.max() <= 0:  # a point mass: MuJoCo's diagonal inertia may be 0, its full one not
+        child.inertia = [0.0, 0.0, 0.0]
+        return
+    if np.linalg.det(V) < 0:
+        V[:, 0] = -V[:, 0]
+    child.inertia = np.maximum(w, 0.0)
+    child.iquat = _quat_of(V)
 
 
 def build_mujoco_model(
