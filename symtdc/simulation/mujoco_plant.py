@@ -195,7 +195,11 @@ def _payload(spec: Any, body_name: str, mass: float, com: Any, I6: Any, label: s
     if body is None:
         names = [b.name for b in spec.bodies if b.name]
         raise UnknownNameError(f"{label}: no MuJoCo body {body_name!r}; bodies are {names}")
-    child = body.add_body(name=f"symtdc_{label}_{body_name}", pos=list(com))
+    child = body.add_body(name=f"symtdc_{label}_{body_name}")
+    child.pos = [0.0, 0.0, 0.0]
+    child.quat = [1.0, 0.0, 0.0, 0.0]
+    child.ipos = [float(x) for x in com]
+    child.iquat = [1.0, 0.0, 0.0, 0.0]
     child.mass = mass
     child.explicitinertial = True
     w, V = np.linalg.eigh(payload_inertia_matrix(np.asarray(I6, dtype=float)))
