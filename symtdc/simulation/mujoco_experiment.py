@@ -70,10 +70,11 @@ def meta_of(exp: Any, ctrl: Any, model: Any, res: Any, backend: str) -> dict[str
     }
 
 
-def runner_for(exp: Any, ctrl: Any, cache: str | None) -> tuple[Any, str]:
-    """The controller of the loop and its kind: the compiled controller of
-    :mod:`symtdc.realtime` where it can be built, else the CasADi step."""
-    return CasadiController(ctrl), "casadi"
+def runner_for(exp: Any, ctrl: Any, cache: str | None, p: Any = None) -> tuple[Any, str]:
+    """The controller of the loop, with gain vector ``p`` (default the controller's), and
+    its kind: the compiled controller of :mod:`symtdc.realtime` where it can be built,
+    else the CasADi step."""
+    return CasadiController(ctrl, p), "casadi"
 
 
 def run_on_mujoco(

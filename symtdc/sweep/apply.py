@@ -31,6 +31,9 @@ class CaseInputs:
     encoder_counts: int | None = None
     #: the closed-loop initial state, filled in by :func:`symtdc.sweep.runner.prepare`
     s0: np.ndarray | None = None
+    #: the MuJoCo plant's unmodeled dynamics the case sets (``unmodeled_damping`` ...),
+    #: by their ``--unmodeled`` names
+    unmodeled: Mapping[str, tuple[float, ...]] | None = None
 
 
 def _vector(current: Any, value: Any, index: int | None, n: int, name: str) -> tuple[float, ...]:
@@ -122,7 +125,16 @@ def _apply(
         base, index = split_joint(name)
         if base not in EXTRA_NAMES:
             base, index = name, None
-        if base == "q0":
+        if base.startswith("unmodeled_"):
+            term = base.removeprefix("unmodeled_")
+            um = extra.setdefault("unmodeled", {})
+            if float(value) < 0:
+                raise ParameterError(f"sweep {name}: must be >= 0, got {value}")
+            if term == "payload":
+                um[term] = (float(value),)
+            else:
+                um[term] = _vector(um.get(term, (0.0,) * n), value, index, n, name)
+        elif base == "q0":
             q0_entries.append((value, index, name))  # after the case's reference is known
         elif base == "dq0":
             start = extra[base] if extra[base] is not None else (0.0,) * n
@@ -163,6 +175,7 @@ def _apply(
         extra.get("seed"),
         extra.get("noise_std"),
         extra.get("encoder_counts"),
+        unmodeled=extra.get("unmodeled"),
     )
 
 

@@ -227,6 +227,10 @@ def run_sweep(
         backend = "thread" if base.compiled and base.integrator == "rk" else "process"
     workers = workers or os.cpu_count() or 1
     resolved = base.resolve()
+    if not base.plant.mujoco:
+        um = sorted({k for c in cases for k in c.changes if k.startswith("unmodeled_")})
+        if um:
+            raise ParameterError(f"sweep {', '.join(um)}: apply with --plant mujoco only")
     outdir = check_output_dir("sweep --out", out)
     if base.compiled and cache is not None:
         check_output_dir("--cache-dir", cache)

@@ -132,6 +132,10 @@ def run_batch(
     traces
         Keep every case's trajectory (``q, dq, tau, qd, e``) in ``Row.trace``.
     """
+    if base.plant.mujoco:
+        from symtdc.sweep.mujoco_batch import run_mujoco_batch
+
+        return run_mujoco_batch(base, cases, cache=cache, traces=traces)
     loop, res = _loop(experiment_key(base), base)
     settings = res.settings
     n = loop.controller.n

@@ -7,6 +7,10 @@ A case is a dict of changes to one base experiment. Names:
 * ``q0``, ``dq0`` (initial state), ``payload`` (kg, a point mass at the tip of the last
   link), ``reference`` (text, see :meth:`symtdc.reference.Reference.parse`), ``seed``,
   ``noise_std`` and ``encoder_counts`` (the sensor);
+* with ``--plant mujoco``, the unmodeled dynamics ``unmodeled_damping``,
+  ``unmodeled_armature``, ``unmodeled_frictionloss`` (per joint) and
+  ``unmodeled_payload`` (kg), which replace the ``--unmodeled`` value of that name
+  (docs/mujoco.md);
 * a per-joint entry by its 1-based flat name: ``m_2``, ``KP_1``, ``q0_2``.
 
 A scalar value for a per-joint name applies to every joint. None of these change the
@@ -43,13 +47,19 @@ import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.overrides import ARM_NAMES, ARM_SCALARS
+from symtdc.simulation.plant_options import UNMODELED
 from symtdc.sweep.mc_schema import check_override, load_spec_text, validate_spec
 
+#: the MuJoCo plant's unmodeled dynamics (``--unmodeled``) as sweep names
+UNMODELED_NAMES: tuple[str, ...] = tuple(f"unmodeled_{k}" for k in UNMODELED)
 #: names that are not gains or arm parameters
 EXTRA_NAMES: tuple[str, ...] = (
     "q0", "dq0", "payload", "reference", "seed", "noise_std", "encoder_counts",
+    *UNMODELED_NAMES,
 )  # fmt: skip
-SCALAR_NAMES: frozenset[str] = ARM_SCALARS | {"payload", "seed", "noise_std", "encoder_counts"}
+SCALAR_NAMES: frozenset[str] = ARM_SCALARS | {
+    "payload", "seed", "noise_std", "encoder_counts", "unmodeled_payload",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)

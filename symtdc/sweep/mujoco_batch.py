@@ -1,0 +1,96 @@
+"""The cases of a sweep on the MuJoCo plant (``--plant mujoco``): one run each.
+
+Each case is applied as on symtdc's plant (:func:`symtdc.sweep.apply.apply_case`); its
+parameters, unmodeled dynamics (``unmodeled_damping`` ...), gains, initial state,
+reference and sensor then make one MuJoCo run of :mod:`symtdc.simulation.mujoco_run`,
+whose metrics and divergence time are the row. A case whose plant is that of the base
+experiment reuses its compiled ``MjModel``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.experiment import Experiment
+from symtdc.simulation.metrics import finalise, initial
+from symtdc.simulation.mujoco_experiment import check_mujoco, plant_source, runner_for
+from symtdc.simulation.mujoco_run import plant_for, simulate_mujoco
+from symtdc.sweep.apply import apply_case
+from symtdc.sweep.runner import Row
+from symtdc.sweep.spec import Case
+
+#: experiment key -> (controller, model, resolved)
+_BUILT: dict[str, tuple[Any, Any, Any]] = {}
+
+
+def _built(base: Experiment) -> tuple[Any, Any, Any]:
+    from symtdc.sweep.runner import experiment_key
+
+    key = experiment_key(base)
+    if key not in _BUILT:
+        if len(_BUILT) > 8:
+            _BUILT.clear()
+        res = base.resolve()
+        check_mujoco(base, res)
+        _BUILT[key] = base.build(res)
+    return _BUILT[key]
+
+
+def run_mujoco_batch(
+    base: Experiment, cases: Sequence[Case], *, cache: str | None = None, traces: bool = False
+) -> list[Row]:
+    """Rows of ``cases`` of ``base`` on its MuJoCo plant (module docstring)."""
+    ctrl, model, res = _built(base)
+    n = ctrl.n
+    source = plant_source(res, base.plant.mjcf)
+    plants: dict[Any, Any] = {}
+    rows = []
+    for case in cases:
+        try:
+            ci = apply_case(
+                case, res.params, res.gains, n, res.settings.q0, res.settings.dq0, res.reference
+            )
+            options = base.plant
+            if ci.unmodeled:
+                um = dict(options.unmodeled)
+                for term, vals in ci.unmodeled.items():
+                    for old in [k for k in um if k.partition("@")[0] == term]:
+                        del um[old]  # a case's payload replaces payload@BODY as well
+                    um[term] = vals
+                options = dataclasses.replace(options, unmodeled=um)
+            settings = dataclasses.replace(
+                res.settings,
+                **{
+                    k: v
+                    for k, v in (
+                        ("q0", ci.q0), ("dq0", ci.dq0), ("seed", ci.seed),
+                        ("noise_std", ci.noise_std), ("encoder_counts", ci.encoder_counts),
+                    )  # fmt: skip
+                    if v is not None
+                },
+            )
+            key = (repr(ci.params.as_dict()), repr(sorted(options.unmodeled.items())))
+            if key not in plants:
+                plants[key] = plant_for(source, ci.params.values, options, settings)
+            plant = plants[key]
+        except SymtdcInputError as exc:
+            rows.append(
+                Row(case.id, f"invalid: {exc}", None, finalise(initial(n), n), dict(case.changes))
+            )
+            continue
+        runner, _ = runner_for(base, ctrl, cache, ci.gains.pack())
+        reference = ci.reference or res.reference
+        meta = {"model": {"name": model.name}}
+        try:
+            result = simulate_mujoco(ctrl, runner, plant, settings, reference, meta)
+            status, t_bad = "ok", None
+        except DivergenceError as exc:
+            result, status, t_bad = exc.result, "diverged", exc.time
+        trace = None
+        if traces:
+            trace = {k: result.signals[k] for k in ("q", "dq", "tau", "qd", "e")}
+        rows.append(Row(case.id, status, t_bad, result.metrics, dict(case.changes), trace))
+    return rows
