@@ -29,6 +29,7 @@ from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
+from symtdc.simulation.plant_options import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 2)
@@ -205,7 +206,26 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         from symtdc.cli.tune import add_parser as add_tune_parser
 
         add_tune_parser(sub)
+        _add_study_parser(sub)
     return top
+
+
+def _add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    study = sub.add_parser("study", help="studies beyond the paper (docs/mujoco.md)")
+    ssub = study.add_subparsers(dest="study_command", required=True, metavar="STUDY")
+    um = ssub.add_parser(
+        "unmodeled",
+        help="every controller on the MuJoCo Panda, nominal and with unmodeled dynamics",
+        description="Runs each controller's default Panda scenario on the MuJoCo plant, "
+        "nominal and with damping 1 N m s/rad, armature 0.1 kg m^2, friction loss 0.5 N m "
+        "per joint and a 2 kg payload, and writes unmodeled.csv, unmodeled.md and "
+        f"unmodeled.png into --out (needs {MUJOCO_HINT}).",
+        epilog=EPILOG,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    um.add_argument("--out", type=folder, default=Path("out/unmodeled"), help="output directory")
+    um.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
+    um.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -236,6 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from symtdc.cli.tde import run as run_tde
 
             return run_tde(args)
+        if args.command == "study":
+            return _study(args)
         if args.command == "bench":
             from symtdc.cli.batch import run_bench_command
 
@@ -395,6 +417,27 @@ def _paper(args: argparse.Namespace) -> int:
         if o.diverged_at is not None:
             print(f"note: {name} {o.status}")
     print(f"wrote {len(rep.files)} files to {rep.out} in {rep.seconds:.1f} s; see report.md")
+    return EXIT_OK
+
+
+def _study(args: argparse.Namespace) -> int:
+    from symtdc.simulation.plant_options import require_mujoco
+
+    require_mujoco()
+    if not args.time > 0:
+        raise SymtdcInputError(f"--time: expected a number > 0, got {args.time}")
+    from symtdc.reproduction.unmodeled import study_unmodeled
+
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+
+    files = study_unmodeled(args.out, time=args.time, progress=say)
+    print(files[1].read_text())
+    for f in files:
+        print(f"wrote {f}")
     return EXIT_OK
 
 
