@@ -302,7 +302,7 @@ def test_simulate_imports_nothing_it_does_not_use(tmp_path):
         "import sys\n"
         "from symtdc.cli.main import main\n"
         "rc = main(['simulate', '--time', '0.05', '--quiet', '--json', sys.argv[1]])\n"
-        "heavy = ('matplotlib', 'cvxpy', 'symtdc.lmi', 'symtdc.codegen', 'scipy')\n"
+        "heavy = ('matplotlib', 'cvxpy', 'symtdc.lmi', 'symtdc.codegen', 'scipy', 'mujoco')\n"
         "print(rc, sorted(m for m in heavy if m in sys.modules))\n"
     )
     out = subprocess.run(

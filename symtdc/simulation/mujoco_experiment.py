@@ -66,7 +66,11 @@ def meta_of(exp: Any, ctrl: Any, model: Any, res: Any, backend: str) -> dict[str
         "params": res.params.as_dict(),
         "reference": res.reference.text,
         "simulation": res.settings.as_dict(),
-        "plant": {**exp.plant.as_dict(), "mujoco_version": mujoco.__version__, "controller_backend": backend},
+        "plant": {
+            **exp.plant.as_dict(),
+            "mujoco_version": mujoco.__version__,
+            "controller_backend": backend,
+        },
     }
 
 
@@ -89,9 +93,7 @@ def run_on_mujoco(
     check_mujoco(exp, resolved)
     ctrl, model, res = exp.build(resolved)
     say("building the MuJoCo plant")
-    plant = plant_for(
-        plant_source(res, exp.plant.mjcf), res.params.values, exp.plant, res.settings
-    )
+    plant = plant_for(plant_source(res, exp.plant.mjcf), res.params.values, exp.plant, res.settings)
     runner, backend = runner_for(exp, ctrl, cache)
     meta = meta_of(exp, ctrl, model, res, backend)
     return simulate_mujoco(ctrl, runner, plant, res.settings, res.reference, meta, say)

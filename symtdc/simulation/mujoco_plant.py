@@ -290,7 +290,9 @@ def build_mujoco_model(
                 j.frictionloss = float(j.frictionloss) + x
     substeps = options.substeps(h, rk_substeps)
     spec.option.timestep = h / substeps
-    spec.option.integrator = getattr(mujoco.mjtIntegrator, MUJOCO_INTEGRATORS[options.mujoco_integrator])  # type: ignore[attr-defined]
+    spec.option.integrator = getattr(
+        mujoco.mjtIntegrator, MUJOCO_INTEGRATORS[options.mujoco_integrator]
+    )  # type: ignore[attr-defined]
     flags = mujoco.mjtDisableBit  # type: ignore[attr-defined]
     off = int(flags.mjDSBL_ACTUATION) | int(flags.mjDSBL_AUTORESET)
     if source.mjcf is None:

@@ -27,7 +27,7 @@ from symtdc.simulation.metrics import MetricAccumulator
 from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
 from symtdc.simulation.plant_options import PlantOptions, require_mujoco
 from symtdc.simulation.result import SimulationResult
-from symtdc.simulation.run import RunShape, _finish, _first_bad, _finite_within
+from symtdc.simulation.run import RunShape, _finish, _finite_within, _first_bad
 
 
 class MujocoPlant:

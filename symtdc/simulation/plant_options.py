@@ -74,8 +74,10 @@ UNMODELED: dict[str, UnmodeledTerm] = {
         UnmodeledTerm("armature", True, "kg m^2", "rotor inertia added to the joint"),
         UnmodeledTerm("frictionloss", True, "N m", "MuJoCo dry friction added to the joint"),
         UnmodeledTerm(
-            "payload", False, "kg", "point mass at the robot's payload frame (payload@BODY: "
-            "at MuJoCo body BODY)"
+            "payload",
+            False,
+            "kg",
+            "point mass at the robot's payload frame (payload@BODY: at MuJoCo body BODY)",
         ),
     )
 }
@@ -88,8 +90,7 @@ def unmodeled_kind(name: str) -> tuple[UnmodeledTerm, str | None]:
     term = UNMODELED.get(head)
     if term is None or (at and (head != "payload" or not body)):
         raise UnknownNameError(
-            f"--unmodeled {name}: unknown name; expected one of {list(UNMODELED)} or "
-            "payload@BODY"
+            f"--unmodeled {name}: unknown name; expected one of {list(UNMODELED)} or payload@BODY"
         )
     return term, (body if at else None)
 
@@ -169,7 +170,9 @@ class PlantOptions:
 
     def __post_init__(self) -> None:
         if self.name not in PLANTS:
-            raise UnknownNameError(f"plant (--plant): unknown name {self.name!r}; expected {PLANTS}")
+            raise UnknownNameError(
+                f"plant (--plant): unknown name {self.name!r}; expected {PLANTS}"
+            )
         if self.mujoco_integrator not in MUJOCO_INTEGRATORS:
             raise UnknownNameError(
                 f"mujoco integrator (--mujoco-integrator): unknown name "

@@ -61,16 +61,15 @@ def run_mujoco_batch(
                         del um[old]  # a case's payload replaces payload@BODY as well
                     um[term] = vals
                 options = dataclasses.replace(options, unmodeled=um)
+            given = {
+                "q0": ci.q0,
+                "dq0": ci.dq0,
+                "seed": ci.seed,
+                "noise_std": ci.noise_std,
+                "encoder_counts": ci.encoder_counts,
+            }
             settings = dataclasses.replace(
-                res.settings,
-                **{
-                    k: v
-                    for k, v in (
-                        ("q0", ci.q0), ("dq0", ci.dq0), ("seed", ci.seed),
-                        ("noise_std", ci.noise_std), ("encoder_counts", ci.encoder_counts),
-                    )  # fmt: skip
-                    if v is not None
-                },
+                res.settings, **{k: v for k, v in given.items() if v is not None}
             )
             key = (repr(ci.params.as_dict()), repr(sorted(options.unmodeled.items())))
             if key not in plants:

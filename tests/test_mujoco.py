@@ -1,0 +1,196 @@
+"""The MuJoCo plant (``--plant mujoco``, docs/mujoco.md).
+
+The plant is checked against symtdc's own model, an independent implementation of the
+same URDF (Pinocchio's tree, symtdc's recursive algorithms): M(q) and G(q) entry by
+entry, whole closed-loop runs (the agreement of docs/mujoco.md), and the unmodeled
+dynamics against the symtdc plant given the same damping or payload as parameters
+(TDC does not read theta, so its torques change only through the plant).
+"""
+
+from __future__ import annotations
+
+import builtins
+import csv
+import json
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")  # the CI installs the extra (conftest: no skips in CI)
+
+from symtdc.cli.main import main  # noqa: E402
+from symtdc.errors import DivergenceError, ParameterError, UnknownNameError  # noqa: E402
+from symtdc.experiment import Experiment  # noqa: E402
+from symtdc.simulation.mujoco_experiment import plant_source  # noqa: E402
+from symtdc.simulation.mujoco_run import plant_for  # noqa: E402
+from symtdc.simulation.plant_options import PlantOptions  # noqa: E402
+
+pytest.importorskip("pinocchio")
+
+
+def _plant(exp: Experiment):
+    res = exp.resolve()
+    _ctrl, model, res = exp.build(res)
+    return (
+        model,
+        res,
+        plant_for(plant_source(res, exp.plant.mjcf), res.params.values, exp.plant, res.settings),
+    )
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_mass_matrix_and_gravity_equal_symtdc_model(robot):
+    # fixed fingers, inertias from the file, gravity: M and G at random states, to
+    # rounding; with armature the diagonal of M grows by exactly that much
+    exp = Experiment(robot=robot, plant=PlantOptions(name="mujoco", unmodeled={"armature": (0.1,)}))
+    model, res, plant = _plant(exp)
+    nominal = _plant(Experiment(robot=robot, plant="mujoco"))[2]
+    th = res.params.pack()
+    rng = np.random.default_rng(3)
+    n = model.n
+    for _ in range(10):
+        q = rng.uniform(-2, 2, n)
+        for pl, extra in ((nominal, 0.0), (plant, 0.1)):
+            pl.reset(q, np.zeros(n))
+            Mj = np.zeros((pl.model.nv, pl.model.nv))
+            mujoco.mj_fullM(pl.model, pl.data, Mj)
+            Mj = Mj[np.ix_(pl.vadr, pl.vadr)]
+            Ms = np.asarray(model.M(q, th))
+            scale = np.abs(Ms).max()
+            assert np.abs(Mj - Ms - extra * np.eye(n)).max() <= 1e-12 * scale
+            G = np.asarray(model.G(q, th)).ravel()
+            assert np.abs(pl.data.qfrc_bias[pl.vadr] - G).max() <= 1e-12 * np.abs(G).max()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+@pytest.mark.parametrize("controller", ["tdc", "velocity-free"])
+def test_agreement_with_symtdc_plant(robot, controller):
+    # docs/mujoco.md, "Agreement": RK4 at symtdc's substeps, same e_abs_max to 1e-9
+    base = dict(robot=robot, controller=controller, time=2.0)
+    own = Experiment(**base).run()
+    mj = Experiment(**base, plant="mujoco").run()
+    a, b = np.array(own.metrics["e_abs_max"]), np.array(mj.metrics["e_abs_max"])
+    assert a.min() > 1e-6  # the runs track with errors to compare, not zeros
+    assert np.abs(a - b).max() <= 1e-9
+    assert np.abs(own["q"] - mj["q"]).max() <= 1e-9
+    assert mj.settings["plant"]["name"] == "mujoco"
+
+
+def test_unmodeled_damping_and_payload_are_the_plant_parameters_they_stand_for():
+    # MuJoCo with damping 1 and a 2 kg payload at the TCP equals symtdc's plant with
+    # Fv = 0.003 + 1 and payload_m = 2 (the controller is the same: tdc reads no theta);
+    # a payload of theta with its own centre of mass and inertia lands on the same body
+    base = dict(robot="panda", time=0.3)
+    own = Experiment(**base, sets={"payload_m": (2.0,), "Fv": (1.003,) * 7}).run()
+    um = {"payload": (2.0,), "damping": (1.0,)}
+    mj = Experiment(**base, plant=PlantOptions(name="mujoco", unmodeled=um)).run()
+    assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
+    sets = {
+        "payload_m": (2.0,),
+        "payload_c": (0.01, 0.02, 0.03),
+        "payload_I": (0.01, 0.02, 0.015, 0.001, 0.002, 0.003),
+    }
+    own = Experiment(**base, sets=sets).run()
+    mj = Experiment(**base, sets=sets, plant="mujoco").run()
+    assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
+    nominal = Experiment(**base, plant="mujoco").run()
+    assert np.abs(nominal["q"] - mj["q"]).max() > 1e-4  # the payload changes the run
+
+
+def test_frictionloss_is_dry_friction_in_the_plant():
+    exp = Experiment(
+        robot="ur5",
+        plant=PlantOptions(
+            name="mujoco", unmodeled={"frictionloss": (0.5, 0.4, 0.3, 0.2, 0.1, 0.05)}
+        ),
+    )
+    _, _, plant = _plant(exp)
+    assert plant.model.dof_frictionloss[plant.vadr].tolist() == [0.5, 0.4, 0.3, 0.2, 0.1, 0.05]
+    r = Experiment(robot="ur5", time=0.2, plant=exp.plant).run()
+    r0 = Experiment(robot="ur5", time=0.2, plant="mujoco").run()
+    assert np.abs(r["q"] - r0["q"]).max() > 1e-6
+
+
+def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant():
+    base = dict(robot="ur5", time=1.0, sets={"Mbar": (3.0,) * 6})
+    times = []
+    for plant in ("symtdc", "mujoco"):
+        with pytest.raises(DivergenceError) as info:
+            Experiment(**base, plant=plant).run()
+        times.append(info.value.time)
+        assert info.value.result.t.size == round(info.value.time / 1e-3)
+    assert times[0] == times[1]
+
+
+def test_sweep_rows_equal_single_runs(tmp_path):
+    from symtdc.sweep import run_sweep
+    from symtdc.sweep.spec import grid_cases
+
+    base = Experiment(robot="panda", time=0.1, plant="mujoco")
+    cases = grid_cases({"unmodeled_damping": [0.0, 2.0], "KP": [400.0]}, ["KP", "KD", "Mbar"], 7)
+    out = run_sweep(base, cases, tmp_path / "sw", backend="serial", progress=False)
+    with open(out.table) as fh:
+        rows = list(csv.DictReader(fh))
+    for row, d in zip(rows, (0.0, 2.0), strict=True):
+        single = Experiment(
+            robot="panda", time=0.1, sets={"KP": (400.0,) * 7},
+            plant=PlantOptions(name="mujoco", unmodeled={"damping": (d,)} if d else {}),
+        ).run()  # fmt: skip
+        assert float(row["e_abs_max_7"]) == single.metrics["e_abs_max"][6]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--robot", "panda", "--unmodeled", "damping=1"], "--plant mujoco only"),
+        (["--robot", "panda", "--plant", "mujoco", "--unmodeled", "dampin=1"], "unknown name"),
+        (["--robot", "panda", "--plant", "mujoco", "--unmodeled", "damping=1,2"], "1 or 7 values"),
+        (["--robot", "panda", "--plant", "mujoco", "--unmodeled", "payload=-1"], ">= 0"),
+        (["--plant", "mujoco"], "needs a URDF model"),
+        (["--robot", "panda", "--plant", "mujoco", "--mujoco-timestep", "0.0003"], "whole number"),
+        (
+            ["--robot", "panda", "--plant", "mujoco", "--unmodeled", "payload@nobody=1"],
+            "no MuJoCo body",
+        ),
+        (["--robot", "panda", "--plant", "mujoco", "--mjcf", "nofile.xml"], "no such file"),
+    ],
+)
+def test_bad_plant_input_is_one_line_and_exit_2(argv, needle, capsys):
+    assert main(["simulate", "--time", "0.01", "--quiet", *argv]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count("\n") == 1, err
+
+
+def test_without_the_extra_plant_mujoco_names_the_install_command(monkeypatch, capsys):
+    real = builtins.__import__
+
+    def no_mujoco(name, *args, **kwargs):
+        if name == "mujoco" or name.startswith("mujoco."):
+            raise ImportError("No module named 'mujoco'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_mujoco)
+    assert main(["simulate", "--robot", "panda", "--plant", "mujoco", "--quiet"]) == 2
+    assert "pip install 'symtdc[mujoco]'" in capsys.readouterr().err
+
+
+def test_mjcf_plant_and_outputs(tmp_path, capsys):
+    # an MJCF written by MuJoCo from the URDF runs as --mjcf, to the same result
+    from symtdc.models.urdf.robots import robot_urdf
+    from symtdc.simulation.mujoco_plant import urdf_text
+
+    path = tmp_path / "ur5.xml"
+    path.write_text(mujoco.MjSpec.from_string(urdf_text(robot_urdf("ur5"), False)).to_xml())
+    js = tmp_path / "r.json"
+    args = ["simulate", "--robot", "ur5", "--time", "0.2", "--quiet", "--plant", "mujoco"]
+    assert main([*args, "--json", str(tmp_path / "a.json")]) == 0
+    assert main([*args, "--mjcf", str(path), "--json", str(js)]) == 0
+    a = json.loads((tmp_path / "a.json").read_text())["metrics"]["e_abs_max"]
+    b = json.loads(js.read_text())
+    assert b["settings"]["plant"]["mjcf"] == str(path)
+    # MuJoCo writes the MJCF's numbers with fewer digits than the URDF's: not bit-equal
+    diff = np.abs(np.array(a) - b["metrics"]["e_abs_max"])
+    assert 0 < diff.max() <= 1e-6 * np.max(a)
+    with pytest.raises((ParameterError, UnknownNameError)):
+        PlantOptions(name="mujoco", unmodeled={"payload": (1.0, 2.0)})
