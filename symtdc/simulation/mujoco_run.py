@@ -140,7 +140,6 @@ def simulate_mujoco(
     dq0 = np.zeros(n) if settings.dq0 is None else np.array(settings.dq0)
     runner.reset()
     a_prev = plant.reset(q0, dq0)
-    need_a = "ddq_prev" in controller.y_layout.names
     K = min(settings.chunk, N)
     every = settings.log_every
     acc = MetricAccumulator(n)
@@ -149,40 +148,13 @@ def simulate_mujoco(
     lim = settings.divergence_limit
     d = plant.data
     qadr, vadr = plant.qadr, plant.vadr
-    y_names = controller.y_layout.names
     k, k_bad = 0, None
     last_say = time.perf_counter()
     say("running on MuJoCo")
     while k < N:
         m = min(K, N - k)
         U = sample_inputs(settings, n, reference, slice(k, k + m))
-        q_noisy = U[1 : 1 + n] + 0.0  # noise; q added per sample
-        R = U[1 + n : 1 + 4 * n].T.copy()
-        quantum = float(U[-1, 0])
-        Y = np.empty((trace.size, m))
-        for j in range(m):
-            q = d.qpos[qadr]
-            dq = d.qvel[vadr]
-            qm = q + q_noisy[:, j]
-            if quantum > 0:
-                qm = quantum * np.floor(qm / quantum + 0.5)
-            if len(y_names) == 1:
-                y = qm
-            else:
-                y = np.concatenate(
-                    read_sensors(controller.y_layout, {"q": qm, "dq": dq, "a_prev": a_prev})
-                )
-            col = Y[:, j]
-            col[tsl["z"]] = runner.state
-            tau = runner.step(y, R[j])
-            col[tsl["q"]] = q
-            col[tsl["dq"]] = dq
-            col[tsl["tau"]] = tau
-            col[tsl["qd"]] = R[j, :n]
-            col[tsl["q_meas"]] = qm
-            plant.step(tau)
-            if need_a:
-                a_prev = plant.acceleration()
+        Y, a_prev = _chunk(controller, runner, plant, U, trace, a_prev)
         bad = _first_bad_trace(trace, Y, lim)
         if bad is not None:
             Y = Y[:, :bad]
@@ -201,6 +173,62 @@ def simulate_mujoco(
         k_bad = N
     Yall = np.hstack(cols) if cols else np.zeros((trace.size, 0))
     return _finish(shape, meta, Yall, acc.metrics(), acc.count, k_bad, None)
+
+
+def _chunk(
+    controller: Controller,
+    runner: Any,
+    plant: MujocoPlant,
+    U: np.ndarray,
+    trace: Any,
+    a_prev: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """m samples of the loop from the inputs U (:func:`~symtdc.signals.input_layout`, m
+    columns): their trace columns, and the acceleration reading after the last."""
+    mj, model, d = plant.mj, plant.model, plant.data
+    n, m, substeps = controller.n, U.shape[1], plant.substeps
+    # views of MjData's buffers (they stay put); plain slices when the joints are in order
+    ordered = np.array_equal(plant.qadr, np.arange(n)) and np.array_equal(plant.vadr, np.arange(n))
+    qpos, qvel, qfrc = d.qpos, d.qvel, d.qfrc_applied
+    noise = U[1 : 1 + n].T.copy()
+    R = U[1 + n : 1 + 4 * n].T.copy()
+    quantum = float(U[-1, 0])
+    Q, DQ, TAU, QM = (np.empty((m, n)) for _ in range(4))
+    Z = np.empty((m, controller.z_layout.size))
+    need_a = "ddq_prev" in controller.y_layout.names
+    q_only = controller.y_layout.names == ("q",)
+    step, forward = mj.mj_step, mj.mj_forward  # type: ignore[attr-defined]
+    for j in range(m):
+        if ordered:
+            Q[j] = qpos
+            DQ[j] = qvel
+        else:
+            Q[j] = qpos[plant.qadr]
+            DQ[j] = qvel[plant.vadr]
+        qm = QM[j]
+        np.add(Q[j], noise[j], out=qm)
+        if quantum > 0:
+            qm[:] = quantum * np.floor(qm / quantum + 0.5)
+        if q_only:
+            y = qm
+        else:
+            y = np.concatenate(
+                read_sensors(controller.y_layout, {"q": qm, "dq": DQ[j], "a_prev": a_prev})
+            )
+        Z[j] = runner.state
+        tau = runner.step(y, R[j])
+        TAU[j] = tau
+        if ordered:
+            qfrc[:] = tau
+        else:
+            qfrc[plant.vadr] = tau
+        step(model, d, substeps)
+        if need_a:
+            forward(model, d)
+            a_prev = d.qacc[plant.vadr].copy()
+    blocks = {"q": Q, "dq": DQ, "tau": TAU, "qd": R[:, :n], "q_meas": QM, "z": Z}
+    Y = np.vstack([blocks[f].T for f in trace.names])
+    return Y, a_prev
 
 
 class _TraceOnly:
