@@ -51,6 +51,13 @@ def _plots(data: dict[str, Any], out: Path) -> list[Path]:
     return [path]
 
 
+def _have_mujoco() -> bool:
+    """Whether the ``mujoco`` extra is installed (its benchmark runs only then)."""
+    import importlib.util
+
+    return importlib.util.find_spec("mujoco") is not None
+
+
 def run_suite(
     out: str | Path,
     *,
@@ -85,6 +92,15 @@ def run_suite(
         f"{s['command']}: {s['simulate_s']:.3f} s wall ({s['simulate_cpu_s']:.3f} s CPU), "
         f"import casadi, numpy {s['import_s']:.3f} s ({s['import_cpu_s']:.3f} s CPU)"
     )
+    if _have_mujoco():
+        from symtdc.benchmark.mujoco_loop import mujoco_loop
+
+        data["mujoco_loop"] = mj = mujoco_loop(max(1, repeats // 2 if quick else repeats), cache)
+        log(
+            f"10 s MuJoCo Panda loop ({mj['controller_backend']} controller): CPU "
+            f"{mj['loop_cpu_s']:.3f} s, mj_step alone for {mj['mj_steps']} steps "
+            f"{mj['mj_step_cpu_s']:.3f} s: {mj['loop_to_mj_step_cpu_paired']:.2f}x"
+        )
     runs = 50 if quick else 1000
     data["batch"] = batch_throughput(runs, cache, exe)
     b = data["batch"]

@@ -79,6 +79,19 @@ def targets(data: dict[str, Any]) -> list[Target]:
                 "wall time",
             )
         )
+    mj = data.get("mujoco_loop")
+    if mj is not None:
+        rows.append(
+            _row(
+                "10 s MuJoCo Panda loop, compiled controller (--plant mujoco)",
+                "<= 2x mj_step alone for the same number of steps",
+                f"CPU {mj['loop_cpu_s']:.3f} s vs {mj['mj_step_cpu_s']:.3f} s for "
+                f"{mj['mj_steps']} steps (medians; controller {mj['controller_backend']})",
+                mj["loop_to_mj_step_cpu_paired"],
+                2.0,
+                f"CPU time, median of {mj['repeats']} paired ratios",
+            )
+        )
     b = data.get("batch")
     if b is not None:
         runs, cpu, alone = b["runs"], b["thread_cpu_per_run_s"], b["c_cpu_per_run_s"]
