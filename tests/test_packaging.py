@@ -88,7 +88,8 @@ def test_only_the_command_line_imports_the_command_line() -> None:
 
 
 def test_the_core_does_not_import_lmi_or_codegen() -> None:
-    upward = ("symtdc.lmi", "symtdc.codegen", "symtdc.cli")
+    # symtdc.realtime is a tool beside symtdc.codegen: it imports codegen's C
+    upward = ("symtdc.lmi", "symtdc.codegen", "symtdc.realtime", "symtdc.cli")
     offenders = {
         module: sorted(m for m in imported if any(_under(m, u) for u in upward))
         for module, imported in _sources().items()
