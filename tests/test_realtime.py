@@ -252,3 +252,19 @@ def test_from_gains_is_the_experiment_with_that_file(cache, tmp_path):
     np.testing.assert_allclose(rt.p, ctrl.p.astype(np.float32))
     with pytest.raises(TypeError, match="unexpected keyword"):
         RealtimeController.from_gains(path, cache=cache, no_such_option=1)
+
+
+def test_bench_targets_judge_the_step_and_the_ratio():
+    from symtdc.benchmark.targets import targets
+
+    row = {
+        "label": "paper arm", "controller": "tdc", "backend": "extension",
+        "step_s": 1.5e-6, "step_cpu_s": 1.0e-6, "casadi_s": 90e-6, "casadi_cpu_s": 80e-6,
+        "to_casadi_cpu": 1.0 / 80.0, "limit_s": 2e-6,
+    }  # fmt: skip
+    slow = {**row, "step_cpu_s": 5e-6, "to_casadi_cpu": 5.0 / 80.0}
+    rows = targets({"realtime": {"rows": [row, slow], "casadi_fraction": 1 / 20}})
+    assert [t.met for t in rows] == [True, True, False, False]
+    assert rows[0].ratio == pytest.approx(0.5) and rows[1].ratio == pytest.approx(0.25)
+    assert rows[2].ratio == pytest.approx(2.5) and rows[3].ratio == pytest.approx(1.25)
+    assert "1/80" in rows[1].measured and "1/16" in rows[3].measured

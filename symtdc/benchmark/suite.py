@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,10 @@ def _plots(data: dict[str, Any], out: Path) -> list[Path]:
     return [path]
 
 
+#: a benchmark the caller adds to the suite: (cache, repeats, quick, log) -> its numbers
+Item = Callable[[str, int, bool, Log], dict[str, Any]]
+
+
 def run_suite(
     out: str | Path,
     *,
@@ -58,9 +63,15 @@ def run_suite(
     quick: bool = False,
     cache: str | None = None,
     log: Log = print,
+    items: Mapping[str, Item] | None = None,
 ) -> Path:
     """Run the whole suite, print the target table, write ``bench.json``, ``bench.md`` and
-    ``scaling.png``."""
+    ``scaling.png``.
+
+    ``items`` are benchmarks of the parts the core does not import (``symtdc bench``
+    passes ``{"realtime": symtdc.realtime.bench.realtime_bench}``): each runs after the
+    core's, and its numbers go into ``bench.json`` under its key, where
+    :func:`~symtdc.benchmark.targets.targets` judges them."""
     outdir = check_output_dir("bench --out", out)
     if cache is not None:
         check_output_dir("--cache-dir", cache)
@@ -121,6 +132,8 @@ def run_suite(
             f"peak RSS {m['seconds_simulated']:g} s run (log every {m['log_every']}): "
             f"{m['peak_rss_mb']:.0f} MB (imports alone {m['imports_rss_mb']:.0f} MB)"
         )
+    for key, item in (items or {}).items():
+        data[key] = item(cache, repeats, quick, log)
     rows = targets(data)
     data["targets"] = [t.as_dict() for t in rows]
     log("\n" + render_targets(rows))
@@ -231,4 +244,30 @@ def render_markdown(data: dict[str, Any]) -> str:
             f"| {r['seconds_simulated']:g} s | {r['log_every']} | {r['samples_kept']} | "
             f"{r['peak_rss_mb']:.0f} MB | {r['imports_rss_mb']:.0f} MB |"
         )
+    lines += _realtime_table(data.get("realtime"))
     return "\n".join(lines) + "\n"
+
+
+def _realtime_table(rt: dict[str, Any] | None) -> list[str]:
+    """One step of ``RealtimeController`` from Python against a CasADi call
+    (docs/realtime.md); CPU time, wall time in brackets."""
+    if not rt:
+        return []
+    lines = [
+        "",
+        "One `RealtimeController.step(y, r)` from a Python loop against one call of the "
+        "controller's CasADi Function, same run; CPU time per call (wall time in brackets).",
+        "",
+        "| arm | controller | backend | step | CasADi call | step / call | ctypes step |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rt["rows"]:
+        ct = r.get("ctypes_step_cpu_s")
+        ct_cell = "" if ct is None else f"{ct * 1e6:.2f} µs ({r['ctypes_step_s'] * 1e6:.2f} µs)"
+        lines.append(
+            f"| {r['label']} | {r['controller']} | {r['backend']} | "
+            f"{r['step_cpu_s'] * 1e6:.2f} µs ({r['step_s'] * 1e6:.2f} µs) | "
+            f"{r['casadi_cpu_s'] * 1e6:.1f} µs ({r['casadi_s'] * 1e6:.1f} µs) | "
+            f"1/{1 / r['to_casadi_cpu']:.0f} | {ct_cell} |"
+        )
+    return lines

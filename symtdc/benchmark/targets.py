@@ -164,6 +164,40 @@ def targets(data: dict[str, Any]) -> list[Target]:
                     "CPU time, median of ratios within a round",
                 )
             )
+    rows += _realtime_rows(data.get("realtime"))
+    return rows
+
+
+def _realtime_rows(rt: dict[str, Any] | None) -> list[Target]:
+    """One step of ``RealtimeController`` (``symtdc.realtime.bench``): against its limit in
+    µs, and against a CasADi call of the same controller measured in the same run."""
+    rows: list[Target] = []
+    for r in (rt or {}).get("rows", []):
+        what = f"RealtimeController.step, {r['label']}, {r['controller']}"
+        cpu, limit = r["step_cpu_s"], r["limit_s"]
+        rows.append(
+            _row(
+                what,
+                f"<= {limit * 1e6:g} µs",
+                f"CPU {cpu * 1e6:.2f} µs, wall {r['step_s'] * 1e6:.2f} µs ({r['backend']})",
+                cpu / limit,
+                1.0,
+                "CPU time, median of rounds",
+            )
+        )
+        fraction = rt["casadi_fraction"]
+        rows.append(
+            _row(
+                f"{what}, against a CasADi call",
+                f"<= 1/{1 / fraction:.0f} of the Function's call",
+                f"CPU {cpu * 1e6:.2f} µs vs {r['casadi_cpu_s'] * 1e6:.1f} µs "
+                f"(1/{1 / r['to_casadi_cpu']:.0f}); wall {r['step_s'] * 1e6:.2f} µs vs "
+                f"{r['casadi_s'] * 1e6:.1f} µs",
+                r["to_casadi_cpu"] / fraction,
+                1.0,
+                "CPU time, medians of rounds in the same run",
+            )
+        )
     return rows
 
 

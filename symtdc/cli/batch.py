@@ -64,7 +64,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
         "bench",
         help="the benchmark suite: per-sample loop vs VM vs compiled, batches, scaling, memory",
         description="Times the paper's 10 s scenario three ways, Monte Carlo throughput, "
-        "scaling in horizon, links and batch size, and peak memory, all in one run; prints "
+        "scaling in horizon, links and batch size, peak memory, and one step of the "
+        "compiled RealtimeController against a CasADi call, all in one run; prints "
         "medians and ratios and writes bench.json and log-log plots (docs/performance.md).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -140,8 +141,15 @@ def run_bench_command(args: argparse.Namespace) -> int:
 
     if args.repeats < 1:
         raise SymtdcInputError(f"--repeats: expected a positive integer, got {args.repeats}")
+    from symtdc.realtime.bench import realtime_bench
+
     report = run_suite(
-        args.out, repeats=args.repeats, quick=args.quick, cache=args.cache_dir, log=print
+        args.out,
+        repeats=args.repeats,
+        quick=args.quick,
+        cache=args.cache_dir,
+        log=print,
+        items={"realtime": realtime_bench},
     )
     print(f"wrote {report}", file=sys.stderr)
     return 0
