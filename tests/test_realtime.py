@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -133,6 +134,8 @@ def test_ctypes_backend_gives_the_same_bits(cache):
     ext = RealtimeController.from_experiment(exp, cache=cache)
     ct = RealtimeController.from_experiment(exp, cache=cache, backend="ctypes")
     assert ct.backend == "ctypes"
+    if os.environ.get("CI"):  # CI installs python3-dev: the extension is tested there
+        assert python_headers() is not None, "CI: Python.h missing (install python3-dev)"
     assert ext.backend == ("extension" if python_headers() else "ctypes")
     Y, R = _inputs(ext, 200, 3)
     for y, r in zip(Y, R, strict=True):
