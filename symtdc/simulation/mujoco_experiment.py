@@ -78,7 +78,17 @@ def runner_for(exp: Any, ctrl: Any, cache: str | None, p: Any = None) -> tuple[A
     """The controller of the loop, with gain vector ``p`` (default the controller's), and
     its kind: the compiled controller of :mod:`symtdc.realtime` where it can be built,
     else the CasADi step."""
-    return CasadiController(ctrl, p), "casadi"
+    from symtdc.errors import ToolchainNotFoundError
+
+    try:
+        from symtdc.realtime import RealtimeController
+
+        runner = RealtimeController(ctrl, cache=cache)
+    except (ToolchainNotFoundError, OSError):  # no C compiler: the same step in CasADi
+        return CasadiController(ctrl, p), "casadi"
+    if p is not None:
+        runner.p = p
+    return runner, f"realtime ({runner.backend})"
 
 
 def run_on_mujoco(

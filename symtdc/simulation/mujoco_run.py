@@ -216,7 +216,12 @@ def _chunk(
                 read_sensors(controller.y_layout, {"q": qm, "dq": DQ[j], "a_prev": a_prev})
             )
         Z[j] = runner.state
-        tau = runner.step(y, R[j])
+        try:
+            tau = runner.step(y, R[j])
+        except FloatingPointError:  # the compiled step refuses a non-finite sample
+            TAU[j] = np.nan  # the divergence check stops the run here, as on symtdc's plant
+            m = j + 1
+            break
         TAU[j] = tau
         if ordered:
             qfrc[:] = tau
@@ -227,6 +232,7 @@ def _chunk(
             forward(model, d)
             a_prev = d.qacc[plant.vadr].copy()
     blocks = {"q": Q, "dq": DQ, "tau": TAU, "qd": R[:, :n], "q_meas": QM, "z": Z}
+    blocks = {k: v[:m] for k, v in blocks.items()}
     Y = np.vstack([blocks[f].T for f in trace.names])
     return Y, a_prev
 
