@@ -131,12 +131,13 @@ def _plot(outdir: Path, rows: list[StudyRow]) -> Path:
         ax.set_title(f"{plant} MuJoCo plant")
         ax.grid(True, axis="y", alpha=0.3)
     axes[0].set_ylabel("e_max = max |q_d - q| (rad)")
-    axes[1].legend(fontsize="small")
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(names), fontsize="small")
     fig.suptitle(
         f"MuJoCo {ROBOT}: perturbed = damping 1, armature 0.1, friction loss 0.5 per joint, "
         "2 kg payload"
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     path = outdir / "unmodeled.png"
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, dpi=110, format="png")
