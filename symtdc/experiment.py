@@ -151,7 +151,7 @@ class Experiment:
     plant
         The plant: symtdc's own, or MuJoCo with unmodeled dynamics
         (:class:`symtdc.simulation.plant_options.PlantOptions`; a plant name is short for
-        ``PlantOptions(name=...)``).
+        ``PlantOptions(name=...)``, a mapping for ``PlantOptions(**mapping)``).
     """
 
     controller: str = option(
@@ -267,6 +267,8 @@ class Experiment:
     def __init__(self, settings: SimSettings | None = None, **fields: Any) -> None:
         if isinstance(fields.get("plant"), str):
             fields["plant"] = PlantOptions(name=fields["plant"])
+        elif isinstance(fields.get("plant"), Mapping):  # as_dict()'s form
+            fields["plant"] = PlantOptions(**fields["plant"])
         own = {f.name: f for f in dataclasses.fields(self) if f.name != "settings"}
         sim = {k: fields.pop(k) for k in list(fields) if k in SETTINGS_NAMES}
         integ = {INTEGRATOR_NAMES[k]: fields.pop(k) for k in list(fields) if k in INTEGRATOR_NAMES}

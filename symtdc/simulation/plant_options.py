@@ -185,9 +185,13 @@ class PlantOptions:
                 f"mujoco timestep (--mujoco-timestep): expected a number > 0, got "
                 f"{self.mujoco_timestep!r}"
             )
-        object.__setattr__(
-            self, "unmodeled", {k: tuple(float(x) for x in v) for k, v in self.unmodeled.items()}
-        )
+        try:
+            clean = {str(k): tuple(float(x) for x in v) for k, v in self.unmodeled.items()}
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"unmodeled (--unmodeled): expected NAME -> numbers, got {self.unmodeled!r}"
+            ) from None
+        object.__setattr__(self, "unmodeled", clean)
         check_unmodeled(self.unmodeled)
         if self.name == "symtdc":
             given = [
