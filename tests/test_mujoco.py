@@ -43,7 +43,7 @@ def test_mass_matrix_and_gravity_equal_symtdc_model(robot):
     # fixed fingers, inertias from the file, gravity: M and G at random states, to
     # rounding; with armature the diagonal of M grows by exactly that much
     exp = Experiment(robot=robot, plant=PlantOptions(name="mujoco", unmodeled={"armature": (0.1,)}))
-    model, res, plant = _plant(exp)
+    _model, res, plant = _plant(exp)
     nominal = _plant(Experiment(robot=robot, plant="mujoco"))[2]
     th = res.params.pack()
     rng = np.random.default_rng(3)
@@ -194,3 +194,59 @@ def test_mjcf_plant_and_outputs(tmp_path, capsys):
     assert 0 < diff.max() <= 1e-6 * np.max(a)
     with pytest.raises((ParameterError, UnknownNameError)):
         PlantOptions(name="mujoco", unmodeled={"payload": (1.0, 2.0)})
+
+
+def test_contacts_integrator_and_timestep_options():
+    # contacts: off by default (no geometry, contact flag off); --contacts keeps the
+    # collision meshes. The integrator and timestep reach MuJoCo's options.
+    flags = mujoco.mjtDisableBit
+    _, _, off = _plant(Experiment(robot="ur5", plant="mujoco"))
+    assert off.model.ngeom == 0 and off.model.opt.disableflags & int(flags.mjDSBL_CONTACT)
+    assert off.model.opt.integrator == int(mujoco.mjtIntegrator.mjINT_RK4)
+    assert off.model.opt.timestep == 1e-3 / 4 and off.substeps == 4
+    opts = PlantOptions(
+        name="mujoco", contacts=True, mujoco_integrator="implicitfast", mujoco_timestep=1e-4
+    )
+    _, _, on = _plant(Experiment(robot="ur5", plant=opts))
+    assert on.model.ngeom > 0 and not on.model.opt.disableflags & int(flags.mjDSBL_CONTACT)
+    assert on.model.opt.integrator == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+    assert on.substeps == 10 and on.model.opt.timestep == 1e-4
+    # another integrator is another plant, close to RK4's over a short run
+    a = Experiment(robot="ur5", time=0.2, plant="mujoco").run()
+    b = Experiment(
+        robot="ur5", time=0.2, plant=PlantOptions(name="mujoco", mujoco_integrator="euler")
+    ).run()
+    diff = np.abs(a["q"] - b["q"]).max()
+    assert 0 < diff < 1e-3
+
+
+def test_a_refused_compiled_step_stops_the_run_as_a_divergence():
+    # the compiled controller refuses a non-finite sample (RealtimeStepError); the loop
+    # records that sample with a non-finite torque and the run diverges there
+    from symtdc.simulation.mujoco_run import simulate_mujoco
+
+    exp = Experiment(robot="ur5", time=0.05, plant="mujoco")
+    _model, res, plant = _plant(exp)
+    ctrl = exp.build(res)[0]
+
+    class Refuses:
+        state = np.zeros(ctrl.z_layout.size)
+
+        def __init__(self):
+            self.calls = 0
+
+        def reset(self):
+            self.calls = 0
+
+        def step(self, y, r):
+            self.calls += 1
+            if self.calls == 7:
+                raise FloatingPointError("refused")
+            return np.zeros(ctrl.n)
+
+    with pytest.raises(DivergenceError) as info:
+        simulate_mujoco(
+            ctrl, Refuses(), plant, res.settings, res.reference, {"model": {"name": "x"}}
+        )
+    assert info.value.time == pytest.approx(6e-3)
+    assert info.value.result.t.size == 6
