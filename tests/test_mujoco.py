@@ -43,7 +43,7 @@ def test_mass_matrix_and_gravity_equal_symtdc_model(robot):
     # fixed fingers, inertias from the file, gravity: M and G at random states, to
     # rounding; with armature the diagonal of M grows by exactly that much
     exp = Experiment(robot=robot, plant=PlantOptions(name="mujoco", unmodeled={"armature": (0.1,)}))
-    _model, res, plant = _plant(exp)
+    model, res, plant = _plant(exp)
     nominal = _plant(Experiment(robot=robot, plant="mujoco"))[2]
     th = res.params.pack()
     rng = np.random.default_rng(3)
