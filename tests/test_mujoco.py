@@ -154,6 +154,11 @@ def test_sweep_rows_equal_single_runs(tmp_path):
             "no MuJoCo body",
         ),
         (["--robot", "panda", "--plant", "mujoco", "--mjcf", "nofile.xml"], "no such file"),
+        (["--robot", "panda", "--plant", "mujoco", "--compiled"], "drop them"),
+        (
+            ["--robot", "panda", "--plant", "mujoco", "--integrator", "cvodes"],
+            "symtdc's plant only",
+        ),
     ],
 )
 def test_bad_plant_input_is_one_line_and_exit_2(argv, needle, capsys):

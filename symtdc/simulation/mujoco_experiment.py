@@ -20,7 +20,8 @@ from symtdc.simulation.result import SimulationResult
 
 def check_mujoco(exp: Any, resolved: Any) -> None:
     """What ``--plant mujoco`` needs, checked before any CasADi work: MuJoCo installed,
-    a URDF model, the unmodeled terms' sizes, MuJoCo's timestep."""
+    a URDF model, the unmodeled terms' sizes, MuJoCo's timestep, and none of symtdc's
+    own plant options (``--compiled``, ``--jit``, ``--integrator cvodes``)."""
     require_mujoco()
     if resolved.model is None:
         raise ParameterError(
@@ -29,6 +30,11 @@ def check_mujoco(exp: Any, resolved: Any) -> None:
         )
     check_unmodeled(exp.plant.unmodeled, resolved.model.n)
     exp.plant.substeps(resolved.settings.h, resolved.settings.integrator.substeps)
+    if resolved.settings.compiled or resolved.settings.jit:
+        raise ParameterError(
+            "--compiled, --jit: compile symtdc's own plant and loop; with --plant mujoco the "
+            "controller runs compiled anyway (symtdc.realtime), so drop them"
+        )
     if resolved.settings.integrator.name != "rk":
         raise ParameterError(
             "--integrator: with --plant mujoco MuJoCo integrates (--mujoco-integrator); "
