@@ -87,15 +87,34 @@ def test_only_the_command_line_imports_the_command_line() -> None:
     assert {k: v for k, v in offenders.items() if v} == {}
 
 
+#: the one exception (docs/architecture.md): a MuJoCo run's controller is the compiled
+#: RealtimeController, loaded inside the function that starts the run
+TOOL_USERS: dict[str, tuple[str, ...]] = {
+    "symtdc.simulation.mujoco_experiment": ("symtdc.realtime",),
+}
+
+
 def test_the_core_does_not_import_lmi_or_codegen() -> None:
     # symtdc.realtime is a tool beside symtdc.codegen: it imports codegen's C
     upward = ("symtdc.lmi", "symtdc.codegen", "symtdc.realtime", "symtdc.cli")
     offenders = {
-        module: sorted(m for m in imported if any(_under(m, u) for u in upward))
+        module: sorted(
+            m
+            for m in imported
+            if any(_under(m, u) for u in upward)
+            and not any(_under(m, a) for a in TOOL_USERS.get(module, ()))
+        )
         for module, imported in _sources().items()
         if not any(_under(module, u) for u in upward)
     }
     assert {k: v for k, v in offenders.items() if v} == {}
+    # and the exception loads it lazily: importing the module does not import realtime
+    code = (
+        "import sys, symtdc.simulation.mujoco_experiment; "
+        "print('symtdc.realtime' in sys.modules, 'symtdc.codegen' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False False"
 
 
 def test_no_top_level_lmi_or_codegen_imports() -> None:
