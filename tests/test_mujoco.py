@@ -124,20 +124,35 @@ def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant():
 
 
 def test_sweep_rows_equal_single_runs(tmp_path):
+    # each case's unmodeled damping and gains reach its run (one compiled controller
+    # serves the batch: its gains are set per case); unmodeled_* refused on symtdc's plant
     from symtdc.sweep import run_sweep
-    from symtdc.sweep.spec import grid_cases
+    from symtdc.sweep.spec import grid_cases, monte_carlo_cases
 
     base = Experiment(robot="panda", time=0.1, plant="mujoco")
-    cases = grid_cases({"unmodeled_damping": [0.0, 2.0], "KP": [400.0]}, ["KP", "KD", "Mbar"], 7)
+    grid = {"unmodeled_damping": [0.0, 2.0], "KP": [400.0, 150.0]}
+    cases = grid_cases(grid, ["KP", "KD", "Mbar"], 7)
     out = run_sweep(base, cases, tmp_path / "sw", backend="serial", progress=False)
     with open(out.table) as fh:
         rows = list(csv.DictReader(fh))
-    for row, d in zip(rows, (0.0, 2.0), strict=True):
+    seen = set()
+    for row, case in zip(rows, cases, strict=True):
+        d, kp = case.changes["unmodeled_damping"], case.changes["KP"]
         single = Experiment(
-            robot="panda", time=0.1, sets={"KP": (400.0,) * 7},
-            plant=PlantOptions(name="mujoco", unmodeled={"damping": (d,)} if d else {}),
+            robot="panda", time=0.1, sets={"KP": (kp,) * 7},
+            plant=PlantOptions(name="mujoco", unmodeled={"damping": (d,)}),
         ).run()  # fmt: skip
         assert float(row["e_abs_max_7"]) == single.metrics["e_abs_max"][6]
+        seen.add(row["e_abs_max_7"])
+    assert len(seen) == 4  # four different runs
+    with pytest.raises(ParameterError, match="--plant mujoco only"):
+        run_sweep(Experiment(robot="panda", time=0.1), cases, tmp_path / "no", progress=False)
+    spec = {"runs": 5, "seed": 1, "parameters": {
+        "unmodeled_payload": {"dist": "uniform", "low": 0.0, "high": 2.0},
+        "unmodeled_armature_7": {"dist": "uniform", "low": 0.0, "high": 0.1},
+    }}  # fmt: skip
+    drawn = monte_carlo_cases(spec, {}, ["KP", "KD", "Mbar"], 7)
+    assert all(0 <= c.changes["unmodeled_payload"] <= 2 for c in drawn)
 
 
 @pytest.mark.parametrize(

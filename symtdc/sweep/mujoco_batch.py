@@ -22,11 +22,13 @@ from symtdc.sweep.apply import apply_case
 from symtdc.sweep.runner import Row
 from symtdc.sweep.spec import Case
 
-#: experiment key -> (controller, model, resolved)
-_BUILT: dict[str, tuple[Any, Any, Any]] = {}
+#: experiment key -> (controller, model, resolved, the compiled controller)
+_BUILT: dict[str, tuple[Any, Any, Any, Any]] = {}
 
 
-def _built(base: Experiment) -> tuple[Any, Any, Any]:
+def _built(base: Experiment, cache: str | None) -> tuple[Any, Any, Any, Any]:
+    """The base experiment built once per process, with one compiled controller whose
+    gains and state each case sets."""
     from symtdc.sweep.runner import experiment_key
 
     key = experiment_key(base)
@@ -35,7 +37,8 @@ def _built(base: Experiment) -> tuple[Any, Any, Any]:
             _BUILT.clear()
         res = base.resolve()
         check_mujoco(base, res)
-        _BUILT[key] = base.build(res)
+        ctrl, model, res = base.build(res)
+        _BUILT[key] = (ctrl, model, res, runner_for(base, ctrl, cache)[0])
     return _BUILT[key]
 
 
@@ -43,7 +46,7 @@ def run_mujoco_batch(
     base: Experiment, cases: Sequence[Case], *, cache: str | None = None, traces: bool = False
 ) -> list[Row]:
     """Rows of ``cases`` of ``base`` on its MuJoCo plant (module docstring)."""
-    ctrl, model, res = _built(base)
+    ctrl, model, res, runner = _built(base, cache)
     n = ctrl.n
     source = plant_source(res, base.plant.mjcf)
     plants: dict[Any, Any] = {}
@@ -80,7 +83,7 @@ def run_mujoco_batch(
                 Row(case.id, f"invalid: {exc}", None, finalise(initial(n), n), dict(case.changes))
             )
             continue
-        runner, _ = runner_for(base, ctrl, cache, ci.gains.pack())
+        runner.p = ci.gains.pack()  # simulate_mujoco resets the state
         reference = ci.reference or res.reference
         meta = {"model": {"name": model.name}}
         try:
