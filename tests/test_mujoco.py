@@ -270,3 +270,17 @@ def test_a_refused_compiled_step_stops_the_run_as_a_divergence():
         )
     assert info.value.time == pytest.approx(6e-3)
     assert info.value.result.t.size == 6
+
+
+def test_bench_mujoco_loop_runs_and_its_target_judges_the_paired_ratio():
+    from symtdc.benchmark.mujoco_loop import mujoco_loop
+    from symtdc.benchmark.targets import targets
+
+    r = mujoco_loop(1, time_s=0.2)
+    assert r["samples"] == 200 and r["mj_steps"] == 800
+    assert r["loop_cpu_s"] > 0 and r["mj_step_cpu_s"] > 0
+    assert r["loop_to_mj_step_cpu_paired"] == pytest.approx(r["loop_cpu_s"] / r["mj_step_cpu_s"])
+    (row,) = targets({"mujoco_loop": {**r, "loop_to_mj_step_cpu_paired": 2.5}})
+    assert not row.met and row.limit == 2.0 and "800 steps" in row.measured
+    (row,) = targets({"mujoco_loop": {**r, "loop_to_mj_step_cpu_paired": 1.5}})
+    assert row.met
