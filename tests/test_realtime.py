@@ -119,7 +119,13 @@ def test_panda_equals_the_casadi_step_and_the_host_build(name, cache, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "options", [{"real": "float"}, {"real": "float", "math": "libm"}, {"bake_gains": True}]
+    "options",
+    [
+        {"real": "float"},
+        pytest.param({"real": "float", "math": "libm"}, marks=pytest.mark.slow),
+        pytest.param({"bake_gains": True}, marks=pytest.mark.slow),
+        pytest.param({"real": "float", "bake_gains": True}, marks=pytest.mark.slow),
+    ],
 )
 def test_float_and_baked_builds_equal_codegens_host_build(options, cache, tmp_path):
     exp = _experiment("velocity-free")
@@ -271,3 +277,21 @@ def test_bench_targets_judge_the_step_and_the_ratio():
     assert rows[0].ratio == pytest.approx(0.5) and rows[1].ratio == pytest.approx(0.25)
     assert rows[2].ratio == pytest.approx(2.5) and rows[3].ratio == pytest.approx(1.25)
     assert "1/80" in rows[1].measured and "1/16" in rows[3].measured
+
+
+def test_bad_options_are_refused_before_any_build(monkeypatch):
+    from symtdc.errors import SymtdcInputError
+
+    def no_build(*_a, **_k):
+        raise AssertionError("built before the options were checked")
+
+    monkeypatch.setattr(Experiment, "build", no_build)
+    exp = _experiment("tdc")
+    with pytest.raises(SymtdcInputError, match="backend: unknown 'cffi'"):
+        RealtimeController.from_experiment(exp, backend="cffi")
+    with pytest.raises(SymtdcInputError, match="real: unknown 'half'"):
+        RealtimeController.from_experiment(exp, real="half")
+    with pytest.raises(SymtdcInputError, match="math: only float builds"):
+        RealtimeController.from_experiment(exp, math="libm")
+    with pytest.raises(TypeError, match=r"expected a symtdc\.experiment\.Experiment"):
+        RealtimeController.from_experiment({"controller": "tdc"})

@@ -253,8 +253,20 @@ class _Base:
             raise ParameterError("p: the gains are baked into this build (bake_gains=True)")
 
 
-def _build_parts(experiment: Any, export: Mapping[str, Any]) -> tuple[Controller, ExportOptions]:
+def _build_parts(
+    experiment: Any, export: Mapping[str, Any], backend: str
+) -> tuple[Controller, ExportOptions]:
+    """Check every option, then build the controller (the CasADi work)."""
+    from symtdc.experiment import Experiment
+
+    if not isinstance(experiment, Experiment):
+        raise TypeError(
+            f"experiment: expected a symtdc.experiment.Experiment, got {type(experiment).__name__}"
+        )
     options = ExportOptions(**export)
+    build.choose_backend(backend)
+    if options.real == "double" and options.math != "portable":
+        raise ParameterError("math: only float builds choose their math; double uses libm")
     controller, _model, _res = experiment.build()
     return controller, options
 
@@ -333,7 +345,9 @@ class RealtimeController(_Base):
             For bad experiment or export options, before any CasADi work.
         """
         ctrl, options = _build_parts(
-            experiment, {"real": real, "bake_gains": bake_gains, "math": math, "prefix": prefix}
+            experiment,
+            {"real": real, "bake_gains": bake_gains, "math": math, "prefix": prefix},
+            backend,
         )
         return cls(ctrl, options, backend=backend, cache=cache)
 
@@ -356,7 +370,7 @@ class RealtimeController(_Base):
         """
         export = {k: options.pop(k) for k in EXPORT_KEYS if k in options}
         experiment = _experiment_for_gains(path, options)
-        ctrl, opts = _build_parts(experiment, export)
+        ctrl, opts = _build_parts(experiment, export, backend)
         return cls(ctrl, opts, backend=backend, cache=cache)
 
     def step(self, y: Any, r: Any, out: np.ndarray | None = None) -> np.ndarray:
