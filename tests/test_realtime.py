@@ -295,3 +295,18 @@ def test_bad_options_are_refused_before_any_build(monkeypatch):
         RealtimeController.from_experiment(exp, math="libm")
     with pytest.raises(TypeError, match=r"expected a symtdc\.experiment\.Experiment"):
         RealtimeController.from_experiment({"controller": "tdc"})
+
+
+def test_a_failed_build_names_its_kept_log(cache, monkeypatch, tmp_path):
+    from symtdc.codegen.errors import BuildError
+    from symtdc.realtime import build
+
+    if python_headers() is None and not os.environ.get("CI"):
+        pytest.skip("Python.h not installed (python3-dev): the extension cannot be built")
+    monkeypatch.setattr(build, "BINDING_FLAGS", (*build.BINDING_FLAGS, "-DRT_NTAU=oops"))
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(BuildError, match=r"full output in \S+-build\.log") as info:
+        RealtimeController.from_experiment(_experiment("tdc"), cache=cache, backend="extension")
+    log = str(info.value).rsplit("full output in ", 1)[1]
+    assert "binding.c" in open(log).read()
+    assert list(tmp_path.iterdir()) == []  # nothing written where the user stands

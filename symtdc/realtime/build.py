@@ -34,6 +34,7 @@ from typing import Any, Literal
 import numpy as np
 
 from symtdc.codegen import capi, flags
+from symtdc.codegen.errors import BuildError
 from symtdc.codegen.export import api_spec, check_contract, controller_kernel
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.toolchain import host_gcc, run
@@ -211,7 +212,17 @@ def _build(p: Plan, entry: Path) -> None:
         stem = p.module or f"rt_{p.sources.spec.prefix}"
         lib = compiled._library_name(f"{stem}-{uuid.uuid4().hex[:12]}")
         for cmd in p.commands:
-            run([lib if a == p.library else a for a in cmd], "realtime build (gcc)", cwd=tmp)
+            args = [lib if a == p.library else a for a in cmd]
+            out = args.index("-o") + 1
+            args[out] = str(tmp / args[out])  # absolute: a failure's log goes beside it
+            try:
+                run(args, "realtime build (gcc)", cwd=tmp)
+            except BuildError as exc:  # keep the log: the build folder is removed below
+                log = Path(f"{args[out]}.log")
+                kept = entry.parent / f"{p.key[:12]}-build.log"
+                if log.is_file():
+                    shutil.copyfile(log, kept)
+                raise BuildError(str(exc).replace(str(log), str(kept))) from None
         for obj in tmp.glob("*.o"):
             obj.unlink()
         manifest = {
