@@ -1,7 +1,7 @@
 """symtdc.realtime: the codegen C called from Python, against two independent paths.
 
 * the CasADi step Function (1,000 random samples, 1e-12 relative in double, as
-  ``codegen --verify`` judges the C, docs/codegen.md), evaluated at the C's own state;
+  ``codegen --verify`` judges the C, docs/codegen.md), stepped along its own state;
 * the ``codegen --target host`` build of the same controller (its own export folder and
   library, called through ``symtdc.codegen.host.HostController``), stepped along its own
   trajectory: every tau and state bit for bit, double and float.
@@ -63,16 +63,18 @@ def _bits(a: np.ndarray) -> np.ndarray:
 
 
 def _against_casadi(ctrl: RealtimeController, steps: int = STEPS, seed: int = 0) -> int:
-    """Step the C and the Function from the C's state; returns the steps compared."""
+    """Step the C and the Function side by side, each along its own state from z0 (the
+    C's in C, the Function's in Python); returns the steps compared."""
     f, p = ctrl.controller.step, ctrl.controller.p
     Y, R = _inputs(ctrl, steps, seed)
     ctrl.reset()
-    np.testing.assert_array_equal(ctrl.state, ctrl.controller.z0())
+    z = ctrl.controller.z0()
+    np.testing.assert_array_equal(ctrl.state, z)
     worst = 0.0
     for y, r in zip(Y, R, strict=True):
-        z = ctrl.state
         tau = ctrl.step(y, r)
         want_tau, want_z = (np.asarray(a, dtype=float).ravel() for a in f(z, y, r, p))
+        z = want_z
         for got, want in ((tau, want_tau), (ctrl.state, want_z)):
             scale = max(1.0, float(np.max(np.abs(want)))) if want.size else 1.0
             err = np.abs(got - want)
