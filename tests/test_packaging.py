@@ -120,6 +120,7 @@ def test_wheel_installs_symtdc_alone(tmp_path: Path) -> None:
     assert tops == {"symtdc"}
     assert "symtdc/lmi/check.py" in names
     assert "symtdc/codegen/c/portable_math.c" in names
+    assert "symtdc/realtime/binding.c" in names  # compiled on the user's machine
     assert "symtdc/cli/main.py" in names
 
 
