@@ -248,6 +248,13 @@ class _Base:
         """Set every state to the controller's initial state z0."""
         self._core.reset()
 
+    def __repr__(self) -> str:
+        K = getattr(self, "K", None)
+        return (
+            f"{type(self).__name__}({self.controller.name!r}, n={self.n}, "
+            f"{self.options.tag()}, {self.backend}" + (f", K={K})" if K else ")")
+        )
+
     def _check_gains_settable(self) -> None:
         if self.options.bake_gains:
             raise ParameterError("p: the gains are baked into this build (bake_gains=True)")
