@@ -1,7 +1,7 @@
 """symtdc.realtime: the codegen C called from Python, against two independent paths.
 
 * the CasADi step Function (1,000 random samples, 1e-12 relative in double, as
-  ``codegen --verify`` judges the C, docs/codegen.md), evaluated at the C's own state;
+  ``codegen --verify`` judges the C, docs/codegen.md), stepped along its own state;
 * the ``codegen --target host`` build of the same controller (its own export folder and
   library, called through ``symtdc.codegen.host.HostController``), stepped along its own
   trajectory: every tau and state bit for bit, double and float.
@@ -63,16 +63,18 @@ def _bits(a: np.ndarray) -> np.ndarray:
 
 
 def _against_casadi(ctrl: RealtimeController, steps: int = STEPS, seed: int = 0) -> int:
-    """Step the C and the Function from the C's state; returns the steps compared."""
+    """Step the C and the Function side by side, each along its own state from z0 (the
+    C's in C, the Function's in Python); returns the steps compared."""
     f, p = ctrl.controller.step, ctrl.controller.p
     Y, R = _inputs(ctrl, steps, seed)
     ctrl.reset()
-    np.testing.assert_array_equal(ctrl.state, ctrl.controller.z0())
+    z = ctrl.controller.z0()
+    np.testing.assert_array_equal(ctrl.state, z)
     worst = 0.0
     for y, r in zip(Y, R, strict=True):
-        z = ctrl.state
         tau = ctrl.step(y, r)
         want_tau, want_z = (np.asarray(a, dtype=float).ravel() for a in f(z, y, r, p))
+        z = want_z
         for got, want in ((tau, want_tau), (ctrl.state, want_z)):
             scale = max(1.0, float(np.max(np.abs(want)))) if want.size else 1.0
             err = np.abs(got - want)
@@ -119,7 +121,13 @@ def test_panda_equals_the_casadi_step_and_the_host_build(name, cache, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "options", [{"real": "float"}, {"real": "float", "math": "libm"}, {"bake_gains": True}]
+    "options",
+    [
+        {"real": "float"},
+        pytest.param({"real": "float", "math": "libm"}, marks=pytest.mark.slow),
+        pytest.param({"bake_gains": True}, marks=pytest.mark.slow),
+        pytest.param({"real": "float", "bake_gains": True}, marks=pytest.mark.slow),
+    ],
 )
 def test_float_and_baked_builds_equal_codegens_host_build(options, cache, tmp_path):
     exp = _experiment("velocity-free")
@@ -271,3 +279,36 @@ def test_bench_targets_judge_the_step_and_the_ratio():
     assert rows[0].ratio == pytest.approx(0.5) and rows[1].ratio == pytest.approx(0.25)
     assert rows[2].ratio == pytest.approx(2.5) and rows[3].ratio == pytest.approx(1.25)
     assert "1/80" in rows[1].measured and "1/16" in rows[3].measured
+
+
+def test_bad_options_are_refused_before_any_build(monkeypatch):
+    from symtdc.errors import SymtdcInputError
+
+    def no_build(*_a, **_k):
+        raise AssertionError("built before the options were checked")
+
+    monkeypatch.setattr(Experiment, "build", no_build)
+    exp = _experiment("tdc")
+    with pytest.raises(SymtdcInputError, match="backend: unknown 'cffi'"):
+        RealtimeController.from_experiment(exp, backend="cffi")
+    with pytest.raises(SymtdcInputError, match="real: unknown 'half'"):
+        RealtimeController.from_experiment(exp, real="half")
+    with pytest.raises(SymtdcInputError, match="math: only float builds"):
+        RealtimeController.from_experiment(exp, math="libm")
+    with pytest.raises(TypeError, match=r"expected a symtdc\.experiment\.Experiment"):
+        RealtimeController.from_experiment({"controller": "tdc"})
+
+
+def test_a_failed_build_names_its_kept_log(cache, monkeypatch, tmp_path):
+    from symtdc.codegen.errors import BuildError
+    from symtdc.realtime import build
+
+    if python_headers() is None and not os.environ.get("CI"):
+        pytest.skip("Python.h not installed (python3-dev): the extension cannot be built")
+    monkeypatch.setattr(build, "BINDING_FLAGS", (*build.BINDING_FLAGS, "-DRT_NTAU=oops"))
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(BuildError, match=r"full output in \S+-build\.log") as info:
+        RealtimeController.from_experiment(_experiment("tdc"), cache=cache, backend="extension")
+    log = str(info.value).rsplit("full output in ", 1)[1]
+    assert "binding.c" in open(log).read()
+    assert list(tmp_path.iterdir()) == []  # nothing written where the user stands
