@@ -151,8 +151,14 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         "unmodeled_payload": {"dist": "uniform", "low": 0.0, "high": 2.0},
         "unmodeled_armature_7": {"dist": "uniform", "low": 0.0, "high": 0.1},
     }}  # fmt: skip
+    spec["parameters"]["unmodeled_damping"] = {"dist": "uniform", "low": 0.0, "high": 1.0}
     drawn = monte_carlo_cases(spec, {}, ["KP", "KD", "Mbar"], 7)
     assert all(0 <= c.changes["unmodeled_payload"] <= 2 for c in drawn)
+    from symtdc.sweep.runner import run_batch
+
+    rows = run_batch(base, drawn[:2])  # a per-joint draw is one value per joint
+    assert [r.status for r in rows] == ["ok", "ok"]
+    assert rows[0].metrics["e_abs_max"] != rows[1].metrics["e_abs_max"]
 
 
 @pytest.mark.parametrize(

@@ -128,7 +128,7 @@ def _apply(
         if base.startswith("unmodeled_"):
             term = base.removeprefix("unmodeled_")
             um = extra.setdefault("unmodeled", {})
-            if float(value) < 0:
+            if np.any(np.asarray(value, dtype=float) < 0):
                 raise ParameterError(f"sweep {name}: must be >= 0, got {value}")
             if term == "payload":
                 um[term] = (float(value),)
