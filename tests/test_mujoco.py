@@ -290,3 +290,35 @@ def test_bench_mujoco_loop_runs_and_its_target_judges_the_paired_ratio():
     assert not row.met and row.limit == 2.0 and "800 steps" in row.measured
     (row,) = targets({"mujoco_loop": {**r, "loop_to_mj_step_cpu_paired": 1.5}})
     assert row.met
+
+
+@pytest.mark.slow
+def test_study_unmodeled_writes_the_runs_it_reports(tmp_path):
+    from symtdc.reproduction.unmodeled import PERTURBED, study_unmodeled
+
+    files = study_unmodeled(tmp_path, time=0.1, controllers=("tdc", "pd-gravity"))
+    assert [f.name for f in files] == ["unmodeled.csv", "unmodeled.md", "unmodeled.png"]
+    with open(files[0]) as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["controller"], r["plant"]) for r in rows] == [
+        ("tdc", "nominal"), ("tdc", "perturbed"), ("pd-gravity", "nominal"),
+        ("pd-gravity", "perturbed"),
+    ]  # fmt: skip
+    single = Experiment(
+        robot="panda", controller="tdc", time=0.1,
+        plant=PlantOptions(name="mujoco", unmodeled=PERTURBED),
+    ).run()  # fmt: skip
+    got = [float(rows[1][f"e_abs_max_{i + 1}"]) for i in range(7)]
+    assert got == single.metrics["e_abs_max"]
+    assert got != [float(rows[0][f"e_abs_max_{i + 1}"]) for i in range(7)]
+    assert "| tdc | ratio |" in files[1].read_text()
+
+
+def test_study_bad_input_exits_2_before_running(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    assert main(["study", "unmodeled", "--out", str(tmp_path / "f")]) == 2
+    assert main(["study", "unmodeled", "--out", str(tmp_path / "o"), "--time", "0.0001"]) == 2
+    assert main(["study", "unmodeled", "--out", str(tmp_path / "o"), "--time", "-1"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and all(e.startswith("symtdc: error:") for e in err)
+    assert not (tmp_path / "o" / "unmodeled.csv").exists()

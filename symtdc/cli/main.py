@@ -426,6 +426,11 @@ def _study(args: argparse.Namespace) -> int:
     require_mujoco()
     if not args.time > 0:
         raise SymtdcInputError(f"--time: expected a number > 0, got {args.time}")
+    from symtdc._outputs import check_output_dir
+    from symtdc.experiment import Experiment
+
+    check_output_dir("study --out", args.out)
+    Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
     from symtdc.reproduction.unmodeled import study_unmodeled
 
     t0 = time.perf_counter()
