@@ -102,21 +102,22 @@ def urdf_text(path: str | Path, contacts: bool) -> str:
 
 
 def _resolve_meshes(root: ET.Element, path: Path) -> None:
-    """Mesh file names of the collision geometry as absolute paths."""
+    """Mesh file names of the collision geometry as absolute paths: ``package://PKG/REL``
+    in the installed example-robot-data for that package, else in the nearest folder
+    called PKG above the URDF (or holding one); a relative name beside the URDF."""
     for mesh in root.iter("mesh"):
         name = mesh.get("filename", "")
         if name.startswith("package://"):
-            rest = name[len("package://") :]
-            pkg, _, rel = rest.partition("/")
-            base = path.parent
-            while base != base.parent and base.name != pkg and not (base / pkg).is_dir():
-                base = base.parent
-            cand = base / rel if base.name == pkg else base / pkg / rel
+            pkg, _, rel = name[len("package://") :].partition("/")
             if pkg == "example-robot-data":
                 from symtdc.models.urdf.robots import robot_data_dir
 
-                cand = robot_data_dir().parent / rel
-            mesh.set("filename", str(cand))
+                mesh.set("filename", str(robot_data_dir().parent / rel))
+                continue
+            base = path.parent
+            while base != base.parent and base.name != pkg and not (base / pkg).is_dir():
+                base = base.parent
+            mesh.set("filename", str(base / rel if base.name == pkg else base / pkg / rel))
         elif not Path(name).is_absolute():
             mesh.set("filename", str(path.parent / name))
 
@@ -261,8 +262,7 @@ def build_mujoco_model(
             j.armature = 0.0
     payload_body = source.payload_body or ordered[-1].parent.name
     if theta is not None and source.mjcf is None:
-        for name, j in zip(source.joint_names, ordered, strict=True):
-            i = source.joint_names.index(name)
+        for i, j in enumerate(ordered):
             damping = np.zeros_like(np.asarray(j.damping, dtype=float))
             damping[0] = theta["Fv"][i]
             j.damping = damping
