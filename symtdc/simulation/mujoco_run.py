@@ -1,6 +1,6 @@
 """A closed-loop run on the MuJoCo plant, with symtdc's sensors, metrics and checks.
 
-At sample k the sensor reads MuJoCo's state exactly as :func:`symtdc.simulation.loop`
+At sample k the sensor reads MuJoCo's state exactly as :mod:`symtdc.simulation.loop`
 reads its own plant's: q through the noise and encoder model of the run's inputs u_k
 (:func:`~symtdc.simulation.loop.sample_inputs`), dq as it is, and a_prev, the plant's
 acceleration at the end of the last interval under the torque applied over it (one
