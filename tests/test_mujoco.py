@@ -12,6 +12,7 @@ from __future__ import annotations
 import builtins
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,9 @@ from symtdc.simulation.mujoco_run import plant_for  # noqa: E402
 from symtdc.simulation.plant_options import PlantOptions  # noqa: E402
 
 pytest.importorskip("pinocchio")
+
+#: the paper's arm as a URDF of point masses (zero rotational inertia)
+POINT_MASSES = Path(__file__).parent / "data" / "paper_2link.urdf"
 
 
 def _plant(exp: Experiment):
@@ -176,6 +180,7 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         ),
         (["--robot", "panda", "--plant", "mujoco", "--mjcf", "nofile.xml"], "no such file"),
         (["--robot", "panda", "--plant", "mujoco", "--compiled"], "drop them"),
+        (["--model", f"urdf:{POINT_MASSES}", "--plant", "mujoco"], "point-mass"),
         (
             ["--robot", "panda", "--plant", "mujoco", "--integrator", "cvodes"],
             "symtdc's plant only",

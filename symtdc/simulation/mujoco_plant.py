@@ -303,7 +303,13 @@ def build_mujoco_model(
     try:
         m = spec.compile()
     except ValueError as exc:
-        raise ParameterError(f"MuJoCo plant: MuJoCo cannot compile it: {exc}") from None
+        text = " ".join(str(exc).split())
+        if "mass and inertia of moving bodies" in text:
+            text += (
+                " (MuJoCo needs mass and rotational inertia on every moving body; a "
+                "point-mass link, as in a file with zero <inertia>, cannot be its plant)"
+            )
+        raise ParameterError(f"MuJoCo plant: MuJoCo cannot compile it: {text}") from None
     if m.nv != n or m.nq != n:
         raise ParameterError(
             f"MuJoCo plant: {m.nq} positions and {m.nv} velocities, the controller has {n} "
