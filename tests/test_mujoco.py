@@ -327,3 +327,19 @@ def test_study_bad_input_exits_2_before_running(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 3 and all(e.startswith("symtdc: error:") for e in err)
     assert not (tmp_path / "o" / "unmodeled.csv").exists()
+
+
+def test_every_joint_kind_agrees_and_coulomb_friction_is_mujocos_own():
+    # tests/data/arm4.urdf: unaligned revolute axes, a prismatic and a continuous joint,
+    # a fixed joint with a rotated tool, products of inertia. Without Coulomb friction
+    # the MuJoCo plant equals symtdc's to rounding; with the file's, MuJoCo's friction
+    # loss (a constraint) is not symtdc's Fc sign(dq), and the runs differ
+    arm4 = f"urdf:{Path(__file__).parent / 'data' / 'arm4.urdf'}"
+    base = dict(model=arm4, controller="tdc", time=0.3)
+    no_fc = {"Fc": (0.0,) * 4}
+    own = Experiment(**base, sets=no_fc).run()
+    mj = Experiment(**base, sets=no_fc, plant="mujoco").run()
+    assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
+    own = Experiment(**base).run()
+    mj = Experiment(**base, plant="mujoco").run()
+    assert np.abs(own["q"] - mj["q"]).max() > 1e-6
