@@ -10,6 +10,7 @@ experiment reuses its compiled ``MjModel``.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,11 +28,12 @@ _BUILT: dict[str, tuple[Any, Any, Any, Any]] = {}
 
 
 def _built(base: Experiment, cache: str | None) -> tuple[Any, Any, Any, Any]:
-    """The base experiment built once per process, with one compiled controller whose
-    gains and state each case sets."""
+    """The base experiment built once per process and thread, with one compiled
+    controller whose gains and state each case sets."""
     from symtdc.sweep.runner import experiment_key
 
-    key = experiment_key(base)
+    # per thread: a Dask worker may run two batches at once, each needs its own state
+    key = f"{threading.get_ident()}:{experiment_key(base)}"
     if key not in _BUILT:
         if len(_BUILT) > 8:
             _BUILT.clear()
