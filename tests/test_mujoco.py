@@ -116,7 +116,8 @@ def test_frictionloss_is_dry_friction_in_the_plant():
     assert np.abs(r["q"] - r0["q"]).max() > 1e-6
 
 
-def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant():
+def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo's warnings are muted: no MUJOCO_LOG.TXT here
     base = dict(robot="ur5", time=1.0, sets={"Mbar": (3.0,) * 6})
     times = []
     for plant in ("symtdc", "mujoco"):
@@ -125,6 +126,7 @@ def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant():
         times.append(info.value.time)
         assert info.value.result.t.size == round(info.value.time / 1e-3)
     assert times[0] == times[1]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_sweep_rows_equal_single_runs(tmp_path):

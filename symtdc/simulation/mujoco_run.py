@@ -13,8 +13,9 @@ result are those of :mod:`symtdc.simulation.run`.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -154,7 +155,8 @@ def simulate_mujoco(
     while k < N:
         m = min(K, N - k)
         U = sample_inputs(settings, n, reference, slice(k, k + m))
-        Y, a_prev = _chunk(controller, runner, plant, U, trace, a_prev)
+        with _quiet_warnings(plant.mj):
+            Y, a_prev = _chunk(controller, runner, plant, U, trace, a_prev)
         bad = _first_bad_trace(trace, Y, lim)
         if bad is not None:
             Y = Y[:, :bad]
@@ -235,6 +237,20 @@ def _chunk(
     blocks = {k: v[:m] for k, v in blocks.items()}
     Y = np.vstack([blocks[f].T for f in trace.names])
     return Y, a_prev
+
+
+@contextlib.contextmanager
+def _quiet_warnings(mj: Any) -> Iterator[None]:
+    """MuJoCo's warnings (a diverging state: "Nan, Inf or huge value in QACC") muted
+    while the loop runs: the divergence check reports the run, and MuJoCo would print
+    them and write MUJOCO_LOG.TXT into the working folder. The handler before is
+    restored."""
+    before = mj.get_mju_user_warning()
+    mj.set_mju_user_warning(lambda _msg: None)
+    try:
+        yield
+    finally:
+        mj.set_mju_user_warning(before)
 
 
 class _TraceOnly:
