@@ -32,7 +32,7 @@ from symtdc.controllers import (
     gains_class,
 )
 from symtdc.errors import ParameterError, UnknownNameError
-from symtdc.gains_io import GainsFile, is_gains_file, load_observer_gains, read_gains
+from symtdc.gains_io import GainsFile, open_gains
 from symtdc.models.base import RobotModel
 from symtdc.models.source import (
     PLANAR_NAMES,
@@ -113,8 +113,9 @@ class Experiment:
         Observer options (:class:`symtdc.controllers.ObserverOptions`), used with the
         observer only.
     gains
-        A gains file (``"format": "symtdc-gains/1"``, :mod:`symtdc.gains_io`) for this
-        controller and joint count, applied before ``sets``. An older
+        A gains file (``"format": "symtdc-gains/2"`` or ``/1``, :mod:`symtdc.gains_io`)
+        for this controller and joint count, applied before ``sets``. Its scenario is not
+        applied here: :func:`symtdc.scenario.with_scenario` makes it the defaults. An older
         ``symtdc lmi design --json`` report gives the observer gains only.
     observer_gains
         Alias of ``gains`` (the older name).
@@ -178,12 +179,15 @@ class Experiment:
     gains: str | None = option(
         None,
         metavar="FILE",
-        help="gains file (symtdc-gains/1, written by --save-gains of simulate or lmi "
-        "design) for this controller and joint count; --set applies after it",
+        scenario=False,
+        help="gains file (symtdc-gains/2 or /1, written by --save-gains of simulate or lmi "
+        "design, or by tune) for this controller and joint count; the loop it records is "
+        "the default of every option not given; --set applies after it",
     )
     observer_gains: str | None = option(
         None,
         metavar="FILE",
+        scenario=False,
         help="alias of --gains; also reads the observer gains of an older "
         "'symtdc lmi design --json' report",
     )
@@ -407,15 +411,15 @@ class Experiment:
         flag = "--gains" if self.gains is not None else "--observer-gains"
         if path is None:
             return gains, None
-        if is_gains_file(path):
-            gf = read_gains(path)
-            return gf.apply(gains, self.controller), gf
+        got = open_gains(path, flag)
+        if isinstance(got, GainsFile):
+            return got.apply(gains, self.controller), got
         if velocity != "observer":  # an older lmi design report: observer gains only
             raise ParameterError(
                 f"{flag}: {path} holds observer gains only, which needs the observer; "
                 f"{self.controller!r} runs on measured velocity (add --velocity observer)"
             )
-        og = load_observer_gains(path)
+        og = got
         if og.n != n:
             raise ParameterError(f"{flag}: {path} has gains for {og.n} joints, the arm has {n}")
         return gains.replace(**og.values()), None

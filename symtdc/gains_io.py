@@ -1,24 +1,31 @@
-"""Gains files (``"format": "symtdc-gains/1"``), presets and ``--set`` overrides.
+"""Gains files (``"format": "symtdc-gains/2"``), presets and ``--set`` overrides.
 
-One file carries a controller's gains from one command to the next: ``symtdc lmi
-design --save-gains`` and ``symtdc simulate --save-gains`` write it; ``--gains`` of
-``simulate``, ``sweep``, ``lmi check``, ``lmi design`` and ``codegen`` read it. The
-layout (docs/lmi.md, "The gains file")::
+One file carries a controller's gains from one command to the next, with the loop they
+were designed, tuned or simulated on and the certificates they passed there: ``symtdc
+lmi design --save-gains``, ``symtdc simulate --save-gains`` and ``symtdc tune`` write it;
+``--gains`` of ``simulate``, ``sweep``, ``tune``, ``lmi check``, ``lmi design``, ``tde
+check`` and ``codegen`` read it. The layout (docs/lmi.md, "The gains file")::
 
     {
-      "format": "symtdc-gains/1",
+      "format": "symtdc-gains/2",
       "controller": "velocity-free",
       "joints": 2,
       "gains": {"Mbar": {"value": [0.05, 0.04], "unit": "kg m^2"}, ...},
       "observer": {"T": {"value": [10.0, 10.0], "unit": "1/s"}, ...},
+      "scenario": {"measurement": "difference", "h": 0.001, ...},
+      "certificates": {"lemma1": {...}, "lemma2": {...}, "closed_loop": {...}},
       "provenance": {"written_by": "symtdc lmi design", ...}
     }
 
 ``gains`` holds the control law's gains, ``observer`` the observer's (only for a
 controller that runs on the observer); every entry has its value (a number, or a list
 of one per joint) and its unit, which must be the unit the gains class declares
-(:meth:`symtdc.controllers.Gains.units`). ``provenance`` is free-form and not read.
-Every check names the file and the key: format, controller, joint count, unknown or
+(:meth:`symtdc.controllers.Gains.units`). ``scenario`` (the loop, by the names of
+:class:`symtdc.experiment.Experiment`, :mod:`symtdc.scenario`), ``certificates`` and an
+``infeasible`` note (a ``tune`` that found no feasible gains) are of format 2, which is
+validated by a JSON schema (:mod:`symtdc.gains_schema`); a ``symtdc-gains/1`` file has
+none of them and reads as before. ``provenance`` is free-form and not read. Every check
+names the file and the key: format, duplicate keys, controller, joint count, unknown or
 missing entries, units, non-finite values.
 """
 
@@ -35,10 +42,17 @@ from typing import Any
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError, UnknownNameError
 
-FORMAT = "symtdc-gains/1"
+#: the format every command writes
+FORMAT = "symtdc-gains/2"
+#: the first format: gains only, no scenario or certificates; still read
+FORMAT_V1 = "symtdc-gains/1"
+FORMATS: tuple[str, ...] = (FORMAT, FORMAT_V1)
 PRESETS: tuple[str, ...] = ("default", "paper")
 SECTIONS: tuple[str, ...] = ("gains", "observer")
-TOP_KEYS: frozenset[str] = frozenset({"format", "controller", "joints", *SECTIONS, "provenance"})
+#: keys of format 2 beyond those of format 1
+V2_KEYS: frozenset[str] = frozenset({"scenario", "certificates", "infeasible"})
+TOP_KEYS_V1: frozenset[str] = frozenset({"format", "controller", "joints", *SECTIONS, "provenance"})
+TOP_KEYS: frozenset[str] = TOP_KEYS_V1 | V2_KEYS
 
 
 class GainsFileError(SymtdcInputError):
@@ -64,6 +78,19 @@ class GainsFile:
         Unit of each entry as written, by ``section.name``.
     sha256
         SHA-256 of the file's bytes (hex).
+    format
+        ``"symtdc-gains/2"`` or ``"symtdc-gains/1"``.
+    scenario
+        The loop the gains were designed, tuned or simulated on, by the keywords of
+        :class:`~symtdc.experiment.Experiment` (only those the producer knew); ``None``
+        for a format-1 file.
+    certificates
+        What the gains passed on that loop (``lemma1``, ``lemma2``, ``closed_loop``).
+    infeasible
+        Why the gains are not certified (``tune`` found no feasible candidate), or
+        ``None``; consumers refuse such a file unless ``--allow-uncertified``.
+    written_by
+        The producer, from the provenance (``"symtdc tune"``), or ``""``.
     """
 
     path: Path
@@ -73,6 +100,11 @@ class GainsFile:
     observer: dict[str, Any] | None
     units: dict[str, str] = field(default_factory=dict)
     sha256: str = ""
+    format: str = FORMAT_V1
+    scenario: dict[str, Any] | None = None
+    certificates: dict[str, Any] = field(default_factory=dict)
+    infeasible: str | None = None
+    written_by: str = ""
 
     def apply(self, gains: Any, controller: str, *, observer_only: bool = False) -> Any:
         """``gains`` (a :class:`~symtdc.controllers.Gains`) with this file's values.
@@ -177,35 +209,83 @@ def _entry(key: str, where: str, entry: Any, joints: int) -> tuple[Any, str]:
     return _number(key, where, value), unit
 
 
-def read_gains(path: str | Path) -> GainsFile:
-    """Read and check a gains file (module docstring); see :meth:`GainsFile.apply`.
+class _Duplicate(ValueError):
+    pass
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise _Duplicate(k)
+        out[k] = v
+    return out
+
+
+def load_json(path: str | Path, what: str = "gains file") -> tuple[Any, bytes]:
+    """The JSON of ``path`` and its bytes; any failure is one line naming the file.
+
+    Refuses a file that cannot be read, is not UTF-8 text (a binary file), is not JSON,
+    or names a key twice in one object (JSON would keep the last value silently).
 
     Raises
     ------
     GainsFileError
-        If the file cannot be read, is not JSON, is not ``symtdc-gains/1``, or has a
-        malformed, non-finite or unit-less entry.
+        With ``what`` and the file in the message.
     """
     p = Path(path)
     where = str(p)
     try:
         raw = p.read_bytes()
     except OSError as exc:
-        raise GainsFileError(f"gains file: cannot read {where!r} ({exc.strerror})") from None
+        raise GainsFileError(f"{what}: cannot read {where!r} ({exc.strerror})") from None
     try:
-        data = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise GainsFileError(f"gains file: {where!r} is not JSON ({exc})") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise GainsFileError(
+            f"{what}: {where!r} is not a text file (byte {exc.start} is not UTF-8); "
+            "expected the JSON of a gains file"
+        ) from None
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicates), raw
+    except _Duplicate as exc:
+        raise GainsFileError(
+            f"{where}: {exc.args[0]}: duplicate key (an object names it twice; which value "
+            "is meant is unknown)"
+        ) from None
+    except json.JSONDecodeError as exc:
+        raise GainsFileError(f"{what}: {where!r} is not JSON ({exc})") from None
+
+
+def read_gains(path: str | Path) -> GainsFile:
+    """Read and check a gains file (module docstring); see :meth:`GainsFile.apply`.
+
+    Raises
+    ------
+    GainsFileError
+        If the file cannot be read, is not UTF-8 JSON, names a key twice, is of neither
+        format, has a malformed, non-finite or unit-less entry, or (format 2) breaks the
+        schema of :mod:`symtdc.gains_schema`.
+    """
+    p = Path(path)
+    data, raw = load_json(p)
+    return _gains_file(p, data, raw)
+
+
+def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
+    where = str(p)
     if not isinstance(data, dict):
         raise GainsFileError(f'{where}: expected a JSON object with "format": {FORMAT!r}')
-    if data.get("format") != FORMAT:
+    fmt = data.get("format")
+    if fmt not in FORMATS:
         raise GainsFileError(
-            f"{where}: format: expected {FORMAT!r}, got {data.get('format')!r} (write the "
+            f"{where}: format: expected one of {list(FORMATS)}, got {fmt!r} (write the "
             "file with --save-gains)"
         )
-    unknown = sorted(set(data) - TOP_KEYS)
+    keys = TOP_KEYS if fmt == FORMAT else TOP_KEYS_V1
+    unknown = sorted(set(data) - keys)
     if unknown:
-        raise GainsFileError(f"{where}: {unknown[0]}: unknown key; expected {sorted(TOP_KEYS)}")
+        raise GainsFileError(f"{where}: {unknown[0]}: unknown key; expected {sorted(keys)}")
     controller = data.get("controller")
     if not isinstance(controller, str):
         raise GainsFileError(f"{where}: controller: expected a controller name, got {controller!r}")
@@ -229,6 +309,12 @@ def read_gains(path: str | Path) -> GainsFile:
         sections[section] = values
     if sections["gains"] is None:
         raise GainsFileError(f"{where}: gains: missing (the control law's gains)")
+    if fmt == FORMAT:
+        from symtdc.gains_schema import validate
+
+        validate(data, where)
+    prov = data.get("provenance")
+    written_by = prov.get("written_by", "") if isinstance(prov, dict) else ""
     return GainsFile(
         p,
         controller,
@@ -237,13 +323,29 @@ def read_gains(path: str | Path) -> GainsFile:
         sections["observer"],
         units,
         hashlib.sha256(raw).hexdigest(),
+        fmt,  # type: ignore[arg-type]
+        data.get("scenario") if fmt == FORMAT else None,
+        dict(data.get("certificates") or {}),
+        data.get("infeasible"),
+        written_by if isinstance(written_by, str) else "",
     )
 
 
 def gains_document(
-    controller: str, gains: Any, provenance: Mapping[str, Any] | None = None
+    controller: str,
+    gains: Any,
+    provenance: Mapping[str, Any] | None = None,
+    *,
+    scenario: Mapping[str, Any] | None = None,
+    certificates: Mapping[str, Any] | None = None,
+    infeasible: str | None = None,
 ) -> dict[str, Any]:
-    """The JSON document of a gains file for ``controller`` with ``gains``."""
+    """The JSON document (format 2) of a gains file for ``controller`` with ``gains``.
+
+    ``scenario`` is the loop (:func:`symtdc.scenario.scenario_of`), ``certificates`` what
+    the gains passed on it (:mod:`symtdc.scenario`), ``infeasible`` why they are not
+    certified; each is left out when not given.
+    """
     values, units = gains.values(), gains.units()
     obs = _observer_names()
 
@@ -262,29 +364,47 @@ def gains_document(
     }
     if any(k in obs for k in values):
         doc["observer"] = entries([k for k in values if k in obs])
+    if scenario is not None:
+        doc["scenario"] = dict(scenario)
+    if certificates:
+        doc["certificates"] = dict(certificates)
+    if infeasible is not None:
+        doc["infeasible"] = infeasible
     if provenance:
         doc["provenance"] = dict(provenance)
     return doc
 
 
 def write_gains(
-    path: str | Path, controller: str, gains: Any, provenance: Mapping[str, Any] | None = None
+    path: str | Path,
+    controller: str,
+    gains: Any,
+    provenance: Mapping[str, Any] | None = None,
+    **v2: Any,
 ) -> Path:
-    """Write a gains file atomically (folders created) and return its path."""
+    """Write a gains file atomically (folders created) and return its path; ``v2`` are
+    the keywords ``scenario``, ``certificates``, ``infeasible`` of :func:`gains_document`.
+    The document is validated against the schema before it is written."""
     from symtdc._atomic import write_atomic
+    from symtdc.gains_schema import validate
 
     p = Path(path)
+    doc = gains_document(controller, gains, provenance, **v2)
+    validate(doc, str(p))
     p.parent.mkdir(parents=True, exist_ok=True)
-    return write_atomic(p, dump_gains(gains_document(controller, gains, provenance)))
+    return write_atomic(p, dump_gains(doc))
 
 
 def dump_gains(doc: Mapping[str, Any]) -> str:
     """JSON text of a gains document, one entry per line."""
     lines = []
     for key, value in doc.items():
-        if key in SECTIONS:
+        if key in SECTIONS or (key == "scenario" and value):
             rows = [f"    {json.dumps(k)}: {json.dumps(e)}" for k, e in value.items()]
             lines.append(f"  {json.dumps(key)}: {{\n" + ",\n".join(rows) + "\n  }")
+        elif key == "certificates":
+            text = json.dumps(value, indent=2).replace("\n", "\n  ")
+            lines.append(f"  {json.dumps(key)}: {text}")
         else:
             lines.append(f"  {json.dumps(key)}: {json.dumps(value)}")
     return "{\n" + ",\n".join(lines) + "\n}\n"
@@ -315,12 +435,34 @@ def gains_from_dict(d: Mapping[str, Any]) -> ObserverGains:
 
 
 def is_gains_file(path: str | Path) -> bool:
-    """True if ``path`` reads as JSON with ``"format": "symtdc-gains/1"``."""
+    """True if ``path`` reads as JSON with the ``"format"`` of a gains file (either)."""
     try:
-        data = json.loads(Path(path).read_text())
+        data = json.loads(Path(path).read_bytes())
     except (OSError, ValueError):
         return False
-    return isinstance(data, dict) and data.get("format") == FORMAT
+    return isinstance(data, dict) and data.get("format") in FORMATS
+
+
+def open_gains(path: str | Path, flag: str = "--gains") -> GainsFile | ObserverGains:
+    """A gains file (:func:`read_gains`), or the observer gains of an older ``symtdc lmi
+    design --json`` report (an object ``"gains"`` and no ``"format"``).
+
+    Raises
+    ------
+    SymtdcInputError
+        One line naming the file: unreadable, binary, not JSON, a duplicate key, or
+        neither kind of file.
+    """
+    p = Path(path)
+    data, raw = load_json(p, f"{flag}")
+    if isinstance(data, dict) and "format" in data:
+        return _gains_file(p, data, raw)
+    if not isinstance(data, dict) or not isinstance(data.get("gains"), dict):
+        raise SymtdcInputError(
+            f'{flag}: {str(p)!r} is neither a gains file ("format": "{FORMAT}") nor '
+            "the JSON of 'symtdc lmi design --json' (an object \"gains\")"
+        )
+    return gains_from_dict(data["gains"])
 
 
 def load_observer_gains(path: str | Path) -> ObserverGains:
@@ -332,19 +474,7 @@ def load_observer_gains(path: str | Path) -> ObserverGains:
     SymtdcInputError
         If the file cannot be read, is not JSON, or has no valid observer gains.
     """
-    p = Path(path)
-    if is_gains_file(p):
-        gf = read_gains(p)
-        return gf.apply(ObserverGains.default(gf.joints), gf.controller, observer_only=True)
-    try:
-        data = json.loads(p.read_text())
-    except OSError as exc:
-        raise SymtdcInputError(f"observer gains: cannot read {str(p)!r} ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise SymtdcInputError(f"observer gains: {str(p)!r} is not JSON ({exc})") from None
-    if not isinstance(data, dict) or not isinstance(data.get("gains"), dict):
-        raise SymtdcInputError(
-            f'observer gains: {str(p)!r} is neither a gains file ("format": "{FORMAT}") nor '
-            "the JSON of 'symtdc lmi design --json' (an object \"gains\")"
-        )
-    return gains_from_dict(data["gains"])
+    got = open_gains(path, "observer gains")
+    if isinstance(got, GainsFile):
+        return got.apply(ObserverGains.default(got.joints), got.controller, observer_only=True)
+    return got

@@ -40,6 +40,10 @@ class Option:
         Converter of a ``"value"`` option (``str``, ``int``, ``float``).
     metavar
         Name of the value in the help.
+    scenario
+        Part of the loop a gains file records (``symtdc-gains/2``, :mod:`symtdc.scenario`):
+        True for what the closed loop depends on, False for how a run is carried out
+        (compilation, kept samples) and for the gains file itself.
     """
 
     help: str
@@ -48,6 +52,7 @@ class Option:
     kind: str = "value"
     type: Callable[[str], Any] = str
     metavar: str | None = None
+    scenario: bool = True
 
     def choice_list(self) -> tuple[Any, ...] | None:
         """The allowed values, with a callable resolved."""

@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-from collections.abc import Iterator
+import sys
+from collections.abc import Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -113,14 +114,141 @@ def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
         help="cache of compiled code; default $SYMTDC_CACHE_DIR or the platform's cache "
         "(~/.cache/symtdc on Linux)",
     )
+    add_allow_uncertified(p)
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
-    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe."""
+    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe,
+    with the ``--gains`` file's scenario for every option not given
+    (:func:`experiment_and_file`)."""
+    return experiment_and_file(args)[0]
+
+
+def experiment_and_file(args: argparse.Namespace) -> tuple[Experiment, Any, list[str]]:
+    """The experiment of the options, the gains file it reads (or None) and the keys
+    where the run leaves the file's loop (:func:`file_scenario`)."""
     with _flags_in_messages(SimSettings, IntegratorOptions):
         integrator = IntegratorOptions(**read_options(args, IntegratorOptions))
         settings = SimSettings(integrator=integrator, **read_options(args, SimSettings))
-    return Experiment(settings=settings, **read_options(args, Experiment))
+    return file_scenario(Experiment(settings=settings, **read_options(args, Experiment)), args)
+
+
+#: attribute of the parsed namespace that holds the dests given on the command line
+GIVEN = "_given_dests"
+
+
+def given_dests(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> frozenset[str]:
+    """The dests of the options ``argv`` gives, parsed by ``parser`` with every default
+    removed (``parser`` is changed: build one for this call)."""
+    seen: set[int] = set()
+
+    def strip(p: argparse.ArgumentParser) -> None:
+        if id(p) in seen:
+            return
+        seen.add(id(p))
+        p._defaults.clear()
+        for action in p._actions:
+            action.default = argparse.SUPPRESS
+            if isinstance(action, argparse._SubParsersAction):
+                for sub in action.choices.values():
+                    strip(sub)
+
+    strip(parser)
+    return frozenset(vars(parser.parse_args(argv)))
+
+
+def given_keys(args: argparse.Namespace, only: Collection[str] | None = None) -> set[str]:
+    """The scenario keys (:func:`symtdc.scenario.scenario_options`) whose option the user
+    gave, and ``controller`` if given; ``only`` limits them to the keys of a command
+    whose other options mean something else (``tde check --step``). Without the record
+    of :data:`GIVEN` (a namespace built by hand), an option counts as given when its
+    value is not its default."""
+    from symtdc.scenario import scenario_options
+
+    given = getattr(args, GIVEN, None)
+    out = set()
+    keys = {"controller": (Experiment, _field(Experiment, "controller"))}
+    keys.update({k: (c, f) for k, (c, f, _) in scenario_options().items()})
+    for key, (_, f) in keys.items():
+        if only is not None and key not in only:
+            continue
+        dest = _dest(f)
+        if not hasattr(args, dest):
+            continue
+        if given is None:
+            default = default_of(f)
+            value = getattr(args, dest)
+            if value is not None and value != (list(default) if isinstance(default, tuple) else default):
+                out.add(key)
+        elif dest in given:
+            out.add(key)
+    return out
+
+
+def _field(cls: type, name: str) -> dataclasses.Field[Any]:
+    return next(f for f in dataclasses.fields(cls) if f.name == name)
+
+
+class InfeasibleGainsError(RuntimeError):
+    """A gains file marked infeasible, used without ``--allow-uncertified`` (exit 3)."""
+
+
+def add_allow_uncertified(p: argparse.ArgumentParser) -> None:
+    """``--allow-uncertified`` (once: a parser that has it already is left alone)."""
+    if "--allow-uncertified" in p._option_string_actions:
+        return
+    p.add_argument(
+        "--allow-uncertified",
+        action="store_true",
+        help="use a gains file that is marked infeasible (a tune that found no feasible "
+        "gains); without it such a file is refused with exit 3",
+    )
+
+
+def check_usable(gf: Any, args: argparse.Namespace, *, check: bool = False) -> None:
+    """Refuse a gains file marked infeasible unless ``--allow-uncertified``; a check
+    (``check=True``: lmi check, tde check) decides about it and only says so."""
+    if gf is None or gf.infeasible is None:
+        return
+    by = f" by {gf.written_by}" if gf.written_by else ""
+    what = f"{gf.path}: marked infeasible{by} ({gf.infeasible})"
+    if check:
+        print(f"symtdc: note: {what}; checking it", file=sys.stderr)
+        return
+    if getattr(args, "allow_uncertified", False):
+        print(f"symtdc: note: {what}; using it (--allow-uncertified)", file=sys.stderr)
+        return
+    raise InfeasibleGainsError(f"{what}; pass --allow-uncertified to use these gains anyway")
+
+
+def file_scenario(
+    exp: Experiment,
+    args: argparse.Namespace,
+    *,
+    check: bool = False,
+    only: Collection[str] | None = None,
+) -> tuple[Experiment, Any, list[str]]:
+    """``exp`` with the scenario of its gains file as the defaults of the options not
+    given (:func:`symtdc.scenario.with_scenario`), the file (or None), and the keys the
+    run changes (:func:`symtdc.scenario.scenario_changes`), named in one line on stderr.
+    A file marked infeasible is refused (:func:`check_usable`); ``only``: see
+    :func:`given_keys`."""
+    from symtdc.gains_io import GainsFile, open_gains
+    from symtdc.scenario import change_notice, scenario_changes, with_scenario
+
+    path = exp.gains if exp.gains is not None else exp.observer_gains
+    if path is None:
+        return exp, None, []
+    got = open_gains(path, "--gains" if exp.gains is not None else "--observer-gains")
+    if not isinstance(got, GainsFile):
+        return exp, None, []
+    check_usable(got, args, check=check)
+    exp = with_scenario(exp, got, given_keys(args, only))
+    changes = scenario_changes(got, exp)
+    line = change_notice(got, exp, changes)
+    if line is not None:
+        print(f"symtdc: note: {line}", file=sys.stderr)
+    return exp, got, changes
 
 
 @contextlib.contextmanager

@@ -8,6 +8,7 @@ failed, 2 bad input or a missing tool (the message names the Debian package).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -52,12 +53,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.set_defaults(controller=None, measurement=None)
     for action in p._actions:  # the codegen defaults of two experiment options
         if action.dest == "controller":
-            action.help = "controller to export (required)"
+            action.help = "controller to export (required, unless --gains names a file)"
         if action.dest == "measurement":
             action.help = (
                 "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) "
                 "or 'difference' (q only; differences of q and their history in the C "
-                "state); default: difference for velocity-free (encoders only), else ideal"
+                "state); default: the --gains file's, else difference for velocity-free "
+                "(encoders only), else ideal"
             )
     p.add_argument("--out", type=folder, help="folder for the generated files (created)")
     p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
@@ -123,6 +125,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="build the controllers for this robot (its n and scenario gains)",
     )
     rep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    from symtdc.cli.args import add_allow_uncertified
+
+    add_allow_uncertified(p)
     return p
 
 
@@ -158,14 +163,22 @@ class _Loop:
 
 
 def _experiment(args: argparse.Namespace) -> Any:
-    """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's)."""
-    from symtdc.cli.args import read_options
+    """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's),
+    with the ``--gains`` file's loop for the options not given (its h and horizon too)."""
+    from symtdc.cli.args import file_scenario, read_options
     from symtdc.codegen.options import default_measurement
     from symtdc.experiment import Experiment
 
     fields = read_options(args, Experiment)
-    fields["measurement"] = args.measurement or default_measurement(args.controller)
-    return Experiment(**fields)
+    fields["controller"] = args.controller or "tdc"  # the file's when not given
+    fields["measurement"] = args.measurement or "ideal"  # see below when not given
+    # codegen's options are the experiment's own fields (its --seed and --samples are
+    # those of --verify, not the run's); a --gains file's loop fills the rest
+    own = {f.name for f in dataclasses.fields(Experiment)}
+    exp, gf, _ = file_scenario(Experiment(**fields), args, only=own)
+    if args.measurement is None and "measurement" not in ((gf and gf.scenario) or {}):
+        exp = Experiment(**{**exp.as_dict(), "measurement": default_measurement(exp.controller)})
+    return exp
 
 
 def _check_out_dir(label: str, path: Path) -> None:
@@ -203,8 +216,10 @@ def _export(args: argparse.Namespace) -> int:
     from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
 
-    if args.controller is None or args.out is None:
-        raise ParameterError("codegen: --controller and --out are required (or use 'report')")
+    if (args.controller is None and args.gains is None) or args.out is None:
+        raise ParameterError(
+            "codegen: --controller (or --gains) and --out are required (or use 'report')"
+        )
     if args.samples < 1:
         raise ParameterError(f"--samples: expected a positive integer, got {args.samples}")
     if args.seed < 0:

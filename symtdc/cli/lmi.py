@@ -40,9 +40,10 @@ def _gains_args(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="FILE",
-        help="start from the observer gains of a gains file (symtdc-gains/1, from "
-        "--save-gains), or of an older 'symtdc lmi design --json' report; --set applies "
-        "after it (--observer-gains is the older name)",
+        help="start from the observer gains of a gains file (symtdc-gains/2 or /1, from "
+        "--save-gains or tune), or of an older 'symtdc lmi design --json' report; --set "
+        "applies after it; lmi check takes the file's h, observer substeps and F, reference "
+        "and horizon for the options not given (--observer-gains is the older name)",
     )
     add_sets(
         p,
@@ -271,21 +272,22 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     from symtdc import _validate as v
     from symtdc.controllers import gains_class
     from symtdc.errors import DimensionError
-    from symtdc.gains_io import is_gains_file, load_observer_gains, preset_gains, read_gains
+    from symtdc.gains_io import GainsFile, open_gains, preset_gains
     from symtdc.overrides import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
     wanted = getattr(args, "controller", None)
-    path, gf = args.gains_file, None
-    if path is not None and is_gains_file(path):
-        gf = read_gains(path)
+    path = args.gains_file
+    got = None if path is None else open_gains(path)
+    gf = got if isinstance(got, GainsFile) else None
+    if gf is not None:
         controller = wanted or gf.controller
         full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
         obs = full.observer
     else:
         controller = wanted or "velocity-free"
-        if path is not None:
-            obs = load_observer_gains(path)
+        if got is not None:
+            obs = got
         else:
             obs = preset_gains(args.preset, 2 if n is None else n)
         full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
@@ -370,11 +372,51 @@ def _sampling(args: argparse.Namespace, substeps: int | None = None) -> Any:
     return Sampling(args.h, args.substeps if substeps is None else substeps)
 
 
+#: lmi check's options that a gains file's scenario fills: dest -> scenario key
+FILE_OPTIONS: dict[str, str] = {
+    "h": "h",
+    "substeps": "observer_substeps",
+    "F": "observer_f",
+    "reference": "reference",
+    "time": "time",
+    "model": "model",
+}
+
+
+def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
+    """The gains file's loop as the defaults of :data:`FILE_OPTIONS` not given, and one
+    line on stderr naming those given with another value."""
+    from symtdc.cli.args import GIVEN, check_usable
+    from symtdc.scenario import notice_line
+
+    check_usable(gf, args, check=True)
+    if gf is None or gf.scenario is None:
+        return
+    given = getattr(args, GIVEN, frozenset())
+    scen, changed = gf.scenario, []
+    for dest, key in FILE_OPTIONS.items():
+        if key not in scen or not hasattr(args, dest):
+            continue
+        value = scen[key]
+        if dest == "F" and getattr(args, "lipschitz", None) is not None:
+            continue  # C-bar given: F does not enter
+        if dest == "model" and value not in MODEL_NAMES:
+            continue  # a URDF loop: lmi check's model is the planar one inside F
+        if dest not in given:
+            setattr(args, dest, value)
+        elif getattr(args, dest) != value:
+            changed.append((key, value, getattr(args, dest)))
+    line = notice_line(gf, changed)
+    if line is not None:
+        print(f"symtdc: note: {line}", file=sys.stderr)
+
+
 def _check(args: argparse.Namespace) -> int:
     from symtdc.lmi.check import check_lemma1
     from symtdc.lmi.solvers import check_solver
 
-    g = _gains(args)
+    g, _, _, gf = _start(args)
+    _file_scenario(args, gf)
     solver = check_solver(args.solver)
     _check_paths(args)
     sampling = _sampling(args)
@@ -472,10 +514,30 @@ def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-f
     return " ".join(cmd)
 
 
+def _design_scenario(args: argparse.Namespace, res: Any, gf: Any) -> dict[str, Any]:
+    """The loop the design was made for, by the names of ``simulate`` (symtdc.scenario):
+    the observer, its F, h and substeps, the reference and horizon of the box; the rest
+    of a ``--gains`` file's loop is kept."""
+    scen: dict[str, Any] = dict(gf.scenario or {}) if gf is not None else {}
+    scen.update({"velocity": "observer", "reference": args.reference, "time": args.time})
+    if args.lipschitz is None:
+        scen["observer_f"] = args.F or "paper"
+    if res.gains is not None and "links" not in scen:
+        scen["links"] = res.gains.n
+    if args.model is not None:
+        scen["model"] = args.model
+    if res.sampling is not None:
+        scen["h"] = float(res.sampling.h)
+        scen["observer_substeps"] = int(res.sampling.substeps)
+    return scen
+
+
 def _save_design(
     args: argparse.Namespace, res: Any, gains: Any, controller: str, gf: Any, how: str
 ) -> None:
     from symtdc.gains_io import write_gains
+
+    from symtdc.certificates import lemma1_record
 
     provenance: dict[str, Any] = {
         "written_by": "symtdc lmi design",
@@ -485,5 +547,13 @@ def _save_design(
     }
     if gf is not None:
         provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
-    write_gains(args.save_gains, controller, gains, provenance)
+    certificates = {"lemma1": lemma1_record(res.check)} if res.check is not None else {}
+    write_gains(
+        args.save_gains,
+        controller,
+        gains,
+        provenance,
+        scenario=_design_scenario(args, res, gf),
+        certificates=certificates,
+    )
     print(f"wrote {args.save_gains} (gains file for {controller!r}: --gains {args.save_gains})")

@@ -2,7 +2,8 @@
 
 Exit codes: 0 ok, 1 a run that failed (diverged, solver failure, a full disk), 2 bad
 input, 3 a check that found violations (``model check --strict``, ``--require-lmi``,
-``--require-tde``, ``tde check``), 130 interrupted.
+``--require-tde``, ``tde check``) or a gains file marked infeasible without
+``--allow-uncertified``, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -19,11 +20,14 @@ from symtdc import __version__
 from symtdc._atomic import write_atomic
 from symtdc._outputs import check_distinct, check_output_path, plot_formats
 from symtdc.cli.args import (
+    GIVEN,
+    InfeasibleGainsError,
     add_experiment_arguments,
     add_json_report,
     add_sets,
-    experiment_from_args,
+    experiment_and_file,
     folder,
+    given_dests,
 )
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.models import MODEL_NAMES
@@ -36,7 +40,8 @@ EPILOG = (
     "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
     "--require-lmi undecided (a solver failure) or "
     "an output could not be written (a full disk), 2 bad input, 3 check found violations "
-    "(--strict, --require-lmi, --require-tde, tde check), 130 interrupted (Ctrl-C)."
+    "(--strict, --require-lmi, --require-tde, tde check) or a --gains file marked "
+    "infeasible (without --allow-uncertified), 130 interrupted (Ctrl-C)."
 )
 
 
@@ -211,6 +216,7 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
     args = _parser(argv).parse_args(argv)
+    setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what a gains file may not fill
     try:
         if args.command == "simulate":
             return _simulate(args)
@@ -244,6 +250,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except InfeasibleGainsError as exc:
+        print(f"symtdc: refusing: {exc}", file=sys.stderr)
+        return EXIT_VIOLATION
     except KeyboardInterrupt:  # Ctrl-C outside a sweep (which reports what it saved)
         print("symtdc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -256,18 +265,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
 
 
-def _require_lmi(resolved: object) -> str | None:
-    """The failing conditions of Lemma 1 and of the sampled-data condition at the run's h
-    and observer substeps, or None when they all hold (the rule of ``symtdc tune``'s
-    Lemma 1 constraint too: symtdc.lmi.run_check)."""
+def _lemma1(resolved: object) -> object:
+    """Lemma 1 and the sampled-data condition at the run's h and observer substeps (the
+    rule of ``symtdc tune``'s Lemma 1 constraint too: symtdc.lmi.run_check); the report."""
     from symtdc.lmi.run_check import run_lemma1
 
-    report = run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
-    return None if report.holds else report.summary()
+    return run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
 
 
-def _require_tde(exp: object, resolved: object) -> str | None:
-    """Lemma 2 over the run's reference trajectory and horizon, or None when it holds."""
+def _lemma2(exp: object, resolved: object) -> object:
+    """Lemma 2 over the run's reference trajectory and horizon; the report."""
     from symtdc.lemma2 import Region, check_lemma2
     from symtdc.models import build_model
 
@@ -275,32 +282,54 @@ def _require_tde(exp: object, resolved: object) -> str | None:
     mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
     region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
     model = resolved.model or build_model(resolved.model_spec, params.n)  # type: ignore[attr-defined]
-    report = check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
-    return None if report.holds else report.summary()
+    return check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    exp = experiment_from_args(args)
-    exp.check_kept()  # before resolve: it samples the reference over the whole horizon
-    resolved = exp.resolve()
-    if args.require_lmi:
-        if resolved.velocity != "observer":
-            raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
+def _certify(
+    args: argparse.Namespace, exp: object, resolved: object, gf: object, changes: list[str]
+) -> tuple[int | None, dict[str, object]]:
+    """``--require-lmi`` and ``--require-tde``, and the re-check of the certificates the
+    gains file records when this run leaves its loop; an exit code to stop with (or None)
+    and the certificate records of this run's scenario."""
+    from symtdc.certificates import lemma1_record, lemma2_record, recorded
+
+    claims = recorded(gf) if changes else {}  # type: ignore[arg-type]
+    has_observer = resolved.velocity == "observer"  # type: ignore[attr-defined]
+    has_mbar = "Mbar" in resolved.gains.layout().names  # type: ignore[attr-defined]
+    if args.require_lmi and not has_observer:
+        raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
+    certs: dict[str, object] = {}
+    if args.require_lmi or ("lemma1" in claims and has_observer):
         from symtdc.lmi.errors import SolverError
 
         try:
-            failing = _require_lmi(resolved)
+            rep = _lemma1(resolved)
         except SolverError as exc:  # undecided: neither certified nor refused, as lmi check
             print(f"symtdc: solver failure: {exc}", file=sys.stderr)
-            return EXIT_FAILED
-        if failing:
-            print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
-            return EXIT_VIOLATION  # every input checked before CasADi work
-    if args.require_tde:
-        failing = _require_tde(exp, resolved)
-        if failing:
-            print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
-            return EXIT_VIOLATION
+            if args.require_lmi:
+                return EXIT_FAILED, certs
+        else:
+            certs["lemma1"] = lemma1_record(rep)
+            if "lemma1" in claims:
+                print(f"symtdc: re-checked for this run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+            if args.require_lmi and not rep.holds:  # type: ignore[attr-defined]
+                print(f"symtdc: refusing to run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+                return EXIT_VIOLATION, certs  # every input checked before CasADi work
+    if args.require_tde or ("lemma2" in claims and has_mbar):
+        rep2 = _lemma2(exp, resolved)
+        certs["lemma2"] = lemma2_record(rep2)
+        if "lemma2" in claims:
+            print(f"symtdc: re-checked for this run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+        if args.require_tde and not rep2.holds:  # type: ignore[attr-defined]
+            print(f"symtdc: refusing to run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+            return EXIT_VIOLATION, certs
+    return None, certs
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    exp, gf, changes = experiment_and_file(args)
+    exp.check_kept()  # before resolve: it samples the reference over the whole horizon
+    resolved = exp.resolve()
     check_distinct(
         {
             "--csv": args.csv,
@@ -317,8 +346,9 @@ def _simulate(args: argparse.Namespace) -> int:
     ):
         if path is not None:  # matplotlib is imported only when a plot is asked for
             check_output_path(label, path, plot_formats() if label == "--plot" else None)
-    if args.save_gains is not None:
-        _save_gains(args.save_gains, exp, resolved)
+    stop, certs = _certify(args, exp, resolved, gf, changes)
+    if stop is not None:
+        return stop
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -348,20 +378,44 @@ def _simulate(args: argparse.Namespace) -> int:
         result, status = exc.result, EXIT_FAILED
     say("writing outputs")
     _write_outputs(result, args)
+    if args.save_gains is not None:
+        _save_gains(args.save_gains, exp, resolved, gf, changes, certs, result)
     _print_metrics(result)
     return status
 
 
-def _save_gains(path: Path, exp: object, resolved: object) -> None:
+def _save_gains(
+    path: Path,
+    exp: object,
+    resolved: object,
+    gf: object,
+    changes: list[str],
+    certs: dict[str, object],
+    result: SimulationResult,
+) -> None:
+    """The run's gains with its scenario and certificates: those this run checked, those
+    of the ``--gains`` file when the run is its loop, and the closed-loop run."""
+    from symtdc.certificates import closed_loop_record, recorded
     from symtdc.gains_io import write_gains
+    from symtdc.scenario import scenario_of
 
     provenance: dict[str, object] = {"written_by": "symtdc simulate"}
-    gf = resolved.gains_file  # type: ignore[attr-defined]
     if gf is not None:
-        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
+        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}  # type: ignore[attr-defined]
     if exp.sets:  # type: ignore[attr-defined]
         provenance["sets"] = {k: list(v) for k, v in exp.sets.items()}  # type: ignore[attr-defined]
-    write_gains(path, exp.controller, resolved.gains, provenance)  # type: ignore[attr-defined]
+    kept = {} if changes else recorded(gf)  # type: ignore[arg-type]
+    kept = {k: v for k, v in kept.items() if k != "closed_loop"}
+    certificates = {**kept, **certs}
+    certificates["closed_loop"] = closed_loop_record(result, exp.time)  # type: ignore[attr-defined]
+    write_gains(
+        path,
+        exp.controller,  # type: ignore[attr-defined]
+        resolved.gains,  # type: ignore[attr-defined]
+        provenance,
+        scenario=scenario_of(exp, resolved),  # type: ignore[arg-type]
+        certificates=certificates,
+    )
     print(f"wrote {path}")
 
 

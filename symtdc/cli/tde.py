@@ -15,6 +15,11 @@ from typing import Any
 from symtdc.cli.args import add_json_report, add_sets, floats
 
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+#: the experiment's keys that tde check's options set (its --step and --seed sample the
+#: check, not the run); a gains file's loop fills the rest
+FILE_KEYS: frozenset[str] = frozenset(
+    {"controller", "model", "robot", "links", "reference", "time", "sets"}
+)
 EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
 
 
@@ -52,6 +57,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "of --model (pip install 'symtdc[robots]')",
     )
     chk.add_argument("--links", type=int, default=2, help="number of joints (lagrange)")
+    chk.add_argument(
+        "--gains",
+        default=None,
+        metavar="FILE",
+        help="Mbar from a gains file (symtdc-gains/2 or /1), and the loop it records (model, "
+        "controller, reference, horizon, arm parameters) for the options not given",
+    )
     chk.add_argument(
         "--controller",
         choices=CONTROLLER_NAMES,
@@ -112,22 +124,23 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     sets = parse_sets(args.sets or [])
     exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
                               "links": args.links, "robot": args.robot, "sets": sets,
-                              "time": args.time}  # fmt: skip
+                              "time": args.time, "gains": getattr(args, "gains", None)}  # fmt: skip
     if args.reference is not None:
         exp_kw["reference"] = args.reference
-    probe = Experiment(**{**exp_kw, "sets": {}}).resolve()
+    exp = _with_file(Experiment(**exp_kw), args)
+    probe = Experiment(**{**_fields(exp), "sets": {}}).resolve()
     names = probe.gains.layout().names
     if "Mbar" not in names:
-        raise ParameterError(f"--controller {args.controller}: has no Mbar (no TDE)")
+        raise ParameterError(f"--controller {exp.controller}: has no Mbar (no TDE)")
     others = sorted(k for k in sets if k in names and k != "Mbar")
     if others:
         raise ParameterError(f"--set: tde check uses Mbar only among the gains, got {others}")
-    res = Experiment(**exp_kw).resolve()
+    res = exp.resolve()
     n = res.params.n
     if args.q_max is not None and len(args.q_max) not in (1, n):
         raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
     region = Region(
-        time=args.time,
+        time=res.settings.time,
         step=args.step,
         q_max=None
         if args.q_max is None
@@ -141,6 +154,19 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         check_output_path("--json", Path(args.json))
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region
+
+
+def _fields(exp: Any) -> dict[str, Any]:
+    """The keywords that rebuild ``exp`` (its settings included)."""
+    return exp.as_dict()
+
+
+def _with_file(exp: Any, args: argparse.Namespace) -> Any:
+    """``exp`` with its gains file's loop for the options not given, as every command
+    takes a gains file (:func:`symtdc.cli.args.file_scenario`)."""
+    from symtdc.cli.args import file_scenario
+
+    return file_scenario(exp, args, check=True, only=FILE_KEYS)[0]
 
 
 def _check(args: argparse.Namespace) -> int:

@@ -103,15 +103,25 @@ def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
     from symtdc.lemma2 import Region, check_lemma2
     from symtdc.models import build_model
 
+    from symtdc.certificates import lemma1_record, lemma2_record
+
     out: dict[str, Any] = {}
-    check = lemma1_check(resolved)
-    if check is not None:
-        v, text = check(gains)
-        out["lmi_check"] = {"holds": v == 0, "summary": text}
+    if resolved.observer is not None:  # as lemma1_check, keeping the report's margins
+        from symtdc.lmi import SolverError
+        from symtdc.lmi.run_check import run_lemma1
+
+        try:
+            rep1 = run_lemma1(resolved)(gains)
+        except (SolverError, ValueError) as exc:
+            out["lmi_check"] = {"holds": False, "summary": f"Lemma 1 not decided ({exc})"}
+        else:
+            out["lmi_check"] = {"holds": rep1.holds, "summary": rep1.summary(),
+                                "certificate": lemma1_record(rep1)}  # fmt: skip
     model = resolved.model or build_model(resolved.model_spec, resolved.params.n)
     region = Region(time=resolved.settings.time)
     rep = check_lemma2(model, resolved.params, gains.values()["Mbar"], resolved.reference, region)
-    out["tde_check"] = rep.as_dict() | {"summary": rep.summary()}
+    out["tde_check"] = rep.as_dict() | {"summary": rep.summary(),
+                                        "certificate": lemma2_record(rep)}  # fmt: skip
     return out
 
 
@@ -162,6 +172,7 @@ def run(args: argparse.Namespace) -> int:
         checks.update(final_check(res, result.gains))
         path = result.out / "final_check.json"
         write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
+        _certify_gains(result, spec, checks)
         return [path]
 
     result = tune(
@@ -170,6 +181,19 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     _report(result, checks)
     return EXIT_OK if result.feasible else EXIT_VIOLATION
+
+
+def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
+    """Write gains.json again with the final checks' certificates (symtdc.certificates)."""
+    from symtdc.tuning.output import write_gains
+
+    certs = {
+        kind: checks[name]["certificate"]
+        for kind, name in (("lemma1", "lmi_check"), ("lemma2", "tde_check"))
+        if "certificate" in checks.get(name, {})
+    }
+    write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
+                spec, certs)  # fmt: skip
 
 
 def _report(result: Any, checks: dict[str, Any]) -> None:

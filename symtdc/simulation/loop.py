@@ -104,11 +104,15 @@ class SimSettings:
     seed: int = option(0, help="noise seed", type=int)
     divergence_limit: float = 1e3
     jit: bool = option(
-        False, kind="switch", help="compile with CasADi's JIT, gcc -O2, not cached (rk only)"
+        False,
+        kind="switch",
+        scenario=False,
+        help="compile with CasADi's JIT, gcc -O2, not cached (rk only)",
     )
     compiled: bool = option(
         False,
         kind="switch",
+        scenario=False,
         help="compile with gcc -O3 into a cached library; a second run with the same "
         "structure and other gains, parameters, references or initial state compiles "
         "nothing (rk only)",
@@ -117,6 +121,7 @@ class SimSettings:
     log_every: int = option(
         1,
         type=int,
+        scenario=False,
         help="keep every m-th sample in the outputs (metrics still use every sample)",
     )
 

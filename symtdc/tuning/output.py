@@ -1,9 +1,15 @@
 """What ``symtdc tune`` writes besides its history: the gains file and the convergence plot.
 
-The gains file is the toolkit's (``"format": "symtdc-gains/1"``, :mod:`symtdc.gains_io`),
-so ``symtdc simulate --gains``, ``sweep --gains``, ``lmi check --gains`` and ``codegen
---gains`` read it; its free-form provenance records the tuning (feasibility, objective,
-the ``--set`` options that give the same gains, and the experiment).
+The gains file is the toolkit's (``"format": "symtdc-gains/2"``, :mod:`symtdc.gains_io`),
+so ``symtdc simulate --gains``, ``sweep --gains``, ``lmi check --gains``, ``tde check
+--gains`` and ``codegen --gains`` read it, with the tuned loop as their defaults: its
+``scenario`` is the tuned experiment (:func:`symtdc.scenario.scenario_of`), its
+``certificates`` the best candidate's closed-loop runs and, once ``symtdc tune`` has run
+its final checks, Lemma 1 and Lemma 2 (:mod:`symtdc.certificates`). A tune with no
+feasible candidate still writes its best gains, marked ``infeasible`` with the reason, and
+the commands that read them refuse them unless ``--allow-uncertified``. The free-form
+provenance records the tuning (feasibility, objective, the ``--set`` options that give
+the same gains, and the experiment).
 """
 
 from __future__ import annotations
@@ -33,8 +39,39 @@ def gains_sets(gains: Gains) -> list[str]:
     return out
 
 
-def write_gains(path: Path, controller: str, gains: Gains, best: Any, spec: Any) -> Path:
-    """The tuned gains as a gains file (see the module docstring)."""
+def closed_loop(best: Any, spec: Any) -> dict[str, Any] | None:
+    """The ``closed_loop`` certificate of the best candidate: its runs (the nominal one
+    and the Monte Carlo scenarios) over the horizon, bounded or not, and the objective's
+    ``e_max`` after the settling time (summed over joints, mean over the runs); None for
+    a candidate that was never run (screened out by Lemma 1 or Lemma 2)."""
+    terms = best.terms
+    if not isinstance(terms, dict):
+        return None
+    e_max = terms.get("e_max")
+    stable = best.violation.get("diverged", 0.0) <= 0
+    horizon = float(spec.base.time)
+    return {
+        "time": horizon,
+        "stable": bool(stable),
+        **({"stable_for": horizon} if stable else {}),
+        "e_max": float(e_max) if e_max is not None and math.isfinite(e_max) else None,
+        "settle": float(spec.objective.settle),
+        "runs": len(spec.scenarios),
+    }
+
+
+def write_gains(
+    path: Path,
+    controller: str,
+    gains: Gains,
+    best: Any,
+    spec: Any,
+    certificates: dict[str, Any] | None = None,
+) -> Path:
+    """The tuned gains as a gains file (see the module docstring); ``certificates``
+    (``lemma1``, ``lemma2`` of the final checks) join the closed-loop record."""
+    from symtdc.scenario import scenario_of
+
     provenance = {
         "written_by": "symtdc tune",
         "feasible": best.feasible,
@@ -42,7 +79,22 @@ def write_gains(path: Path, controller: str, gains: Gains, best: Any, spec: Any)
         "sets": gains_sets(gains),
         "experiment": spec.as_dict()["experiment"],
     }
-    return write_gains_file(path, controller, gains, provenance)
+    certs = dict(certificates or {})
+    run = closed_loop(best, spec)
+    if run is not None:
+        certs["closed_loop"] = run
+    broken = [k for k, v in best.violation.items() if v > 0]
+    why = best.note or ("violates " + ", ".join(broken) if broken else "")
+    infeasible = None if best.feasible else f"no feasible candidate: {why or 'unknown'}"
+    return write_gains_file(
+        path,
+        controller,
+        gains,
+        provenance,
+        scenario=scenario_of(spec.base, spec.base.resolve()),
+        certificates=certs,
+        infeasible=infeasible,
+    )
 
 
 def write_observer(path: Path, gains: Gains) -> Path | None:

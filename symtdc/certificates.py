@@ -1,0 +1,109 @@
+"""The certificates a gains file records, and what they passed with.
+
+A gains file of format 2 (:mod:`symtdc.gains_io`) keeps, under ``certificates``, what
+its gains passed on the loop of its ``scenario`` (:mod:`symtdc.scenario`):
+
+``lemma1``
+    Lemma 1's conditions 1-4 and, when checked, the sampled-data condition 5, each with
+    its verdict and margin (docs/lmi.md), C̄ and the sampling (h, substeps) they were
+    decided at.
+``lemma2``
+    Lemma 2's TDE condition: the worst ‖I − M(q)⁻¹M̄‖₂ over the reference and the box,
+    and its margin 1 − worst.
+``closed_loop``
+    The closed-loop run: its horizon, whether it stayed bounded (``stable``, and for how
+    long: ``stable_for``), and its tracking error (``e_abs_max`` per joint; ``tune``
+    records its objective's ``e_max`` after ``settle``).
+
+The records are built from the reports of the checks (:func:`lemma1_record`,
+:func:`lemma2_record`, :func:`closed_loop_record`) and read back by :func:`recorded`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from symtdc.gains_io import GainsFile
+
+#: the certificate kinds, in the order they are written
+KINDS: tuple[str, ...] = ("lemma1", "lemma2", "closed_loop")
+
+
+def _finite(x: Any) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if x == x and abs(x) != float("inf") else None
+
+
+def lemma1_record(report: Any) -> dict[str, Any]:
+    """The ``lemma1`` record of a :class:`symtdc.lmi.Lemma1Report`."""
+    sampled = getattr(report, "sampled", None)
+    sampling = None
+    if sampled is not None:
+        s = sampled.sampling
+        sampling = {"h": float(s.h), "substeps": int(s.substeps)}
+    return {
+        "holds": bool(report.holds),
+        "lipschitz": float(report.lipschitz),
+        "sampling": sampling,
+        "conditions": {
+            c.name: {"holds": bool(c.holds), "margin": _finite(c.margin)}
+            for c in report.conditions
+        },
+        "summary": report.summary(),
+    }
+
+
+def lemma2_record(report: Any) -> dict[str, Any]:
+    """The ``lemma2`` record of a :class:`symtdc.lemma2.Lemma2Report`."""
+    return {
+        "holds": bool(report.holds),
+        "worst_norm": float(report.worst.norm),
+        "margin": float(report.margin),
+        "summary": report.summary(),
+    }
+
+
+def closed_loop_record(result: Any, horizon: float) -> dict[str, Any]:
+    """The ``closed_loop`` record of a :class:`symtdc.simulation.SimulationResult` of a
+    run over ``horizon`` seconds (diverged or not)."""
+    diverged = result.diverged_at
+    return {
+        "time": float(horizon),
+        "stable": diverged is None,
+        "stable_for": float(horizon if diverged is None else diverged),
+        "diverged_at": None if diverged is None else float(diverged),
+        "e_abs_max": [_finite(x) for x in result.metrics["e_abs_max"]],
+    }
+
+
+def recorded(gf: GainsFile | None) -> dict[str, dict[str, Any]]:
+    """The certificates of a gains file by kind (empty for a format-1 file)."""
+    return {} if gf is None else {k: v for k, v in gf.certificates.items() if k in KINDS}
+
+
+def passed(gf: GainsFile | None) -> bool:
+    """True when the file records at least one certificate and every one passed
+    (``holds``, or a ``stable`` run)."""
+    recs = recorded(gf)
+    return bool(recs) and all(r.get("holds", r.get("stable")) is True for r in recs.values())
+
+
+def describe(gf: GainsFile) -> str:
+    """The recorded certificates in one line, e.g. ``Lemma 1 holds (5 conditions, worst
+    margin 1.2e-02); closed loop stable for 10 s``."""
+    parts = []
+    for kind, rec in recorded(gf).items():
+        if kind == "lemma1":
+            margins = [c["margin"] for c in rec["conditions"].values() if c["margin"] is not None]
+            worst = f", least margin {min(margins):.3g}" if margins else ""
+            verdict = "holds" if rec["holds"] else "fails"
+            parts.append(f"Lemma 1 {verdict} ({len(rec['conditions'])} conditions{worst})")
+        elif kind == "lemma2":
+            verdict = "holds" if rec["holds"] else "fails"
+            parts.append(f"Lemma 2 {verdict} (worst norm {rec['worst_norm']:.4f})")
+        else:
+            how = "stable" if rec["stable"] else "diverged"
+            parts.append(f"closed loop {how} for {rec['stable_for']:g} s")
+    return "; ".join(parts) or "no certificates"
