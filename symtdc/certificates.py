@@ -48,8 +48,7 @@ def lemma1_record(report: Any) -> dict[str, Any]:
         "lipschitz": float(report.lipschitz),
         "sampling": sampling,
         "conditions": {
-            c.name: {"holds": bool(c.holds), "margin": _finite(c.margin)}
-            for c in report.conditions
+            c.name: {"holds": bool(c.holds), "margin": _finite(c.margin)} for c in report.conditions
         },
         "summary": report.summary(),
     }

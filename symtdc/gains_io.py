@@ -209,15 +209,15 @@ def _entry(key: str, where: str, entry: Any, joints: int) -> tuple[Any, str]:
     return _number(key, where, value), unit
 
 
-class _Duplicate(ValueError):
-    pass
+class _DuplicateKeyError(ValueError):
+    """A key named twice in one JSON object."""
 
 
 def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in pairs:
         if k in out:
-            raise _Duplicate(k)
+            raise _DuplicateKeyError(k)
         out[k] = v
     return out
 
@@ -248,7 +248,7 @@ def load_json(path: str | Path, what: str = "gains file") -> tuple[Any, bytes]:
         ) from None
     try:
         return json.loads(text, object_pairs_hook=_no_duplicates), raw
-    except _Duplicate as exc:
+    except _DuplicateKeyError as exc:
         raise GainsFileError(
             f"{where}: {exc.args[0]}: duplicate key (an object names it twice; which value "
             "is meant is unknown)"

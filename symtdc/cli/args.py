@@ -177,8 +177,9 @@ def given_keys(args: argparse.Namespace, only: Collection[str] | None = None) ->
             continue
         if given is None:
             default = default_of(f)
+            default = list(default) if isinstance(default, tuple) else default
             value = getattr(args, dest)
-            if value is not None and value != (list(default) if isinstance(default, tuple) else default):
+            if value is not None and value != default:
                 out.add(key)
         elif dest in given:
             out.add(key)

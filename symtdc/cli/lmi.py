@@ -535,9 +535,8 @@ def _design_scenario(args: argparse.Namespace, res: Any, gf: Any) -> dict[str, A
 def _save_design(
     args: argparse.Namespace, res: Any, gains: Any, controller: str, gf: Any, how: str
 ) -> None:
-    from symtdc.gains_io import write_gains
-
     from symtdc.certificates import lemma1_record
+    from symtdc.gains_io import write_gains
 
     provenance: dict[str, Any] = {
         "written_by": "symtdc lmi design",

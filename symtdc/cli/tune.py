@@ -100,10 +100,9 @@ def lemma1_check(resolved: Any) -> Any:
 
 def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
     """``lmi check`` and ``tde check`` of tuned gains, as in those commands."""
+    from symtdc.certificates import lemma1_record, lemma2_record
     from symtdc.lemma2 import Region, check_lemma2
     from symtdc.models import build_model
-
-    from symtdc.certificates import lemma1_record, lemma2_record
 
     out: dict[str, Any] = {}
     if resolved.observer is not None:  # as lemma1_check, keeping the report's margins
