@@ -68,7 +68,7 @@ def test_report_from_the_command_line(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["codegen", "--out", "X"], "--controller and --out are required"),
+        (["codegen", "--out", "X"], "--controller (or --gains) and --out are required"),
         (["codegen", "--controller", "tdc", "--out", "X", "--samples", "0"], "--samples"),
         (["codegen", "--controller", "tdc", "--out", "X", "--math", "libm"], "--math"),
         (["codegen", "--controller", "tdc", "--out", "X", "--prefix", "a-b"], "prefix"),

@@ -27,8 +27,10 @@ def test_require_lmi_refuses_the_papers_gains_with_the_failing_condition(capsys)
 
 
 def test_observer_gain_options_need_the_observer(tmp_path, capsys):
-    f = tmp_path / "g.json"
-    f.write_text("{}")
+    from symtdc.controllers import ObserverGains
+
+    f = tmp_path / "g.json"  # an older 'lmi design --json' report: observer gains only
+    f.write_text(json.dumps({"gains": ObserverGains.default(2).as_dict()}))
     assert main(["simulate", "--controller", "tdc", "--observer-gains", str(f), "--quiet"]) == 2
     assert "needs the observer" in capsys.readouterr().err
     assert main(["simulate", "--controller", "tdc", "--require-lmi", "--quiet"]) == 2

@@ -171,7 +171,9 @@ def test_cli_tunes_and_rechecks(tmp_path) -> None:  # type: ignore[no-untyped-de
     for name in ("gains.json", "history.csv", "convergence.png", "tune.json", "final_check.json"):
         assert (out / name).stat().st_size > 0
     gains = json.loads((out / "gains.json").read_text())
-    assert gains["format"] == "symtdc-gains/1" and gains["controller"] == "tdc"
+    assert gains["format"] == "symtdc-gains/2" and gains["controller"] == "tdc"
+    assert gains["scenario"]["time"] == 0.3 and gains["scenario"]["measurement"] == "ideal"
+    assert gains["certificates"]["lemma2"]["holds"] and "infeasible" not in gains
     assert gains["provenance"]["feasible"] and gains["provenance"]["written_by"] == "symtdc tune"
     assert json.loads((out / "final_check.json").read_text())["tde_check"]["holds"]
     # the toolkit reads the file: simulate --gains runs the tuned gains (and --save-gains

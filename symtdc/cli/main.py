@@ -273,6 +273,12 @@ def _lemma1(resolved: object) -> object:
     return run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
 
 
+def _require_lmi(resolved: object) -> str | None:
+    """The failing conditions of :func:`_lemma1`, or None when they all hold."""
+    rep = _lemma1(resolved)
+    return None if rep.holds else rep.summary()  # type: ignore[attr-defined]
+
+
 def _lemma2(exp: object, resolved: object) -> object:
     """Lemma 2 over the run's reference trajectory and horizon; the report."""
     from symtdc.lemma2 import Region, check_lemma2
