@@ -51,8 +51,20 @@ def test_the_scenario_keys_are_the_declared_options():
                 {"name": "integrator"}.get(f.name, f.name) if cls is IntegratorOptions else f.name
             )
             assert (name in keys) is (opt.scenario and name != "controller"), name
-    assert {"measurement", "h", "delay_steps", "velocity", "encoder_counts", "noise_std",
-            "observer_f", "observer_substeps", "reference", "time", "model", "robot"} <= keys  # fmt: skip
+    assert {
+        "measurement",
+        "h",
+        "delay_steps",
+        "velocity",
+        "encoder_counts",
+        "noise_std",
+        "observer_f",
+        "observer_substeps",
+        "reference",
+        "time",
+        "model",
+        "robot",
+    } <= keys
     assert not keys & {"compiled", "jit", "log_every", "gains", "observer_gains", "controller"}
 
 
@@ -84,7 +96,7 @@ def test_simulate_writes_the_loop_and_a_rerun_takes_it(sim_file, tmp_path, capsy
 
 
 def test_an_explicit_change_is_named_in_one_line(sim_file, tmp_path, capsys):
-    path, first = sim_file
+    path, _ = sim_file
     capsys.readouterr()
     argv = ["simulate", "--gains", str(path), "--measurement", "ideal", "--quiet"]
     assert main([*argv, "--json", str(tmp_path / "i.json")]) == 0
@@ -156,8 +168,15 @@ def design_file(tmp_path_factory):
 def test_lmi_design_records_the_five_conditions_with_their_margins(design_file):
     doc = json.loads(design_file.read_text())
     scen, cert = doc["scenario"], doc["certificates"]["lemma1"]
-    assert scen == {"velocity": "observer", "reference": "sin(2*pi*t)", "time": 0.5,
-                    "observer_f": "paper", "links": 2, "h": 0.001, "observer_substeps": 1}  # fmt: skip
+    assert scen == {
+        "velocity": "observer",
+        "reference": "sin(2*pi*t)",
+        "time": 0.5,
+        "observer_f": "paper",
+        "links": 2,
+        "h": 0.001,
+        "observer_substeps": 1,
+    }
     assert cert["holds"] and sorted(cert["conditions"]) == ["1", "2", "3", "4", "5"]
     assert cert["sampling"] == {"h": 0.001, "substeps": 1}
     obs = {k: e["value"] for k, e in doc["observer"].items()}
@@ -169,8 +188,23 @@ def test_lmi_design_records_the_five_conditions_with_their_margins(design_file):
 
 def test_lmi_check_takes_the_file_h_and_a_changed_h_is_named(design_file, tmp_path, capsys):
     g2 = tmp_path / "h2.json"
-    assert main(["simulate", "--gains", str(design_file), "--step", "0.002", "--time", "0.02",
-                 "--quiet", "--save-gains", str(g2)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "simulate",
+                "--gains",
+                str(design_file),
+                "--step",
+                "0.002",
+                "--time",
+                "0.02",
+                "--quiet",
+                "--save-gains",
+                str(g2),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["lmi", "check", "--gains", str(g2), "--json", "-"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -195,8 +229,21 @@ def test_simulate_rechecks_the_certificates_of_a_changed_loop(design_file, tmp_p
     assert cert["sampling"]["h"] == 0.002  # the re-check, not the file's claim
     # the same loop as the file's: its certificates are kept, nothing is re-checked
     same = tmp_path / "same.json"
-    assert main(["simulate", "--gains", str(design_file), "--quiet", "--save-gains", str(same),
-                 "--time", "0.5"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "simulate",
+                "--gains",
+                str(design_file),
+                "--quiet",
+                "--save-gains",
+                str(same),
+                "--time",
+                "0.5",
+            ]
+        )
+        == 0
+    )
     assert _err_lines(capsys) == []
     kept = json.loads(same.read_text())["certificates"]
     assert kept["lemma1"] == json.loads(design_file.read_text())["certificates"]["lemma1"]
@@ -204,8 +251,22 @@ def test_simulate_rechecks_the_certificates_of_a_changed_loop(design_file, tmp_p
 
 def test_a_diverged_run_is_recorded_as_such(tmp_path):
     g = tmp_path / "dv.json"
-    argv = ["simulate", *VF, "--set", "T=10,10", "--set", "L1=2500,2500", "--set",
-            "L2=1000,1000", "--set", "k1=0.3", "--time", "0.5", "--measurement", "difference"]  # fmt: skip
+    argv = [
+        "simulate",
+        *VF,
+        "--set",
+        "T=10,10",
+        "--set",
+        "L1=2500,2500",
+        "--set",
+        "L2=1000,1000",
+        "--set",
+        "k1=0.3",
+        "--time",
+        "0.5",
+        "--measurement",
+        "difference",
+    ]
     assert main([*argv, "--quiet", "--save-gains", str(g), "--json", str(tmp_path / "r.json")]) == 1
     loop = json.loads(g.read_text())["certificates"]["closed_loop"]
     run = json.loads((tmp_path / "r.json").read_text())
@@ -218,8 +279,21 @@ def test_codegen_exports_the_file_measurement(sim_file, tmp_path, capsys):
     require_host_gcc()
     path, _ = sim_file
     ideal = tmp_path / "ideal.json"
-    assert main(["simulate", "--gains", str(path), "--measurement", "ideal", "--quiet",
-                 "--save-gains", str(ideal)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "simulate",
+                "--gains",
+                str(path),
+                "--measurement",
+                "ideal",
+                "--quiet",
+                "--save-gains",
+                str(ideal),
+            ]
+        )
+        == 0
+    )
     for g, want in ((path, "difference"), (ideal, "ideal")):
         out = tmp_path / want
         assert main(["codegen", "--gains", str(g), "--out", str(out)]) == 0
@@ -255,8 +329,11 @@ def test_a_format_1_file_reads_as_before(tmp_path, capsys):
     base = ["simulate", *VF, "--time", "0.1", "--quiet"]
     assert main([*base, "--gains", str(v1), "--json", str(tmp_path / "a.json")]) == 0
     assert _err_lines(capsys) == []
-    sets = [a for k, v in gains.from_p(gains.pack() * 1.5).values().items()
-            for a in ("--set", f"{k}=" + ",".join(repr(float(x)) for x in np.atleast_1d(v)))]  # fmt: skip
+    sets = [
+        a
+        for k, v in gains.from_p(gains.pack() * 1.5).values().items()
+        for a in ("--set", f"{k}=" + ",".join(repr(float(x)) for x in np.atleast_1d(v)))
+    ]
     assert main([*base, *sets, "--json", str(tmp_path / "b.json")]) == 0
     assert _metrics(tmp_path / "a.json") == _metrics(tmp_path / "b.json")
     # format 1 has no scenario: a v1 file that carries one is refused
@@ -303,8 +380,14 @@ def test_a_binary_file_is_one_line_exit_2_everywhere(tmp_path, capsys, monkeypat
 
 def _infeasible(tmp_path):
     path = tmp_path / "inf.json"
-    write_gains(path, "tdc", default_gains("tdc", 2), {"written_by": "symtdc tune"},
-                scenario={"time": 0.1}, infeasible="no feasible candidate: violates lemma2")  # fmt: skip
+    write_gains(
+        path,
+        "tdc",
+        default_gains("tdc", 2),
+        {"written_by": "symtdc tune"},
+        scenario={"time": 0.1},
+        infeasible="no feasible candidate: violates lemma2",
+    )
     return path
 
 
@@ -328,8 +411,24 @@ def test_an_infeasible_file_is_refused_unless_allowed(tmp_path, capsys, monkeypa
 
 def test_an_infeasible_tune_marks_its_file(tmp_path, capsys):
     out = tmp_path / "t"
-    argv = ["tune", "--controller", "tdc", "--time", "0.1", "--generations", "1", "--popsize",
-            "2", "--tau-limit", "1e-3", "--backend", "serial", "--out", str(out), "--quiet"]  # fmt: skip
+    argv = [
+        "tune",
+        "--controller",
+        "tdc",
+        "--time",
+        "0.1",
+        "--generations",
+        "1",
+        "--popsize",
+        "2",
+        "--tau-limit",
+        "1e-3",
+        "--backend",
+        "serial",
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 3
     doc = json.loads((out / "gains.json").read_text())
     assert doc["infeasible"].startswith("no feasible candidate") and doc["scenario"]["time"] == 0.1
@@ -351,7 +450,7 @@ def test_an_infeasible_tune_marks_its_file(tmp_path, capsys):
                 {"6": {"holds": True, "margin": 1}}
             ),
             "certificates.lemma1.conditions",
-        ),  # fmt: skip
+        ),
         (lambda d: d["certificates"].update(lemma3={}), "certificates"),
         (
             lambda d: d["certificates"]["closed_loop"].update(stable="yes"),
@@ -364,11 +463,14 @@ def test_an_infeasible_tune_marks_its_file(tmp_path, capsys):
 def test_the_schema_refuses_a_malformed_format_2_file(edit, key, tmp_path):
     conditions = {str(i): {"holds": True, "margin": 1.0} for i in range(1, 6)}
     doc = gains_document(
-        "velocity-free", default_gains("velocity-free", 2),
+        "velocity-free",
+        default_gains("velocity-free", 2),
         scenario={"measurement": "ideal", "time": 1.0},
-        certificates={"lemma1": {"holds": True, "lipschitz": 0.0, "conditions": conditions},
-                      "closed_loop": {"time": 1.0, "stable": True}},
-    )  # fmt: skip
+        certificates={
+            "lemma1": {"holds": True, "lipschitz": 0.0, "conditions": conditions},
+            "closed_loop": {"time": 1.0, "stable": True},
+        },
+    )
     good = tmp_path / "good.json"
     good.write_text(json.dumps(doc))
     assert read_gains(good).certificates["lemma1"]["holds"]
@@ -381,7 +483,7 @@ def test_the_schema_refuses_a_malformed_format_2_file(edit, key, tmp_path):
 
 
 def test_the_writer_refuses_what_the_reader_would(tmp_path):
-    with pytest.raises(GainsFileError, match="scenario.delay_steps"):
+    with pytest.raises(GainsFileError, match=r"scenario\.delay_steps"):
         write_gains(
             tmp_path / "g.json", "tdc", default_gains("tdc", 2), scenario={"delay_steps": 1.5}
         )
@@ -389,15 +491,31 @@ def test_the_writer_refuses_what_the_reader_would(tmp_path):
 
 
 def test_settings_keys_round_trip_through_the_file(tmp_path):
-    exp = Experiment(controller="tdc", time=0.3, h=0.002, substeps=2, encoder_counts=4096,
-                     noise_std=1e-4, seed=3, q0=(0.1, -0.2), sets={"m": (1.5, 2.0)})  # fmt: skip
+    exp = Experiment(
+        controller="tdc",
+        time=0.3,
+        h=0.002,
+        substeps=2,
+        encoder_counts=4096,
+        noise_std=1e-4,
+        seed=3,
+        q0=(0.1, -0.2),
+        sets={"m": (1.5, 2.0)},
+    )
     res = exp.resolve()
     from symtdc.scenario import scenario_of
 
     path = write_gains(tmp_path / "g.json", "tdc", res.gains, scenario=scenario_of(exp, res))
     back = with_scenario(Experiment(), read_gains(path), given=set())
-    assert back.settings == dataclasses.replace(SimSettings(), time=0.3, h=0.002,
-        integrator=IntegratorOptions(substeps=2), encoder_counts=4096, noise_std=1e-4, seed=3,
-        q0=(0.1, -0.2))  # fmt: skip
+    assert back.settings == dataclasses.replace(
+        SimSettings(),
+        time=0.3,
+        h=0.002,
+        integrator=IntegratorOptions(substeps=2),
+        encoder_counts=4096,
+        noise_std=1e-4,
+        seed=3,
+        q0=(0.1, -0.2),
+    )
     assert dict(back.sets) == {"m": (1.5, 2.0)}
     assert scenario_changes(read_gains(path), back) == []
