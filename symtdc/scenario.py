@@ -102,8 +102,11 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
     if "controller" not in given:
         fields["controller"] = gf.controller
     known = scenario_options()
+    # a model source the user names replaces the file's (robot, or model and links)
+    source = {"robot"} if "robot" in given else {"model", "links"} if "model" in given else set()
+    skip = {"robot", "model", "links"} - source if source else set()
     for key, value in gf.scenario.items():
-        if key not in known:
+        if key not in known or key in skip:
             continue
         if key == "sets":
             fields["sets"] = {**{k: tuple(v) for k, v in value.items()}, **exp.sets}
