@@ -409,6 +409,7 @@ def test_an_infeasible_file_is_refused_unless_allowed(tmp_path, capsys, monkeypa
     assert "marked infeasible by symtdc tune" in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("ignore:No artists with labels")  # an empty plot (issue 21, pt 8)
 def test_an_infeasible_tune_marks_its_file(tmp_path, capsys):
     out = tmp_path / "t"
     argv = [
@@ -519,3 +520,21 @@ def test_settings_keys_round_trip_through_the_file(tmp_path):
     )
     assert dict(back.sets) == {"m": (1.5, 2.0)}
     assert scenario_changes(read_gains(path), back) == []
+
+
+def test_tune_takes_the_file_loop_and_writes_it_back(sim_file, tmp_path):
+    """``tune --gains`` tunes on the file's loop (difference sensing, 0.2 s) with no
+    option, and its gains.json records that loop and the final checks' Lemma 1."""
+    path, _ = sim_file
+    out = tmp_path / "t"
+    argv = ["tune", "--gains", str(path), "--generations", "1", "--popsize", "2"]
+    assert main([*argv, "--backend", "serial", "--out", str(out), "--quiet"]) in (0, 3)
+    doc = json.loads((out / "gains.json").read_text())
+    assert doc["controller"] == "velocity-free"
+    assert doc["scenario"]["measurement"] == "difference" and doc["scenario"]["time"] == 0.2
+    spec = json.loads((out / "tune.json").read_text())["spec"]["experiment"]
+    assert spec["measurement"] == "difference" and spec["time"] == 0.2
+    final = json.loads((out / "final_check.json").read_text())
+    lemma1 = doc["certificates"]["lemma1"]
+    assert lemma1["holds"] == final["lmi_check"]["holds"]
+    assert sorted(lemma1["conditions"]) == ["1", "2", "3", "4", "5"]

@@ -93,7 +93,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             type=Path,
             metavar="FILE",
             help="write the run's gains (after --gains and --set) as a gains file "
-            "(symtdc-gains/1) for --gains of simulate, sweep, lmi and codegen",
+            "(symtdc-gains/2) with this run's loop and its certificates (the run, and "
+            "--require-lmi/--require-tde) for --gains of simulate, sweep, tune, lmi, tde "
+            "and codegen; written after the run, also when it diverged",
         )
         sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
         sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
