@@ -380,6 +380,7 @@ FILE_OPTIONS: dict[str, str] = {
     "reference": "reference",
     "time": "time",
     "model": "model",
+    "robot": "robot",
 }
 
 
@@ -400,8 +401,10 @@ def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
         value = scen[key]
         if dest == "F" and getattr(args, "lipschitz", None) is not None:
             continue  # C-bar given: F does not enter
-        if dest == "model" and value not in MODEL_NAMES:
+        if dest == "model" and (value not in MODEL_NAMES or scen.get("robot")):
             continue  # a URDF loop: lmi check's model is the planar one inside F
+        if dest == "robot" and value is None:
+            continue
         if dest not in given:
             setattr(args, dest, value)
         elif getattr(args, dest) != value:

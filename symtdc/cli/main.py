@@ -218,7 +218,8 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
     args = _parser(argv).parse_args(argv)
-    setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what a gains file may not fill
+    if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
+        setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
     try:
         if args.command == "simulate":
             return _simulate(args)
