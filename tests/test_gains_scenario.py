@@ -538,3 +538,35 @@ def test_tune_takes_the_file_loop_and_writes_it_back(sim_file, tmp_path):
     lemma1 = doc["certificates"]["lemma1"]
     assert lemma1["holds"] == final["lmi_check"]["holds"]
     assert sorted(lemma1["conditions"]) == ["1", "2", "3", "4", "5"]
+
+
+def test_a_model_source_the_user_names_replaces_the_file_one():
+    doc = gains_document("tdc", default_gains("tdc", 3), scenario={"model": "lagrange", "links": 3})
+    gf = dataclasses.replace(read_gains_doc(doc), scenario=doc["scenario"])
+    assert with_scenario(Experiment(), gf, set()).model == "lagrange"
+    mine = with_scenario(Experiment(robot="ur5"), gf, {"robot"})
+    assert mine.robot == "ur5" and mine.model == "printed" and mine.links == 2
+    robot = dataclasses.replace(gf, scenario={"robot": "ur5", "model": "printed"})
+    assert with_scenario(Experiment(), robot, set()).robot == "ur5"
+    assert with_scenario(Experiment(model="lagrange"), robot, {"model"}).robot is None
+
+
+def read_gains_doc(doc):
+    """A GainsFile of ``doc`` without a file (the reader's checks still run)."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "g.json"
+        p.write_text(json.dumps(doc))
+        return read_gains(p)
+
+
+def test_tde_check_sampling_options_are_not_the_run(sim_file, capsys):
+    """tde check's --step and --seed sample the check; they are not the run's h and seed,
+    so they change nothing of the file's loop."""
+    path, _ = sim_file
+    capsys.readouterr()
+    argv = ["tde", "check", "--gains", str(path), "--step", "0.002", "--seed", "4"]
+    assert main([*argv, "--no-optimise"]) == 0
+    assert _err_lines(capsys) == []
