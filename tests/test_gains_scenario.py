@@ -347,6 +347,7 @@ def _consumers(path: str) -> list[list[str]]:
         ["simulate", "--gains", path, "--time", "0.1", "--quiet"],
         ["sweep", "--gains", path, "--grid", "beta=20", "--out", "sw", "--quiet"],
         ["lmi", "check", "--gains", path],
+        ["lmi", "design", "--gains", path],
         ["tde", "check", "--gains", path],
         ["codegen", "--gains", path, "--out", "cg"],
         ["tune", "--gains", path, "--out", "tn", "--quiet"],
