@@ -52,6 +52,19 @@ def paper_arm() -> ArmParams:
     return ArmParams.paper()
 
 
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """Name what the marker expression left out, so no test is deselected silently."""
+    deselected = terminalreporter.stats.get("deselected", [])
+    if deselected:
+        expr = config.getoption("markexpr") or ""
+        terminalreporter.write_line(
+            f"{len(deselected)} test(s) deselected (-m {expr!r}"
+            + (", -k" if config.getoption("keyword") else "")
+            + "): the slow ones run with `pytest -m slow`; CI runs both passes (.ci/run)",
+            yellow=True,
+        )
+
+
 def pytest_sessionfinish(session, exitstatus):
     """Under CI nothing may be skipped: turn any skip into a failing exit status."""
     if not os.environ.get("CI"):

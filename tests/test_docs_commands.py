@@ -14,10 +14,21 @@ several comments)::
 
     <!-- doc-test: exit 3 -->                      every line of the block exits 3
     <!-- doc-test: replace --time 3600 => --time 2 -->   shorter settings (the text must occur)
+    <!-- doc-test: substitute HOST:8786 => {dask_scheduler} -->  a placeholder the user fills
+                                                   in, or an install the test has done
     <!-- doc-test: file mc.json -->                (before a non-sh block) its text is written
                                                    as mc.json in every folder of that page
     <!-- doc-test: copy tests/data/x.urdf my.urdf -->  a repository file the command reads,
                                                    placed as a user's own file would be
+
+Shortened and full runs. ``replace`` shortens a command for the default suite only: a
+block with a ``replace`` is tested twice, shortened (default suite) and as written (marker
+``slow``, the full documented commands, which CI runs in its second pass: ``.ci/run``).
+``substitute`` holds in both runs; it is for what cannot run as written (a placeholder
+address, ``pip install`` of what the test's environment already has) and for the README's
+test command, which ``.ci/run`` runs literally (a test below checks that it does). A block
+that makes its own virtual environment (``-m venv``) runs, in its full form, in a fresh
+copy of the repository with no ``.venv``, exactly as a newcomer types it.
 
 A trailing comment ``# ... exit N`` sets one line's exit code (also on a comment line
 right below the command). ``{dask_scheduler}`` in a
@@ -47,7 +58,6 @@ LINE_EXIT = re.compile(r"#.*\bexit (\d+)\b")
 COPIED = ("examples",)
 TIMEOUT = 900
 
-pytestmark = pytest.mark.slow
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,7 @@ class Command:
     written: str
     run: str
     exit: int
+    full: str = ""
 
 
 @dataclass
@@ -73,6 +84,16 @@ class Block:
     def id(self) -> str:
         return f"{self.page.relative_to(ROOT)}:{self.line}"
 
+    @property
+    def shortened(self) -> bool:
+        """True when a ``replace`` marker changed a line: the full form is tested too."""
+        return any(c.run != c.full for c in self.commands)
+
+    def as_written(self) -> Block:
+        """The block with only its ``substitute`` markers applied (the full run)."""
+        full = [Command(c.written, c.full, c.exit, c.full) for c in self.commands]
+        return Block(self.page, self.line, full, dict(self.files), dict(self.copies))
+
 
 def _directives(pending: list[str]) -> list[tuple[str, str]]:
     out = []
@@ -87,14 +108,14 @@ def _directives(pending: list[str]) -> list[tuple[str, str]]:
 
 def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str, str]]) -> Block:
     block = Block(page, start)
-    default_exit, replaces = 0, []
+    default_exit, replaces, substitutes = 0, [], []
     for word, rest in directives:
         if word == "exit":
             default_exit = int(rest)
-        elif word == "replace":
+        elif word in ("replace", "substitute"):
             old, sep, new = rest.partition(" =>")
-            assert sep and old, f"{block.id}: marker 'replace OLD => NEW', got {rest!r}"
-            replaces.append((old.strip(), new.strip()))
+            assert sep and old, f"{block.id}: marker '{word} OLD => NEW', got {rest!r}"
+            (replaces if word == "replace" else substitutes).append((old.strip(), new.strip()))
         elif word == "copy":
             src, _, dest = rest.partition(" ")
             assert (ROOT / src).is_file(), f"{block.id}: copy: no file {src} in the repository"
@@ -119,14 +140,20 @@ def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str,
             after_command = after_command and bool(stripped)
             continue
         after_command = True
-        run = stripped
+        full = stripped
+        for old, new in substitutes:
+            if old in full:
+                full = full.replace(old, new)
+                used.add(old)
+        run = full
         for old, new in replaces:
             if old in run:
                 run = run.replace(old, new)
                 used.add(old)
         m = LINE_EXIT.search(stripped)
-        block.commands.append(Command(stripped, run, int(m.group(1)) if m else default_exit))
-    stale = [old for old, _ in replaces if old not in used]
+        code = int(m.group(1)) if m else default_exit
+        block.commands.append(Command(stripped, run, code, full))
+    stale = [old for old, _ in [*replaces, *substitutes] if old not in used]
     assert not stale, f"{block.id}: marker text {stale} occurs in no line of the block"
     return block
 
@@ -179,6 +206,12 @@ def collect(pages: list[Path] = PAGES) -> list[Block]:
 
 
 BLOCKS = collect()
+# every block as the default suite runs it, and the shortened ones also as written (slow)
+RUNS = [pytest.param(b, id=b.id) for b in BLOCKS] + [
+    pytest.param(b.as_written(), id=f"{b.id}:full", marks=pytest.mark.slow)
+    for b in BLOCKS
+    if b.shortened
+]
 
 
 def test_every_page_with_commands_is_collected():
@@ -196,6 +229,29 @@ def test_docs_run_python_from_the_venv():
                 f"{b.id}: {c.written!r}: write .venv/bin/python"
             )
     assert "source .venv/bin/activate" in (ROOT / "README.md").read_text()
+
+
+def test_ci_runs_the_readme_test_command_as_written():
+    """The README's test command is ``substitute``d in this suite (it would run the suite
+    inside itself), so ``.ci/run`` must run it literally, on a line of its own."""
+    readme = next(
+        b for b in BLOCKS if b.page.name == "README.md" and "pytest" in b.commands[0].written
+    )
+    command = readme.commands[0].written
+    assert "-m venv" in command and command != readme.commands[0].run
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert command in [line.strip() for line in ci], f".ci/run does not run {command!r} as written"
+
+
+def test_a_shortened_block_is_also_run_as_written():
+    """Every ``replace`` has a full twin, marked slow (CI's second pass), with no replacement."""
+    full = {p.id: p.values[0] for p in RUNS if p.id.endswith(":full")}
+    assert full, "no documented command is shortened: the full pass would test nothing"
+    for b in BLOCKS:
+        if b.shortened:
+            twin = full[f"{b.id}:full"]
+            assert [c.run for c in twin.commands] == [c.full for c in b.commands]
+            assert any(c.run != c.full for c in b.commands)
 
 
 @pytest.fixture(scope="module")
@@ -217,22 +273,53 @@ def dask_scheduler():
         state["cluster"].close()  # type: ignore[attr-defined]
 
 
+def _repository_copy(tmp: Path) -> None:
+    """The repository's tracked files in ``tmp``, as a fresh clone has them."""
+    listed = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=False
+    )
+    names = [n for n in listed.stdout.decode().split("\0") if n] if listed.returncode == 0 else []
+    if not names:  # not a git checkout (an unpacked archive): everything but the build debris
+        shutil.copytree(
+            ROOT, tmp, dirs_exist_ok=True,
+            ignore=shutil.ignore_patterns(".venv", ".git", "out", "__pycache__", "*.egg-info"),
+        )  # fmt: skip
+        return
+    for name in names:
+        src = ROOT / name
+        if src.is_file():
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, tmp / name)
+
+
+def _makes_venv(block: Block) -> bool:
+    return any("-m venv" in c.run for c in block.commands)
+
+
 def _folder(tmp: Path, block: Block) -> dict[str, str]:
-    os.symlink(sys.prefix, tmp / ".venv")
-    for name in COPIED:
-        shutil.copytree(ROOT / name, tmp / name, ignore=shutil.ignore_patterns("__pycache__"))
+    if _makes_venv(block):  # its own environment, in a clone: nothing of ours in the way
+        _repository_copy(tmp)
+    else:
+        os.symlink(sys.prefix, tmp / ".venv")
+        for name in COPIED:
+            shutil.copytree(ROOT / name, tmp / name, ignore=shutil.ignore_patterns("__pycache__"))
     for name, text in block.files.items():
         (tmp / name).write_text(text)
     for dest, src in block.copies.items():
         shutil.copyfile(ROOT / src, tmp / dest)
     env = dict(os.environ)
+    env["MPLBACKEND"] = "Agg"
+    if _makes_venv(block):  # the system's python3, as on a fresh machine
+        env.pop("VIRTUAL_ENV", None)
+        ours = str(Path(sys.executable).parent)
+        env["PATH"] = os.pathsep.join(d for d in env.get("PATH", "").split(os.pathsep) if d != ours)
+        return env
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
     env["VIRTUAL_ENV"] = sys.prefix
-    env["MPLBACKEND"] = "Agg"
     return env
 
 
-@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
+@pytest.mark.parametrize("block", RUNS)
 def test_documented_commands_exit_as_stated(block, tmp_path, dask_scheduler):
     """Each line in its own session, output to files (a line may start a daemon with
     ``&``, as the Dask section does); every session is ended when the block is done."""
