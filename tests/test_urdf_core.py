@@ -221,3 +221,14 @@ def test_without_pinocchio_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "pinocchio", None)
     with pytest.raises(MissingExtraError, match=r"pip install 'symtdc\[robots\]'"):
         load_urdf(ARM4)
+
+
+def test_load_urdf_is_exported_by_the_models_package():
+    """``from symtdc.models import load_urdf`` is the loader itself (issue 22, point 7)."""
+    import symtdc.models
+    from symtdc.models import load_urdf as exported
+
+    assert exported is load_urdf
+    assert "load_urdf" in symtdc.models.__all__
+    with pytest.raises(AttributeError, match="no attribute 'build_urdf'"):
+        symtdc.models.build_urdf  # noqa: B018

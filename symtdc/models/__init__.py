@@ -40,4 +40,13 @@ def build_model(
     return build_lagrange(n, friction, friction_velocity)
 
 
-__all__ = ["MODEL_NAMES", "ModelName", "RobotModel", "build_model", "ldl_solve"]
+def __getattr__(name: str) -> object:
+    """``load_urdf`` on first use (PEP 562): the URDF loader needs the ``robots`` extra."""
+    if name == "load_urdf":
+        from symtdc.models.urdf import load_urdf
+
+        return load_urdf
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = ["MODEL_NAMES", "ModelName", "RobotModel", "build_model", "ldl_solve", "load_urdf"]
