@@ -136,7 +136,7 @@ def _block(page: Path, start: int, lines: list[str], directives: list[tuple[str,
             m = LINE_EXIT.search(stripped)
             if m and after_command:  # a comment line continuing the command above
                 last = block.commands[-1]
-                block.commands[-1] = Command(last.written, last.run, int(m.group(1)))
+                block.commands[-1] = Command(last.written, last.run, int(m.group(1)), last.full)
             after_command = after_command and bool(stripped)
             continue
         after_command = True
