@@ -52,13 +52,29 @@ def paper_arm() -> ArmParams:
     return ArmParams.paper()
 
 
+_DESELECTED: list[int] = []  # this process's deselections; each xdist worker's, on the controller
+
+
+def pytest_deselected(items):
+    _DESELECTED.append(len(items))
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """xdist: a worker's deselections reach the controller (every worker collects all)."""
+    _WORKERS.append(getattr(node, "workeroutput", {}).get("deselected", 0))
+
+
+_WORKERS: list[int] = []
+
+
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     """Name what the marker expression left out, so no test is deselected silently."""
-    deselected = terminalreporter.stats.get("deselected", [])
-    if deselected:
+    count = max([sum(_DESELECTED), *_WORKERS])
+    if count:
         expr = config.getoption("markexpr") or ""
         terminalreporter.write_line(
-            f"{len(deselected)} test(s) deselected (-m {expr!r}"
+            f"{count} test(s) deselected (-m {expr!r}"
             + (", -k" if config.getoption("keyword") else "")
             + "): the slow ones run with `pytest -m slow`; CI runs both passes (.ci/run)",
             yellow=True,
@@ -67,6 +83,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
 
 def pytest_sessionfinish(session, exitstatus):
     """Under CI nothing may be skipped: turn any skip into a failing exit status."""
+    if hasattr(session.config, "workeroutput"):  # an xdist worker: report to the controller
+        session.config.workeroutput["deselected"] = sum(_DESELECTED)
     if not os.environ.get("CI"):
         return
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
