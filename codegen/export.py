@@ -137,6 +137,7 @@ def export_controller(
     out: Path | str,
     options: ExportOptions | None = None,
     gains_file: dict[str, str] | None = None,
+    release: dict[str, Any] | None = None,
 ) -> Export:
     """Write the C of ``controller`` into folder ``out``.
 
@@ -151,6 +152,10 @@ def export_controller(
     gains_file
         Where the controller's gains came from (``file`` and its ``sha256``), recorded
         in the manifest beside the gains.
+    release
+        The release gate's verdict (``certified``, ``allow_uncertified``, ``gate``:
+        :meth:`symtdc.codegen.gate.GateReport.as_dict`), recorded in the manifest as
+        ``release``; an uncertified export also says so at the top of its README.
 
     Returns
     -------
@@ -183,13 +188,25 @@ def export_controller(
         "bake_gains": options.bake_gains,
         "math": options.math if options.is_float else "libm",
     }
+    if release is not None:
+        meta["release"] = release
+    readme = artifacts.readme(spec, kernel)
+    if release is not None and not release.get("certified", False):
+        failures = release.get("gate", {}).get("failures", [])
+        warning = (
+            "**UNCERTIFIED export** (`--allow-uncertified`): the release gate failed: "
+            + "; ".join(failures)
+            + f". Details in `{spec.prefix}.json` (`release`).\n\n"
+        )
+        head, _, rest = readme.partition("\n\n")
+        readme = f"{head}\n\n{warning}{rest}"
     texts = {
         "header": (f"{spec.prefix}.h", header),
         "source": (f"{spec.prefix}.c", source),
         "kernel_header": (f"{kernel.name}.h", kernel.header),
         "kernel_source": (f"{kernel.name}.c", kernel.source),
         "makefile": (f"{spec.prefix}.mk", artifacts.makefile(spec)),
-        "readme": ("README.md", artifacts.readme(spec, kernel)),
+        "readme": ("README.md", readme),
         "manifest": (f"{spec.prefix}.json", json.dumps(meta, indent=2) + "\n"),
     }
     out.mkdir(parents=True, exist_ok=True)

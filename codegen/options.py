@@ -18,10 +18,11 @@ TARGETS: tuple[str, ...] = get_args(Target)
 
 
 def default_measurement(controller: str) -> str:
-    """What an export of ``controller`` reads by default: ``"difference"`` (encoders
-    only, q) for a controller whose own velocity source is the observer
-    (velocity-free), ``"ideal"`` otherwise."""
-    return "difference" if controller_spec(controller).default_velocity == "observer" else "ideal"
+    """What an export of ``controller`` reads by default: the ``measurement`` column of
+    its row of the controller table (:class:`~symtdc.controllers.ControllerSpec`),
+    ``"difference"`` (encoders only, q) for velocity-free, ``"ideal"`` otherwise; the
+    same column is ``symtdc tune``'s default."""
+    return controller_spec(controller).measurement
 
 
 @dataclass(frozen=True)

@@ -113,6 +113,10 @@ class PilResult:
         The host double simulation through CasADi.
     tolerance
         Allowed |e_abs_max(MCU) - e_abs_max(simulation)| per joint.
+    same_bytes_required
+        The MCU must print the host build's bytes (float with portable math).
+    h
+        Sample time (s) of the loop, for the times of :attr:`diverged_at`.
     """
 
     mcu: PilRun
@@ -121,6 +125,7 @@ class PilResult:
     simulation: SimulationMetrics
     tolerance: np.ndarray
     same_bytes_required: bool = True
+    h: float = 1e-3
 
     @property
     def deviation(self) -> np.ndarray:
@@ -133,24 +138,50 @@ class PilResult:
         return self.mcu.raw == self.host_same.raw
 
     @property
+    def diverged_at(self) -> dict[str, float | None]:
+        """Time (s) of the first sample beyond the divergence limit (or non-finite), on
+        the MCU (``"mcu"``) and in the host simulation (``"simulation"``); None on a side
+        that stayed bounded over the horizon."""
+        mcu = self.mcu.samples * self.h if self.mcu.status != 0 else None
+        sim = self.simulation.samples * self.h if self.simulation.diverged else None
+        return {"mcu": mcu, "simulation": sim}
+
+    @property
+    def within_tolerance(self) -> bool:
+        """Both loops stayed bounded over the whole horizon and the MCU's e_abs_max is
+        within :func:`pil_tolerance` of the host simulation's on every joint."""
+        return (
+            self.mcu.status == 0
+            and not self.simulation.diverged
+            and self.mcu.samples == self.simulation.samples
+            and bool(np.all(self.deviation <= self.tolerance))
+        )
+
+    @property
     def failure(self) -> str | None:
         """Why the run failed, in one line, or ``None`` when it passed.
 
+        A loop that diverged fails, on whichever side it did (an MCU that reproduces a
+        diverging host simulation is a faithful build of a loop that must not ship).
         Same bytes as the host build are required where they are promised: float with
         portable math. A double (or ``libm``) build calls each platform's sin and cos in
         the plant and reference kernels, which glibc and newlib need not round alike.
         """
-        if not self.passed:
-            if self.simulation.diverged != (self.mcu.status != 0):
-                return (
-                    f"PIL: the MCU loop {'diverged' if self.mcu.status else 'stayed bounded'} "
-                    f"but the host simulation {'did' if self.simulation.diverged else 'did not'}"
+        div = self.diverged_at
+        if div["mcu"] is not None or div["simulation"] is not None:
+            sides = []
+            for side, label in (("mcu", "the MCU loop"), ("simulation", "the host simulation")):
+                t = div[side]
+                sides.append(
+                    f"{label} stayed bounded" if t is None else f"{label} diverged at t = {t:.6g} s"
                 )
-            if self.simulation.diverged or self.mcu.samples != self.simulation.samples:
-                return (
-                    f"PIL: {self.mcu.samples} samples on the MCU, {self.simulation.samples} in "
-                    "the host simulation"
-                )
+            return "PIL: " + ", ".join(sides)
+        if self.mcu.samples != self.simulation.samples:
+            return (
+                f"PIL: {self.mcu.samples} samples on the MCU, {self.simulation.samples} in "
+                "the host simulation"
+            )
+        if not self.within_tolerance:
             worst = int(np.argmax(self.deviation - self.tolerance))
             return (
                 f"PIL: joint {worst + 1} e_abs_max {self.mcu.e_abs_max[worst]:.9g} on the MCU vs "
@@ -163,28 +194,21 @@ class PilResult:
 
     @property
     def passed(self) -> bool:
-        """Agreement with the simulation.
-
-        A loop that stays bounded must stay bounded on the MCU, with e_abs_max within
-        tolerance; a loop that diverges must diverge on the MCU too, within a sample of
-        the same time.
-        """
-        if self.simulation.diverged:
-            return self.mcu.status != 0 and abs(self.mcu.samples - self.simulation.samples) <= 1
-        return (
-            self.mcu.status == 0
-            and self.mcu.samples == self.simulation.samples
-            and bool(np.all(self.deviation <= self.tolerance))
-        )
+        """Both loops bounded, within tolerance, and the same bytes where promised
+        (:attr:`failure` is None)."""
+        return self.failure is None
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
         out: dict[str, object] = {
             "passed": self.passed,
+            "failure": self.failure,
+            "within_tolerance": self.within_tolerance,
             "mcu_matches_host_build": self.mcu_matches_host,
             "same_bytes_required": self.same_bytes_required,
             "samples": {"mcu": self.mcu.samples, "simulation": self.simulation.samples},
             "diverged": {"mcu": self.mcu.status != 0, "simulation": self.simulation.diverged},
+            "diverged_at": self.diverged_at,
             "e_abs_max": {
                 "mcu": self.mcu.e_abs_max.tolist(),
                 "simulation": self.simulation.e_abs_max.tolist(),
@@ -408,4 +432,5 @@ def run_pil(
         sim,
         pil_tolerance(sim.e_abs_max),
         same_bytes_required=export.options.portable_math,
+        h=export.controller.h,
     )

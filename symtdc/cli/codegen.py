@@ -1,8 +1,11 @@
 """``symtdc codegen``: export, build, verify, run on the emulated MCU, report.
 
-Thin: parse, check every input and the tools a run needs before any work, call the
-library, print. Exit codes as ``symtdc``: 0 ok, 1 a build, verification or PIL run that
-failed, 2 bad input or a missing tool (the message names the Debian package).
+Thin: parse, check every input and the tools a run needs before any work, run the
+release gate (:mod:`symtdc.codegen.gate`), call the library, print. Exit codes as
+``symtdc``: 0 ok, 1 a build or a tool run that failed, 2 bad input or a missing tool (the
+message names the Debian package), 3 a check that failed: the release gate (unless
+``--allow-uncertified``), ``--verify`` (the C against the Function, the replay, the
+recorded loop) or ``--pil`` (a loop that diverged, a deviation beyond the tolerance).
 """
 
 from __future__ import annotations
@@ -18,10 +21,13 @@ from typing import Any
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import folder
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
 EPILOG = (
-    "Exit codes: 0 ok, 1 build, verification or PIL failed, 2 bad input or missing tool. "
+    "Exit codes: 0 ok, 1 a build or tool run failed, 2 bad input or missing tool, 3 a "
+    "check failed: the release gate (host closed loop of the export, Lemma 1 and Lemma 2; "
+    "nothing is written unless --allow-uncertified), --verify, or --pil (a diverged loop "
+    "or a deviation beyond the tolerance). "
     "Tools: gcc (host), gcc-arm-none-eabi and libnewlib-arm-none-eabi (Cortex-M4F), "
     "qemu-system-arm (mps2-an386). See docs/codegen.md."
 )
@@ -57,9 +63,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
             action.help = (
                 "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) "
                 "or 'difference' (q only; differences of q and their history in the C "
-                "state); default: difference for velocity-free (encoders only), else ideal"
+                f"state); default: the controller's export sensing ({_export_sensing()})"
             )
     p.add_argument("--out", type=folder, help="folder for the generated files (created)")
+    p.add_argument(
+        "--allow-uncertified",
+        action="store_true",
+        help="write the export even when the release gate fails (the host closed loop of "
+        "the export diverges, or Lemma 1 or Lemma 2 fails); the manifest records it as "
+        "uncertified with the gate's findings",
+    )
     p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
     p.add_argument(
         "--bake-gains",
@@ -124,6 +137,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     rep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
+
+
+def _export_sensing() -> str:
+    """The export default of every controller, from the controller table, for --help."""
+    from symtdc.controllers import CONTROLLERS
+
+    return "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -228,17 +248,41 @@ def _export(args: argparse.Namespace) -> int:
         need_qemu=args.pil or (args.verify and arm),
     )
     from symtdc.codegen.export import export_controller
+    from symtdc.codegen.gate import release_gate
 
     controller, model, res = experiment.build(resolved)
     if args.pil:
         from symtdc.simulation import SimSettings
 
         SimSettings(time=args.pil_time, h=controller.h)  # validates the horizon
+    gate = release_gate(experiment, res)
+    print("\n".join(gate.lines()))
+    summary: dict[str, Any] = {"gate": gate.as_dict()}
+    if not gate.passed and not args.allow_uncertified:
+        summary["failures"] = gate.failures
+        if args.json is not None:
+            write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
+            print(f"wrote {args.json}")
+        for msg in gate.failures:
+            print(f"symtdc: codegen refused: {msg}", file=sys.stderr)
+        print(
+            f"symtdc: codegen refused: the release gate failed; nothing written to {args.out} "
+            "(--allow-uncertified writes it, marked uncertified in the manifest)",
+            file=sys.stderr,
+        )
+        return EXIT_VIOLATION
     gf = resolved.gains_file
     source = None if gf is None else {"file": str(gf.path), "sha256": gf.sha256}
-    export = export_controller(controller, args.out, options, gains_file=source)
+    release = {
+        "certified": gate.passed,
+        "allow_uncertified": bool(args.allow_uncertified),
+        "gate": gate.as_dict(),
+    }
+    export = export_controller(controller, args.out, options, gains_file=source, release=release)
+    if not gate.passed:
+        print(f"UNCERTIFIED export (--allow-uncertified): {'; '.join(gate.failures)}")
     loop = _Loop(model, res.params, res.reference)
-    summary: dict[str, Any] = {"export": export.manifest, "files": {}}
+    summary["export"] = export.manifest
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
     failures: list[str] = []
@@ -256,7 +300,7 @@ def _export(args: argparse.Namespace) -> int:
         print(f"wrote {args.json}")
     for msg in failures:
         print(f"symtdc: codegen failed: {msg}", file=sys.stderr)
-    return EXIT_FAILED if failures else EXIT_OK
+    return EXIT_VIOLATION if failures else EXIT_OK
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
@@ -314,6 +358,14 @@ def _verify(
     print("\n".join(report.lines()))
     summary["verify"] = {"ok": report.ok, "trajectory_steps": rec.samples}
     bad = [] if report.ok else [f"verify: the C of {export.directory} disagrees with the Function"]
+    if rec.samples < args.samples:  # the recording stops where the host loop diverged
+        t = rec.samples * export.controller.h
+        print(f"  recorded trajectory: the host closed loop diverged at t = {t:.6g} s")
+        summary["verify"]["diverged_at"] = t
+        bad.append(
+            f"verify: the host closed loop of the recording diverged at t = {t:.6g} s "
+            f"({rec.samples} of {args.samples} steps)"
+        )
     if args.target == "cortex-m4f":
         rep = replay(export, rec, export.directory / "build-replay")
         ins = rep.instructions()
@@ -343,10 +395,13 @@ def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _
 
     settings = PilSettings(time=args.pil_time, model_params=loop.params, reference=loop.reference)
     result = run_pil(export, loop.model, export.directory / "build-pil", settings)
+    div = result.diverged_at
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
         f"{result.mcu.samples} samples, "
-        + ("diverged" if result.mcu.status else "bounded")
+        + ("bounded" if div["mcu"] is None else f"diverged at t = {div['mcu']:.6g} s")
+        + f"; host simulation {result.simulation.samples} samples, "
+        + ("bounded" if div["simulation"] is None else f"diverged at t = {div['simulation']:.6g} s")
         + f"; same bytes as the host build: {_same_bytes(result)}"
     )
     print(f"  {'joint':<6}{'e_abs_max MCU':>16}{'host double':>16}{'|diff|':>12}{'tolerance':>12}")
@@ -357,7 +412,14 @@ def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _
         )
     print(
         f"  tolerance {PIL_RTOL:g} e_abs_max + {PIL_ATOL:g} rad (docs/codegen.md): "
-        + ("passed" if result.passed else "FAILED")
+        + (
+            "within"
+            if result.within_tolerance
+            else "not judged (a loop diverged)"
+            if any(t is not None for t in div.values())
+            else "FAILED"
+        )
+        + f"; PIL {'passed' if result.passed else 'FAILED'}"
     )
     summary["pil"] = result.as_dict()
     return [] if result.failure is None else [result.failure]

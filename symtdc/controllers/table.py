@@ -1,7 +1,8 @@
 """The controller table: one row per controller, declared once.
 
 A row names the builder, the gains class of the law, a one-line summary (the command
-line's help), the velocity sources the law may run on and its adaptive laws. Everything
+line's help), the velocity sources the law may run on, its adaptive laws and the
+measurement of the loop that ships (what ``codegen`` exports and ``tune`` tunes on). Everything
 else is derived from the rows: :data:`CONTROLLER_NAMES`, the command line's choices, the
 gains class with or without the observer, the default gains, and the single check of a
 velocity / adaptive-law choice (:meth:`ControllerSpec.choose`) that both
@@ -23,6 +24,7 @@ from symtdc.controllers.adaptive import ADAPTIVE_LAWS
 from symtdc.controllers.base import Controller, Gains
 from symtdc.controllers.family import VELOCITIES, observed
 from symtdc.controllers.options import BuildOptions
+from symtdc.controllers.tde import MEASUREMENTS
 from symtdc.errors import ParameterError, UnknownNameError
 
 #: build(options, gains) -> Controller, called with velocity, adaptive and gains resolved
@@ -50,6 +52,13 @@ class ControllerSpec:
     adaptive_laws
         Names of the adaptive laws it accepts (:mod:`symtdc.controllers.adaptive`); the
         first is the default; empty if it has none.
+    measurement
+        What the shipped loop reads (:data:`~symtdc.controllers.tde.MEASUREMENTS`): the
+        default of ``symtdc codegen`` (the exported C's sensors) and of ``symtdc tune``
+        (the loop it tunes), so the loop tuned is the loop exported. ``"difference"``
+        reads encoder positions only; ``"ideal"`` also reads the velocity and the delayed
+        acceleration where the law needs them. With the default velocity source
+        (:attr:`default_velocity`) it is the controller's export sensing.
     """
 
     name: str
@@ -58,6 +67,7 @@ class ControllerSpec:
     summary: str
     velocities: tuple[str, ...] = VELOCITIES
     adaptive_laws: tuple[str, ...] = ()
+    measurement: str = "ideal"
 
     def __post_init__(self) -> None:
         bad = [x for x in self.velocities if x not in VELOCITIES] or not self.velocities
@@ -66,6 +76,10 @@ class ControllerSpec:
         unknown = [x for x in self.adaptive_laws if x not in ADAPTIVE_LAWS]
         if unknown:
             raise ParameterError(f"{self.name}: unknown adaptive laws {unknown}")
+        if self.measurement not in MEASUREMENTS:
+            raise ParameterError(
+                f"{self.name}: measurement {self.measurement!r} not in {MEASUREMENTS}"
+            )
 
     @property
     def default_velocity(self) -> str:
@@ -148,6 +162,7 @@ _ROWS = (
         "velocity-free", velocity_free.build, age.AGEGains,
         "the paper's velocity-free adaptive TDC, eq. (21): age on the observer (18)",
         velocities=("observer",), adaptive_laws=tuple(ADAPTIVE_LAWS),
+        measurement="difference",  # encoders only: the paper's velocity-free point
     ),
     ControllerSpec(
         "pd-gravity", pd_gravity.build, pd_gravity.PDGravityGains,
