@@ -261,8 +261,10 @@ def _lemma1(res: Any) -> GateCheck:
         for c in rep.conditions
         if not c.holds
     )
-    verdict = "holds" if rep.holds else "fails: " + ", ".join(
-        f"condition {c.name}" for c in rep.conditions if not c.holds
+    verdict = (
+        "holds"
+        if rep.holds
+        else "fails: " + ", ".join(f"condition {c.name}" for c in rep.conditions if not c.holds)
     )
     details = {
         "rule": check.rule,
