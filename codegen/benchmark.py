@@ -56,7 +56,7 @@ def pil_table(
                 f"| {name}{note} | {meas} | {i + 1} | {res.mcu.e_abs_max[i]:.9g} | {sim:.9g} | "
                 f"{res.deviation[i]:.2e} | {res.deviation[i] / max(sim, 1e-300):.2e} | "
                 f"{res.tolerance[i]:.2e} | {'yes' if res.mcu_matches_host else 'NO'} | "
-                f"{'yes' if res.passed else 'NO'} |"
+                f"{'yes' if res.passed else 'NO (diverged)' if note else 'NO'} |"
             )
     return "\n".join(lines) + "\n", rows
 

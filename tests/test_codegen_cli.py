@@ -23,16 +23,23 @@ def test_help_lists_codegen(capsys):
 
 @pytest.mark.toolchain
 def test_export_verify_replay_and_pil_from_the_command_line(tmp_path, capsys):
+    """The paper's observer gains fail Lemma 1 (condition 3, docs/lmi.md), so the export
+    needs --allow-uncertified and its manifest says so; its loop is stable."""
     require_qemu()
     require_host_gcc()
     out, js = tmp_path / "vf", tmp_path / "vf.json"
     rc = main(
         ["codegen", "--controller", "velocity-free", "--out", str(out), "--real", "float",
          "--target", "cortex-m4f", "--verify", "--pil", "--pil-time", "1", "--samples", "100",
-         "--json", str(js)]
+         "--json", str(js), "--allow-uncertified"]
     )  # fmt: skip
     text = capsys.readouterr().out
     assert rc == 0, text
+    release = json.loads((out / "velocity_free.json").read_text())["release"]
+    assert not release["certified"] and release["allow_uncertified"]
+    assert release["gate"]["checks"]["closed loop"]["holds"]
+    assert [c["name"] for c in release["gate"]["checks"]["Lemma 1"]["conditions"]
+            if not c["holds"]] == ["3"]  # fmt: skip
     for name in ("velocity_free.c", "velocity_free.h", "velocity_free_kernel.c", "README.md",
                  "velocity_free.mk", "velocity_free.json"):  # fmt: skip
         assert (out / name).is_file()

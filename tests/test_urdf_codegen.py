@@ -19,7 +19,8 @@ def test_panda_double_verify_on_the_host(tmp_path, capsys):
     require_host_gcc()
     js = tmp_path / "d.json"
     rc = main(["codegen", "--robot", "panda", "--controller", "velocity-free", "--out",
-               str(tmp_path / "d"), "--verify", "--samples", "200", "--json", str(js)])  # fmt: skip
+               str(tmp_path / "d"), "--verify", "--samples", "200", "--json", str(js),
+               "--allow-uncertified"])  # fmt: skip
     assert rc == 0, capsys.readouterr().out
     summary = json.loads(js.read_text())
     assert summary["verify"]["ok"]
@@ -49,7 +50,7 @@ def test_panda_float_pil_on_the_m4f(tmp_path, capsys):
     js = tmp_path / "pil.json"
     rc = main(["codegen", "--robot", "panda", "--controller", "velocity-free", "--real",
                "float", "--target", "cortex-m4f", "--out", str(tmp_path / "pil"), "--pil",
-               "--pil-time", "0.3", "--json", str(js)])  # fmt: skip
+               "--pil-time", "0.3", "--json", str(js), "--allow-uncertified"])  # fmt: skip
     text = capsys.readouterr().out
     assert rc == 0, text
     pil = json.loads(js.read_text())["pil"]

@@ -1,9 +1,13 @@
 """``symtdc tune``: certified gain tuning; and the certificates the tuner is handed.
 
 The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module builds
-its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with ``lmi check``
-and ``tde check``. Exit codes: 0 tuned gains that pass every constraint, 3 no feasible
-candidate within the budget, 2 bad input.
+its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with the release
+gate of ``symtdc codegen`` (:func:`symtdc.codegen.gate.release_gate`: the host closed
+loop, Lemma 1's five conditions, Lemma 2). The loop tuned is the loop that ships: without
+``--measurement`` it is the controller's export sensing (the ``measurement`` column of
+the controller table, :class:`symtdc.controllers.ControllerSpec`), as ``codegen``
+exports it. Exit codes: 0 tuned gains that pass every constraint and the gate, 3 no
+feasible candidate within the budget or tuned gains that fail the gate, 2 bad input.
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ EPILOG = (
     "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
     "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "
     "--settle), chatter, tau_peak. Constraints (infeasible, not penalised): Lemma 1 for the "
-    "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Exit codes: 0 tuned, "
-    "3 no feasible candidate found, 2 bad input. See docs/tuning.md."
+    "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Final check: codegen's "
+    "release gate on the tuned gains. Exit codes: 0 tuned, 3 no feasible candidate found or "
+    "the tuned gains fail the release gate, 2 bad input. See docs/tuning.md."
 )
 
 
@@ -41,6 +46,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_experiment_arguments(p)
+    _default_to_export_sensing(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
                    help="a gain to tune and its bounds; repeatable (default for tdc, agsm, "
                    "velocity-free: the search space of docs/tuning.md)")  # fmt: skip
@@ -63,6 +69,33 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
+
+
+def _default_to_export_sensing(p: argparse.ArgumentParser) -> None:
+    """``--measurement`` defaults to the controller's export sensing (filled in
+    :func:`export_sensing_args`), named in its help from the controller table."""
+    from symtdc.controllers import CONTROLLERS
+
+    p.set_defaults(measurement=None)
+    for action in p._actions:
+        if action.dest == "measurement":
+            action.help = (
+                f"{action.help}; default: the controller's export sensing, what "
+                "'symtdc codegen' exports ("
+                + "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
+                + ")"
+            )
+
+
+def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` with ``measurement`` set to the controller's export sensing when the
+    command line gave none (the ``measurement`` column of the controller table, the
+    default of ``symtdc codegen`` too)."""
+    from symtdc.controllers import controller_spec
+
+    if getattr(args, "measurement", None) is None:
+        args.measurement = controller_spec(args.controller).measurement
+    return args
 
 
 def lemma1_check(resolved: Any) -> Any:
@@ -98,20 +131,23 @@ def lemma1_check(resolved: Any) -> Any:
     return check
 
 
-def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
-    """``lmi check`` and ``tde check`` of tuned gains, as in those commands."""
-    from symtdc.lemma2 import Region, check_lemma2
-    from symtdc.models import build_model
+def final_check(
+    experiment: Any, resolved: Any, gains: Any, cache: str | None = None
+) -> dict[str, Any]:
+    """The release gate of ``symtdc codegen`` on the tuned gains
+    (:func:`symtdc.codegen.gate.release_gate`): the host closed loop of the tuned
+    experiment, Lemma 1's five conditions (with an observer) and Lemma 2 (with M̄), as
+    plain JSON: ``gate`` (verdict, failures, scenario, time) and one entry per check
+    (``closed_loop``, ``lmi_check``, ``tde_check``)."""
+    from symtdc.codegen.gate import release_gate
 
-    out: dict[str, Any] = {}
-    check = lemma1_check(resolved)
-    if check is not None:
-        v, text = check(gains)
-        out["lmi_check"] = {"holds": v == 0, "summary": text}
-    model = resolved.model or build_model(resolved.model_spec, resolved.params.n)
-    region = Region(time=resolved.settings.time)
-    rep = check_lemma2(model, resolved.params, gains.values()["Mbar"], resolved.reference, region)
-    out["tde_check"] = rep.as_dict() | {"summary": rep.summary()}
+    gate = release_gate(experiment, resolved, gains=gains, cache=cache)
+    out: dict[str, Any] = {"gate": gate.as_dict() | {"lines": gate.lines()}}
+    for key, name in (("closed_loop", "closed loop"), ("lmi_check", "Lemma 1"),
+                      ("tde_check", "Lemma 2")):  # fmt: skip
+        check = gate.check(name)
+        if check is not None:
+            out[key] = check.as_dict()
     return out
 
 
@@ -124,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
-    exp = experiment_from_args(args)
+    exp = experiment_from_args(export_sensing_args(args))
     res = exp.resolve()
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
@@ -159,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
     def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
         from symtdc._atomic import write_atomic
 
-        checks.update(final_check(res, result.gains))
+        checks.update(final_check(exp, res, result.gains, args.cache_dir))
         path = result.out / "final_check.json"
         write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
         return [path]
@@ -169,7 +205,11 @@ def run(args: argparse.Namespace) -> int:
         scheduler=args.scheduler, resume=args.resume, progress=say, finish=write_checks,
     )  # fmt: skip
     _report(result, checks)
-    return EXIT_OK if result.feasible else EXIT_VIOLATION
+    certified = checks.get("gate", {}).get("passed", False)
+    if result.feasible and not certified:
+        for msg in checks.get("gate", {}).get("failures", []):
+            print(f"symtdc: tuned gains fail the release gate: {msg}", file=sys.stderr)
+    return EXIT_OK if result.feasible and certified else EXIT_VIOLATION
 
 
 def _report(result: Any, checks: dict[str, Any]) -> None:
@@ -183,8 +223,7 @@ def _report(result: Any, checks: dict[str, Any]) -> None:
         print(f"no feasible candidate: {b.note}")
     for k, v in result.gains.values().items():
         print(f"  {k:<6} {v}")
-    for name in ("lmi_check", "tde_check"):
-        if name in checks:
-            print(f"{name.replace('_', ' ')}: {checks[name]['summary']}")
+    if "gate" in checks:
+        print("final check, " + "\n".join(checks["gate"]["lines"]))
     for f in result.files:
         print(f"wrote {f}")
