@@ -112,9 +112,7 @@ def test_certified_export_records_the_gate_in_the_manifest(tmp_path, capsys):  #
 
 
 @pytest.mark.toolchain
-def test_allow_uncertified_writes_it_marked_and_verify_fails_on_the_divergence(
-    tmp_path, capsys
-):  # type: ignore[no-untyped-def]
+def test_allow_uncertified_writes_it_marked_and_verify_fails_on_the_divergence(tmp_path, capsys):  # type: ignore[no-untyped-def]
     require_host_gcc()
     out = tmp_path / "vf"
     rc = main(["codegen", "--controller", "velocity-free", *BAD_SETS, "--real", "float",
@@ -184,9 +182,9 @@ def _parsed(argv):  # type: ignore[no-untyped-def]
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_tune_defaults_to_the_sensing_codegen_exports(name):  # type: ignore[no-untyped-def]
     """One declaration (the table's ``measurement`` column) gives both defaults."""
+    from symtdc.cli.args import experiment_from_args
     from symtdc.cli.codegen import _experiment
     from symtdc.cli.tune import export_sensing_args
-    from symtdc.cli.args import experiment_from_args
 
     tuned = experiment_from_args(export_sensing_args(_parsed(["tune", "--controller", name])))
     exported = _experiment(_parsed(["codegen", "--controller", name, "--out", "x"]))
