@@ -14,6 +14,7 @@ from symtdc.codegen.errors import (
     VerificationError,
 )
 from symtdc.codegen.export import Export, export_controller
+from symtdc.codegen.gate import GateReport, release_gate
 from symtdc.codegen.options import ExportOptions
 
 __all__ = [
@@ -21,8 +22,10 @@ __all__ = [
     "CodegenError",
     "Export",
     "ExportOptions",
+    "GateReport",
     "TargetRunError",
     "ToolchainNotFoundError",
     "VerificationError",
     "export_controller",
+    "release_gate",
 ]

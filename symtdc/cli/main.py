@@ -267,15 +267,11 @@ def _require_lmi(resolved: object) -> str | None:
 
 
 def _require_tde(exp: object, resolved: object) -> str | None:
-    """Lemma 2 over the run's reference trajectory and horizon, or None when it holds."""
-    from symtdc.lemma2 import Region, check_lemma2
-    from symtdc.models import build_model
+    """Lemma 2 over the run's reference trajectory and horizon, or None when it holds
+    (the rule of codegen's release gate too: symtdc.codegen.gate.run_lemma2)."""
+    from symtdc.codegen.gate import run_lemma2
 
-    params = resolved.params  # type: ignore[attr-defined]
-    mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
-    region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
-    model = resolved.model or build_model(resolved.model_spec, params.n)  # type: ignore[attr-defined]
-    report = check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
+    report = run_lemma2(resolved)
     return None if report.holds else report.summary()
 
 
