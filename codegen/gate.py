@@ -118,7 +118,8 @@ class GateReport:
 
 def run_lemma2(resolved: Any) -> Any:
     """Lemma 2 for the run's M̄ over its reference trajectory and horizon, as
-    ``symtdc simulate --require-tde`` checks it (no optimisation of M̄).
+    ``symtdc simulate --require-tde`` checks it (the verdict only: no optimal M̄, no
+    range of passing scales).
 
     Returns
     -------
@@ -133,7 +134,9 @@ def run_lemma2(resolved: Any) -> Any:
     st = resolved.settings
     region = Region(time=st.time, step=min(st.h, 1e-3))
     model = resolved.model or build_model(resolved.model_spec, params.n)
-    return check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)
+    return check_lemma2(
+        model, params, mbar, resolved.reference, region, optimise=False, scales=False
+    )
 
 
 def scenario_of(experiment: Any, resolved: Any) -> dict[str, Any]:

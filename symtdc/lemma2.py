@@ -215,6 +215,7 @@ def check_lemma2(
     region: Region | None = None,
     *,
     optimise: bool = True,
+    scales: bool = True,
 ) -> Lemma2Report:
     """Check Lemma 2 for ``Mbar`` over the trajectory of ``reference`` and a joint box.
 
@@ -230,6 +231,9 @@ def check_lemma2(
         Horizon, sampling and box (:class:`Region`).
     optimise
         Also find the diagonal M̄ that minimises the worst norm (cvxpy + Clarabel).
+    scales
+        Also find the range of scales s for which s·M̄ passes (``scale``; None without);
+        the verdict does not need it (codegen's release gate skips it).
 
     Raises
     ------
@@ -259,7 +263,7 @@ def check_lemma2(
     box = _refine_box(model, params, mbar, Qb, nb, q_max)
     refined = np.linalg.inv(inertia(model, params, np.array([traj.q, box.q])))
     Minv = np.concatenate([Minv_t, Minv_b, refined])
-    scale = scale_range(Minv, mbar)
+    scale = scale_range(Minv, mbar) if scales else None
     opt_mbar = opt_norm = None
     if optimise:
         opt = best_diagonal(Minv)
