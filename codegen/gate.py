@@ -48,7 +48,8 @@ class GateCheck:
     failures
         One line per failing part, naming it (empty when it holds).
     details
-        Plain-JSON record of the check (the report of Lemma 1 or 2, the run's metrics).
+        Plain-JSON record of the check (the report of Lemma 1 or 2, the run's metrics)
+        and its wall time, ``seconds``.
     """
 
     name: str
@@ -199,11 +200,17 @@ def release_gate(
     res = resolved if resolved is not None else experiment.resolve()
     if gains is not None:
         res = dataclasses.replace(res, gains=gains)
-    checks = [_closed_loop(experiment, res, cache, compiled)]
+    runs: list[Any] = [lambda: _closed_loop(experiment, res, cache, compiled)]
     if res.observer is not None:
-        checks.append(_lemma1(res))
+        runs.append(lambda: _lemma1(res))
     if "Mbar" in res.gains.layout().names:
-        checks.append(_lemma2(res))
+        runs.append(lambda: _lemma2(res))
+    checks = []
+    for run in runs:
+        t = time.perf_counter()
+        c = run()
+        seconds = {"seconds": time.perf_counter() - t}
+        checks.append(dataclasses.replace(c, details=c.details | seconds))
     return GateReport(tuple(checks), scenario_of(experiment, res), time.perf_counter() - t0)
 
 
@@ -224,13 +231,11 @@ def _closed_loop(experiment: Any, res: Any, cache: str | None, compiled: bool | 
         f"{experiment.measurement}, h = {st.h:g} s, d = {experiment.delay_steps}, "
         f"{st.time:g} s, {'compiled' if compiled else 'CasADi'})"
     )
-    t0 = time.perf_counter()
     diverged_at = None
     try:
         result = experiment.run(cache=cache, resolved=res)
     except DivergenceError as exc:
         result, diverged_at = exc.result, float(exc.time)
-    seconds = time.perf_counter() - t0
     e_max = [float(x) for x in result.metrics["e_abs_max"]]
     details = {
         "time": st.time,
@@ -238,7 +243,6 @@ def _closed_loop(experiment: Any, res: Any, cache: str | None, compiled: bool | 
         "e_abs_max": e_max,
         "tau_abs_max": [float(x) for x in result.metrics["tau_abs_max"]],
         "compiled": bool(compiled),
-        "seconds": seconds,
     }
     if diverged_at is not None:
         line = f"host closed loop diverged at t = {diverged_at:.6g} s"
