@@ -207,3 +207,22 @@ def test_tune_final_check_is_the_release_gate(gcc):  # type: ignore[no-untyped-d
     assert out["gate"]["failures"] == gate.failures and not out["gate"]["passed"]
     assert out["closed_loop"]["diverged_at"] == pytest.approx(0.033)
     assert not out["lmi_check"]["holds"] and out["tde_check"]["holds"]
+
+
+def test_tune_runs_on_the_export_sensing_and_ends_with_the_gate(tmp_path, monkeypatch, capsys):  # type: ignore[no-untyped-def]
+    """``tune`` without --measurement tunes velocity-free on encoders only (what codegen
+    exports), its final_check.json is the gate on that loop, and it exits 0 only when
+    the tuned gains are feasible and pass the gate."""
+    require_host_gcc()
+    monkeypatch.chdir(tmp_path)
+    rc = main(["tune", "--controller", "velocity-free", "--time", "0.2", "--generations", "1",
+               "--popsize", "2", "--backend", "serial", "--out", "t", "--quiet"])  # fmt: skip
+    out = capsys.readouterr().out
+    spec = json.loads((tmp_path / "t" / "tune.json").read_text())
+    checks = json.loads((tmp_path / "t" / "final_check.json").read_text())
+    assert checks["gate"]["scenario"]["measurement"] == "difference"
+    assert checks["gate"]["scenario"]["velocity"] == "observer"
+    assert spec["spec"]["experiment"]["measurement"] == controller_spec("velocity-free").measurement
+    assert {"closed_loop", "lmi_check", "tde_check"} <= set(checks)
+    assert "final check, release gate" in out
+    assert rc == (0 if spec["result"]["feasible"] and checks["gate"]["passed"] else 3)
