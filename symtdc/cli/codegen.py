@@ -250,12 +250,11 @@ def _export(args: argparse.Namespace) -> int:
     from symtdc.codegen.export import export_controller
     from symtdc.codegen.gate import release_gate
 
-    controller, model, res = experiment.build(resolved)
     if args.pil:
         from symtdc.simulation import SimSettings
 
-        SimSettings(time=args.pil_time, h=controller.h)  # validates the horizon
-    gate = release_gate(experiment, res)
+        SimSettings(time=args.pil_time, h=resolved.settings.h)  # validates the horizon
+    gate = release_gate(experiment, resolved)
     print("\n".join(gate.lines()))
     summary: dict[str, Any] = {"gate": gate.as_dict()}
     if not gate.passed and not args.allow_uncertified:
@@ -271,6 +270,7 @@ def _export(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_VIOLATION
+    controller, model, res = experiment.build(resolved)
     gf = resolved.gains_file
     source = None if gf is None else {"file": str(gf.path), "sha256": gf.sha256}
     release = {
