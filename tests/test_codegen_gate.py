@@ -209,6 +209,7 @@ def test_tune_final_check_is_the_release_gate(gcc):  # type: ignore[no-untyped-d
     assert not out["lmi_check"]["holds"] and out["tde_check"]["holds"]
 
 
+@pytest.mark.slow
 def test_tune_runs_on_the_export_sensing_and_ends_with_the_gate(tmp_path, monkeypatch, capsys):  # type: ignore[no-untyped-def]
     """``tune`` without --measurement tunes velocity-free on encoders only (what codegen
     exports), its final_check.json is the gate on that loop, and it exits 0 only when
