@@ -77,6 +77,46 @@ def closed_loop_record(result: Any, horizon: float) -> dict[str, Any]:
     }
 
 
+def from_gate(gate: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The certificates of a release gate's record (``GateReport.as_dict()`` of
+    :mod:`symtdc.codegen.gate`, as ``symtdc tune`` keeps it in final_check.json)."""
+    checks, scen = gate.get("checks", {}), gate.get("scenario", {})
+    out: dict[str, dict[str, Any]] = {}
+    if "Lemma 1" in checks and "conditions" in checks["Lemma 1"]:
+        c = checks["Lemma 1"]
+        sampling = None
+        if scen.get("h") is not None and scen.get("observer_substeps") is not None:
+            sampling = {"h": float(scen["h"]), "substeps": int(scen["observer_substeps"])}
+        out["lemma1"] = {
+            "holds": bool(c["holds"]),
+            "sampling": sampling,
+            "conditions": {
+                d["name"]: {"holds": bool(d["holds"]), "margin": _finite(d["margin"])}
+                for d in c["conditions"]
+            },
+            "summary": c["summary"],
+        }
+    if "Lemma 2" in checks:
+        c = checks["Lemma 2"]
+        out["lemma2"] = {
+            "holds": bool(c["holds"]),
+            "worst_norm": float(c["worst_norm"]),
+            "margin": float(c["margin"]),
+            "summary": c["summary"],
+        }
+    if "closed loop" in checks:
+        c = checks["closed loop"]
+        diverged = c.get("diverged_at")
+        out["closed_loop"] = {
+            "time": float(c["time"]),
+            "stable": diverged is None,
+            "stable_for": float(c["time"] if diverged is None else diverged),
+            "diverged_at": None if diverged is None else float(diverged),
+            "e_abs_max": [_finite(x) for x in c["e_abs_max"]],
+        }
+    return out
+
+
 def recorded(gf: GainsFile | None) -> dict[str, dict[str, Any]]:
     """The certificates of a gains file by kind (empty for a format-1 file)."""
     return {} if gf is None else {k: v for k, v in gf.certificates.items() if k in KINDS}

@@ -67,7 +67,7 @@ _CERTIFICATES = _record(
                 },
                 "summary": {"type": "string"},
             },
-            ["holds", "lipschitz", "conditions"],
+            ["holds", "conditions"],
         ),
         "lemma2": _record(
             {

@@ -296,7 +296,8 @@ def test_codegen_exports_the_file_measurement(sim_file, tmp_path, capsys):
     )
     for g, want in ((path, "difference"), (ideal, "ideal")):
         out = tmp_path / want
-        assert main(["codegen", "--gains", str(g), "--out", str(out)]) == 0
+        # the preset observer gains fail Lemma 1: the gate would refuse them
+        assert main(["codegen", "--gains", str(g), "--out", str(out), "--allow-uncertified"]) == 0
         assert json.loads((out / "velocity_free.json").read_text())["measurement"] == want
     capsys.readouterr()
     assert (
@@ -309,6 +310,7 @@ def test_codegen_exports_the_file_measurement(sim_file, tmp_path, capsys):
                 "ideal",
                 "--out",
                 str(tmp_path / "x"),
+                "--allow-uncertified",
             ]
         )
         == 0

@@ -283,15 +283,17 @@ def _require_lmi(resolved: object) -> str | None:
 
 
 def _lemma2(exp: object, resolved: object) -> object:
-    """Lemma 2 over the run's reference trajectory and horizon; the report."""
-    from symtdc.lemma2 import Region, check_lemma2
-    from symtdc.models import build_model
+    """Lemma 2 over the run's reference trajectory and horizon; the report (the rule of
+    codegen's release gate too: symtdc.codegen.gate.run_lemma2)."""
+    from symtdc.codegen.gate import run_lemma2
 
-    params = resolved.params  # type: ignore[attr-defined]
-    mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
-    region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
-    model = resolved.model or build_model(resolved.model_spec, params.n)  # type: ignore[attr-defined]
-    return check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
+    return run_lemma2(resolved)
+
+
+def _require_tde(exp: object, resolved: object) -> str | None:
+    """The summary of :func:`_lemma2` when it fails, or None when it holds."""
+    report = _lemma2(exp, resolved)
+    return None if report.holds else report.summary()  # type: ignore[attr-defined]
 
 
 def _certify(

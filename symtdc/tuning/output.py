@@ -81,8 +81,10 @@ def write_gains(
     }
     certs = dict(certificates or {})
     run = closed_loop(best, spec)
-    if run is not None:
-        certs["closed_loop"] = run
+    if run is not None:  # the gate's run of the tuned loop, if given, with the search's e_max
+        certs["closed_loop"] = {**run, **certs.get("closed_loop", {})} | {
+            k: run[k] for k in ("e_max", "settle", "runs")
+        }
     broken = [k for k, v in best.violation.items() if v > 0]
     why = best.note or ("violates " + ", ".join(broken) if broken else "")
     infeasible = None if best.feasible else f"no feasible candidate: {why or 'unknown'}"
