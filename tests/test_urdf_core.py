@@ -203,7 +203,7 @@ def test_bad_input_is_one_line(kwargs, match):
 def test_not_a_urdf(tmp_path):
     bad = tmp_path / "bad.urdf"
     bad.write_text("<robot name='x'><link name='a'/><joint name='j' type='revolute'/></robot>")
-    with pytest.raises(ParameterError, match="cannot parse"):
+    with pytest.raises(ParameterError, match=r"joint .j.: no <parent"):
         load_urdf(bad)
 
 

@@ -33,6 +33,8 @@ def check_spec(spec: str) -> str:
         path = spec[len(URDF_PREFIX) :]
         if not path:
             raise ParameterError("model: 'urdf:' needs a path, e.g. urdf:arm.urdf")
+        if Path(path).is_dir():
+            raise ParameterError(f"model {spec!r}: {path!r} is a directory, not a URDF file")
         if not Path(path).is_file():
             raise ParameterError(f"model {spec!r}: no such file {path!r}")
         return spec

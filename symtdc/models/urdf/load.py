@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +16,7 @@ from symtdc.errors import ParameterError, SymtdcInputError, UnknownNameError
 from symtdc.models.base import Friction, RobotModel
 from symtdc.models.urdf.model import build_tree_model
 from symtdc.models.urdf.tree import from_pinocchio
+from symtdc.models.urdf.validate import check_mass_matrix, check_urdf
 
 INSTALL_HINT = "pip install 'symtdc[robots]' (brings pin and example-robot-data)"
 
@@ -47,17 +52,24 @@ def load_pinocchio(
     """
     pin = import_pinocchio()
     p = Path(path)
+    if p.is_dir():
+        raise ParameterError(f"URDF {str(path)!r} is a directory, not a URDF file")
     if not p.is_file():
         raise ParameterError(f"URDF: no such file {str(path)!r}")
-    try:
-        model = pin.buildModelFromUrdf(str(p))
-    except Exception as exc:  # Pinocchio raises ValueError/RuntimeError on bad files
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ParameterError(f"URDF {str(path)!r}: Pinocchio cannot parse it: {first}") from None
     locked = tuple(locked_joints)
+    check_urdf(p, locked)
+    with _quiet_stderr() as said:
+        try:
+            model = pin.buildModelFromUrdf(str(p))
+        except Exception as exc:  # Pinocchio raises ValueError/RuntimeError on bad files
+            model, failure = None, exc
+    if model is None:
+        first = _first_error(said()) or str(failure).strip().split("\n")[0]
+        raise ParameterError(f"URDF {str(path)!r}: Pinocchio cannot read it: {first}") from None
     if not locked:
         if q_locked is not None and len(q_locked):
             raise ParameterError("q_locked: given without locked_joints")
+        check_mass_matrix(model, f"URDF {str(path)!r}")
         return model
     names = list(model.names)
     unknown = [j for j in locked if j not in names[1:]]
@@ -78,7 +90,36 @@ def load_pinocchio(
         else:
             q_ref[jm.idx_q] = val
     ids = [model.getJointId(name) for name in locked]
-    return pin.buildReducedModel(model, ids, q_ref)
+    reduced = pin.buildReducedModel(model, ids, q_ref)
+    check_mass_matrix(reduced, f"URDF {str(path)!r}")
+    return reduced
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[Callable[[], str]]:
+    """Send file descriptor 2 to a temporary file while urdfdom parses (its C++ code
+    prints there); yields a function returning what was printed."""
+    sys.stderr.flush()
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        saved = os.dup(2)
+        os.dup2(tmp.fileno(), 2)
+        text: list[str] = []
+        try:
+            yield lambda: "".join(text)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _first_error(text: str) -> str:
+    """urdfdom's first message, without its source location."""
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith("Error:"):
+            return line[len("Error:") :].strip()
+    return ""
 
 
 def load_urdf(

@@ -212,6 +212,8 @@ def from_pinocchio(model: Any, name: str) -> KinematicTree:
                 effort=eff,
             )
         )
+    if not joints:
+        raise ParameterError(f"{name}: no joint moves (revolute, continuous or prismatic)")
     frames = tuple(
         Frame(
             fr.name,
