@@ -54,3 +54,24 @@ class DivergenceError(RuntimeError):
         super().__init__(message)
         self.time = time
         self.result = result
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A closed-loop run stopped by Ctrl-C (SIGINT) between two chunks.
+
+    A :class:`KeyboardInterrupt`, so that code which does not know it still stops.
+
+    Parameters
+    ----------
+    message
+        What happened.
+    time
+        Simulation time (s) reached: the samples before it were run.
+    result
+        The partial :class:`~symtdc.simulation.result.SimulationResult`, every sample run.
+    """
+
+    def __init__(self, message: str, time: float, result: Any) -> None:
+        super().__init__(message)
+        self.time = time
+        self.result = result

@@ -336,6 +336,8 @@ class Experiment:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
         limits.check_delay(self.delay_steps, n, self.settings.samples, self.settings.h)
+        m = settings.integrator.substeps if method == "rk" else 4  # variable-step: as rk's default
+        limits.check_run(settings.samples, m, n, settings.compiled)
         velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
         observer = ObserverOptions(
             self.observer_f,  # type: ignore[arg-type]

@@ -11,10 +11,16 @@ exact.
 ======================  ===========================  ==========  ============================
 limit                   environment variable         default     estimate
 ======================  ===========================  ==========  ============================
-symbolic build time     SYMTDC_MAX_BUILD_S           60 s        0.45 s x (n / 12)^2.7
+symbolic build time     SYMTDC_MAX_BUILD_S           60 s        0.45 s x (n / 12)^2.7, and
+                                                                 0.36 ms per RK4 substep
 delay-line entries d n  SYMTDC_MAX_DELAY_ENTRIES     1024        ~1 MB and ~20 ms build each
 kept samples            SYMTDC_MAX_KEPT_MB           2048 MB     16 (16 n + 1) B per sample
+time of one run         SYMTDC_MAX_RUN_S             600 s       N (m + 4) 2.5 us (n / 2)^1.6
+tde check time          SYMTDC_MAX_CHECK_S           120 s       70 K (7 + 0.33 n^2) us
+tune time               SYMTDC_MAX_TUNE_S            14400 s     runs x one run / workers
 ======================  ===========================  ==========  ============================
+
+N samples, m RK4 substeps per sample, n joints, K configurations a Lemma 2 check samples.
 """
 
 from __future__ import annotations
@@ -58,7 +64,24 @@ LIMITS: dict[str, Limit] = {
     "build": Limit("symbolic build time", "SYMTDC_MAX_BUILD_S", 60.0, "s"),
     "delay": Limit("delay-line entries", "SYMTDC_MAX_DELAY_ENTRIES", 1024.0, "entries"),
     "kept": Limit("memory of kept samples", "SYMTDC_MAX_KEPT_MB", 2048.0, "MB"),
+    "run": Limit("time of one run", "SYMTDC_MAX_RUN_S", 600.0, "s"),
+    "check": Limit("time of a tde check", "SYMTDC_MAX_CHECK_S", 120.0, "s"),
+    "tune": Limit("time of a tune", "SYMTDC_MAX_TUNE_S", 14400.0, "s"),
 }
+
+#: build time of one RK4 substep of the plant's sample (s): the sample Function holds one
+#: call per substep (--substeps 32768 built in 12.8 s on 2 links, 1 sample)
+SUBSTEP_BUILD_S = 3.6e-4
+#: interpreted time of one RK4 substep of a 2-link arm (s); the controller's step costs
+#: about four substeps (measured: 2.4 us per substep at --substeps 1024, 15 us at 6
+#: links, 43 us at 12; 0.18 s per 10 s run at the default 4 substeps in a tune)
+STEP_S = 2.5e-6
+#: compiled runs (--compiled, native sweeps) take about this fraction of the time
+#: (0.5 us per substep measured at --substeps 512)
+COMPILED_FACTOR = 0.2
+#: evaluations of the norm over every sample in a Lemma 2 check (the search for the
+#: passing scale and the refinements; 65 counted at n = 4)
+TDE_EVALS = 70
 
 
 def build_seconds(n: int) -> float:
@@ -124,6 +147,70 @@ def check_kept(samples: int, log_every: int, n: int, h: float) -> None:
             f"time: {samples * h:g} s keeps {math.ceil(samples / log_every)} samples, about "
             f"{_size(est)} of memory (limit {limit.value():g} MB); keep fewer with "
             f"--log-every {need} or more, or {limit.how_to_raise()}"
+        )
+
+
+def check_substeps(substeps: int) -> None:
+    """Refuse a sample Function with too many RK4 substeps to build."""
+    limit = LIMITS["build"]
+    est = SUBSTEP_BUILD_S * substeps
+    if est > limit.value():
+        raise ParameterError(
+            f"substeps (--substeps): m = {substeps} RK4 steps per sample would take about "
+            f"{_duration(est)} to build ({SUBSTEP_BUILD_S * 1e3:g} ms each; "
+            f"m <= {math.floor(limit.value() / SUBSTEP_BUILD_S)} builds within "
+            f"{limit.value():g} s); use a smaller --step instead, or {limit.how_to_raise()}"
+        )
+
+
+def run_seconds(samples: int, substeps: int, n: int, compiled: bool = False) -> float:
+    """Estimated time (s) of one closed-loop run: N samples of m RK4 substeps, n joints."""
+    per = samples * (substeps + 4) * STEP_S * (max(n, 2) / 2.0) ** 1.6
+    return per * (COMPILED_FACTOR if compiled else 1.0)
+
+
+def check_run(samples: int, substeps: int, n: int, compiled: bool = False) -> None:
+    """Refuse one run (``simulate``, one sweep case) that would run too long."""
+    check_substeps(substeps)
+    limit = LIMITS["run"]
+    est = run_seconds(samples, substeps, n, compiled)
+    if est > limit.value():
+        raise ParameterError(
+            f"time: {samples} samples of {substeps} RK4 substeps on {n} joints would run "
+            f"about {_duration(est)} (estimated {STEP_S * 1e6:g} us x N (m + 4) (n/2)^1.6"
+            f"{', x ' + format(COMPILED_FACTOR, 'g') + ' compiled' if compiled else ''}); "
+            f"shorten --time or lower --substeps, or {limit.how_to_raise()}"
+        )
+
+
+def tde_check_seconds(configurations: int, n: int) -> float:
+    """Estimated time (s) of a Lemma 2 check over ``configurations`` samples of q."""
+    return TDE_EVALS * configurations * (7.0 + 0.33 * n * n) * 1e-6
+
+
+def check_tde(configurations: int, n: int) -> None:
+    """Refuse a ``tde check`` whose samples would take too long to evaluate."""
+    limit = LIMITS["check"]
+    est = tde_check_seconds(configurations, n)
+    if est > limit.value():
+        raise ParameterError(
+            f"tde check: {configurations} configurations of {n} joints would take about "
+            f"{_duration(est)} ({TDE_EVALS} evaluations of the norm at (7 + 0.33 n^2) us "
+            "per configuration); sample fewer (--samples, a larger --step or a shorter "
+            f"--time), or {limit.how_to_raise()}"
+        )
+
+
+def check_tune(runs: int, one_run_s: float, workers: int) -> None:
+    """Refuse a tune whose runs (population x free gains x (generations + 1) x
+    scenarios) would take too long on ``workers`` processes."""
+    limit = LIMITS["tune"]
+    est = runs * one_run_s / max(workers, 1)
+    if est > limit.value():
+        raise ParameterError(
+            f"tune: {runs} runs of about {one_run_s:.2g} s each on {workers} worker(s) "
+            f"would take about {_duration(est)}; lower --popsize or --generations, or "
+            f"{limit.how_to_raise()}"
         )
 
 

@@ -25,7 +25,7 @@ from symtdc.cli.args import (
     experiment_from_args,
     folder,
 )
-from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
@@ -346,6 +346,9 @@ def _simulate(args: argparse.Namespace) -> int:
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED
+    except RunInterrupted as exc:  # Ctrl-C between chunks: the samples run are kept
+        print(f"symtdc: {exc}; writing the partial outputs", file=sys.stderr)
+        result, status = exc.result, EXIT_INTERRUPTED
     say("writing outputs")
     _write_outputs(result, args)
     _print_metrics(result)

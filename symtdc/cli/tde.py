@@ -109,6 +109,8 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     from symtdc.models import build_model
     from symtdc.overrides import parse_sets
 
+    if args.robot is None and args.model in ("printed", "lagrange") and args.links >= 1:
+        _check_cost(args, args.links)  # before any model is built
     sets = parse_sets(args.sets or [])
     exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
                               "links": args.links, "robot": args.robot, "sets": sets,
@@ -135,12 +137,27 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         samples=args.samples,
         seed=args.seed,
     )
+    _check_cost(args, n)
     if args.json not in (None, "-"):
         from symtdc._outputs import check_output_path
 
         check_output_path("--json", Path(args.json))
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region
+
+
+def _check_cost(args: argparse.Namespace, n: int) -> None:
+    """Refuse a check that would take too long (:func:`symtdc.limits.check_tde`); bad
+    numbers are left to :class:`symtdc.lemma2.Region`'s own checks."""
+    import math
+
+    from symtdc import limits
+
+    t, h, k = args.time, args.step, args.samples
+    if not (math.isfinite(t) and math.isfinite(h) and t > 0 and h > 0 and k >= 0):
+        return
+    corners = 2**n if n <= 10 else 0  # box_samples adds the corners of small boxes
+    limits.check_tde(round(t / h) + 1 + k + 1 + corners, n)
 
 
 def _check(args: argparse.Namespace) -> int:

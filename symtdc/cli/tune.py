@@ -15,12 +15,14 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as sweep (128 + SIGINT)
 EPILOG = (
     "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
     "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "
     "--settle), chatter, tau_peak. Constraints (infeasible, not penalised): Lemma 1 for the "
     "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Exit codes: 0 tuned, "
-    "3 no feasible candidate found, 2 bad input. See docs/tuning.md."
+    "3 no feasible candidate found, 2 bad input, 130 interrupted (Ctrl-C or SIGTERM; the "
+    "history is kept for --resume). See docs/tuning.md."
 )
 
 
@@ -47,7 +49,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
     p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
-    p.add_argument("--settle", type=float, default=1.0, help="e_max counts after this time (s)")
+    p.add_argument("--settle", type=float, default=None,
+                   help="e_max counts after this time (s); default 1 s")  # fmt: skip
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
@@ -117,6 +120,7 @@ def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
+    from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
     from symtdc.errors import SymtdcInputError
     from symtdc.overrides import parse_sets
@@ -124,7 +128,9 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
+    check_output_dir("--out", args.out)  # before any work: a search whose files cannot land
     exp = experiment_from_args(args)
+    _check_settle(args.settle, args.objective, exp.time)
     res = exp.resolve()
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
@@ -144,14 +150,15 @@ def run(args: argparse.Namespace) -> int:
     start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
     spec = TuneSpec(
         exp,
-        tuple(parse_free(free_texts or [])),
-        Objective(parse_weights(args.objective), args.settle, args.tau_limit),
+        tuple(parse_free(free_texts or [], res.gains.layout().names)),
+        Objective(parse_weights(args.objective), _settle(args.settle), args.tau_limit),
         tuple(scenarios),
         args.generations,
         args.popsize,
         args.search_seed,
         start or None,
     )
+    _check_cost(spec, res, args.workers)
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
@@ -164,21 +171,89 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
         return [path]
 
-    result = tune(
-        spec, args.out, lemma1=lemma1_check(res), backend=backend, workers=args.workers,
-        scheduler=args.scheduler, resume=args.resume, progress=say, finish=write_checks,
-    )  # fmt: skip
+    from symtdc.sweep.local import Interrupts
+
+    try:
+        with Interrupts():  # SIGTERM as Ctrl-C: stop the workers, keep the history
+            result = tune(
+                spec, args.out, lemma1=lemma1_check(res), backend=backend,
+                workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                progress=say, finish=write_checks,
+            )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"symtdc: tune interrupted; {args.out / 'history.csv'} keeps every finished "
+            "generation: rerun with --resume to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     _report(result, checks)
     return EXIT_OK if result.feasible else EXIT_VIOLATION
 
 
+#: --settle when not given (s)
+DEFAULT_SETTLE = 1.0
+
+
+def _settle(given: float | None) -> float:
+    return DEFAULT_SETTLE if given is None else given
+
+
+def _check_settle(given: float | None, objective: str, horizon: float) -> None:
+    """Refuse a settling time at or past the horizon when it counts: given explicitly, or
+    with e_max among the objective's terms (its value would not be "after settling")."""
+    from symtdc.errors import ParameterError
+
+    settle = _settle(given)
+    if settle < horizon or not (given is not None or "e_max" in objective):
+        return
+    raise ParameterError(
+        f"--settle: e_max counts after {settle:g} s{'' if given is not None else ' (default)'}, "
+        f"at or past the horizon --time {horizon:g} s: no sample would count; give "
+        "--settle below --time"
+    )
+
+
+def _check_cost(spec: Any, res: Any, workers: int | None) -> None:
+    """Refuse a tune that would run too long (:func:`symtdc.limits.check_tune`): every
+    generation and the initial population run popsize x free gains candidates on every
+    scenario."""
+    import os
+
+    from symtdc import limits
+
+    s = res.settings
+    m = s.integrator.substeps if s.integrator.name == "rk" else 4
+    runs = spec.popsize * len(spec.free) * (spec.generations + 1) * len(spec.scenarios)
+    one = limits.run_seconds(s.samples, m, res.params.n, s.compiled)
+    limits.check_tune(runs, one, workers or os.cpu_count() or 1)
+
+
+def compare_to_start(improvement: float) -> str:
+    """Start objective / tuned objective in words: "2.50x better", "1.04x worse" (the
+    start gains may lie outside the --free bounds, where the search does not go), or
+    "as good"."""
+    import math
+
+    if not math.isfinite(improvement):
+        return "better (tuned objective 0)" if improvement > 0 else "not comparable"
+    if improvement > 1:
+        return f"{improvement:.3g}x better"
+    if improvement < 1:
+        return f"{1 / improvement:.3g}x worse; the start gains stay the better choice"
+    return "as good"
+
+
 def _report(result: Any, checks: dict[str, Any]) -> None:
     b, s = result.best, result.start
-    print(f"tuned in {result.seconds:.1f} s: {result.generations} generations, "
-          f"{result.evaluations} candidates, {result.simulated} runs")  # fmt: skip
+    gens = max(result.generations - 1, 0)  # populations evaluated, less the initial one
+    print(f"tuned in {result.seconds:.1f} s: initial population and {gens} generation"
+          f"{'' if gens == 1 else 's'}, {result.evaluations} candidates, "
+          f"{result.simulated} runs")  # fmt: skip
     if b.feasible:
-        print(f"objective {b.objective:.6g} (start gains {s.objective:.6g}: "
-              f"{result.improvement:.2f}x better)")  # fmt: skip
+        start = f"{s.objective:.6g}{'' if s.feasible else ', infeasible'}"
+        print(f"objective {b.objective:.6g} (start gains {start}: "
+              f"{compare_to_start(result.improvement)})")  # fmt: skip
     else:
         print(f"no feasible candidate: {b.note}")
     for k, v in result.gains.values().items():

@@ -10,16 +10,19 @@ every sample, so memory stays bounded on long runs.
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from symtdc.controllers.base import Controller
-from symtdc.errors import DimensionError, DivergenceError
+from symtdc.errors import DimensionError, DivergenceError, RunInterrupted
 from symtdc.layout import Layout
 from symtdc.limits import check_kept
 from symtdc.models.base import RobotModel
@@ -97,33 +100,86 @@ def simulate(
     log = _Log(loop, settings.log_every)
     s, k, failure, k_bad = s0, 0, None, None
     last_say = time.perf_counter()
-    while k < N:
-        m = min(K, N - k)
-        U = loop.inputs(slice(k, k + m))
-        if m < K:  # pad with the last column; the padded samples are dropped
-            U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
-        try:
-            S, Y = (np.asarray(a)[:, :m] for a in fn(s, U, pvec, theta))
-        except RuntimeError:  # a variable-step solver gave up: locate the sample
-            S, Y, failure = _one_by_one(loop, s, U[:, :m], pvec, theta, k)
-        bad = _first_bad(loop, Y, settings.divergence_limit)
-        if bad is not None:
-            log.add(k, Y[:, :bad])
-            k_bad = k + bad
-            break
-        log.add(k, Y)
-        k += Y.shape[1]
-        if failure is not None:
-            k_bad = k  # the solver failed over the sample after the last one kept
-            break
-        s = S[:, -1]
-        if time.perf_counter() - last_say > 1.0:  # at most one line a second
-            say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
-            last_say = time.perf_counter()
+    with stop_on_sigint() as stop:
+        while k < N and not stop.requested:
+            k, s, failure, k_bad, last_say = _interpreted_chunk(
+                loop, fn, log, s, k, K, pvec, theta, say, last_say
+            )
+            if k_bad is not None:
+                break
+    if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
+        metrics, count = log.acc.metrics(), log.acc.count
+        part = _finish(prep.shape, prep.meta, log.Y, metrics, count, None, None)
+        _interrupted(part, k, N, settings.h)
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics, count = log.acc.metrics(), log.acc.count
     return _finish(prep.shape, prep.meta, log.Y, metrics, count, k_bad, failure)
+
+
+def _interpreted_chunk(loop, fn, log, s, k, K, pvec, theta, say, last_say):  # type: ignore[no-untyped-def]
+    """One chunk of the interpreted run from sample k: (k, s, failure, k_bad, last_say)."""
+    settings, N = loop.settings, loop.settings.samples
+    failure = None
+    m = min(K, N - k)
+    U = loop.inputs(slice(k, k + m))
+    if m < K:  # pad with the last column; the padded samples are dropped
+        U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
+    try:
+        S, Y = (np.asarray(a)[:, :m] for a in fn(s, U, pvec, theta))
+    except RuntimeError:  # a variable-step solver gave up: locate the sample
+        S, Y, failure = _one_by_one(loop, s, U[:, :m], pvec, theta, k)
+    bad = _first_bad(loop, Y, settings.divergence_limit)
+    if bad is not None:
+        log.add(k, Y[:, :bad])
+        return k + bad, s, failure, k + bad, last_say
+    log.add(k, Y)
+    k += Y.shape[1]
+    if failure is not None:  # the solver failed over the sample after the last one kept
+        return k, s, failure, k, last_say
+    s = S[:, -1]
+    if time.perf_counter() - last_say > 1.0:  # at most one line a second
+        say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
+        last_say = time.perf_counter()
+    return k, s, None, None, last_say
+
+
+class _Stop:
+    """Whether Ctrl-C asked the run to stop at the next chunk boundary."""
+
+    requested = False
+
+
+@contextlib.contextmanager
+def stop_on_sigint() -> Iterator[_Stop]:
+    """While the block runs, a first SIGINT only asks the run to stop between chunks (a
+    second one interrupts at once). In the main thread, and only where SIGINT has
+    Python's default handler; elsewhere the block runs as it would without this."""
+    stop = _Stop()
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield stop
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if stop.requested:
+            raise KeyboardInterrupt
+        stop.requested = True
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _interrupted(result: SimulationResult, k: int, N: int, h: float) -> None:
+    """Raise :class:`~symtdc.errors.RunInterrupted` with the partial ``result``."""
+    t = k * h
+    result.settings["interrupted_at"] = t
+    raise RunInterrupted(f"interrupted at t = {t:g} s of {N * h:g} s ({k} samples run)", t, result)
 
 
 @dataclass(frozen=True)
@@ -311,19 +367,24 @@ def run_native(
     Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
     k, col, k_bad = 0, 0, None
     last_say = time.perf_counter()
-    while k < N:
-        m = min(K, N - k)
-        U = _native_inputs(settings, n, reference, k, m)
-        first = (-k) % every
-        done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
-        col += max(0, -(-(done - first) // every))
-        k += done
-        if done < m:
-            k_bad = k
-            break
-        if time.perf_counter() - last_say > 1.0:  # at most one line a second
-            say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
-            last_say = time.perf_counter()
+    with stop_on_sigint() as stop:
+        while k < N and not stop.requested:
+            m = min(K, N - k)
+            U = _native_inputs(settings, n, reference, k, m)
+            first = (-k) % every
+            done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
+            col += max(0, -(-(done - first) // every))
+            k += done
+            if done < m:
+                k_bad = k
+                break
+            if time.perf_counter() - last_say > 1.0:  # at most one line a second
+                say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
+                last_say = time.perf_counter()
+    if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
+        count = round(float(acc[metric_layout(n).slice("count")][0]))
+        part = _finish(shape, run.meta, Y[:, :col], finalise(acc, n), count, None, None)
+        _interrupted(part, k, N, settings.h)
     if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
     metrics = finalise(acc, n)

@@ -18,6 +18,7 @@ An interrupt (Ctrl-C, SIGTERM) at any point stops the workers and raises
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -240,6 +241,19 @@ def run_sweep(
                 backend=backend, workers=workers, batch=batch, scheduler=scheduler,
                 cache=cache, progress=progress, on_batch=on_batch, plots=plots,
             )  # fmt: skip
+        except OSError as exc:  # a full disk: the table is whole up to its last row
+            if exc.filename is None:
+                exc.filename = str(path)
+            with irq.critical(), contextlib.suppress(OSError):  # the disk may refuse this too
+                write_atomic(
+                    meta_path,
+                    json.dumps(
+                        {"fingerprint": fp, "state": "failed", "cases": len(cases),
+                         "error": f"cannot write {exc.filename}: {exc.strerror or exc}"},
+                        indent=2,
+                    ) + "\n",
+                )  # fmt: skip
+            raise
         except KeyboardInterrupt:
             with irq.critical():
                 saved = len(read_table(path).rows) if path.exists() else 0

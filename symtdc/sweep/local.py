@@ -11,6 +11,7 @@ batch is already on disk.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -73,8 +74,9 @@ class Interrupts:
                 raise KeyboardInterrupt
 
 
-def _worker_init() -> None:
-    """In each worker: ignore Ctrl-C, and die with the main process (Linux)."""
+def _worker_init(parent: int | None = None) -> None:
+    """In each worker: ignore Ctrl-C, and die with the main process (Linux; also when it
+    died before this line ran: ``parent`` is its pid)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         import ctypes
@@ -82,6 +84,8 @@ def _worker_init() -> None:
         with contextlib.suppress(OSError, AttributeError):
             pr_set_pdeathsig = 1
             ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+        if parent is not None and os.getppid() != parent:
+            os._exit(1)  # the main process is already gone
 
 
 def _stop(pool: ProcessPoolExecutor, futures: Sequence[Future]) -> None:  # type: ignore[type-arg]
@@ -113,7 +117,7 @@ def run_local(
         for b in batches:
             finished(run_batch(base, b, cache=cache, threads=threads))
         return
-    pool = ProcessPoolExecutor(workers, initializer=_worker_init)
+    pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
     futures: list[Future] = []  # type: ignore[type-arg]
     try:
         futures = [pool.submit(run_batch, base, b, cache=cache) for b in batches]

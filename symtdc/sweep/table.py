@@ -182,10 +182,15 @@ class TableWriter:
             rewrite(self.path, self.header, [])
             self._started = True
         text = _text(self.header, flat, False)
-        with open(self.path, "a", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
+        try:
+            with open(self.path, "a", newline="") as fh:
+                fh.write(text)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            if exc.filename is None:  # a failed write names no file: name the table
+                exc.filename = str(self.path)
+            raise
         for f in flat:
             self.rows[int(f["case"])] = f
 

@@ -91,10 +91,19 @@ class Evaluator:
         size = -(-len(cases) // self.workers)
         chunks = [list(cases[i : i + size]) for i in range(0, len(cases), size)]
         if self.backend == "process":
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(self.workers)
+            from symtdc.sweep.local import _stop, _worker_init
+
+            if self._pool is None:  # workers ignore Ctrl-C and die with this process
+                self._pool = ProcessPoolExecutor(
+                    self.workers, initializer=_worker_init, initargs=(os.getpid(),)
+                )
             futures = [self._pool.submit(score_batch, self.base, c, self.settle) for c in chunks]
-            results = [f.result() for f in futures]
+            try:
+                results = [f.result() for f in futures]
+            except BaseException:  # an interrupt or a failed batch: no worker outlives it
+                _stop(self._pool, futures)
+                self._pool = None
+                raise
         else:
             futures = [
                 self._client.submit(score_batch, self.base, c, self.settle, pure=False)

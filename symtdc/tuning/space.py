@@ -49,14 +49,19 @@ class FreeGain:
         return math.log10(v) if self.log else v
 
 
-def parse_free(texts: Sequence[str]) -> list[FreeGain]:
-    """``NAME=LO:HI`` items (``--free``), in order; a name given twice is an error."""
+def parse_free(texts: Sequence[str], gains: Sequence[str] = ()) -> list[FreeGain]:
+    """``NAME=LO:HI`` items (``--free``), in order; a name given twice is an error.
+
+    ``gains``: the controller's gain names, for the example in the messages (one of its
+    own gains, not another controller's).
+    """
+    example = f"{_example_gain(gains)}=1:100"
     out: list[FreeGain] = []
     for text in texts:
         name, sep, rhs = text.partition("=")
         lo_s, sep2, hi_s = rhs.partition(":")
         if not sep or not sep2 or not name.strip():
-            raise ParameterError(f"--free: expected NAME=LO:HI such as beta=1:100, got {text!r}")
+            raise ParameterError(f"--free: expected NAME=LO:HI such as {example}, got {text!r}")
         try:
             lo, hi = float(lo_s), float(hi_s)
         except ValueError:
@@ -69,8 +74,19 @@ def parse_free(texts: Sequence[str]) -> list[FreeGain]:
             raise ParameterError(f"--free {name}: given twice")
         out.append(FreeGain(name.strip(), lo, hi))
     if not out:
-        raise ParameterError("--free: name at least one gain to tune, e.g. --free beta=1:100")
+        raise ParameterError(
+            f"--free: name at least one gain to tune, e.g. --free {example}"
+            + (f"; the controller's gains are {list(gains)}" if gains else "")
+        )
     return out
+
+
+def _example_gain(gains: Sequence[str]) -> str:
+    """A gain to name in examples: beta where the controller has it, else its first
+    gain other than Mbar."""
+    if not gains or "beta" in gains:
+        return "beta"
+    return next((g for g in gains if g != "Mbar"), gains[0])
 
 
 @dataclass(frozen=True)

@@ -385,11 +385,11 @@ def _run_de(search: _Search, x0: np.ndarray, say: Callable[[str], None]) -> Any:
         feas = [r for r in recs if r.feasible]
         best = min((r.objective for r in search.cache.values() if r.feasible), default=math.inf)
         el = time.perf_counter() - search.t0
-        gen = search.generation - 1
+        gen = search.generation - 1  # 0: the initial population, then generations 1..G
         frac = min(1.0, (gen + 1) / (G + 1))
         bar = "#" * int(20 * frac) + "." * (20 - int(20 * frac))
         say(
-            f"[{bar}] generation {gen}/{G}: {len(feas)}/{len(recs)} feasible, best J = "
+            f"[{bar}] {generation_label(gen, G)}: {len(feas)}/{len(recs)} feasible, best J = "
             f"{best:.6g}, {el:.0f} s, eta {el / frac - el:.0f} s"
         )
         return np.array([[r.violation[c] for r in recs] for c in CONSTRAINTS])
@@ -415,6 +415,14 @@ def _run_de(search: _Search, x0: np.ndarray, say: Callable[[str], None]) -> Any:
         updating="deferred",
         constraints=NonlinearConstraint(constraint, lb, ub),
     )
+
+
+def generation_label(gen: int, total: int) -> str:
+    """How progress names population ``gen`` of a search of ``total`` generations:
+    differential evolution evaluates an initial population, then ``total`` generations."""
+    if gen == 0:
+        return f"initial population (then {total} generations)"
+    return f"generation {gen}/{total}"
 
 
 def _start_record(search: _Search) -> Record:
