@@ -1,7 +1,8 @@
 """Limits on what one run may cost, checked before any work; each can be raised.
 
 An input a user can type in a few characters (``--links 100``, ``--delay-steps 100000``,
-``--time 1e6``) can ask for hours of symbolic work or more memory than the machine has.
+``--time 1e6``, ``--substeps 100000000``, ``--popsize 100000``) can ask for hours of
+symbolic work, of running, or more memory than the machine has.
 Each such cost is estimated from the inputs and refused above a limit, with a message
 naming the estimate, the limit and the environment variable that raises it. The
 estimates come from measurements on the development machine (docs/performance.md and

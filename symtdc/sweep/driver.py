@@ -244,15 +244,17 @@ def run_sweep(
         except OSError as exc:  # a full disk: the table is whole up to its last row
             if exc.filename is None:
                 exc.filename = str(path)
+            ours = "step" in fp  # else the stored fingerprint (if any) stays as it was
             with irq.critical(), contextlib.suppress(OSError):  # the disk may refuse this too
-                write_atomic(
-                    meta_path,
-                    json.dumps(
-                        {"fingerprint": fp, "state": "failed", "cases": len(cases),
-                         "error": f"cannot write {exc.filename}: {exc.strerror or exc}"},
-                        indent=2,
-                    ) + "\n",
-                )  # fmt: skip
+                if ours:
+                    write_atomic(
+                        meta_path,
+                        json.dumps(
+                            {"fingerprint": fp, "state": "failed", "cases": len(cases),
+                             "error": f"cannot write {exc.filename}: {exc.strerror or exc}"},
+                            indent=2,
+                        ) + "\n",
+                    )  # fmt: skip
             raise
         except KeyboardInterrupt:
             with irq.critical():
