@@ -4,6 +4,7 @@ controllers the user sees (command-line choices, codegen report, help) is its ke
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -35,7 +36,15 @@ def _choices(argv, capsys):
 @pytest.mark.parametrize("command", ["simulate", "sweep", "codegen"])
 def test_command_line_choices_are_the_table(command, capsys):
     assert _choices([command, "--controller", "nope"], capsys) == tuple(CONTROLLERS)
-    assert CONTROLLER_NAMES == tuple(CONTROLLERS)
+
+
+def test_the_table_holds_the_papers_controllers_and_the_baseline():
+    """Typed here from docs/controllers.md, not read from the table: the paper's TDC,
+    AGSM, GE and AGE laws, the velocity-free TDC and the PD + gravity baseline."""
+    assert CONTROLLER_NAMES == ("tdc", "agsm", "ge", "age", "velocity-free", "pd-gravity")
+    doc = (Path(__file__).parent.parent / "docs" / "controllers.md").read_text()
+    for name in CONTROLLER_NAMES:
+        assert f"`{name}`" in doc, name
 
 
 def test_help_and_codegen_report_default_come_from_the_rows(capsys):

@@ -7,7 +7,7 @@ import pytest
 
 from symtdc.controllers import AGSMGains, default_gains
 from symtdc.reproduction import erratum
-from symtdc.reproduction.paper_values import TABLE1
+from symtdc.reproduction.paper_values import TABLE1, TITLES
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def test_decimal_slip_runs_with_the_papers_shape_and_row(evidence) -> None:  # t
     a = evidence[erratum.ADOPTED]
     assert a.Mbar == (0.1, 0.09) and a.lemma2_worst < 1.0 and a.lemma2_worst_lagrange < 1.0
     assert a.shape_ok
-    paper = [TABLE1["agsm"][0][1], TABLE1["agsm"][1][1]]
+    paper = [0.1187, 0.0661]  # Table 1, AGSM row, as printed (typed here, not TABLE1)
     # within 10 % of Table 1 on both joints; distance is recomputed here by hand
     rel = [abs(e / p - 1) for e, p in zip(a.e_max, paper, strict=True)]
     assert max(rel) == pytest.approx(a.distance) and a.distance < 0.10
@@ -50,3 +50,25 @@ def test_erratum_is_the_default_and_the_printed_gains_remain() -> None:
     printed = AGSMGains.printed()
     assert printed.Mbar == (1.0, 0.9)
     assert AGSMGains.paper().replace(Mbar=(1.0, 0.9)) == printed
+
+
+#: Table 1 of the paper, e_r = |e|min – |e|max (rad) per joint, typed from the paper here
+#: (an independent copy: symtdc's TABLE1 is compared with it, not with itself)
+PAPER_TABLE1 = {
+    "Conventional TDC": ((0.0, 0.3133), (0.0, 0.0790)),
+    "Adaptive gain sliding mode TDC": ((0.0, 0.1187), (0.0, 0.0661)),
+    "Proposed control": ((0.0, 0.03394), (0.0, 0.02913)),
+}
+
+
+def test_table1_holds_the_papers_numbers() -> None:
+    assert {TITLES[k]: v for k, v in TABLE1.items()} == PAPER_TABLE1
+
+
+def test_the_docs_quote_table1_as_printed() -> None:
+    from pathlib import Path
+
+    docs = Path(__file__).parent.parent / "docs"
+    models = (docs / "models.md").read_text()
+    assert "| e_r1 (rad) | 0–0.3133 |" in models and "| e_r2 (rad) | 0–0.0790 |" in models
+    assert "distance to Table 1 (0.1187, 0.0661)" in (docs / "choices.md").read_text()

@@ -10,7 +10,8 @@ import pytest
 
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
-from symtdc.signals import SENSOR_SIGNALS, SENSORS, state_layout
+from symtdc.layout import Field, Layout
+from symtdc.signals import SENSOR_SIGNALS, SENSORS, read_sensors, state_layout
 from symtdc.simulation.metrics import (
     METRIC_DOCS,
     MetricAccumulator,
@@ -96,7 +97,16 @@ def test_every_sensor_reads_a_field_of_the_closed_loop_state():
     fields = state_layout(2, 5).names
     assert fields == ("q", "dq", "a_prev", "z")
     assert {s.state for s in SENSORS.values()} <= set(fields)
-    assert list(SENSOR_SIGNALS) == list(SENSORS)
+    # what each y field must read, typed here (docs/controllers.md, the contract): q the
+    # sampled position, dq the true velocity, ddq_prev the last interval's acceleration
+    want = {"q": "q", "dq": "dq", "ddq_prev": "a_prev"}
+    assert {k: s.state for k, s in SENSORS.items()} == want
+    state = {f: np.full(2, float(i + 1)) for i, f in enumerate(fields)}
+    y = Layout(tuple(Field(k, 2) for k in want))
+    for got, field in zip(read_sensors(y, state), want.values(), strict=True):
+        np.testing.assert_array_equal(got, state[field])
+    for k, words in (("q", "position"), ("dq", "velocit"), ("ddq_prev", "acceleration")):
+        assert words in SENSOR_SIGNALS[k], k
 
 
 def test_the_fold_equals_a_branching_loop_bit_for_bit(samples):

@@ -124,5 +124,19 @@ def test_observer_gains_alone() -> None:
     assert out.gains.values()["k1"] == 0.5 and out.gains.values()["T"] == (3.0, 4.0)
 
 
-def test_arm_names_come_from_the_dataclass() -> None:
-    assert ARM_NAMES == tuple(f.name for f in dataclasses.fields(ArmParams))
+def test_every_arm_name_sets_that_parameter_and_only_it() -> None:
+    """The names --set takes for the arm are docs/models.md's symbols of eq. (48) (typed
+    here, not read from the code), and each one changes exactly its own parameter."""
+    assert set(ARM_NAMES) == {"m", "l", "lc", "I", "g", "Fc", "Fv"}
+    base = ArmParams.default(2)
+    for name in ARM_NAMES:
+        old = getattr(base, name)
+        new = (old * 1.5 + 0.25) if isinstance(old, float) else tuple(x * 1.5 + 0.25 for x in old)
+        value = (new,) if isinstance(new, float) else new
+        if name == "lc":  # lc <= l: keep it inside the link
+            value = tuple(0.5 * x for x in base.l)
+        got = apply_overrides({name: value}, params=base).params
+        changed = [f.name for f in dataclasses.fields(ArmParams)
+                   if getattr(got, f.name) != getattr(base, f.name)]  # fmt: skip
+        # point masses stay at the link ends: lc follows l where it equalled it (params.py)
+        assert changed == ([name, "lc"] if name == "l" else [name]), (name, changed)
