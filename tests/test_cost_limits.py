@@ -70,7 +70,7 @@ CASES = [
 def test_costly_or_meaningless_input_is_refused_first(tmp_path, capsys, args, needle):
     (tmp_path / "file").write_text("")
     _refused(capsys, [a.replace("{tmp}", str(tmp_path)) for a in args], needle)
-    assert not (tmp_path / "t" / "history.csv").exists()  # no search ran
+    assert not (tmp_path / "t").exists()  # no search ran, no folder was left behind
 
 
 def test_the_free_hint_never_names_a_gain_the_controller_lacks(capsys):

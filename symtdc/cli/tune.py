@@ -128,7 +128,6 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
-    check_output_dir("--out", args.out)  # before any work: a search whose files cannot land
     exp = experiment_from_args(args)
     _check_settle(args.settle, args.objective, exp.time)
     res = exp.resolve()
@@ -158,7 +157,11 @@ def run(args: argparse.Namespace) -> int:
         args.search_seed,
         start or None,
     )
+    from symtdc.tuning.space import SearchSpace
+
+    SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
     _check_cost(spec, res, args.workers)
+    check_output_dir("--out", args.out)  # before the search: its files must land
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
