@@ -49,6 +49,9 @@ CASES = [
     ("zero-masses", _edit('<mass value="0.5"/>', '<mass value="0"/>', 2),
      "joint 'joint1' moves no mass"),
     ("zero-mass-last-link", _mass2("0"), "joint 'joint2' moves no mass"),
+    ("point-mass-on-the-axis",
+     _edit('<origin xyz="0.8 0 0" rpy="0 0 0"/>', '<origin xyz="0 0 0" rpy="0 0 0"/>'),
+     "joint 'joint2' moves no mass"),  # no inertia about its axis: M22 = 0
     ("nan-mass", _mass2("nan"), "link 'link2' <mass> value: values must be finite"),
     ("inf-mass", _mass2("inf"), "link 'link2' <mass> value: values must be finite"),
     ("negative-mass", _mass2("-0.5"), "link 'link2': mass must be >= 0"),
