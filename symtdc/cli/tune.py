@@ -1,9 +1,13 @@
 """``symtdc tune``: certified gain tuning; and the certificates the tuner is handed.
 
 The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module builds
-its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with ``lmi check``
-and ``tde check``. Exit codes: 0 tuned gains that pass every constraint, 3 no feasible
-candidate within the budget, 2 bad input.
+its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with the release
+gate of ``symtdc codegen`` (:func:`symtdc.codegen.gate.release_gate`: the host closed
+loop, Lemma 1's five conditions, Lemma 2). The loop tuned is the loop that ships: without
+``--measurement`` it is the controller's export sensing (the ``measurement`` column of
+the controller table, :class:`symtdc.controllers.ControllerSpec`), as ``codegen``
+exports it. Exit codes: 0 tuned gains that pass every constraint and the gate, 3 no
+feasible candidate within the budget or tuned gains that fail the gate, 2 bad input.
 """
 
 from __future__ import annotations
@@ -15,12 +19,15 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as sweep (128 + SIGINT)
 EPILOG = (
     "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
     "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "
     "--settle), chatter, tau_peak. Constraints (infeasible, not penalised): Lemma 1 for the "
-    "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Exit codes: 0 tuned, "
-    "3 no feasible candidate found, 2 bad input. See docs/tuning.md."
+    "observer's gains, Lemma 2 for Mbar, no divergence, --tau-limit. Final check: codegen's "
+    "release gate on the tuned gains. Exit codes: 0 tuned, 3 no feasible candidate found or "
+    "the tuned gains fail the release gate, 2 bad input, 130 interrupted (Ctrl-C or SIGTERM; "
+    "the history is kept for --resume). See docs/tuning.md."
 )
 
 
@@ -41,13 +48,15 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_experiment_arguments(p)
+    _default_to_export_sensing(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
                    help="a gain to tune and its bounds; repeatable (default for tdc, agsm, "
                    "velocity-free: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
     p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
-    p.add_argument("--settle", type=float, default=1.0, help="e_max counts after this time (s)")
+    p.add_argument("--settle", type=float, default=None,
+                   help="e_max counts after this time (s); default 1 s")  # fmt: skip
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
@@ -63,6 +72,33 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
+
+
+def _default_to_export_sensing(p: argparse.ArgumentParser) -> None:
+    """``--measurement`` defaults to the controller's export sensing (filled in
+    :func:`export_sensing_args`), named in its help from the controller table."""
+    from symtdc.controllers import CONTROLLERS
+
+    p.set_defaults(measurement=None)
+    for action in p._actions:
+        if action.dest == "measurement":
+            action.help = (
+                f"{action.help}; default: the controller's export sensing, what "
+                "'symtdc codegen' exports ("
+                + "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
+                + ")"
+            )
+
+
+def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` with ``measurement`` set to the controller's export sensing when the
+    command line gave none (the ``measurement`` column of the controller table, the
+    default of ``symtdc codegen`` too)."""
+    from symtdc.controllers import controller_spec
+
+    if getattr(args, "measurement", None) is None:
+        args.measurement = controller_spec(args.controller).measurement
+    return args
 
 
 def lemma1_check(resolved: Any) -> Any:
@@ -98,25 +134,29 @@ def lemma1_check(resolved: Any) -> Any:
     return check
 
 
-def final_check(resolved: Any, gains: Any) -> dict[str, Any]:
-    """``lmi check`` and ``tde check`` of tuned gains, as in those commands."""
-    from symtdc.lemma2 import Region, check_lemma2
-    from symtdc.models import build_model
+def final_check(
+    experiment: Any, resolved: Any, gains: Any, cache: str | None = None
+) -> dict[str, Any]:
+    """The release gate of ``symtdc codegen`` on the tuned gains
+    (:func:`symtdc.codegen.gate.release_gate`): the host closed loop of the tuned
+    experiment, Lemma 1's five conditions (with an observer) and Lemma 2 (with M̄), as
+    plain JSON: ``gate`` (verdict, failures, scenario, time) and one entry per check
+    (``closed_loop``, ``lmi_check``, ``tde_check``)."""
+    from symtdc.codegen.gate import release_gate
 
-    out: dict[str, Any] = {}
-    check = lemma1_check(resolved)
-    if check is not None:
-        v, text = check(gains)
-        out["lmi_check"] = {"holds": v == 0, "summary": text}
-    model = resolved.model or build_model(resolved.model_spec, resolved.params.n)
-    region = Region(time=resolved.settings.time)
-    rep = check_lemma2(model, resolved.params, gains.values()["Mbar"], resolved.reference, region)
-    out["tde_check"] = rep.as_dict() | {"summary": rep.summary()}
+    gate = release_gate(experiment, resolved, gains=gains, cache=cache)
+    out: dict[str, Any] = {"gate": gate.as_dict() | {"lines": gate.lines()}}
+    for key, name in (("closed_loop", "closed loop"), ("lmi_check", "Lemma 1"),
+                      ("tde_check", "Lemma 2")):  # fmt: skip
+        check = gate.check(name)
+        if check is not None:
+            out[key] = check.as_dict()
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
+    from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
     from symtdc.errors import SymtdcInputError
     from symtdc.overrides import parse_sets
@@ -124,7 +164,8 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
-    exp = experiment_from_args(args)
+    exp = experiment_from_args(export_sensing_args(args))
+    _check_settle(args.settle, args.objective, exp.time)
     res = exp.resolve()
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
@@ -144,14 +185,19 @@ def run(args: argparse.Namespace) -> int:
     start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
     spec = TuneSpec(
         exp,
-        tuple(parse_free(free_texts or [])),
-        Objective(parse_weights(args.objective), args.settle, args.tau_limit),
+        tuple(parse_free(free_texts or [], res.gains.layout().names)),
+        Objective(parse_weights(args.objective), _settle(args.settle), args.tau_limit),
         tuple(scenarios),
         args.generations,
         args.popsize,
         args.search_seed,
         start or None,
     )
+    from symtdc.tuning.space import SearchSpace
+
+    SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
+    _check_cost(spec, res, args.workers)
+    check_output_dir("--out", args.out)  # before the search: its files must land
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
@@ -159,32 +205,114 @@ def run(args: argparse.Namespace) -> int:
     def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
         from symtdc._atomic import write_atomic
 
-        checks.update(final_check(res, result.gains))
+        checks.update(final_check(exp, res, result.gains, args.cache_dir))
         path = result.out / "final_check.json"
         write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
+        _certify_gains(result, spec, checks)
         return [path]
 
-    result = tune(
-        spec, args.out, lemma1=lemma1_check(res), backend=backend, workers=args.workers,
-        scheduler=args.scheduler, resume=args.resume, progress=say, finish=write_checks,
-    )  # fmt: skip
+    from symtdc.sweep.local import Interrupts
+
+    try:
+        with Interrupts():  # SIGTERM as Ctrl-C: stop the workers, keep the history
+            result = tune(
+                spec, args.out, lemma1=lemma1_check(res), backend=backend,
+                workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                progress=say, finish=write_checks,
+            )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"symtdc: tune interrupted; {args.out / 'history.csv'} keeps every finished "
+            "generation: rerun with --resume to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
     _report(result, checks)
-    return EXIT_OK if result.feasible else EXIT_VIOLATION
+    certified = checks.get("gate", {}).get("passed", False)
+    if result.feasible and not certified:
+        for msg in checks.get("gate", {}).get("failures", []):
+            print(f"symtdc: tuned gains fail the release gate: {msg}", file=sys.stderr)
+    return EXIT_OK if result.feasible and certified else EXIT_VIOLATION
+
+
+def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
+    """Write gains.json again with the release gate's certificates (symtdc.certificates:
+    Lemma 1's conditions, Lemma 2, the host closed loop)."""
+    from symtdc.certificates import from_gate
+    from symtdc.tuning.output import write_gains
+
+    write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
+                spec, from_gate(checks.get("gate", {})))  # fmt: skip
+
+
+#: --settle when not given (s)
+DEFAULT_SETTLE = 1.0
+
+
+def _settle(given: float | None) -> float:
+    return DEFAULT_SETTLE if given is None else given
+
+
+def _check_settle(given: float | None, objective: str, horizon: float) -> None:
+    """Refuse a settling time at or past the horizon when it counts: given explicitly, or
+    with e_max among the objective's terms (its value would not be "after settling")."""
+    from symtdc.errors import ParameterError
+
+    settle = _settle(given)
+    if settle < horizon or not (given is not None or "e_max" in objective):
+        return
+    raise ParameterError(
+        f"--settle: e_max counts after {settle:g} s{'' if given is not None else ' (default)'}, "
+        f"at or past the horizon --time {horizon:g} s: no sample would count; give "
+        "--settle below --time"
+    )
+
+
+def _check_cost(spec: Any, res: Any, workers: int | None) -> None:
+    """Refuse a tune that would run too long (:func:`symtdc.limits.check_tune`): every
+    generation and the initial population run popsize x free gains candidates on every
+    scenario."""
+    import os
+
+    from symtdc import limits
+
+    s = res.settings
+    m = s.integrator.substeps if s.integrator.name == "rk" else 4
+    runs = spec.popsize * len(spec.free) * (spec.generations + 1) * len(spec.scenarios)
+    one = limits.run_seconds(s.samples, m, res.params.n, s.compiled)
+    limits.check_tune(runs, one, workers or os.cpu_count() or 1)
+
+
+def compare_to_start(improvement: float) -> str:
+    """Start objective / tuned objective in words: "2.50x better", "1.04x worse" (the
+    start gains may lie outside the --free bounds, where the search does not go), or
+    "as good"."""
+    import math
+
+    if not math.isfinite(improvement):
+        return "better (tuned objective 0)" if improvement > 0 else "not comparable"
+    if improvement > 1:
+        return f"{improvement:.3g}x better"
+    if improvement < 1:
+        return f"{1 / improvement:.3g}x worse; the start gains stay the better choice"
+    return "as good"
 
 
 def _report(result: Any, checks: dict[str, Any]) -> None:
     b, s = result.best, result.start
-    print(f"tuned in {result.seconds:.1f} s: {result.generations} generations, "
-          f"{result.evaluations} candidates, {result.simulated} runs")  # fmt: skip
+    gens = max(result.generations - 1, 0)  # populations evaluated, less the initial one
+    print(f"tuned in {result.seconds:.1f} s: initial population and {gens} generation"
+          f"{'' if gens == 1 else 's'}, {result.evaluations} candidates, "
+          f"{result.simulated} runs")  # fmt: skip
     if b.feasible:
-        print(f"objective {b.objective:.6g} (start gains {s.objective:.6g}: "
-              f"{result.improvement:.2f}x better)")  # fmt: skip
+        start = f"{s.objective:.6g}{'' if s.feasible else ', infeasible'}"
+        print(f"objective {b.objective:.6g} (start gains {start}: "
+              f"{compare_to_start(result.improvement)})")  # fmt: skip
     else:
         print(f"no feasible candidate: {b.note}")
     for k, v in result.gains.values().items():
         print(f"  {k:<6} {v}")
-    for name in ("lmi_check", "tde_check"):
-        if name in checks:
-            print(f"{name.replace('_', ' ')}: {checks[name]['summary']}")
+    if "gate" in checks:
+        print("final check, " + "\n".join(checks["gate"]["lines"]))
     for f in result.files:
         print(f"wrote {f}")
