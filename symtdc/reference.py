@@ -92,7 +92,11 @@ class Reference:
             raise ParameterError(f"reference: expression depends on symbols other than t: {free}")
         dqd = ca.jacobian(qd, t)
         ddqd = ca.jacobian(dqd, t)
-        fn = ca.Function("reference", [t], [qd, dqd, ddqd], ["t"], ["qd", "dqd", "ddqd"])
+        # dense outputs: the derivative of a constant (a set point) or of a ramp is a
+        # structural zero, which a sparse output would drop; every consumer (numpy
+        # sampling, the C drivers, the generated kernels) reads n values per output
+        outs = [ca.densify(e) for e in (qd, dqd, ddqd)]
+        fn = ca.Function("reference", [t], outs, ["t"], ["qd", "dqd", "ddqd"])
         return cls(fn, text)
 
     @classmethod

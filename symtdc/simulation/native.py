@@ -31,6 +31,7 @@ int symtdc_horizon(const casadi_real* s0, const casadi_real* U, const casadi_rea
   const casadi_real* s = s0;
   long long k;
   int flag;
+  if (N < 0) return -2;
   for (k = 0; k < N; ++k) {
     arg[0] = s;
     arg[1] = U + k * SYMTDC_NU;
@@ -43,6 +44,12 @@ int symtdc_horizon(const casadi_real* s0, const casadi_real* U, const casadi_rea
     s = S + k * SYMTDC_NS;
   }
   return 0;
+}
+
+/* the sizes this library was built for: state, input, trace, gains, parameters */
+void symtdc_horizon_sizes(long long* out) {
+  out[0] = SYMTDC_NS; out[1] = SYMTDC_NU; out[2] = SYMTDC_NY;
+  out[3] = SYMTDC_NP; out[4] = SYMTDC_NTH;
 }
 """
 
@@ -63,8 +70,59 @@ def _source(fn: ca.Function, driver: str, args: int, results: int, **sizes: int)
 
 def _driver(step: ca.Function) -> str:
     return _source(
-        step, DRIVER, 4, 2, NS=step.numel_in(0), NU=step.numel_in(1), NY=step.numel_out(1)
-    )
+        step, DRIVER, 4, 2, NS=step.numel_in(0), NU=step.numel_in(1), NY=step.numel_out(1),
+        NP=step.numel_in(2), NTH=step.numel_in(3),
+    )  # fmt: skip
+
+
+def _vector(who: str, name: str, a: object, size: int, *, writable: bool = False) -> np.ndarray:
+    """``a`` itself when it is a contiguous float64 numpy array of ``size`` values (and
+    writable if the C loop writes it), which C may then read or write at its address."""
+    if not isinstance(a, np.ndarray) or a.dtype != np.float64:
+        raise ValueError(f"{who}: {name} must be a float64 numpy array, got {_what(a)}")
+    if not (a.flags.c_contiguous or a.flags.f_contiguous):
+        raise ValueError(f"{who}: {name} must be contiguous")
+    if a.size != size:
+        raise ValueError(f"{who}: {name} must hold {size} values, got {a.size} (shape {a.shape})")
+    if writable and not a.flags.writeable:
+        raise ValueError(f"{who}: {name} is written in place and must be writable")
+    return a
+
+
+def _inputs(who: str, U: object, nu: int) -> np.ndarray:
+    """``U`` itself when it is a Fortran-ordered float64 (nu, m) array: column k, the
+    inputs of sample k, is then the nu values from ``U + k nu``, which the C loop reads."""
+    if not isinstance(U, np.ndarray) or U.dtype != np.float64:
+        raise ValueError(f"{who}: U must be a float64 numpy array, got {_what(U)}")
+    if U.ndim != 2 or U.shape[0] != nu:
+        raise ValueError(f"{who}: U must have shape ({nu}, samples), got {U.shape}")
+    if not U.flags.f_contiguous:
+        raise ValueError(f"{who}: U must be Fortran-ordered (each sample's inputs contiguous)")
+    return U
+
+
+def _what(a: object) -> str:
+    if isinstance(a, np.ndarray):
+        return f"{a.dtype} array of shape {a.shape}"
+    return type(a).__name__
+
+
+def _library_sizes(dll: ctypes.CDLL, symbol: str, expected: tuple[int, ...]) -> None:
+    """Check that the library was built for ``expected`` sizes (its ``symbol`` writes
+    them), so no size in Python can disagree with the loop compiled into it.
+
+    Raises
+    ------
+    ValueError
+        If they differ (the cache treats the library as stale and rebuilds it).
+    """
+    out = (ctypes.c_longlong * len(expected))()
+    fn = getattr(dll, symbol)
+    fn.restype = None
+    fn.argtypes = [ctypes.c_void_p]
+    fn(out)
+    if tuple(out) != expected:
+        raise ValueError(f"native library built for sizes {tuple(out)}, expected {expected}")
 
 
 @dataclass(frozen=True)
@@ -81,15 +139,20 @@ class NativeHorizon:
     def __call__(
         self, s0: object, U: object, p: object, theta: object
     ) -> tuple[np.ndarray, np.ndarray]:
-        s = np.asarray(s0, dtype=float).ravel()
-        Um = np.asfortranarray(np.asarray(U, dtype=float).reshape(self.nu, -1))
-        pv = np.ascontiguousarray(np.asarray(p, dtype=float).ravel())
+        """S and Y (Fortran-ordered (ns, m) and (ny, m)) of the m columns of ``U``.
+
+        Raises
+        ------
+        ValueError
+            If an input does not have the size the compiled loop reads.
+        """
+        who = "native horizon"
+        s = _vector(who, "s0", np.ascontiguousarray(np.asarray(s0, dtype=float).ravel()), self.ns)
+        Ua = np.asarray(U, dtype=float)
+        Um = _inputs(who, np.asfortranarray(Ua if Ua.ndim == 2 else Ua.reshape(-1, 1)), self.nu)
+        pv = _vector(who, "p", np.ascontiguousarray(np.asarray(p, dtype=float).ravel()), self.np_)
         tv = np.ascontiguousarray(np.asarray(theta, dtype=float).ravel())
-        if s.size != self.ns or pv.size != self.np_ or tv.size != self.nth:
-            raise ValueError(
-                f"native horizon: expected s0 {self.ns}, p {self.np_}, theta {self.nth} "
-                f"values, got {s.size}, {pv.size}, {tv.size}"
-            )
+        tv = _vector(who, "theta", tv, self.nth)
         N = Um.shape[1]
         S = np.empty((self.ns, N), order="F")
         Y = np.empty((self.ny, N), order="F")
@@ -108,15 +171,17 @@ def compile_horizon(
     step: ca.Function, cache: str | Path | None = None, options: CompilerOptions | None = None
 ) -> tuple[NativeHorizon, CompiledFunction]:
     """The horizon of ``step`` (inputs s, u, p, theta; outputs s_next, trace) in C."""
+    sizes = (
+        step.numel_in(0), step.numel_in(1), step.numel_out(1), step.numel_in(2),
+        step.numel_in(3),
+    )  # fmt: skip
 
     def load(_name: str, lib: Path) -> NativeHorizon:
         dll = ctypes.CDLL(str(lib))
+        _library_sizes(dll, "symtdc_horizon_sizes", sizes)
         fn = dll.symtdc_horizon
         fn.restype = ctypes.c_int
-        return NativeHorizon(
-            dll, step.numel_in(0), step.numel_in(1), step.numel_out(1),
-            step.numel_in(2), step.numel_in(3),
-        )  # fmt: skip
+        return NativeHorizon(dll, *sizes)
 
     compiled = _cached(step, cache, options, _driver(step), load)
     return compiled.function, compiled
@@ -124,14 +189,16 @@ def compile_horizon(
 
 RUN_DRIVER = """
 /* symtdc run driver: samples k = 0 .. N-1 of observed_step (symtdc.simulation.observed).
-   Stops before the first bad sample; returns the number of good samples, or -1 when the
-   step failed. acc (running metrics) and s (state) are updated in place; the trace of
-   good samples k = first, first + every, ... goes to consecutive columns of Y, if given,
-   whose rows (one per trace entry) are ldy apart: each signal's samples are contiguous. */
+   Stops before the first bad sample; returns the number of good samples, -1 when the
+   step failed, -2 for arguments it cannot use (N < 0, first < 0, every < 1, or rows of
+   Y closer than its ycols columns). acc (running metrics) and s (state) are updated in
+   place; the trace of good samples k = first, first + every, ... goes to consecutive
+   columns of Y, if given, whose rows (one per trace entry) are ldy apart: each signal's
+   samples are contiguous. It stops with -3 rather than write beyond column ycols. */
 long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
                      const casadi_real* th, const casadi_real* limit, casadi_real* acc,
-                     casadi_real* Y, long long ldy, long long N, long long first,
-                     long long every) {
+                     casadi_real* Y, long long ldy, long long ycols, long long N,
+                     long long first, long long every) {
   const casadi_real* arg[SYMTDC_SZ_ARG];
   casadi_real* res[SYMTDC_SZ_RES];
   casadi_int iw[SYMTDC_SZ_IW];
@@ -142,6 +209,8 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
   casadi_real pl[SYMTDC_NP + 1], thl[SYMTDC_NTH + 1], lim = *limit, y[SYMTDC_NY], bad;
   casadi_real *s_in = s1, *s_out = s2, *a_in = acc1, *a_out = acc2, *tmp;
   long long k, i, col = 0;
+  if (N < 0 || first < 0 || every < 1 || (Y && (ycols < 0 || (SYMTDC_NY > 1 && ldy < ycols))))
+    return -2;
   for (i = 0; i < SYMTDC_NS; ++i) s1[i] = s[i];
   for (i = 0; i < SYMTDC_NACC; ++i) acc1[i] = acc[i];
   for (i = 0; i < SYMTDC_NP; ++i) pl[i] = p[i];
@@ -160,6 +229,7 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
     if (SYMTDC_STEP(arg, res, iw, w, 0)) { k = -1; break; }
     if (bad != 0) break;
     if (Y && k >= first && (k - first) % every == 0) {
+      if (col >= ycols) { k = -3; break; }
       for (i = 0; i < SYMTDC_NY; ++i) Y[i * ldy + col] = y[i];
       ++col;
     }
@@ -169,6 +239,12 @@ long long symtdc_run(casadi_real* s, const casadi_real* U, const casadi_real* p,
   for (i = 0; i < SYMTDC_NS; ++i) s[i] = s_in[i];
   for (i = 0; i < SYMTDC_NACC; ++i) acc[i] = a_in[i];
   return k;
+}
+
+/* the sizes this library was built for: state, input, trace, metrics, gains, parameters */
+void symtdc_run_sizes(long long* out) {
+  out[0] = SYMTDC_NS; out[1] = SYMTDC_NU; out[2] = SYMTDC_NY;
+  out[3] = SYMTDC_NACC; out[4] = SYMTDC_NP; out[5] = SYMTDC_NTH;
 }
 """
 
@@ -190,8 +266,10 @@ class NativeLoop:
     """The compiled :func:`~symtdc.simulation.observed.observed_step` in its C loop.
 
     :meth:`run` takes contiguous float64 arrays and passes their addresses: no copies,
-    no conversions. ctypes releases the GIL for the call, so threads run cases in
-    parallel.
+    no conversions. Every array's size is checked against what the loop will read or
+    write before the call (and the library's own sizes when it is loaded,
+    :func:`load_native_loop`). ctypes releases the GIL for the call, so threads run cases
+    in parallel.
     """
 
     library: ctypes.CDLL
@@ -199,6 +277,8 @@ class NativeLoop:
     nu: int
     ny: int
     nacc: int
+    np_: int
+    nth: int
 
     def run(
         self,
@@ -215,36 +295,72 @@ class NativeLoop:
         """Run the ``U.shape[1]`` samples of ``U`` (Fortran-ordered, (nu, m)) from state
         ``s``; ``s`` and ``acc`` are updated in place, every ``every``-th trace column from
         sample ``first`` on goes to the columns of ``Y`` (C-ordered (ny, columns), or a
-        column range of one). Returns the number of good samples (fewer than m when one
-        diverged).
+        column range of one), which must have a column for each of them. Returns the
+        number of good samples (fewer than m when one diverged).
 
         Raises
         ------
+        ValueError
+            If an array has another size, type or layout than the loop reads or writes
+            (nothing is run).
         RuntimeError
             If the step reported an error.
         """
-        m = U.shape[1] if U.ndim == 2 else 0
-        ldy = 0 if Y is None else Y.strides[0] // 8
-        if Y is not None and (Y.strides[1] != 8 or Y.dtype != np.float64):
-            raise ValueError("native loop: Y must be float64 with contiguous rows")
+        who = "native loop"
+        _vector(who, "s", s, self.ns, writable=True)
+        U = _inputs(who, U, self.nu)
+        _vector(who, "p", p, self.np_)
+        _vector(who, "theta", theta, self.nth)
+        _vector(who, "limit", limit, 1)
+        _vector(who, "acc", acc, self.nacc, writable=True)
+        first, every = int(first), int(every)
+        if first < 0 or every < 1:
+            raise ValueError(f"native loop: need first >= 0 and every >= 1, got {first}, {every}")
+        m = U.shape[1]
+        ldy = ycols = 0
+        if Y is not None:
+            if not isinstance(Y, np.ndarray) or Y.dtype != np.float64 or Y.ndim != 2:
+                raise ValueError(f"native loop: Y must be a 2-D float64 array, got {_what(Y)}")
+            if Y.shape[0] != self.ny:
+                raise ValueError(f"native loop: Y must have {self.ny} rows, got {Y.shape[0]}")
+            if not Y.flags.writeable or (Y.shape[1] > 1 and Y.strides[1] != 8):
+                raise ValueError("native loop: Y must be writable, with contiguous rows")
+            ldy, ycols = Y.strides[0] // 8, Y.shape[1]
+            if Y.strides[0] % 8 or (self.ny > 1 and ldy < ycols):
+                raise ValueError("native loop: Y's rows must not overlap")
+            need = len(range(first, m, every))
+            if ycols < need:
+                raise ValueError(
+                    f"native loop: Y has {ycols} columns, the {m} samples keep {need}"
+                )
         k = self.library.symtdc_run(
             s.ctypes.data, U.ctypes.data, p.ctypes.data, theta.ctypes.data,
             limit.ctypes.data, acc.ctypes.data, None if Y is None else Y.ctypes.data, ldy,
-            m, first, every,
+            ycols, m, first, every,
         )  # fmt: skip
         if k < 0:
-            raise RuntimeError("native loop: the step returned an error")
+            why = {-1: "the step returned an error", -2: "it refused its arguments"}
+            raise RuntimeError(f"native loop: {why.get(k, 'Y is too small')}")
         return k
 
 
-def load_native_loop(lib: Path, ns: int, nu: int, ny: int, nacc: int) -> NativeLoop:
+def load_native_loop(
+    lib: Path, ns: int, nu: int, ny: int, nacc: int, np_: int, nth: int
+) -> NativeLoop:
     """The run driver of the library ``lib``, for a step of those sizes (state, input,
-    trace, metric accumulators)."""
+    trace, metric accumulators, gains, parameters).
+
+    Raises
+    ------
+    ValueError
+        If the library was built for other sizes.
+    """
     dll = ctypes.CDLL(str(lib))
+    _library_sizes(dll, "symtdc_run_sizes", (ns, nu, ny, nacc, np_, nth))
     fn = dll.symtdc_run
     fn.restype = _LL
-    fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL, _LL]
-    return NativeLoop(dll, ns, nu, ny, nacc)
+    fn.argtypes = [_VP, _VP, _VP, _VP, _VP, _VP, _VP, _LL, _LL, _LL, _LL, _LL]
+    return NativeLoop(dll, ns, nu, ny, nacc, np_, nth)
 
 
 def compile_loop(
@@ -255,7 +371,7 @@ def compile_loop(
     def load(_name: str, lib: Path) -> NativeLoop:
         return load_native_loop(
             lib, observed.numel_in(0), observed.numel_in(1), observed.numel_out(1),
-            observed.numel_in(4),
+            observed.numel_in(4), observed.numel_in(2), observed.numel_in(3),
         )  # fmt: skip
 
     compiled = _cached(observed, cache, options, _run_driver(observed), load)

@@ -18,8 +18,10 @@ versions, and the C compiler's path, size and modification time. An edited sourc
 another CasADi or another compiler gives another key, so a plan is never used for code it
 was not made by; the worst a stale plan can do is not be found.
 
-A plan is used only when its library is still in the cache, unchanged (its SHA-256 is
-checked as for any cached library); anything else (a missing, corrupt or foreign file)
+A plan is used only when its own content is unchanged (it holds a SHA-256 of the rest
+of its JSON, checked on load: one edited digit of a gain means no plan) and its library
+is still in the cache, unchanged (its SHA-256 is checked as for any cached library) and
+built for the plan's sizes; anything else (a missing, corrupt, edited or foreign file)
 means no plan, and the run builds as usual and saves a new one. Plans live in
 ``<cache>/plans/``; deleting them is always safe.
 """
@@ -44,7 +46,7 @@ from symtdc.simulation.loop import SimSettings
 from symtdc.toolchain import find_tool
 
 #: format tag of the plan files
-FORMAT = "symtdc-plan/1"
+FORMAT = "symtdc-plan/2"
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 
@@ -93,6 +95,13 @@ def plan_key(material: Mapping[str, Any]) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
+def content_sha256(doc: Mapping[str, Any]) -> str:
+    """SHA-256 of a plan's JSON without its ``sha256`` entry (keys sorted): what the
+    entry holds, so that a plan edited after it was saved is not used."""
+    body = {k: v for k, v in doc.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
 def _path(root: Path, key: str) -> Path:
     return root / "plans" / key[:2] / f"{key}.json"
 
@@ -118,7 +127,7 @@ def save_plan(root: str | Path | None, key: str, run: Any) -> Path | None:
         "format": FORMAT,
         "key": key,
         "library_key": run.library_key,
-        "sizes": [run.native.ns, run.native.nu, run.native.ny, run.native.nacc],
+        "sizes": [getattr(run.native, k) for k in ("ns", "nu", "ny", "nacc", "np_", "nth")],
         "s0": run.s0.tolist(),
         "p": run.p.tolist(),
         "theta": run.theta.tolist(),
@@ -131,6 +140,7 @@ def save_plan(root: str | Path | None, key: str, run: Any) -> Path | None:
         "meta": run.meta,
     }
     try:
+        doc["sha256"] = content_sha256(doc)
         text = json.dumps(doc)
     except (TypeError, ValueError):
         return None
@@ -157,10 +167,14 @@ def load_plan(root: str | Path | None, key: str, settings: SimSettings) -> Any:
         doc = json.loads(_path(base, key).read_text())
         if not isinstance(doc, dict) or doc.get("format") != FORMAT or doc.get("key") != key:
             return None
+        if doc.get("sha256") != content_sha256(doc):  # edited since it was saved
+            return None
         lib_key = str(doc["library_key"])
-        ns, nu, ny, nacc = (int(x) for x in doc["sizes"])
+        sizes = [int(x) for x in doc["sizes"]]
+        if len(sizes) != 6:
+            return None
         entry = base / lib_key[:2] / lib_key
-        native = _load(entry, "", lib_key, lambda _n, lib: load_native_loop(lib, ns, nu, ny, nacc))
+        native = _load(entry, "", lib_key, lambda _n, lib: load_native_loop(lib, *sizes))
         if native is None:
             return None
         shape = RunShape(
@@ -170,11 +184,14 @@ def load_plan(root: str | Path | None, key: str, settings: SimSettings) -> Any:
         arrays = [np.array(doc[k], dtype=float) for k in ("s0", "p", "theta")]
         for a in arrays:
             a.flags.writeable = False
-        if arrays[0].size != ns or shape.trace.size != ny or not isinstance(doc["meta"], dict):
+        ns, _, ny, _, np_, nth = sizes
+        if [a.size for a in arrays] != [ns, np_, nth] or shape.trace.size != ny:
+            return None
+        if not isinstance(doc["meta"], dict):
             return None
     except (OSError, ValueError, KeyError, TypeError, IndexError, ctypes.ArgumentError):
         return None
     return NativeRun(native, *arrays, shape, doc["meta"], lib_key)
 
 
-__all__ = ["FORMAT", "code_identity", "load_plan", "plan_key", "save_plan"]
+__all__ = ["FORMAT", "code_identity", "content_sha256", "load_plan", "plan_key", "save_plan"]
