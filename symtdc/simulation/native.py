@@ -330,9 +330,7 @@ class NativeLoop:
                 raise ValueError("native loop: Y's rows must not overlap")
             need = len(range(first, m, every))
             if ycols < need:
-                raise ValueError(
-                    f"native loop: Y has {ycols} columns, the {m} samples keep {need}"
-                )
+                raise ValueError(f"native loop: Y has {ycols} columns, the {m} samples keep {need}")
         k = self.library.symtdc_run(
             s.ctypes.data, U.ctypes.data, p.ctypes.data, theta.ctypes.data,
             limit.ctypes.data, acc.ctypes.data, None if Y is None else Y.ctypes.data, ldy,
