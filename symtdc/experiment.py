@@ -46,7 +46,7 @@ from symtdc.models.urdf.robots import ROBOT_NAMES
 from symtdc.options import default_of, flag_of, option, options_of
 from symtdc.overrides import apply_overrides
 from symtdc.params import ArmParams
-from symtdc.reference import Reference
+from symtdc.reference import Reference, check_range
 from symtdc.simulation import (
     SimSettings,
     SimulationResult,
@@ -376,12 +376,7 @@ class Experiment:
         if ref_text is None:
             ref_text = DEFAULT_REFERENCE if scen is None else scen.reference
         reference = Reference.parse(ref_text, n)
-        t_bad = reference.first_nonfinite(settings.h, settings.samples)
-        if t_bad is not None:
-            raise ParameterError(
-                f"reference (--reference): q_d(t) = {ref_text!r} or its derivatives are "
-                f"not finite at t = {t_bad:g} s, inside the horizon 0 .. {settings.time:g} s"
-            )
+        check_range(reference, settings.h, settings.samples, settings.divergence_limit)
         return Resolved(
             gains,
             params,

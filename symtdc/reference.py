@@ -54,18 +54,37 @@ class Reference:
 
     def first_nonfinite(self, h: float, samples: int, block: int = 100_000) -> float | None:
         """The first sample time t = k h (k < ``samples``) where q_d, its velocity or its
-        acceleration is not finite, or None when all are finite over the horizon.
+        acceleration is not finite, or None when all are finite over the horizon."""
+        bad = self.first_out_of_range(h, samples, math.inf, block)
+        return None if bad is None else bad[0]
+
+    def first_out_of_range(
+        self, h: float, samples: int, limit: float = math.inf, block: int = 100_000
+    ) -> tuple[float, str] | None:
+        """The first sample time t = k h (k < ``samples``) where q_d, its velocity or its
+        acceleration is not finite, or |q_d| or |q̇_d| exceeds ``limit``, with what is
+        wrong there; None when the reference is fine over the horizon.
 
         Evaluated block by block on the sample grid (the controller sees the reference at
         the samples only), so memory stays bounded for any horizon.
         """
+        n = self.n
         block = max(1, min(block, samples))
         for k0 in range(0, samples, block):
             t = (k0 + np.arange(min(block, samples - k0))) * h
             with np.errstate(all="ignore"):  # non-finite values are what is looked for
-                ok = np.isfinite(self.sample(t)).all(axis=0)
+                R = self.sample(t)
+                finite = np.isfinite(R).all(axis=0)
+                within = (np.abs(R[: 2 * n]) <= limit).all(axis=0)
+            ok = finite & within
             if not ok.all():
-                return float((k0 + int(np.argmin(ok))) * h)
+                j = int(np.argmin(ok))
+                if not finite[j]:
+                    return float((k0 + j) * h), "not finite"
+                row = int(np.argmax(np.abs(R[: 2 * n, j]) > limit))
+                what, unit = ("q_d", "rad") if row < n else ("dq_d/dt", "rad/s")
+                value = float(R[row, j])
+                return float((k0 + j) * h), f"{what} = {value:g} {unit} on joint {row % n + 1}"
         return None
 
     def sample(self, t: np.ndarray) -> np.ndarray:
@@ -126,8 +145,19 @@ class Reference:
         One expression applies to every joint; otherwise give one per joint separated by
         ``;``. Only t, pi and the functions in ``_TEXT_NAMESPACE`` are allowed.
         """
-        parts = [p.strip() for p in text.split(";") if p.strip()]
-        if not parts or len(parts) not in (1, n):
+        parts = [p.strip() for p in text.split(";")]
+        if len(parts) > 1 and not all(parts):
+            empty = [i + 1 for i, p in enumerate(parts) if not p]
+            raise ParameterError(
+                f"--reference: expression {empty[0]} of {len(parts)} in {text!r} is empty; "
+                "give one expression for every joint, or one for all, separated by ';'"
+            )
+        if not parts[0]:
+            raise ParameterError(
+                "--reference: no expression given; write q_d as an expression of t, "
+                "e.g. 'sin(2*pi*t)' or '0.5' (a set point)"
+            )
+        if len(parts) not in (1, n):
             raise DimensionError(
                 f"--reference: expected 1 or {n} expressions separated by ';', "
                 f"got {len(parts)} in {text!r}"
@@ -173,6 +203,33 @@ _BINARY = {
     ca.OP_EQ: lambda a, b: (a == b).astype(float), ca.OP_NE: lambda a, b: (a != b).astype(float),
     ca.OP_IF_ELSE_ZERO: lambda c, x: np.where(c != 0, x, 0.0),
 }  # fmt: skip
+
+
+def check_range(reference: Reference, h: float, samples: int, limit: float) -> None:
+    """Refuse a reference a run cannot track within its divergence test: q_d, q̇_d or q̈_d
+    not finite at a sample of the horizon, or |q_d| or |q̇_d| beyond ``limit`` (rad, rad/s),
+    where the simulator calls a run diverged.
+
+    Raises
+    ------
+    ParameterError
+        Naming the first such sample and what is wrong there.
+    """
+    bad = reference.first_out_of_range(h, samples, limit)
+    if bad is None:
+        return
+    t, why = bad
+    horizon = f"inside the horizon 0 .. {samples * h:g} s"
+    if why == "not finite":
+        raise ParameterError(
+            f"reference (--reference): q_d(t) = {reference.text!r} or its derivatives are "
+            f"not finite at t = {t:g} s, {horizon}"
+        )
+    raise ParameterError(
+        f"reference (--reference): q_d(t) = {reference.text!r} has {why} at t = {t:g} s "
+        f"({horizon}), beyond the divergence limit {limit:g} (|q| rad, |dq| rad/s) past "
+        "which a run counts as diverged"
+    )
 
 
 def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | None:

@@ -42,16 +42,27 @@ def _rk4(x, tau, h, k):
     return x
 
 
-def independent_run(g: TDCGains, measurement: str, d: int, N: int, h=1e-3, substeps=4):
+def sine_reference(t):
+    """The paper's q_d = sin(2 pi t) on both joints, with its derivatives by hand."""
+    w = 2 * np.pi
+    return tuple(
+        np.full(2, v) for v in (np.sin(w * t), w * np.cos(w * t), -(w**2) * np.sin(w * t))
+    )
+
+
+def independent_run(
+    g: TDCGains, measurement: str, d: int, N: int, h=1e-3, substeps=4, reference=sine_reference
+):
+    """q_k and tau_k of eq. (6) on eq. (48); ``reference(t)`` gives (q_d, q̇_d, q̈_d) and
+    the run starts at q(0) = q_d(0), dq(0) = 0."""
     Mb, KD, KP = (np.array(v) for v in (g.Mbar, g.KD, g.KP))
-    x = np.zeros(4)  # q(0) = q_d(0) = 0, dq(0) = 0
+    qd0, _, _ = reference(0.0)
+    x = np.concatenate([qd0, np.zeros(2)])
     a0 = _fd(x, np.zeros(2))
     taus, acc_end, qs = {}, {}, {}
     Q, TAU = [], []
     for k in range(N):
-        t = k * h
-        w = 2 * np.pi
-        qd, dqd, ddqd = np.sin(w * t), w * np.cos(w * t), -(w**2) * np.sin(w * t)
+        qd, dqd, ddqd = reference(k * h)
         q = x[:2]
         qs[k] = q.copy()
         tau_L = taus.get(k - d, np.zeros(2))

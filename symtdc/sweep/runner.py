@@ -22,6 +22,7 @@ import numpy as np
 from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.layout import Field, Layout
+from symtdc.reference import check_range
 from symtdc.simulation.loop import ClosedLoop, build_closed_loop
 from symtdc.simulation.metrics import (
     MetricAccumulator,
@@ -95,6 +96,12 @@ def prepare(base: Experiment, cases: Sequence[Case]) -> list[tuple[Case, CaseInp
             ci = apply_case(
                 case, res.params, res.gains, n, res.settings.q0, res.settings.dq0, res.reference
             )
+            if ci.reference is not None:  # as a single run of it would refuse it
+                st = res.settings
+                try:
+                    check_range(ci.reference, st.h, st.samples, st.divergence_limit)
+                except SymtdcInputError as exc:
+                    raise type(exc)(f"case {case.id}: {exc}") from None
             applied.append((len(out), ci))
             out.append((case, ci))
         except SymtdcInputError as exc:
