@@ -45,9 +45,8 @@ def _rk4(x, tau, h, k):
 def sine_reference(t):
     """The paper's q_d = sin(2 pi t) on both joints, with its derivatives by hand."""
     w = 2 * np.pi
-    return tuple(
-        np.full(2, v) for v in (np.sin(w * t), w * np.cos(w * t), -(w**2) * np.sin(w * t))
-    )
+    s, c = np.sin(w * t), np.cos(w * t)
+    return np.full(2, s), np.full(2, w * c), np.full(2, -(w**2) * s)
 
 
 def independent_run(
