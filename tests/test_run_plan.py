@@ -182,3 +182,80 @@ def test_cli_twice_from_another_folder_with_a_relative_cache_writes_the_same_fil
     for ext in ("csv", "json"):
         assert (work / "out" / f"a.{ext}").read_bytes() == (work / "out" / f"b.{ext}").read_bytes()
     assert list((work / "cache" / "plans").glob("*/*.json"))
+
+
+def _edit_one_digit(path: Path, field: str, index: int, new: float) -> None:
+    """Rewrite one number of a plan's ``field`` in its text, as an editor would (the
+    plan's own SHA-256 is left as it was)."""
+    text = path.read_text()
+    doc = json.loads(text)
+    old = json.dumps(doc[field])
+    values = list(doc[field])
+    values[index] = new
+    assert old in text
+    path.write_text(text.replace(old, json.dumps(values), 1))
+
+
+#: one number of a plan edited: the issue's KD_1 = 80 made 90, Mbar_1, a link mass, q(0)
+EDITS = [("p", 2, 90.0), ("p", 0, 0.6), ("theta", 0, 0.6), ("s0", 0, 0.1)]
+
+
+def test_an_edited_plan_is_detected_and_rebuilt_with_the_fresh_result(tmp_path):
+    cache = tmp_path / "c"
+    exp = Experiment(time=0.2, compiled=True)
+    fresh = exp.run(cache=str(cache))
+    (path,) = _plans(cache)
+    saved = json.loads(path.read_text())
+    assert saved["sha256"] == plan.content_sha256(saved)
+    for field, index, new in EDITS:  # one library for all: only the plan is edited
+        _edit_one_digit(path, field, index, new)
+        assert json.loads(path.read_text())[field][index] == new
+        assert plan.load_plan(cache, saved["key"], exp.resolve().settings) is None  # detected
+        lines: list[str] = []
+        again = exp.run(cache=str(cache), progress=lines.append)
+        assert any("building the compiled loop" in s for s in lines), field
+        assert json.loads(path.read_text()) == saved  # rebuilt: the plan a fresh build saves
+        for k in fresh.signals:
+            assert np.array_equal(again.signals[k], fresh.signals[k]), (field, k)
+        assert again.metrics == fresh.metrics
+        assert again.settings["controller"]["gains"]["KD"] == [80.0, 60.0]
+
+
+def test_a_plan_whose_sizes_disagree_with_its_library_is_not_used(tmp_path):
+    # even with its SHA-256 made to match: the library says what sizes it was built for
+    cache = tmp_path / "c"
+    exp = Experiment(time=0.2, compiled=True)
+    exp.run(cache=str(cache))
+    (path,) = _plans(cache)
+    doc = json.loads(path.read_text())
+    settings = exp.resolve().settings
+    assert plan.load_plan(cache, doc["key"], settings) is not None
+    for i in range(6):
+        bad = {**doc, "sizes": [s + (j == i) for j, s in enumerate(doc["sizes"])]}
+        bad["sha256"] = plan.content_sha256(bad)
+        path.write_text(json.dumps(bad))
+        assert plan.load_plan(cache, doc["key"], settings) is None, i
+
+
+def test_a_compiled_library_edited_in_its_entry_is_rebuilt(tmp_path):
+    # the other cached file that can change a result: its manifest's SHA-256 is checked
+    from symtdc.simulation.compiled import compile_function
+    from symtdc.simulation.loop import build_closed_loop
+
+    ctrl, model, res = Experiment(time=0.2).build()
+    step = build_closed_loop(ctrl, model, res.reference, res.settings).step
+    first = compile_function(step, tmp_path)
+    manifest = json.loads((first.path / "manifest.json").read_text())
+    lib = first.path / manifest["library"]
+    data = bytearray(lib.read_bytes())
+    data[-1] ^= 1  # one bit of the file
+    spoiled = first.path / "spoiled"
+    spoiled.write_bytes(bytes(data))
+    os.replace(spoiled, lib)  # replaced, not written over: it is mapped in this process
+    from symtdc.simulation import compiled
+
+    compiled._LOADED.clear()
+    again = compile_function(step, tmp_path)
+    assert not again.cache_hit
+    after = json.loads((again.path / "manifest.json").read_text())
+    assert compiled._sha256(again.path / after["library"]) == after["library_sha256"]
