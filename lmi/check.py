@@ -34,7 +34,13 @@ from symtdc.lmi.programs import (
 from symtdc.lmi.report import CONDITIONS, Condition, Lemma1Report
 from symtdc.lmi.sampled import sampled_condition
 from symtdc.lmi.sampling import Sampling
-from symtdc.lmi.solvers import DEFAULT_SOLVER, SolveInfo, check_solver
+from symtdc.lmi.solvers import (
+    DEFAULT_SOLVER,
+    SolveInfo,
+    check_solver,
+    failed_info,
+    fallback_solvers,
+)
 
 #: relative slack of σ for C̄ = 0: P P / σ ⪯ SIGMA_REL · I
 SIGMA_REL = 1e-9
@@ -78,36 +84,107 @@ def check_lemma1(
     ParameterError, DimensionError, UnknownNameError
         Bad input, before any solve (k1, k2, k3, χ must be > 0; C̄ finite and >= 0).
     SolverError
-        If the solver fails, or its answer cannot be confirmed (a certificate that does
-        not verify, contradictory solves).
+        Only when no condition fails and one could not be decided: every solve of it
+        failed or gave an answer that cannot be confirmed (a certificate that does not
+        verify, contradictory solves), with the requested solver and then with a second
+        one (:func:`~symtdc.lmi.solvers.fallback_solvers`); its ``report`` holds the
+        conditions, the undecided ones marked so. A condition that fails is decided
+        whatever the others: the report says ``verdict == "fails"``.
     """
     data = LemmaData.from_gains(gains, lipschitz)
     obs = getattr(gains, "observer", gains)
     solver = check_solver(solver)
     if form not in FORMS:
         raise UnknownNameError(f"form: unknown {form!r}; expected one of {list(FORMS)}")
-    prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2, form=form)
-    res = prog.min_r(data.chi).solve(data.w, solver)
     cond2 = _condition2(data)
     r_an = data.analytic_r_lower()
-    notes: list[str] = []
-    if data.C == 0:
-        notes.append(
-            "Cbar = 0: sigma -> infinity is optimal; the certificate takes sigma so large "
-            f"that P P / sigma <= {SIGMA_REL:g} I"
+    failures: list[SolverError] = []
+    report = None
+    for name in fallback_solvers(solver):  # the requested solver, then a second one
+        notes: list[str] = []
+        if data.C == 0:
+            notes.append(
+                "Cbar = 0: sigma -> infinity is optimal; the certificate takes sigma so large "
+                f"that P P / sigma <= {SIGMA_REL:g} I"
+            )
+        if failures:
+            notes.append(f"conditions 1-4 by {name}: {failures[-1].solver} could not decide")
+        try:
+            prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2, form=form)
+            res = prog.min_r(data.chi).solve(data.w, name)
+            if isinstance(res, Solution):
+                report = _with_certificate(data, obs, prog, res, cond2, r_an, notes)
+            else:
+                report = _without_certificate(data, obs, prog, res, name, cond2, r_an, notes)
+            break
+        except SolverError as exc:
+            failures.append(exc)
+    if report is None:
+        report = _undecided(data, obs, cond2, r_an, failures)
+    if sampling is not None:
+        cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver)
+        report = dataclasses.replace(
+            report,
+            conditions=(*report.conditions, cond5),
+            sampled=rep5,
+            solves=report.solves + rep5.solves,
         )
-    if isinstance(res, Solution):
-        report = _with_certificate(data, obs, prog, res, cond2, r_an, notes)
+    if report.verdict == "undecided":  # nothing fails, something could not be decided
+        raise SolverError(f"undecided: {report.summary()}", report.solver, None, report=report)
+    return report
+
+
+def _undecided(
+    data: LemmaData,
+    obs: object,
+    cond2: Condition,
+    r_an: float | None,
+    failures: list[SolverError],
+) -> Lemma1Report:
+    """Conditions 1-4 when every solver failed on them: what the data and the analytic
+    bounds decide (l1 <= t or t <= C̄ rule condition 1 out, t <= C̄ condition 4, and
+    k1 <= the analytic lower bound of R condition 3), the rest undecided."""
+    why = "; ".join(str(e) for e in failures)
+    gap, tgap = data.l1 - data.t, data.t - data.C
+    und = f"undecided: {why}"
+    if np.any(gap <= 0) or np.any(tgap <= 0):
+        i = int(np.argmin(np.minimum(gap, tgap)))
+        cond1 = Condition(
+            "1", "fails", None, CONDITIONS["1"][0], "analytic bound",
+            f"no P, sigma gives Q < 0: a diagonal entry of Q is >= 0 for joint {i + 1} "
+            f"(l1 = {data.l1[i]:.4g}, t = {data.t[i]:.4g}, Cbar = {data.C:.4g})",
+        )  # fmt: skip
     else:
-        report = _without_certificate(data, obs, prog, res, solver, cond2, r_an, notes)
-    if sampling is None:
-        return report
-    cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver)
-    return dataclasses.replace(
-        report,
-        conditions=(*report.conditions, cond5),
-        sampled=rep5,
-        solves=report.solves + rep5.solves,
+        cond1 = Condition("1", "undecided", None, CONDITIONS["1"][0], "solver failure", und)
+    if not cond1.decided:
+        cond3 = Condition("3", "undecided", None, CONDITIONS["3"][0], "solver failure", und)
+    else:
+        no_r = "no certificate: condition 1 has none, so R of eq. (29) is undefined"
+        cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], "analytic bound", no_r)
+    if r_an is not None and data.k1 <= r_an:
+        cond3 = Condition(
+            "3", "fails", None, CONDITIONS["3"][0], "analytic bound",
+            f"every certificate has R >= {r_an:.4g} >= k1 = {data.k1:.4g}",
+        )  # fmt: skip
+    if np.any(tgap <= 0):
+        i = int(np.argmin(tgap))
+        cond4 = Condition(
+            "4", "fails", float(2 * tgap[i]), CONDITIONS["4"][0], "analytic bound",
+            f"t_{i + 1} = {data.t[i]:.4g} <= Cbar = {data.C:.4g} (AM-GM)",
+        )  # fmt: skip
+    else:
+        cond4 = Condition("4", "undecided", None, CONDITIONS["4"][0], "solver failure", und)
+    solves = tuple(failed_info(e, "min R") for e in failures)
+    return Lemma1Report(
+        conditions=(cond1, cond2, cond3, cond4),
+        gains=obs.as_dict(),  # type: ignore[attr-defined]
+        lipschitz=data.C,
+        certificate=None,
+        verification=None,
+        R_lower=r_an,
+        R_lower_evidence="analytic bound" if r_an is not None else "",
+        solves=solves,
+        notes=(f"conditions 1-4: every solver failed ({why})",),
     )
 
 

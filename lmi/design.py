@@ -308,6 +308,14 @@ def design_gains(
         LemmaData.from_gains(base.replace(k1=max(base.k1, 1e-12)), spec.lipschitz)
     else:
         LemmaData.from_gains(base, spec.lipschitz)
+    k1_top = spec.k1_max if spec.solve_for == "k1" else base.k1
+    if spec.eta_min >= k1_top:  # R >= 0: k1 - R >= eta_min needs k1 > eta_min; no solve
+        which = f"k1 <= k1_max = {spec.k1_max:g}" if spec.solve_for == "k1" else f"k1 = {base.k1:g}"
+        reason = (
+            f"the target is infeasible: no {which} gives k1 - R >= eta_min = {spec.eta_min:g}, "
+            "since R >= 0 (raise k1_max or lower eta_min)"
+        )
+        return DesignResult(False, reason, None, None, None, None, spec)
     count = _Counter()
     subs: tuple[int | None, ...] = (None,)
     if spec.h is not None:
@@ -600,12 +608,16 @@ def _smallest_k1(
         return k - sol.value, 1 - 2 * dw * float(np.linalg.norm(sol.p2)), sol
 
     k = max(base.k1, spec.eta_min, 1e-6)
+    if spec.eta_min >= spec.k1_max:  # R >= 0, so k1 - R >= eta_min needs k1 >= eta_min
+        return (f"no k1 <= k1_max = {spec.k1_max:g} gives k1 - R >= eta_min = "
+                f"{spec.eta_min:g}: R >= 0, so k1 would have to exceed eta_min")  # fmt: skip
+    k = min(k, spec.k1_max)
     hk, dk, sol = h(k)
     while hk < target:
-        k *= 4
-        if k > spec.k1_max:
+        if k >= spec.k1_max:  # k1 - R(k1) is convex: below target up to k1_max, none works
             return (f"no k1 <= k1_max = {spec.k1_max:g} gives k1 - R >= eta_min = "
                     f"{spec.eta_min:g}")  # fmt: skip
+        k = min(4 * k, spec.k1_max)
         hk, dk, sol = h(k)
     for _ in range(60):
         if hk - target <= 1e-7 * max(k, target) or dk <= 0:

@@ -20,9 +20,15 @@ class SolverError(RuntimeError):
         Solver name (``"CLARABEL"``, ``"SCS"``, ...).
     status
         The solver status as cvxpy reports it, or ``None`` when the solver raised.
+    report
+        For a check that could not decide: its report, with the decided conditions and
+        the undecided ones (``verdict == "undecided"``); else ``None``.
     """
 
-    def __init__(self, message: str, solver: str = "", status: str | None = None) -> None:
+    def __init__(
+        self, message: str, solver: str = "", status: str | None = None, report: object = None
+    ) -> None:
         super().__init__(message)
         self.solver = solver
         self.status = status
+        self.report = report

@@ -257,22 +257,52 @@ class LemmaProgram:
 
 
 class MinR:
-    """min over certificates of the numerator of (29) with Λ >= 1; value = min R."""
+    """min over certificates of the numerator of (29) with Λ >= 1; value = min R.
+
+    The objective is ``2 w ‖p2‖ + 2 c ‖χ ∘ p2‖`` with c = 1; when a solve fails it is
+    retried with the objective divided by w + max χ (w / that and c = 1 / that: the same
+    minimiser, an objective of order 1 however large k1 makes w), then with a second
+    solver (:func:`~symtdc.lmi.solvers.fallback_solvers`).
+    """
 
     def __init__(self, prog: LemmaProgram, chi: np.ndarray) -> None:
         self.prog = prog
         self.w = cp.Parameter(nonneg=True, name="w")
+        self.c = cp.Parameter(nonneg=True, name="c", value=1.0)
+        self.chi = chi
         self.cons = prog.lmis(1.0) + prog.design_constraints()
-        obj = 2 * self.w * cp.norm(prog.p2, 2) + 2 * cp.norm(cp.multiply(chi, prog.p2), 2)
+        obj = 2 * self.w * cp.norm(prog.p2, 2) + 2 * self.c * cp.norm(cp.multiply(chi, prog.p2), 2)
         self.problem = cp.Problem(cp.Minimize(obj), self.cons)
 
     def solve(self, w: float, solver: str) -> Solution | SolveInfo:
-        """A :class:`Solution`, or the :class:`SolveInfo` of an infeasible problem."""
-        self.w.value = float(w)
-        info = solve(self.problem, solver, "min R")
-        if info.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return info
-        return self.prog._solution(self.problem.value, info, self.cons)
+        """A :class:`Solution`, or the :class:`SolveInfo` of an infeasible problem.
+
+        Raises
+        ------
+        SolverError
+            When every attempt (class docstring) failed; the first attempt's error.
+        """
+        from symtdc.lmi.errors import SolverError
+        from symtdc.lmi.solvers import fallback_solvers
+
+        scale = float(w) + float(np.max(self.chi, initial=0.0))
+        attempts = [(solver, 1.0)]
+        if scale > 1.0:
+            attempts.append((solver, scale))
+        attempts += [(other, max(scale, 1.0)) for other in fallback_solvers(solver)[1:]]
+        first: SolverError | None = None
+        for name, sc in attempts:
+            self.w.value, self.c.value = float(w) / sc, 1.0 / sc
+            try:
+                info = solve(self.problem, name, "min R")
+            except SolverError as exc:
+                first = first or exc
+                continue
+            if info.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+                return info
+            return self.prog._solution(self.problem.value * sc, info, self.cons)
+        assert first is not None
+        raise first
 
 
 class MaxMargin:

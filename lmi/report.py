@@ -11,7 +11,7 @@ from symtdc.lmi.solvers import SolveInfo
 if TYPE_CHECKING:
     from symtdc.lmi.sampled import SampledReport
 
-Verdict = Literal["holds", "fails"]
+Verdict = Literal["holds", "fails", "undecided"]
 
 #: names, expressions and margin definitions of the four conditions of eq. (23)
 CONDITIONS: dict[str, tuple[str, str]] = {
@@ -43,7 +43,8 @@ class Condition:
     name
         ``"1"`` ... ``"4"``.
     verdict
-        ``"holds"`` or ``"fails"``.
+        ``"holds"``, ``"fails"``, or ``"undecided"`` when no solve could decide it (every
+        retry failed or gave nothing that verifies; ``evidence`` is ``"solver failure"``).
     margin
         Signed margin (definition in ``margin_definition``), ``None`` when there is none.
     expression
@@ -51,7 +52,8 @@ class Condition:
     evidence
         What the verdict rests on: ``"certificate"`` (verified in numpy), ``"data"`` (the
         gains alone), ``"analytic bound"``, ``"dual bound"`` (verified in numpy), or
-        ``"solver optimum"`` (a fail that no independent bound confirms).
+        ``"solver optimum"`` (a fail that no independent bound confirms), or
+        ``"solver failure"`` (undecided).
     detail
         One line of explanation.
     """
@@ -67,6 +69,11 @@ class Condition:
     def holds(self) -> bool:
         """True when the verdict is ``"holds"``."""
         return self.verdict == "holds"
+
+    @property
+    def decided(self) -> bool:
+        """False when the verdict is ``"undecided"``."""
+        return self.verdict != "undecided"
 
     @property
     def margin_definition(self) -> str:
@@ -131,10 +138,23 @@ class Lemma1Report:
         return all(c.holds for c in self.conditions)
 
     @property
+    def verdict(self) -> Verdict:
+        """``"fails"`` when a decided condition fails (whatever the undecided ones),
+        ``"holds"`` when every condition holds, else ``"undecided"``."""
+        if any(c.verdict == "fails" for c in self.conditions):
+            return "fails"
+        return "holds" if self.holds else "undecided"
+
+    @property
     def failing(self) -> list[str]:
         """One human-readable line per failing condition, e.g.
         ``"condition 3: k1 - R = -5.52e+00 <= 0"``."""
-        return [f"condition {c.name}: {c.detail}" for c in self.conditions if not c.holds]
+        return [f"condition {c.name}: {c.detail}" for c in self.conditions if c.verdict == "fails"]
+
+    @property
+    def undecided(self) -> list[str]:
+        """One line per condition no solve could decide."""
+        return [f"condition {c.name}: {c.detail}" for c in self.conditions if not c.decided]
 
     @property
     def solver(self) -> str:
@@ -154,7 +174,12 @@ class Lemma1Report:
         what = "Lemma 1" if self.sampled is None else "Lemma 1 with the sampled-data condition"
         if self.holds:
             return f"{what} holds (Cbar = {self.lipschitz:.6g})"
-        return f"{what} fails (Cbar = {self.lipschitz:.6g}): " + "; ".join(self.failing)
+        lines = self.failing if self.verdict == "fails" else self.undecided
+        text = f"{what} {self.verdict} (Cbar = {self.lipschitz:.6g}): " + "; ".join(lines)
+        if self.verdict == "fails" and self.undecided:
+            names = ", ".join(c.name for c in self.conditions if not c.decided)
+            text += f" (undecided: condition {names})"
+        return text
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (no infinities or NaNs)."""
@@ -171,8 +196,10 @@ class Lemma1Report:
         return _finite(
             {
                 "holds": self.holds,
+                "verdict": self.verdict,
                 "summary": self.summary(),
                 "failing": self.failing,
+                "undecided": self.undecided,
                 "conditions": [c.as_dict() for c in self.conditions],
                 "gains": self.gains,
                 "lipschitz": self.lipschitz,
@@ -195,7 +222,7 @@ class Lemma1Report:
         for c in self.conditions:
             m = "   n/a" if c.margin is None else f"{c.margin:+.4e}"
             lines.append(
-                f"  {'ok  ' if c.holds else 'FAIL'} condition {c.name}: {c.expression:<44} "
+                f"  {_MARK[c.verdict]} condition {c.name}: {c.expression:<44} "
                 f"margin {m}  [{c.evidence}]"
             )
             if c.detail:
@@ -216,6 +243,10 @@ class Lemma1Report:
             lines.append(f"  solver {s.solver} ({s.what}): {s.status}, {1e3 * s.solve_time:.2f} ms")
         lines.extend(f"  note: {n}" for n in self.notes)
         return "\n".join(lines)
+
+
+#: the mark of each verdict in the report's table
+_MARK: dict[str, str] = {"holds": "ok  ", "fails": "FAIL", "undecided": "??  "}
 
 
 def _fmt(x: tuple[float, ...]) -> str:

@@ -15,13 +15,25 @@ C̄ = 0) sharing τ.
 
 Which P. The verdict tries the certificate of conditions 1–4 first (same V1, τ = dt σ);
 when it does not contract at this dt, a second certificate is solved for (max λ with
-−M ⪰ dt λ diag{I, 0}, tr P = 1). Either way the numbers below come from numpy only:
+−M ⪰ dt λ diag{I, 0}, tr P = 1). That program is posed per substep (Schur form with
+P Φ1, :func:`joint_sampled_blocks`) and, when that solve fails or gives nothing that
+verifies, per second: −M / dt = −(M1 + σ' N) − dt [A B]ᵀ P [A B] ⪰ λ diag{I, 0}
+(:func:`joint_rate_blocks`), the same condition with entries of the order of P A rather
+than a difference of O(1) terms of size O(dt); each with the requested solver, then
+with a second one (:func:`symtdc.lmi.solvers.fallback_solvers`). Only when no attempt
+gives a certificate that verifies and none proves max λ <= 0 (an accurate optimum of
+the per-second form) is condition 5 undecided. Either way the numbers below come from
+numpy only:
 
 - S = X − Y Z⁻¹ Yᵀ for M = [[X, Y], [Yᵀ, Z]] (Z < 0), so V(Φ1 e + dt B ΔF) − V(e) <= eᵀ S e
   for every admissible ΔF; κ = 1 − λmin(−P^−½ S P^−½), λ_d = λmin(−S).
-- M < 0: λmax(D M D) < −EIG_RTOL · scale, D = diag{I, I/dt} (a congruence: same
-  definiteness and S, but the ΔF block P2 − ν I, ν = τ/dt², is of the order of P where M's
-  own is O(dt²)), scale = ‖Φ1‖² ‖P‖ + ‖P‖ + ν (dt² C̄² + 1).
+- M < 0: λmax(D M D) < −EIG_RTOL · scale with D = diag{P^−½, s I} (a congruence: same
+  definiteness), formed directly from Φ̃ = P^½ Φ1 P^−½ (:func:`normalised_m`) so that
+  the test does not depend on how P is scaled joint by joint (a certificate with p2 ≪ p1
+  is as good as one with p2 = p1): its e block is Φ̃ᵀ Φ̃ − I + τ C̄² P^−1 E2, its ΔF
+  block dt² P2 / τ − I (s² = 1/τ), and scale = ‖Φ̃‖² + 1 + τ C̄² max 1/p2 +
+  (dt² max p2 + τ) / τ. Its Schur complement is P^−½ S P^−½, whose smallest eigenvalue
+  gives κ.
 - The largest h of the certificate (P and σ' = τ/dt fixed): M = dt (M1 + σ' N + dt M2) with
   M1 = [[P A + Aᵀ P, P B], [Bᵀ P, 0]], N = diag{C̄² E2, −I}, M2 = [A B]ᵀ P [A B] ⪰ 0, so
   M < 0 iff dt < 1 / λmax((−(M1 + σ' N))^−½ M2 (−(M1 + σ' N))^−½), an interval in h.
@@ -116,16 +128,6 @@ def m_matrix(data: LemmaData, P: np.ndarray, tau: float, dt: float) -> np.ndarra
     return np.block([[X, Y], [Y.T, Z]])
 
 
-def _schur(M: np.ndarray, n2: int) -> np.ndarray | None:
-    """S = X − Y Z⁻¹ Yᵀ (None when Z is not negative definite)."""
-    if M.shape[0] == n2:
-        return M
-    X, Y, Z = M[:n2, :n2], M[:n2, n2:], M[n2:, n2:]
-    if np.linalg.eigvalsh(0.5 * (Z + Z.T)).max() >= 0:
-        return None
-    return X - Y @ np.linalg.solve(Z, Y.T)
-
-
 def h_max_of(data: LemmaData, P: np.ndarray, sigma: float, substeps: int) -> float:
     """Largest h for which (P, σ' = sigma) satisfies M < 0 (0 if M1 + σ' N is not < 0)."""
     n, A = data.n, data.A()
@@ -147,33 +149,52 @@ def h_max_of(data: LemmaData, P: np.ndarray, sigma: float, substeps: int) -> flo
     return math.inf if top <= 0 else substeps / top
 
 
+def normalised_m(
+    data: LemmaData, p: np.ndarray, tau: float, dt: float
+) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """D M D for D = diag{P^−½, s I} (module docstring), formed from Φ̃ = P^½ Φ1 P^−½ so
+    that its rounding is relative to its own entries; the scale of its test; and its
+    Schur complement S̃ = P^−½ S P^−½ (None when its ΔF block is not negative definite).
+    """
+    n, n2 = data.n, 2 * data.n
+    sq = np.sqrt(p)
+    Phi = step_matrix(data.A(), dt)
+    Pt = sq[:, None] * Phi / sq[None, :]
+    X = Pt.T @ Pt - np.eye(n2)
+    if data.C == 0:
+        X = 0.5 * (X + X.T)
+        return X, float(np.linalg.norm(Pt, 2) ** 2 + 1), X
+    p2 = p[n:]
+    e2 = np.r_[np.zeros(n), tau * data.C**2 / p2]
+    X = X + np.diag(e2)
+    s2 = 1 / tau if tau > 0 else 1 / (dt**2 * p2.max())  # s²: ΔF block of order 1
+    Y = math.sqrt(s2) * dt * Pt.T @ np.vstack([np.zeros((n, n)), np.diag(np.sqrt(p2))])
+    Z = s2 * np.diag(dt**2 * p2 - tau)
+    M = np.block([[X, Y], [Y.T, Z]])
+    M = 0.5 * (M + M.T)
+    scale = float(np.linalg.norm(Pt, 2) ** 2 + 1 + e2.max() + s2 * (dt**2 * p2.max() + tau))
+    if np.diag(Z).max() >= 0:
+        return M, scale, None
+    S = X - Y @ np.linalg.solve(Z, Y.T)
+    return M, scale, 0.5 * (S + S.T)
+
+
 def verify_sampled(
     data: LemmaData, sampling: Sampling, p1: np.ndarray, p2: np.ndarray, sigma: float
 ) -> SampledVerification:
     """Re-verify a certificate of condition 5 in numpy (module docstring)."""
-    dt, n2 = sampling.dt, 2 * data.n
+    dt = sampling.dt
     p = np.r_[p1, p2]
-    P = np.diag(p)
     tau = dt * sigma
     p_ok = bool(p.min() > 0 and p.max() / p.min() <= P_COND_MAX)
-    M = m_matrix(data, P, tau, dt)
-    M = 0.5 * (M + M.T)
-    # the test runs on D M D (module docstring): M's f block is O(dt^2)
-    nu = tau / dt**2
-    if M.shape[0] > n2:
-        d = np.r_[np.ones(n2), np.full(M.shape[0] - n2, 1 / dt)]
-        Ms = d[:, None] * M * d[None, :]
-    else:
-        Ms = M
-    lam = float(np.linalg.eigvalsh(Ms).max())
-    Phi = step_matrix(data.A(), dt)
-    scale = float(np.linalg.norm(Phi, 2) ** 2 * p.max() + p.max() + nu * (dt**2 * data.C**2 + 1))
-    S = _schur(M, n2) if p_ok else None
-    kappa = lam_d = math.inf
-    if S is not None:
-        d = 1 / np.sqrt(p)
-        kappa = float(1 - np.linalg.eigvalsh(-(d[:, None] * S * d[None, :])).min())
-        lam_d = float(np.linalg.eigvalsh(-S).min())
+    lam, scale, kappa, lam_d = math.inf, math.inf, math.inf, math.inf
+    if p_ok:
+        Mt, scale, St = normalised_m(data, p, tau, dt)
+        lam = float(np.linalg.eigvalsh(Mt).max())
+        if St is not None:
+            kappa = float(1 - np.linalg.eigvalsh(-St).min())
+            sq = np.sqrt(p)
+            lam_d = float(np.linalg.eigvalsh(-(sq[:, None] * St * sq[None, :])).min())
     holds = p_ok and lam < -EIG_RTOL * scale and kappa < 1
     rate = -math.log(kappa) / dt if 0 < kappa < 1 else (math.inf if kappa <= 0 else -math.inf)
     return SampledVerification(
@@ -184,7 +205,7 @@ def verify_sampled(
         kappa_sample=kappa**sampling.substeps if math.isfinite(kappa) else math.inf,
         lambda_d=lam_d,
         decay_rate=rate,
-        h_max=h_max_of(data, P, sigma, sampling.substeps) if p_ok else 0.0,
+        h_max=h_max_of(data, np.diag(p), sigma, sampling.substeps) if p_ok else 0.0,
     )
 
 
@@ -270,28 +291,137 @@ def sampled_constraints(
     return out, nu
 
 
-def own_certificate(
-    data: LemmaData, sampling: Sampling, solver: str
-) -> tuple[SampledCertificate | None, SolveInfo]:
-    """A certificate of condition 5 of its own: max λ with −M ⪰ dt λ diag{I, 0}, tr P = 1."""
+def joint_rate_blocks(t: float, C: float, dt: float, l1: float, l2: float) -> dict[str, np.ndarray]:
+    """Coefficient matrices F_k of one joint's condition 5 per second, Σ_k x_k F_k ⪰ 0::
+
+        [[−(M1 + σ' N) − λ diag{1, 1, 0},  √dt (P [A b])ᵀ],
+         [√dt P [A b],                       P]]  ⪰ 0
+
+    with M1 = [[P A + Aᵀ P, P b], [bᵀ P, 0]], N = diag{0, C̄², −1}, A = [[t − l1, 1],
+    [−t² − l2, −t]] and b = (0, 1): by a Schur complement, −M / dt ⪰ λ diag{1, 1, 0} for M
+    of the module docstring, i.e. the substep condition divided by dt. Without C̄ the f
+    row and column are dropped (M1 = P A + Aᵀ P). Keys: p1, p2, sigma (σ' = τ / dt), lam.
+    """
+    f = C > 0
+    A = np.array([[t - l1, 1.0], [-t * t - l2, -t]])
+    b = np.array([[0.0], [1.0]])
+    AB = np.hstack([A, b]) if f else A
+    k = AB.shape[1]
+    r = math.sqrt(dt)
+    F: dict[str, np.ndarray] = {}
+    for key, P in (("p1", np.diag([1.0, 0.0])), ("p2", np.diag([0.0, 1.0]))):
+        M1 = P @ A + A.T @ P
+        if f:
+            M1 = np.block([[M1, P @ b], [b.T @ P, np.zeros((1, 1))]])
+        F[key] = np.block([[-M1, r * (P @ AB).T], [r * (P @ AB), P]])
+    zeros = np.zeros((k + 2, k + 2))
+    F["lam"] = zeros.copy()
+    F["lam"][:2, :2] = -np.eye(2)
+    if f:
+        F["sigma"] = zeros.copy()
+        F["sigma"][:k, :k] = -np.diag([0.0, C * C, -1.0])
+    return F
+
+
+#: the forms of condition 5's max-margin program, in the order they are tried
+FORMS5: tuple[str, ...] = ("substep", "per second")
+
+
+def _max_margin(
+    data: LemmaData, sampling: Sampling, solver: str, form: str
+) -> tuple[SampledCertificate | None, SolveInfo, float | None]:
+    """max λ of condition 5 in ``form`` (tr P = 1): the certificate if λ > 0, the solve,
+    and λ (None when the solver returned no value)."""
     from symtdc.lmi.programs import LemmaProgram
 
     prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2)
     lam = cp.Variable(name="lambda")
-    cons, tau = sampled_constraints(prog, sampling, 0.0, lam)
+    sig: cp.Variable | None = None
+    if form == "substep":
+        cons, nu = sampled_constraints(prog, sampling, 0.0, lam)
+    else:
+        nu = None
+        sig = cp.Variable(nonneg=True, name="sigma") if data.C > 0 else None
+        cons = []
+        for i in range(data.n):
+            F = joint_rate_blocks(data.t[i], data.C, sampling.dt, data.l1[i], data.l2[i])
+            vars_ = {"p1": prog.p1[i], "p2": prog.p2[i], "sigma": sig, "lam": lam}
+            cons.append(sum(vars_[key] * Fk for key, Fk in F.items()) >> 0)
     cons.append(cp.sum(prog.p1) + cp.sum(prog.p2) == 1)
     problem = cp.Problem(cp.Maximize(lam), cons)
-    info = solve(problem, solver, "sampled-data: max margin")
+    info = solve(problem, solver, f"sampled-data: max margin ({form})")
     if info.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or lam.value is None:
-        return None, info
-    if float(lam.value) <= 0:
-        return None, info
-    sigma = float(tau.value) * sampling.dt if tau is not None else 0.0  # tau/dt = nu dt
+        return None, info, None
+    value = float(lam.value)
+    if value <= 0 or prog.p1.value is None or prog.p2.value is None:
+        return None, info, value
+    if nu is not None:
+        sigma = float(nu.value) * sampling.dt  # tau/dt = nu dt
+    else:
+        sigma = float(sig.value) if sig is not None else 0.0
     cert = SampledCertificate(
         tuple(float(x) for x in prog.p1.value), tuple(float(x) for x in prog.p2.value),
-        sigma, f"{info.solver}: own certificate (max margin, tr P = 1)",
+        sigma, f"{info.solver}: own certificate (max margin {form}, tr P = 1)",
     )  # fmt: skip
-    return cert, info
+    return cert, info, value
+
+
+@dataclass(frozen=True)
+class OwnSearch:
+    """The search for a certificate of condition 5 of its own.
+
+    Attributes
+    ----------
+    certificate, verification
+        The first certificate found that verifies in numpy, or None.
+    solves
+        Every attempt, in order (form and solver in ``SolveInfo.what`` and ``.solver``).
+    refuted
+        An accurate optimum of the per-second form has max λ <= 0: no diagonal P (and τ)
+        makes M < 0.
+    tried
+        One line per attempt, for the report.
+    """
+
+    certificate: SampledCertificate | None
+    verification: SampledVerification | None
+    solves: tuple[SolveInfo, ...]
+    refuted: bool
+    tried: tuple[str, ...]
+
+
+def own_certificate(data: LemmaData, sampling: Sampling, solver: str) -> OwnSearch:
+    """A certificate of condition 5 of its own: max λ with −M ⪰ dt λ diag{I, 0}, tr P = 1,
+    in each form of :data:`FORMS5` with each solver of
+    :func:`~symtdc.lmi.solvers.fallback_solvers` until one verifies in numpy or an
+    accurate per-second optimum proves λ <= 0 (module docstring)."""
+    from symtdc.lmi.errors import SolverError
+    from symtdc.lmi.solvers import failed_info, fallback_solvers
+
+    solves: list[SolveInfo] = []
+    tried: list[str] = []
+    for name in fallback_solvers(solver):
+        for form in FORMS5:
+            if name != solver and form == "substep":
+                continue  # the second solver on the well-conditioned form only
+            try:
+                cert, info, value = _max_margin(data, sampling, name, form)
+            except SolverError as exc:
+                solves.append(failed_info(exc, f"sampled-data: max margin ({form})"))
+                tried.append(f"{name} ({form}): failed")
+                continue
+            solves.append(info)
+            lam_txt = "no value" if value is None else f"max lambda = {value:.3e}"
+            if cert is not None:
+                ver = verify_sampled(data, sampling, np.asarray(cert.p1), np.asarray(cert.p2),
+                                     cert.sigma)  # fmt: skip
+                if ver.holds:
+                    return OwnSearch(cert, ver, tuple(solves), False, tuple(tried))
+                lam_txt += ", certificate does not verify"
+            tried.append(f"{name} ({form}): {info.status}, {lam_txt}")
+            if form == "per second" and info.accurate and value is not None and value <= 0:
+                return OwnSearch(None, None, tuple(solves), True, tuple(tried))
+    return OwnSearch(None, None, tuple(solves), False, tuple(tried))
 
 
 # -- the condition ----------------------------------------------------------------------
@@ -370,13 +500,12 @@ def sampled_condition(
             same = True
         else:
             ver = None
+    search = None
     if cert is None and rho < 1:
-        own, info = own_certificate(data, sampling, solver)
-        solves.append(info)
-        if own is not None:
-            v2 = verify_sampled(data, sampling, np.asarray(own.p1), np.asarray(own.p2), own.sigma)
-            if v2.holds:
-                cert, ver = own, v2
+        search = own_certificate(data, sampling, solver)
+        solves.extend(search.solves)
+        if search.certificate is not None:
+            cert, ver = search.certificate, search.verification
     rep = SampledReport(sampling, rho, rho_step, h_rho, cert, ver, same, tuple(solves))
     name = condition5_name(sampling)
     rho_txt = f"rho(Phi) = {rho:.6g}"
@@ -394,11 +523,18 @@ def sampled_condition(
         why = _rho_reason(data, sampling, rho, h_rho)
         return Condition("5", "fails", -math.log(rho) / sampling.h, name, "spectral radius",
                          why), rep  # fmt: skip
+    assert search is not None
+    if search.refuted:
+        detail = (
+            f"{rho_txt} < 1 but no diagonal P (and tau) makes M < 0 "
+            f"({solves[-1].status}, max lambda <= 0 per second)"
+        )
+        return Condition("5", "fails", None, name, "solver optimum", detail), rep
     detail = (
-        f"{rho_txt} < 1 but no diagonal P (and tau) makes M < 0 "
-        f"({solves[-1].status if solves else 'not solved'})"
+        f"{rho_txt} < 1; no certificate verified and none refuted after "
+        f"{len(search.tried)} attempts ({'; '.join(search.tried)})"
     )
-    return Condition("5", "fails", None, name, "solver optimum", detail), rep
+    return Condition("5", "undecided", None, name, "solver failure", detail), rep
 
 
 def _rho_reason(data: LemmaData, sampling: Sampling, rho: float, h_rho: float) -> str:

@@ -2,7 +2,9 @@
 
 Only conic solvers that take semidefinite constraints through cvxpy are accepted. A solver
 name is checked against that list and against what is installed before any program is
-built.
+built. When a solve fails, the checks retry it (another formulation, then another solver
+of :func:`fallback_solvers`) before they call a condition undecided; :func:`failed_info`
+records a failed attempt beside the others.
 """
 
 from __future__ import annotations
@@ -58,6 +60,15 @@ def check_solver(name: object) -> str:
             f"solver: {up} is not installed; installed SDP solvers: {list(avail)}"
         )
     return up
+
+
+def fallback_solvers(solver: str) -> tuple[str, ...]:
+    """``solver``, then the other installed SDP solvers to retry a failed solve with:
+    CLARABEL (interior point) and SCS (first order, installed with cvxpy) first, as the
+    two methods fail on different problems."""
+    order = [solver, *(s for s in ("CLARABEL", "SCS") if s != solver)]
+    avail = set(available_solvers())
+    return tuple(s for s in dict.fromkeys(order) if s in avail)
 
 
 @dataclass(frozen=True)
@@ -130,5 +141,19 @@ def solve(problem: cp.Problem, solver: str, what: str) -> SolveInfo:
         solve_time=float(st) if st is not None else wall,
         wall_time=wall,
         iterations=int(iters) if iters is not None else None,
+        what=what,
+    )
+
+
+def failed_info(exc: SolverError, what: str, wall: float = 0.0) -> SolveInfo:
+    """The :class:`SolveInfo` of a solve that raised ``exc``: status ``"failed"`` (or the
+    status the solver stopped with), not accurate."""
+    return SolveInfo(
+        solver=exc.solver,
+        status=exc.status or "failed",
+        accurate=False,
+        solve_time=wall,
+        wall_time=wall,
+        iterations=None,
         what=what,
     )

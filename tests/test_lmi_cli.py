@@ -112,8 +112,17 @@ def test_solver_failure_exits_1(monkeypatch, capsys):
         raise cp.error.SolverError("simulated")
 
     monkeypatch.setattr(cp.Problem, "solve", fail)
-    assert main(["lmi", "check"]) == 1
-    assert "solver failure" in capsys.readouterr().err
+    # every solve fails: what the gains alone decide still decides. The paper's k1 is
+    # below the analytic lower bound of R, so condition 3 fails whatever the solvers say
+    assert main(["lmi", "check"]) == 3
+    out = capsys.readouterr().out
+    assert "FAIL condition 3" in out and "[analytic bound]" in out
+    assert "??   condition 1" in out and "??   condition 5" in out
+    assert "(undecided: condition 1, 4, 5)" in out
+    # with k1 above that bound (0.21 for these k2, k3) nothing fails: undecided, exit 1
+    assert main(["lmi", "check", "--set", "k1=1", "--set", "k2=0.001", "--set", "k3=0.001"]) == 1
+    err = capsys.readouterr().err
+    assert "solver failure: undecided: Lemma 1 with the sampled-data condition undecided" in err
 
 
 def test_lipschitz_box_defaults_to_the_reference_and_an_explicit_box_wins(tmp_path, capsys):
