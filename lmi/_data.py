@@ -80,6 +80,24 @@ class LemmaData:
             raise ParameterError(
                 f"chi: Lemma 1 assumes chi positive definite (all entries > 0), got {list(obs.chi)}"
             )
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is what is looked for
+            A = a_matrix(np.asarray(obs.T, float), np.asarray(obs.L1, float),
+                         np.asarray(obs.L2, float))  # fmt: skip
+            a_ok = bool(np.isfinite(A).all() and np.isfinite(A * A).all())
+            k = np.array([obs.k1, obs.k2, obs.k3], dtype=float)
+            w = k[0] * k[1] + k[0] ** float(obs.gamma) * k[2]
+            w_ok = bool(np.isfinite(w * w) and np.isfinite(np.max(chi) ** 2))
+        if not a_ok:
+            raise ParameterError(
+                f"T, L1, L2: the error dynamics A = [[T - L1, I], [-T^2 - L2, -T]] of these "
+                f"gains overflow double precision (T = {list(obs.T)}, L1 = {list(obs.L1)}, "
+                f"L2 = {list(obs.L2)}); Lemma 1 cannot be checked on them"
+            )
+        if not w_ok:
+            raise ParameterError(
+                f"k1, k2, k3, chi: the switching weight k1 k2 + k1^gamma k3 = {w:g} (or chi) "
+                "overflows double precision in R of eq. (29); Lemma 1 cannot be checked on them"
+            )
         return cls(
             t=np.asarray(obs.T, dtype=float),
             l1=np.asarray(obs.L1, dtype=float),

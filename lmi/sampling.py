@@ -89,7 +89,8 @@ def h_rho_max(A: np.ndarray, substeps: int) -> float:
     lam = np.linalg.eigvals(A)
     if np.any(lam.real >= 0):
         return 0.0
-    return float(substeps * np.min(-2 * lam.real / np.abs(lam) ** 2))
+    mag = np.abs(lam)  # -2 Re(lam) / |lam|^2 without squaring: gains up to 1e300
+    return float(substeps * np.min(-2 * (lam.real / mag) / mag))
 
 
 def b_matrix(n: int) -> np.ndarray:

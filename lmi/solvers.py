@@ -9,8 +9,12 @@ records a failed attempt beside the others.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,6 +115,51 @@ class SolveInfo:
         }
 
 
+#: solvers whose C library prints on the process's stdout itself when it fails (SCS:
+#: "ERROR: SCS could not solve the linear system ..."), whatever ``verbose`` says
+_NATIVE_OUTPUT = frozenset({"SCS"})
+
+
+@contextlib.contextmanager
+def _native_output_kept(solver: str) -> Iterator[None]:
+    """Keep what the solver's C library prints (file descriptors 1 and 2) out of the
+    user's terminal: a failure is reported by the status or by :class:`SolverError`."""
+    if solver not in _NATIVE_OUTPUT:
+        yield
+        return
+    fds = []
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+            fds.append(stream.fileno())
+        except (AttributeError, OSError, ValueError):  # captured, no descriptor: skip
+            continue
+    saved = [os.dup(fd) for fd in fds]
+    try:
+        with open(os.devnull, "wb") as sink:
+            for fd in fds:
+                os.dup2(sink.fileno(), fd)
+            try:
+                yield
+            finally:
+                _flush_c_streams()  # what C buffered goes to the sink, not to the terminal
+                for fd, old in zip(fds, saved, strict=True):
+                    os.dup2(old, fd)
+    finally:
+        for old in saved:
+            os.close(old)
+
+
+def _flush_c_streams() -> None:
+    """fflush(NULL): the C library's buffered stdout and stderr, written now."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to reach (not POSIX)
+        pass
+
+
 def solve(problem: cp.Problem, solver: str, what: str) -> SolveInfo:
     """Solve ``problem``; return its info for optimal or infeasible outcomes.
 
@@ -122,11 +171,14 @@ def solve(problem: cp.Problem, solver: str, what: str) -> SolveInfo:
     """
     t0 = time.perf_counter()
     try:
-        with warnings.catch_warnings():  # the status is reported, not warned about
+        with warnings.catch_warnings(), _native_output_kept(solver):
+            # the status is reported, not warned about
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             problem.solve(solver=solver, **_OPTIONS.get(solver, {}))
     except cp.error.SolverError as exc:
         raise SolverError(f"{what}: solver {solver} failed: {exc}", solver, None) from exc
+    except ValueError as exc:  # cvxpy refuses data with NaN or inf (an overflow upstream)
+        raise SolverError(f"{what}: solver {solver} not run: {exc}", solver, None) from exc
     wall = time.perf_counter() - t0
     status = str(problem.status)
     if status not in _ACCURATE | _INACCURATE:

@@ -17,6 +17,7 @@ docs/tde.md.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -98,6 +99,10 @@ class Lemma2Report:
         re-evaluated in numpy; ``None`` when not asked for.
     samples
         Configurations evaluated.
+    optimal_status
+        The solver's status for ``optimal_Mbar``: ``"optimal"``, or
+        ``"optimal_inaccurate"`` when M̄ may be short of the optimum (its norm is still
+        exact); ``None`` when not asked for.
     """
 
     model: str
@@ -111,6 +116,7 @@ class Lemma2Report:
     optimal_Mbar: tuple[float, ...] | None
     optimal_norm: float | None
     samples: int
+    optimal_status: str | None = None
 
     @property
     def worst(self) -> Worst:
@@ -157,6 +163,7 @@ class Lemma2Report:
             "scale_range": None if self.scale is None else list(self.scale),
             "optimal_Mbar": None if self.optimal_Mbar is None else list(self.optimal_Mbar),
             "optimal_norm": self.optimal_norm,
+            "optimal_status": self.optimal_status,
             "samples": self.samples,
         }
 
@@ -260,9 +267,9 @@ def check_lemma2(
     refined = np.linalg.inv(inertia(model, params, np.array([traj.q, box.q])))
     Minv = np.concatenate([Minv_t, Minv_b, refined])
     scale = scale_range(Minv, mbar)
-    opt_mbar = opt_norm = None
+    opt_mbar = opt_norm = opt_status = None
     if optimise:
-        opt = best_diagonal(Minv)
+        opt, opt_status = best_diagonal_solve(Minv)
         opt_mbar = tuple(float(x) for x in opt)
         opt_norm = float(_norms(Minv, opt).max())
     return Lemma2Report(
@@ -277,6 +284,7 @@ def check_lemma2(
         optimal_Mbar=opt_mbar,
         optimal_norm=opt_norm,
         samples=int(nt.size + nb.size),
+        optimal_status=opt_status,
     )
 
 
@@ -373,35 +381,73 @@ def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | Non
 
 
 def best_diagonal(Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40) -> np.ndarray:
-    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂ (a convex program).
+    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂ (a convex program);
+    :func:`best_diagonal_solve` without its status."""
+    return best_diagonal_solve(Minv, solver, start)[0]
+
+
+def best_diagonal_solve(
+    Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40
+) -> tuple[np.ndarray, str]:
+    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂, and the solver status
+    of its last round (``"optimal"`` or ``"optimal_inaccurate"``).
 
     Solved by cutting planes: the program over ``start`` evenly spread configurations,
     then again with the 20 worst configurations of the whole set added, until no sample
-    exceeds the program's optimum by more than 1e-6 (at most 8 rounds).
+    exceeds the program's optimum by more than 1e-6 (at most 8 rounds). A round the
+    solver calls inaccurate is solved again with the columns of M⁻¹ scaled to a unit
+    mean diagonal (M̄ = S D', the same program in D'); an inaccurate status that remains
+    is returned, for the report to say so. cvxpy's warning about it is not printed: the
+    status says it, and the norm of the M̄ returned is evaluated in numpy either way.
     """
-    import cvxpy as cp
-
     k, n, _ = Minv.shape
     active = set(np.linspace(0, k - 1, min(k, start)).round().astype(int).tolist())
-    eye = np.eye(n)
-    best = None
+    scale = 1.0 / np.mean(np.abs(Minv[:, range(n), range(n)]), axis=0)
+    best, status = None, ""
     for _ in range(8):
-        d = cp.Variable(n, pos=True)
-        t = cp.Variable()
-        cons = [cp.sigma_max(eye - Minv[j] @ cp.diag(d)) <= t for j in sorted(active)]
-        prob = cp.Problem(cp.Minimize(t), cons)
-        prob.solve(solver=solver)
-        if d.value is None:
-            raise ParameterError(f"Lemma 2: the M̄ optimisation failed ({prob.status})")
-        best = np.maximum(np.asarray(d.value, dtype=float), 1e-12)
+        rows = sorted(active)
+        d, t, status = _min_worst(Minv, rows, solver, np.ones(n))
+        if status != "optimal":
+            d2, t2, status2 = _min_worst(Minv, rows, solver, scale)
+            if status2 == "optimal" or d is None:
+                d, t, status = d2, t2, status2
+        if d is None:
+            raise ParameterError(f"Lemma 2: the M̄ optimisation failed ({status})")
+        best = np.maximum(d, 1e-12)
         norms = _norms(Minv, best)
-        if norms.max() <= float(t.value) + 1e-6:
+        if norms.max() <= t + 1e-6:
             break
         worst = [int(j) for j in np.argsort(norms)[::-1][:20] if int(j) not in active]
         if not worst:
             break
         active.update(worst)
-    return best  # type: ignore[return-value]
+    return best, status  # type: ignore[return-value]
+
+
+def _min_worst(
+    Minv: np.ndarray, rows: list[int], solver: str, scale: np.ndarray
+) -> tuple[np.ndarray | None, float, str]:
+    """min t subject to ‖I − M_j⁻¹ S D'‖₂ <= t over ``rows``, in D' (M̄ = S D'): M̄, t,
+    and the status."""
+    import warnings
+
+    import cvxpy as cp
+
+    n = Minv.shape[1]
+    d = cp.Variable(n, pos=True)
+    t = cp.Variable()
+    eye = np.eye(n)
+    cons = [cp.sigma_max(eye - (Minv[j] * scale[None, :]) @ cp.diag(d)) <= t for j in rows]
+    prob = cp.Problem(cp.Minimize(t), cons)
+    try:
+        with warnings.catch_warnings():  # the status is returned and reported instead
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+            prob.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        return None, math.inf, f"failed ({exc})"
+    if d.value is None or t.value is None:
+        return None, math.inf, str(prob.status)
+    return np.asarray(d.value, dtype=float) * scale, float(t.value), str(prob.status)
 
 
 __all__ = [
@@ -409,6 +455,7 @@ __all__ = [
     "Region",
     "Worst",
     "best_diagonal",
+    "best_diagonal_solve",
     "box_samples",
     "check_lemma2",
     "inertia",

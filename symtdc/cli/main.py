@@ -210,6 +210,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
+    from symtdc._warnings import as_tool_notes
+
+    as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
     try:
         if args.command == "simulate":

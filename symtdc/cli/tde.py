@@ -182,4 +182,9 @@ def render(report: Any) -> str:
             f"  optimal    Mbar = diag{_vec(report.optimal_Mbar)} gives worst "
             f"{report.optimal_norm:.4f}"
         )
+        if report.optimal_status != "optimal":
+            lines.append(
+                f"             (solver status {report.optimal_status}: this Mbar may be short "
+                "of the optimum; its worst norm above is evaluated exactly)"
+            )
     return "\n".join(lines)

@@ -140,7 +140,7 @@ def check_properties(
     res_p = np.abs(np.asarray(out[2]).ravel())
     scale_p = np.asarray(out[3]).ravel() + 1e-300
 
-    m_norm = np.abs(Ms).max(axis=(1, 2))
+    m_norm = np.abs(Ms).max(axis=(1, 2)) + 1e-300  # M = 0 (massless links): not PD
     sym = np.abs(Ms - Ms.transpose(0, 2, 1)).max(axis=(1, 2)) / m_norm
     eig_min = np.array([np.linalg.eigvalsh(0.5 * (m + m.T))[0] for m in Ms]) / m_norm
     skew_scale = np.abs(Mdots).max(axis=(1, 2)) + 2 * np.abs(Cs).max(axis=(1, 2)) + 1e-300

@@ -148,7 +148,23 @@ def accumulate_chunk(acc: np.ndarray, e: np.ndarray, tau: np.ndarray) -> np.ndar
     old = {k: acc[s] for k, s in at.items()}
     first = old["count"][0] < 0.5
     joined = tau if first else np.vstack([old["tau_last"][None, :], tau])
-    signals = {"e": e, "tau": tau, "dtau": np.diff(joined, axis=0)}
+    # a torque near the float range (KP = 1e300) squares or differences to inf: that is
+    # the metric's value, as in the compiled loop and CasADi, not a warning to print
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _accumulated(acc, old, at, first, e, tau, np.diff(joined, axis=0), m)
+
+
+def _accumulated(
+    acc: np.ndarray,
+    old: dict[str, np.ndarray],
+    at: dict[str, slice],
+    first: bool,
+    e: np.ndarray,
+    tau: np.ndarray,
+    dtau: np.ndarray,
+    m: int,
+) -> np.ndarray:
+    signals = {"e": e, "tau": tau, "dtau": dtau}
     out = np.empty_like(acc)
     terms: dict[tuple[str, str], np.ndarray] = {}
     for a in ACCUMULATORS:

@@ -79,7 +79,10 @@ def write_convergence(path: Path, history: Path, title: str) -> Path:
     ax.set_xlabel("generation")
     ax.set_ylabel("objective J")
     ax.set_title(f"symtdc tune: {title}")
-    ax.legend(fontsize=8)
+    if pts or fin:
+        ax.legend(fontsize=8)
+    else:  # nothing to label (matplotlib would warn about an empty legend)
+        ax.text(0.5, 0.5, "no feasible candidate", transform=ax.transAxes, ha="center")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
