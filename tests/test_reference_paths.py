@@ -218,3 +218,42 @@ def test_a_set_point_sweep_case_runs_compiled_as_the_single_run(gcc, tmp_path):
     assert row.status == "ok"
     for k, v in single.metrics.items():
         assert_allclose(row.metrics[k], v, rtol=1e-12, atol=1e-15, err_msg=k)
+
+
+@pytest.mark.toolchain
+def test_a_set_point_and_a_ramp_run_on_the_emulated_mcu(tmp_path, capsys):
+    # the generated reference kernel reads the reference Function: its derivatives must
+    # be there as values for a set point (joint 1) and a ramp (joint 2)
+    from codegen_support import require_host_gcc, require_qemu
+
+    from symtdc.cli.main import main
+
+    require_qemu()
+    require_host_gcc()
+    js = tmp_path / "pil.json"
+    rc = main(["codegen", "--controller", "tdc", "--reference", "0.5; 0.2*t", "--out",
+               str(tmp_path / "c"), "--target", "cortex-m4f", "--pil", "--pil-time", "0.3",
+               "--json", str(js)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().out
+    pil = json.loads(js.read_text())["pil"]
+    assert pil["passed"] and not pil["diverged"]["mcu"]
+    single = Experiment(time=0.3, reference="0.5; 0.2*t").run()
+    assert_allclose(pil["e_abs_max"]["simulation"], single.metrics["e_abs_max"], rtol=1e-9)
+    assert_allclose(pil["e_abs_max"]["mcu"], single.metrics["e_abs_max"], rtol=1e-6, atol=1e-9)
+
+
+def test_tune_evaluates_a_set_point_reference(tmp_path, capsys):
+    # tune's evaluation runs the sweep's cases of its scenario: a set point must score
+    # a finite objective, not a divergence
+    from symtdc.cli.main import main
+
+    out = tmp_path / "tu"
+    rc = main(["tune", "--reference", "0.5", "--time", "0.2", "--generations", "1",
+               "--popsize", "2", "--out", str(out), "--workers", "1"])  # fmt: skip
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    history = (out / "history.csv").read_text().splitlines()
+    rows = [r.split(",") for r in history[1:]]
+    head = history[0].split(",")
+    feasible = [r for r in rows if r[head.index("feasible")] == "1"]
+    assert feasible and all(math.isfinite(float(r[head.index("objective")])) for r in feasible)
