@@ -116,10 +116,16 @@ def test_the_python_simulate_checks_kept_samples_too():
 
 @pytest.mark.parametrize(
     ("ref", "time", "at"),
-    [("log(t)", "1", "t = 0 s"), ("sqrt(t-1)", "2", "t = 0 s"), ("1/(t-0.5)", "1", "t = 0.5 s")],
-)
+    [
+        ("log(t)", "1", "t = 0 s"), ("sqrt(t-1)", "2", "t = 0 s"),
+        ("sqrt(0.5-t)", "1", "not finite at t = 0.5 s"),
+        ("1/(t-0.5)", "1", "dq_d/dt = -1040.58 rad/s on joint 1 at t = 0.469 s"),
+    ],
+)  # fmt: skip
 def test_a_reference_not_finite_over_the_horizon_is_bad_input(capsys, ref, time, at):
-    # by hand: log 0 = -inf; sqrt of a negative number is NaN; 1/(t - 0.5) is infinite at 0.5
+    # by hand: log 0 = -inf; sqrt of a negative number is NaN; the velocity of
+    # sqrt(0.5 - t) is infinite at 0.5; that of 1/(t - 0.5), -1/(t - 0.5)^2, passes the
+    # divergence limit 1000 rad/s first, at the sample t = 0.469 s (1/0.031^2 = 1040.58)
     _one_line(capsys, ["simulate", "--reference", ref, "--time", time, "--quiet"], 2, at)
 
 
