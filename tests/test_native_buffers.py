@@ -61,7 +61,7 @@ def _spoiled(a: np.ndarray, how: str, draw) -> np.ndarray:
     if how == "float32":
         return a.astype(np.float32)
     if how == "int":
-        return np.nan_to_num(a).astype(np.int64)
+        return np.nan_to_num(a, posinf=0.0, neginf=0.0).astype(np.int64)
     if how == "strided":
         return np.repeat(a.ravel(), 2)[::2]
     if how == "list":
