@@ -176,7 +176,7 @@ def solve(problem: cp.Problem, solver: str, what: str) -> SolveInfo:
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             problem.solve(solver=solver, **_OPTIONS.get(solver, {}))
     except cp.error.SolverError as exc:
-        raise SolverError(f"{what}: solver {solver} failed: {exc}", solver, None) from exc
+        raise SolverError(f"{what}: solver {solver} failed{_why(exc)}", solver, None) from exc
     except ValueError as exc:  # cvxpy refuses data with NaN or inf (an overflow upstream)
         raise SolverError(f"{what}: solver {solver} not run: {exc}", solver, None) from exc
     wall = time.perf_counter() - t0
@@ -195,6 +195,16 @@ def solve(problem: cp.Problem, solver: str, what: str) -> SolveInfo:
         iterations=int(iters) if iters is not None else None,
         what=what,
     )
+
+
+def _why(exc: Exception) -> str:
+    """cvxpy's message without its advice to the caller ("Try another solver, or solve
+    with verbose=True ..."): the checks try another solver themselves."""
+    text = str(exc).split(" Try another solver")[0].strip()
+    generic = text in ("", f"Solver '{getattr(exc, 'solver', '')}' failed.") or text.endswith(
+        "' failed."
+    )
+    return "" if generic else f": {text}"
 
 
 def failed_info(exc: SolverError, what: str, wall: float = 0.0) -> SolveInfo:

@@ -119,6 +119,7 @@ def test_solver_failure_exits_1(monkeypatch, capsys):
     assert "FAIL condition 3" in out and "[analytic bound]" in out
     assert "??   condition 1" in out and "??   condition 5" in out
     assert "(undecided: condition 1, 4, 5)" in out
+    assert "Try another solver" not in out  # cvxpy's advice: the check did try another
     # with k1 above that bound (0.21 for these k2, k3) nothing fails: undecided, exit 1
     assert main(["lmi", "check", "--set", "k1=1", "--set", "k2=0.001", "--set", "k3=0.001"]) == 1
     err = capsys.readouterr().err
