@@ -32,7 +32,7 @@ from symtdc.controllers import (
     gains_class,
 )
 from symtdc.errors import ParameterError, UnknownNameError
-from symtdc.gains_io import GainsFile, is_gains_file, load_observer_gains, read_gains
+from symtdc.gains_io import GainsFile, open_gains
 from symtdc.models.base import RobotModel
 from symtdc.models.source import (
     PLANAR_NAMES,
@@ -52,6 +52,7 @@ from symtdc.simulation import (
     SimulationResult,
     simulate,
 )
+from symtdc.simulation.plant_options import PlantOptions
 
 FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
 #: q_d(t) of the planar arms when ``reference`` is not given
@@ -113,8 +114,9 @@ class Experiment:
         Observer options (:class:`symtdc.controllers.ObserverOptions`), used with the
         observer only.
     gains
-        A gains file (``"format": "symtdc-gains/1"``, :mod:`symtdc.gains_io`) for this
-        controller and joint count, applied before ``sets``. An older
+        A gains file (``"format": "symtdc-gains/2"`` or ``/1``, :mod:`symtdc.gains_io`)
+        for this controller and joint count, applied before ``sets``. Its scenario is not
+        applied here: :func:`symtdc.scenario.with_scenario` makes it the defaults. An older
         ``symtdc lmi design --json`` report gives the observer gains only.
     observer_gains
         Alias of ``gains`` (the older name).
@@ -147,6 +149,10 @@ class Experiment:
     settings
         Horizon, sample time, integrator, initial state, sensor noise, compilation
         (:class:`symtdc.simulation.SimSettings`).
+    plant
+        The plant: symtdc's own, or MuJoCo with unmodeled dynamics
+        (:class:`symtdc.simulation.plant_options.PlantOptions`; a plant name is short for
+        ``PlantOptions(name=...)``, a mapping for ``PlantOptions(**mapping)``).
     """
 
     controller: str = option(
@@ -178,12 +184,15 @@ class Experiment:
     gains: str | None = option(
         None,
         metavar="FILE",
-        help="gains file (symtdc-gains/1, written by --save-gains of simulate or lmi "
-        "design) for this controller and joint count; --set applies after it",
+        scenario=False,
+        help="gains file (symtdc-gains/2 or /1, written by --save-gains of simulate or lmi "
+        "design, or by tune) for this controller and joint count; the loop it records is "
+        "the default of every option not given; --set applies after it",
     )
     observer_gains: str | None = option(
         None,
         metavar="FILE",
+        scenario=False,
         help="alias of --gains; also reads the observer gains of an older "
         "'symtdc lmi design --json' report",
     )
@@ -257,8 +266,13 @@ class Experiment:
         "filling it from the first measurement (docs/simulation.md)",
     )
     settings: SimSettings = dataclasses.field(default_factory=SimSettings)
+    plant: PlantOptions = dataclasses.field(default_factory=PlantOptions)
 
     def __init__(self, settings: SimSettings | None = None, **fields: Any) -> None:
+        if isinstance(fields.get("plant"), str):
+            fields["plant"] = PlantOptions(name=fields["plant"])
+        elif isinstance(fields.get("plant"), Mapping):  # as_dict()'s form
+            fields["plant"] = PlantOptions(**fields["plant"])
         own = {f.name: f for f in dataclasses.fields(self) if f.name != "settings"}
         sim = {k: fields.pop(k) for k in list(fields) if k in SETTINGS_NAMES}
         integ = {INTEGRATOR_NAMES[k]: fields.pop(k) for k in list(fields) if k in INTEGRATOR_NAMES}
@@ -288,6 +302,7 @@ class Experiment:
 
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         del out["settings"]
+        out["plant"] = self.plant.as_dict()
         for f in dataclasses.fields(self.settings):
             if f.name != "integrator":
                 out[f.name] = plain(getattr(self.settings, f.name))
@@ -308,6 +323,10 @@ class Experiment:
             raise ParameterError(
                 f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
             )
+        if self.plant.mujoco:  # the missing extra before anything is loaded
+            from symtdc.simulation.plant_options import require_mujoco
+
+            require_mujoco()
         spec = check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
         settings = self.settings
         method = settings.integrator.name
@@ -336,6 +355,8 @@ class Experiment:
             raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
         limits.check_delay(self.delay_steps, n, self.settings.samples, self.settings.h)
+        m = settings.integrator.substeps if method == "rk" else 4  # variable-step: as rk's default
+        limits.check_run(settings.samples, m, n, settings.compiled)
         velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
         observer = ObserverOptions(
             self.observer_f,  # type: ignore[arg-type]
@@ -377,7 +398,7 @@ class Experiment:
             ref_text = DEFAULT_REFERENCE if scen is None else scen.reference
         reference = Reference.parse(ref_text, n)
         check_range(reference, settings.h, settings.samples, settings.divergence_limit)
-        return Resolved(
+        out = Resolved(
             gains,
             params,
             settings,
@@ -391,6 +412,11 @@ class Experiment:
             scen,
             gains_file,
         )
+        if self.plant.mujoco:
+            from symtdc.simulation.mujoco_experiment import check_mujoco
+
+            check_mujoco(self, out)
+        return out
 
     def _gains_from_file(
         self, gains: Gains, velocity: str, n: int
@@ -402,15 +428,15 @@ class Experiment:
         flag = "--gains" if self.gains is not None else "--observer-gains"
         if path is None:
             return gains, None
-        if is_gains_file(path):
-            gf = read_gains(path)
-            return gf.apply(gains, self.controller), gf
+        got = open_gains(path, flag)
+        if isinstance(got, GainsFile):
+            return got.apply(gains, self.controller), got
         if velocity != "observer":  # an older lmi design report: observer gains only
             raise ParameterError(
                 f"{flag}: {path} holds observer gains only, which needs the observer; "
                 f"{self.controller!r} runs on measured velocity (add --velocity observer)"
             )
-        og = load_observer_gains(path)
+        og = got
         if og.n != n:
             raise ParameterError(f"{flag}: {path} has gains for {og.n} joints, the arm has {n}")
         return gains.replace(**og.values()), None
@@ -467,6 +493,10 @@ class Experiment:
         """
         self.check_kept()
         res = resolved or self.resolve()
+        if self.plant.mujoco:
+            from symtdc.simulation.mujoco_experiment import run_on_mujoco
+
+            return run_on_mujoco(self, res, progress, cache)
         material = self.plan_material(res)
         if material is None:
             ctrl, model, res = self.build(res)
@@ -493,7 +523,7 @@ class Experiment:
         """What a compiled run of this experiment depends on, by value: the key of its
         run plan (:mod:`symtdc.simulation.plan`). None when its runs are not planned:
         not compiled, or on a URDF model (built from a file while resolving)."""
-        if not self.settings.compiled or resolved.model is not None:
+        if not self.settings.compiled or resolved.model is not None or self.plant.mujoco:
             return None
         res = resolved
         return {

@@ -2,7 +2,8 @@
 
 Exit codes: 0 ok, 1 a run that failed (diverged, solver failure, a full disk), 2 bad
 input, 3 a check that found violations (``model check --strict``, ``--require-lmi``,
-``--require-tde``, ``tde check``), 130 interrupted.
+``--require-tde``, ``tde check``) or a gains file marked infeasible without
+``--allow-uncertified``, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -19,16 +20,20 @@ from symtdc import __version__
 from symtdc._atomic import write_atomic
 from symtdc._outputs import check_distinct, check_output_path, plot_formats
 from symtdc.cli.args import (
+    GIVEN,
+    InfeasibleGainsError,
     add_experiment_arguments,
     add_json_report,
     add_sets,
-    experiment_from_args,
+    experiment_and_file,
     folder,
+    given_dests,
 )
-from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
+from symtdc.simulation.plant_options import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 2)
@@ -36,7 +41,8 @@ EPILOG = (
     "Exit codes: 0 ok, 1 run failed (e.g. diverged; partial outputs are still written), "
     "--require-lmi undecided (a solver failure) or "
     "an output could not be written (a full disk), 2 bad input, 3 check found violations "
-    "(--strict, --require-lmi, --require-tde, tde check), 130 interrupted (Ctrl-C)."
+    "(--strict, --require-lmi, --require-tde, tde check) or a --gains file marked "
+    "infeasible (without --allow-uncertified), 130 interrupted (Ctrl-C)."
 )
 
 
@@ -88,7 +94,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             type=Path,
             metavar="FILE",
             help="write the run's gains (after --gains and --set) as a gains file "
-            "(symtdc-gains/1) for --gains of simulate, sweep, lmi and codegen",
+            "(symtdc-gains/2) with this run's loop and its certificates (the run, and "
+            "--require-lmi/--require-tde) for --gains of simulate, sweep, tune, lmi, tde "
+            "and codegen; written after the run, also when it diverged",
         )
         sim.add_argument("--csv", type=Path, help="write the trajectory as CSV")
         sim.add_argument("--json", type=Path, help="write metrics and settings as JSON")
@@ -205,7 +213,26 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         from symtdc.cli.tune import add_parser as add_tune_parser
 
         add_tune_parser(sub)
+        _add_study_parser(sub)
     return top
+
+
+def _add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    study = sub.add_parser("study", help="studies beyond the paper (docs/mujoco.md)")
+    ssub = study.add_subparsers(dest="study_command", required=True, metavar="STUDY")
+    um = ssub.add_parser(
+        "unmodeled",
+        help="every controller on the MuJoCo Panda, nominal and with unmodeled dynamics",
+        description="Runs each controller's default Panda scenario on the MuJoCo plant, "
+        "nominal and with damping 1 N m s/rad, armature 0.1 kg m^2, friction loss 0.5 N m "
+        "per joint and a 2 kg payload, and writes unmodeled.csv, unmodeled.md and "
+        f"unmodeled.png into --out (needs {MUJOCO_HINT}).",
+        epilog=EPILOG,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    um.add_argument("--out", type=folder, default=Path("out/unmodeled"), help="output directory")
+    um.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
+    um.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -214,6 +241,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
+    if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
+        setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
     try:
         if args.command == "simulate":
             return _simulate(args)
@@ -239,6 +268,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from symtdc.cli.tde import run as run_tde
 
             return run_tde(args)
+        if args.command == "study":
+            return _study(args)
         if args.command == "bench":
             from symtdc.cli.batch import run_bench_command
 
@@ -247,6 +278,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except InfeasibleGainsError as exc:
+        print(f"symtdc: refusing: {exc}", file=sys.stderr)
+        return EXIT_VIOLATION
     except KeyboardInterrupt:  # Ctrl-C outside a sweep (which reports what it saved)
         print("symtdc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -259,51 +293,79 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
 
 
-def _require_lmi(resolved: object) -> str | None:
-    """The failing conditions of Lemma 1 and of the sampled-data condition at the run's h
-    and observer substeps, or None when they all hold (the rule of ``symtdc tune``'s
-    Lemma 1 constraint too: symtdc.lmi.run_check)."""
+def _lemma1(resolved: object) -> object:
+    """Lemma 1 and the sampled-data condition at the run's h and observer substeps (the
+    rule of ``symtdc tune``'s Lemma 1 constraint too: symtdc.lmi.run_check); the report."""
     from symtdc.lmi.run_check import run_lemma1
 
-    report = run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
-    return None if report.holds else report.summary()
+    return run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
+
+
+def _require_lmi(resolved: object) -> str | None:
+    """The failing conditions of :func:`_lemma1`, or None when they all hold."""
+    rep = _lemma1(resolved)
+    return None if rep.holds else rep.summary()  # type: ignore[attr-defined]
+
+
+def _lemma2(exp: object, resolved: object) -> object:
+    """Lemma 2 over the run's reference trajectory and horizon; the report (the rule of
+    codegen's release gate too: symtdc.codegen.gate.run_lemma2)."""
+    from symtdc.codegen.gate import run_lemma2
+
+    return run_lemma2(resolved)
 
 
 def _require_tde(exp: object, resolved: object) -> str | None:
-    """Lemma 2 over the run's reference trajectory and horizon, or None when it holds."""
-    from symtdc.lemma2 import Region, check_lemma2
-    from symtdc.models import build_model
-
-    params = resolved.params  # type: ignore[attr-defined]
-    mbar = resolved.gains.values()["Mbar"]  # type: ignore[attr-defined]
-    region = Region(time=exp.time, step=min(exp.h, 1e-3))  # type: ignore[attr-defined]
-    model = resolved.model or build_model(resolved.model_spec, params.n)  # type: ignore[attr-defined]
-    report = check_lemma2(model, params, mbar, resolved.reference, region, optimise=False)  # type: ignore[attr-defined]
-    return None if report.holds else report.summary()
+    """The summary of :func:`_lemma2` when it fails, or None when it holds."""
+    report = _lemma2(exp, resolved)
+    return None if report.holds else report.summary()  # type: ignore[attr-defined]
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    exp = experiment_from_args(args)
-    exp.check_kept()  # before resolve: it samples the reference over the whole horizon
-    resolved = exp.resolve()
-    if args.require_lmi:
-        if resolved.velocity != "observer":
-            raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
+def _certify(
+    args: argparse.Namespace, exp: object, resolved: object, gf: object, changes: list[str]
+) -> tuple[int | None, dict[str, object]]:
+    """``--require-lmi`` and ``--require-tde``, and the re-check of the certificates the
+    gains file records when this run leaves its loop; an exit code to stop with (or None)
+    and the certificate records of this run's scenario."""
+    from symtdc.certificates import lemma1_record, lemma2_record, recorded
+
+    claims = recorded(gf) if changes else {}  # type: ignore[arg-type]
+    has_observer = resolved.velocity == "observer"  # type: ignore[attr-defined]
+    has_mbar = "Mbar" in resolved.gains.layout().names  # type: ignore[attr-defined]
+    if args.require_lmi and not has_observer:
+        raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
+    certs: dict[str, object] = {}
+    if args.require_lmi or ("lemma1" in claims and has_observer):
         from symtdc.lmi.errors import SolverError
 
         try:
-            failing = _require_lmi(resolved)
+            rep = _lemma1(resolved)
         except SolverError as exc:  # undecided: neither certified nor refused, as lmi check
             print(f"symtdc: solver failure: {exc}", file=sys.stderr)
-            return EXIT_FAILED
-        if failing:
-            print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
-            return EXIT_VIOLATION  # every input checked before CasADi work
-    if args.require_tde:
-        failing = _require_tde(exp, resolved)
-        if failing:
-            print(f"symtdc: refusing to run: {failing}", file=sys.stderr)
-            return EXIT_VIOLATION
+            if args.require_lmi:
+                return EXIT_FAILED, certs
+        else:
+            certs["lemma1"] = lemma1_record(rep)
+            if "lemma1" in claims:
+                print(f"symtdc: re-checked for this run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+            if args.require_lmi and not rep.holds:  # type: ignore[attr-defined]
+                print(f"symtdc: refusing to run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+                return EXIT_VIOLATION, certs  # every input checked before CasADi work
+    if args.require_tde or ("lemma2" in claims and has_mbar):
+        rep2 = _lemma2(exp, resolved)
+        certs["lemma2"] = lemma2_record(rep2)
+        if "lemma2" in claims:
+            print(f"symtdc: re-checked for this run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+        if args.require_tde and not rep2.holds:  # type: ignore[attr-defined]
+            print(f"symtdc: refusing to run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
+            return EXIT_VIOLATION, certs
+    return None, certs
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    exp, gf, changes = experiment_and_file(args)
+    exp.check_kept()  # before resolve: it samples the reference over the whole horizon
+    resolved = exp.resolve()
     check_distinct(
         {
             "--csv": args.csv,
@@ -320,8 +382,9 @@ def _simulate(args: argparse.Namespace) -> int:
     ):
         if path is not None:  # matplotlib is imported only when a plot is asked for
             check_output_path(label, path, plot_formats() if label == "--plot" else None)
-    if args.save_gains is not None:
-        _save_gains(args.save_gains, exp, resolved)
+    stop, certs = _certify(args, exp, resolved, gf, changes)
+    if stop is not None:
+        return stop
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
@@ -349,22 +412,49 @@ def _simulate(args: argparse.Namespace) -> int:
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED
+    except RunInterrupted as exc:  # Ctrl-C between chunks: the samples run are kept
+        print(f"symtdc: {exc}; writing the partial outputs", file=sys.stderr)
+        result, status = exc.result, EXIT_INTERRUPTED
     say("writing outputs")
     _write_outputs(result, args)
+    if args.save_gains is not None:
+        _save_gains(args.save_gains, exp, resolved, gf, changes, certs, result)
     _print_metrics(result)
     return status
 
 
-def _save_gains(path: Path, exp: object, resolved: object) -> None:
+def _save_gains(
+    path: Path,
+    exp: object,
+    resolved: object,
+    gf: object,
+    changes: list[str],
+    certs: dict[str, object],
+    result: SimulationResult,
+) -> None:
+    """The run's gains with its scenario and certificates: those this run checked, those
+    of the ``--gains`` file when the run is its loop, and the closed-loop run."""
+    from symtdc.certificates import closed_loop_record, recorded
     from symtdc.gains_io import write_gains
+    from symtdc.scenario import scenario_of
 
     provenance: dict[str, object] = {"written_by": "symtdc simulate"}
-    gf = resolved.gains_file  # type: ignore[attr-defined]
     if gf is not None:
-        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
+        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}  # type: ignore[attr-defined]
     if exp.sets:  # type: ignore[attr-defined]
         provenance["sets"] = {k: list(v) for k, v in exp.sets.items()}  # type: ignore[attr-defined]
-    write_gains(path, exp.controller, resolved.gains, provenance)  # type: ignore[attr-defined]
+    kept = {} if changes else recorded(gf)  # type: ignore[arg-type]
+    kept = {k: v for k, v in kept.items() if k != "closed_loop"}
+    certificates = {**kept, **certs}
+    certificates["closed_loop"] = closed_loop_record(result, exp.time)  # type: ignore[attr-defined]
+    write_gains(
+        path,
+        exp.controller,  # type: ignore[attr-defined]
+        resolved.gains,  # type: ignore[attr-defined]
+        provenance,
+        scenario=scenario_of(exp, resolved),  # type: ignore[arg-type]
+        certificates=certificates,
+    )
     print(f"wrote {path}")
 
 
@@ -398,6 +488,32 @@ def _paper(args: argparse.Namespace) -> int:
         if o.diverged_at is not None:
             print(f"note: {name} {o.status}")
     print(f"wrote {len(rep.files)} files to {rep.out} in {rep.seconds:.1f} s; see report.md")
+    return EXIT_OK
+
+
+def _study(args: argparse.Namespace) -> int:
+    from symtdc.simulation.plant_options import require_mujoco
+
+    require_mujoco()
+    if not args.time > 0:
+        raise SymtdcInputError(f"--time: expected a number > 0, got {args.time}")
+    from symtdc._outputs import check_output_dir
+    from symtdc.experiment import Experiment
+
+    check_output_dir("study --out", args.out)
+    Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
+    from symtdc.reproduction.unmodeled import study_unmodeled
+
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
+
+    files = study_unmodeled(args.out, time=args.time, progress=say)
+    print(files[1].read_text())
+    for f in files:
+        print(f"wrote {f}")
     return EXIT_OK
 
 
