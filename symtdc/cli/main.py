@@ -237,6 +237,9 @@ def _add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
+    from symtdc._warnings import as_tool_notes
+
+    as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
     if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
         setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
