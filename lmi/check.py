@@ -53,6 +53,7 @@ def check_lemma1(
     solver: str = DEFAULT_SOLVER,
     form: Form = "joint",
     sampling: Sampling | None = None,
+    retry: bool = True,
 ) -> Lemma1Report:
     """Decide the four conditions of Lemma 1 for observer gains and a Lipschitz bound C̄,
     and with ``sampling`` the sampled-data condition 5 of the observer that runs.
@@ -72,6 +73,11 @@ def check_lemma1(
     sampling
         The observer's discretisation (h, explicit Euler, substeps): adds condition 5
         (lmi/sampled.py). ``None``: the paper's four conditions only.
+    retry
+        Retry a failed solve with a second solver before calling a condition undecided
+        (default). ``False`` for a search that only needs to know whether gains pass
+        (:func:`~symtdc.lmi.design.design_gains`' probes): a retry there costs seconds
+        (SCS) and can only turn "not proved" into "proved" on a candidate it then drops.
 
     Returns
     -------
@@ -100,7 +106,8 @@ def check_lemma1(
     r_an = data.analytic_r_lower()
     failures: list[SolverError] = []
     report = None
-    for name in fallback_solvers(solver):  # the requested solver, then a second one
+    solvers = fallback_solvers(solver) if retry else (solver,)
+    for name in solvers:  # the requested solver, then a second one
         notes: list[str] = []
         if data.C == 0:
             notes.append(
@@ -122,7 +129,7 @@ def check_lemma1(
     if report is None:
         report = _undecided(data, obs, cond2, r_an, failures)
     if sampling is not None:
-        cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver)
+        cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver, retry=retry)
         report = dataclasses.replace(
             report,
             conditions=(*report.conditions, cond5),

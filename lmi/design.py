@@ -427,8 +427,9 @@ def _two_step(
         return None
     if not res.ok or res.gains is None:
         return None
-    try:
-        chk = check_lemma1(res.gains, spec.lipschitz, solver=solver, sampling=sampling)
+    try:  # a probe: without the second solver's retry (check_lemma1's retry)
+        chk = check_lemma1(res.gains, spec.lipschitz, solver=solver, sampling=sampling,
+                           retry=False)  # fmt: skip
     except SolverError:  # condition 5 not proved: try the next T or substeps
         return None
     for info in chk.solves:
@@ -532,7 +533,7 @@ def _design_one(
         prog = dprog
     # min ||p2|| over the certificates: the slope of R in k1 at infinity, and chi's budget
     zero = prog.min_r(np.zeros(t.size))
-    sol0 = count.add(zero.solve(0.5, solver))
+    sol0 = count.add(zero.solve(0.5, solver, retry=False))
     if not isinstance(sol0, Solution):
         return _fail(spec, f"no L1, L2 within the bounds (l1 <= {spec.l1_max:g}, l2 <= "
                      f"{spec.l2_max:g}) satisfy Q + {spec.decay_min:g} P <= -I (condition 1 "
@@ -548,7 +549,7 @@ def _design_one(
                          f"= {short:.4g} < eta_min = {spec.eta_min:.4g}")  # fmt: skip
         chi = np.full(t.size, c * (1 - 1e-6))
         mr = prog.min_r(chi)
-        sol = count.add(mr.solve(w, solver))
+        sol = count.add(mr.solve(w, solver, retry=False))
         k1 = base.k1
     else:
         slope = 1 - 2 * base.k2 * a_min
@@ -601,7 +602,7 @@ def _smallest_k1(
     target = spec.eta_min * (1 + 1e-4)
 
     def h(k: float) -> tuple[float, float, Solution]:
-        sol = count.add(mr.solve(switching_weight(k, k2, k3, g), solver))
+        sol = count.add(mr.solve(switching_weight(k, k2, k3, g), solver, retry=False))
         if not isinstance(sol, Solution):  # pragma: no cover - feasibility does not depend on k1
             raise RuntimeError("min R became infeasible while searching k1")
         dw = k2 + g * k ** (g - 1) * k3

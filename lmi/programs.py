@@ -274,8 +274,10 @@ class MinR:
         obj = 2 * self.w * cp.norm(prog.p2, 2) + 2 * self.c * cp.norm(cp.multiply(chi, prog.p2), 2)
         self.problem = cp.Problem(cp.Minimize(obj), self.cons)
 
-    def solve(self, w: float, solver: str) -> Solution | SolveInfo:
-        """A :class:`Solution`, or the :class:`SolveInfo` of an infeasible problem.
+    def solve(self, w: float, solver: str, *, retry: bool = True) -> Solution | SolveInfo:
+        """A :class:`Solution`, or the :class:`SolveInfo` of an infeasible problem;
+        ``retry=False`` keeps to ``solver`` (the rescaled attempt included), for the
+        design's probes, where a second solver costs seconds per failed candidate.
 
         Raises
         ------
@@ -289,7 +291,8 @@ class MinR:
         attempts = [(solver, 1.0)]
         if scale > 1.0:
             attempts.append((solver, scale))
-        attempts += [(other, max(scale, 1.0)) for other in fallback_solvers(solver)[1:]]
+        if retry:
+            attempts += [(other, max(scale, 1.0)) for other in fallback_solvers(solver)[1:]]
         first: SolverError | None = None
         for name, sc in attempts:
             self.w.value, self.c.value = float(w) / sc, 1.0 / sc

@@ -390,17 +390,20 @@ class OwnSearch:
     tried: tuple[str, ...]
 
 
-def own_certificate(data: LemmaData, sampling: Sampling, solver: str) -> OwnSearch:
+def own_certificate(
+    data: LemmaData, sampling: Sampling, solver: str, *, retry: bool = True
+) -> OwnSearch:
     """A certificate of condition 5 of its own: max λ with −M ⪰ dt λ diag{I, 0}, tr P = 1,
     in each form of :data:`FORMS5` with each solver of
     :func:`~symtdc.lmi.solvers.fallback_solvers` until one verifies in numpy or an
-    accurate per-second optimum proves λ <= 0 (module docstring)."""
+    accurate per-second optimum proves λ <= 0 (module docstring); ``retry=False``: with
+    ``solver`` alone."""
     from symtdc.lmi.errors import SolverError
     from symtdc.lmi.solvers import failed_info, fallback_solvers
 
     solves: list[SolveInfo] = []
     tried: list[str] = []
-    for name in fallback_solvers(solver):
+    for name in fallback_solvers(solver) if retry else (solver,):
         for form in FORMS5:
             if name != solver and form == "substep":
                 continue  # the second solver on the well-conditioned form only
@@ -481,9 +484,15 @@ def condition5_name(sampling: Sampling) -> str:
 
 
 def sampled_condition(
-    data: LemmaData, sampling: Sampling, lemma_cert: Certificate | None, solver: str
+    data: LemmaData,
+    sampling: Sampling,
+    lemma_cert: Certificate | None,
+    solver: str,
+    *,
+    retry: bool = True,
 ) -> tuple[Condition, SampledReport]:
-    """Decide condition 5; its margin is the decay rate −ln κ / dt of V (1/s)."""
+    """Decide condition 5; its margin is the decay rate −ln κ / dt of V (1/s); ``retry``
+    as for :func:`~symtdc.lmi.check.check_lemma1`."""
     A = data.A()
     rho = spectral_radius(sample_matrix(A, sampling))
     rho_step = spectral_radius(step_matrix(A, sampling.dt))
@@ -502,7 +511,7 @@ def sampled_condition(
             ver = None
     search = None
     if cert is None and rho < 1:
-        search = own_certificate(data, sampling, solver)
+        search = own_certificate(data, sampling, solver, retry=retry)
         solves.extend(search.solves)
         if search.certificate is not None:
             cert, ver = search.certificate, search.verification
