@@ -22,8 +22,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import importlib.util
-import json
-import os
 import sys
 import sysconfig
 import time
@@ -236,10 +234,7 @@ def _build(p: Plan, entry: Path) -> None:
             "commands": [" ".join(c[1:]) for c in p.commands],
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-        if entry.exists():
-            shutil.rmtree(entry)
-        os.replace(tmp, entry)  # atomic: a concurrent reader sees the old or the new entry
+        compiled._publish(tmp, entry, manifest)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -161,6 +161,17 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def _publish(tmp: Path, entry: Path, manifest: dict[str, Any]) -> None:
+    """Write ``manifest`` into the built folder ``tmp`` and make it the cache ``entry``
+    (atomic: a concurrent reader sees the old or the new entry)."""
+    import shutil
+
+    (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    if entry.exists():
+        shutil.rmtree(entry)
+    os.replace(tmp, entry)
+
+
 def _library_name(name: str) -> str:
     return f"{name}.dll" if sys.platform.startswith("win") else f"{name}.so"
 
@@ -236,10 +247,7 @@ def _build(
             "casadi": ca.__version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
-        if entry.exists():
-            shutil.rmtree(entry)
-        os.replace(tmp, entry)  # atomic: a concurrent reader sees the old or the new entry
+        _publish(tmp, entry, manifest)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
