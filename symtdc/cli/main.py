@@ -241,6 +241,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
+    from symtdc.cli.logs import configure
+
+    configure(quiet=bool(getattr(args, "quiet", False)))  # the library's messages, on stderr
     if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
         setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
     try:
