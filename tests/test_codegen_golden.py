@@ -1,0 +1,76 @@
+"""The generated C, headers, Makefiles and READMEs are byte for byte those of the
+generator before the templates (issue 22, point 4), and no library Python holds C.
+
+``tests/data/codegen_golden.json`` holds the SHA-256 of every file of the corpus
+(:mod:`codegen_corpus`: every controller, double and float, gains baked and at run time,
+replay and PIL configuration, the realtime controller's sources), written once by the
+generator that built C in Python strings. The whole corpus is generated again here
+(nothing is compiled: about 4 s).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from codegen_corpus import GOLDEN, corpus
+
+from symtdc.controllers import CONTROLLER_NAMES
+
+ROOT = Path(__file__).resolve().parent.parent
+#: C preprocessor text that must live in templates, not in Python source
+C_TEXT = re.compile(r"#include|#define")
+#: folders whose every .py is checked, and the files not yet converted (the lead empties
+#: this list when the last of them, symtdc/simulation/native.py, is merged)
+CHECKED_FOLDERS = ("symtdc", "lmi", "codegen")
+NOT_YET: frozenset[str] = frozenset(
+    {
+        "symtdc/simulation/native.py",
+        "symtdc/realtime/build.py",
+        "codegen/artifacts.py",
+        "codegen/capi.py",
+        "codegen/kernel.py",
+        "codegen/pil.py",
+        "codegen/replay.py",
+    }
+)
+
+
+@pytest.fixture(scope="module")
+def golden() -> dict[str, str]:
+    return json.loads(GOLDEN.read_text())["files"]
+
+
+@pytest.fixture(scope="module")
+def regenerated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    return corpus(CONTROLLER_NAMES, tmp_path_factory.mktemp("corpus"))
+
+
+def test_corpus_covers_every_controller_and_kind_of_file(golden):
+    for name in CONTROLLER_NAMES:
+        names = {label.rsplit("/", 1)[-1] for label in golden if label.startswith(f"{name}/")}
+        for kind in ("README.md", "replay_config.h", "pil_config.h", "rt_config.h", "binding.c"):
+            assert kind in names, (name, kind)
+        assert {n.rsplit(".", 1)[-1] for n in names} >= {"h", "c", "mk", "md", "json"}
+
+
+def test_generated_files_are_byte_identical_to_the_pre_template_generator(golden, regenerated):
+    assert sorted(regenerated) == sorted(golden)
+    changed = sorted(label for label in golden if regenerated[label] != golden[label])
+    assert not changed, f"{len(changed)} generated files changed: {changed[:10]}"
+
+
+def python_sources() -> list[str]:
+    """Every .py under the checked folders, relative to the repository."""
+    return sorted(
+        str(p.relative_to(ROOT)) for d in CHECKED_FOLDERS for p in (ROOT / d).rglob("*.py")
+    )
+
+
+@pytest.mark.parametrize("path", [p for p in python_sources() if p not in NOT_YET])
+def test_no_python_source_holds_c_preprocessor_text(path):
+    text = (ROOT / path).read_text()
+    found = [m.group(0) for m in C_TEXT.finditer(text)]
+    assert not found, f"{path} holds C text {found[:3]}: move it into a template"
