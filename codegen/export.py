@@ -190,23 +190,16 @@ def export_controller(
     }
     if release is not None:
         meta["release"] = release
-    readme = artifacts.readme(spec, kernel)
+    failures = None
     if release is not None and not release.get("certified", False):
-        failures = release.get("gate", {}).get("failures", [])
-        warning = (
-            "**UNCERTIFIED export** (`--allow-uncertified`): the release gate failed: "
-            + "; ".join(failures)
-            + f". Details in `{spec.prefix}.json` (`release`).\n\n"
-        )
-        head, _, rest = readme.partition("\n\n")
-        readme = f"{head}\n\n{warning}{rest}"
+        failures = list(release.get("gate", {}).get("failures", []))
     texts = {
         "header": (f"{spec.prefix}.h", header),
         "source": (f"{spec.prefix}.c", source),
         "kernel_header": (f"{kernel.name}.h", kernel.header),
         "kernel_source": (f"{kernel.name}.c", kernel.source),
         "makefile": (f"{spec.prefix}.mk", artifacts.makefile(spec)),
-        "readme": ("README.md", readme),
+        "readme": ("README.md", artifacts.readme(spec, kernel, failures)),
         "manifest": (f"{spec.prefix}.json", json.dumps(meta, indent=2) + "\n"),
     }
     out.mkdir(parents=True, exist_ok=True)

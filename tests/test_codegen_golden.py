@@ -29,8 +29,6 @@ NOT_YET: frozenset[str] = frozenset(
     {
         "symtdc/simulation/native.py",
         "symtdc/realtime/build.py",
-        "codegen/artifacts.py",
-        "codegen/capi.py",
         "codegen/kernel.py",
         "codegen/pil.py",
         "codegen/replay.py",
