@@ -112,6 +112,13 @@ def c_number(x: float, real: str) -> str:
     return text + ("f" if real == "float" else "")
 
 
+def literals(values: object, real: str) -> dict[str, Any]:
+    """C literals of ``values`` on one line (``text``) and the array size (``n``, at
+    least 1: an empty array is written as one zero, since C has no empty arrays)."""
+    vals = [c_number(v, real) for v in np.asarray(values, dtype=float).ravel()]
+    return {"n": max(len(vals), 1), "text": ", ".join(vals) or c_number(0.0, real)}
+
+
 def _table(values: np.ndarray, real: str) -> dict[str, Any]:
     """A constant table: its size and its literals, four to a line."""
     vals = [c_number(v, real) for v in np.asarray(values, dtype=float).ravel()]

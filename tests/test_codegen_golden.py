@@ -30,8 +30,6 @@ NOT_YET: frozenset[str] = frozenset(
         "symtdc/simulation/native.py",
         "symtdc/realtime/build.py",
         "codegen/kernel.py",
-        "codegen/pil.py",
-        "codegen/replay.py",
     }
 )
 
