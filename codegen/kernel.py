@@ -13,7 +13,6 @@ result pointer, which the C API always passes) and, for float,
 from __future__ import annotations
 
 import collections
-import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,11 +20,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from symtdc.codegen.capi import PACKAGE
 from symtdc.codegen.ctext import require_all_pointers, silence_unused_parameters, tokenize
 from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.floatify import MATH_FUNCTIONS, to_float
 from symtdc.codegen.options import Math, Real
 from symtdc.codegen.portable import portable_source
+from symtdc.templates import render
 
 _OP_NAMES: dict[int, str] = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
 _NOT_ARITHMETIC = {"input", "output", "const", "parameter", "assign"}
@@ -221,24 +222,32 @@ def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> Ker
     return KernelSource(name, fn, source, header, sizes, op_count(fn), used, portable)
 
 
+def _directives(text: str) -> list[tuple[int, tuple[str, ...]]]:
+    """The preprocessor lines of C ``text``: (offset of the line's end, its words)."""
+    out, at = [], 0
+    for t in tokenize(text):
+        at += len(t.text)
+        if t.kind == "pp":
+            out.append((at, tuple(t.text.strip().lstrip("#").split())))
+    return out
+
+
 def _declared_sizes(header: str, name: str) -> WorkSizes:
     """Work sizes as the generated header declares them (``<name>_SZ_W`` ...)."""
+    defined = {w[1]: w[2] for _, w in _directives(header) if len(w) == 3 and w[0] == "define"}
     found = {}
     for key in ("ARG", "RES", "IW", "W"):
-        m = re.search(rf"#define {re.escape(name)}_SZ_{key} (\d+)", header)
-        if m is None:
+        value = defined.get(f"{name}_SZ_{key}", "")
+        if not value.isdigit():
             raise CodegenError(f"CasADi's header for {name} does not declare {name}_SZ_{key}")
-        found[key] = int(m.group(1))
+        found[key] = int(value)
     return WorkSizes(found["ARG"], found["RES"], found["IW"], found["W"])
 
 
 def _insert_after_math_include(source: str, code: str) -> str:
-    marker = "#include <math.h>\n"
-    if marker not in source:
-        raise CodegenError("CasADi's C has no '#include <math.h>' to place portable math after")
-    block = (
-        "#include <stdint.h>\n#include <string.h>\n\n"
-        "/* symtdc portable float math (codegen/c/portable_math.c), used instead of libm */\n"
-        + code
-    )
-    return source.replace(marker, marker + block, 1)
+    """``code`` (portable math) placed after the line of CasADi's C that includes math.h."""
+    ends = [at for at, w in _directives(source) if w == ("include", "<math.h>")]
+    if not ends or source[ends[0] : ends[0] + 1] != "\n":
+        raise CodegenError("CasADi's C does not include <math.h> to place portable math after")
+    at = ends[0] + 1
+    return source[:at] + render(PACKAGE, "portable_math.c.j2", code=code) + source[at:]

@@ -14,9 +14,12 @@ import json
 import re
 from pathlib import Path
 
+import casadi as ca
 import pytest
 from codegen_corpus import GOLDEN, corpus
 
+from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.kernel import generate_kernel
 from symtdc.controllers import CONTROLLER_NAMES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,7 +32,6 @@ NOT_YET: frozenset[str] = frozenset(
     {
         "symtdc/simulation/native.py",
         "symtdc/realtime/build.py",
-        "codegen/kernel.py",
     }
 )
 
@@ -70,3 +72,32 @@ def test_no_python_source_holds_c_preprocessor_text(path):
     text = (ROOT / path).read_text()
     found = [m.group(0) for m in C_TEXT.finditer(text)]
     assert not found, f"{path} holds C text {found[:3]}: move it into a template"
+
+
+def test_kernel_sizes_and_portable_math_are_read_from_casadis_c():
+    x = ca.SX.sym("x", 3)
+    fn = ca.Function("k_sin", [x], [ca.sin(x) * x[0], ca.exp(x[1])], ["x"], ["a", "b"])
+    k = generate_kernel(fn, "float")
+    declared = dict(re.findall(r"#define k_sin_SZ_(\w+) (\d+)", k.header))
+    assert {key: str(v) for key, v in vars(k.sizes).items()} == {
+        "arg": declared["ARG"],
+        "res": declared["RES"],
+        "iw": declared["IW"],
+        "w": declared["W"],
+    }
+    assert (k.sizes.arg, k.sizes.res) == (fn.sz_arg(), fn.sz_res())
+    lines = k.source.splitlines()
+    at = lines.index("#include <math.h>")
+    assert lines[at + 1 : at + 4] == ["#include <stdint.h>", "#include <string.h>", ""]
+    assert lines[at + 4].startswith("/* symtdc portable float math")
+    assert k.portable == {"sin", "exp"}
+    assert k.source.count("static float symtdc_sinf(") == 1
+
+
+def test_a_header_without_the_work_sizes_is_refused():
+    from symtdc.codegen.kernel import _declared_sizes
+
+    header = "#define k_SZ_ARG 1\n#define k_SZ_RES 2\n#define k_SZ_IW 0\n"
+    with pytest.raises(CodegenError, match="does not declare k_SZ_W"):
+        _declared_sizes(header, "k")
+    assert _declared_sizes(header + "#  define k_SZ_W 7\n", "k").w == 7
