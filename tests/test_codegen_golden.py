@@ -31,7 +31,6 @@ CHECKED_FOLDERS = ("symtdc", "lmi", "codegen")
 NOT_YET: frozenset[str] = frozenset(
     {
         "symtdc/simulation/native.py",
-        "symtdc/realtime/build.py",
     }
 )
 

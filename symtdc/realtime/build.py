@@ -39,6 +39,7 @@ from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
 from symtdc.errors import SymtdcInputError
 from symtdc.simulation import compiled
+from symtdc.templates import render
 
 Backend = Literal["auto", "extension", "ctypes"]
 BACKENDS: tuple[str, ...] = ("auto", "extension", "ctypes")
@@ -123,21 +124,7 @@ def choose_backend(backend: str) -> str:
 
 def _config_header(spec: capi.ApiSpec, module: str) -> str:
     """``rt_config.h``: the controller's C API under the names binding.c uses."""
-    P, U = spec.prefix, spec.upper
-    lines = [f'#include "{P}.h"', ""]
-    for role in ("state", "params", "meas", "ref", "out", "real"):
-        lines.append(f"typedef {P}_{role} rt_{role};")
-    for fn in ("init", "params_default", "step"):
-        lines.append(f"#define rt_{fn} {P}_{fn}")
-    for size in ("NZ", "NP", "NY", "NR", "NTAU"):
-        lines.append(f"#define RT_{size} {U}_{size}")
-    lines += [
-        f"#define RT_IS_FLOAT {U}_REAL_IS_FLOAT",
-        f'#define RT_MODULE_NAME "{module}"',
-        f"#define RT_INIT PyInit_{module}",
-        "",
-    ]
-    return "\n".join(lines)
+    return render("symtdc.realtime", "rt_config.h.j2", P=spec.prefix, U=spec.upper, module=module)
 
 
 @dataclass(frozen=True)
