@@ -3,6 +3,7 @@ a JSON manifest, all written from the same layouts as the C API."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import casadi as ca
@@ -66,12 +67,7 @@ def manifest(spec: ApiSpec, kernel: KernelSource, describe: dict[str, Any]) -> d
         "measurement": spec.measurement,
         "baked_gains": spec.baked,
         "kernel": kernel.name,
-        "work": {
-            "arg": kernel.sizes.arg,
-            "res": kernel.sizes.res,
-            "iw": kernel.sizes.iw,
-            "w": kernel.sizes.w,
-        },
+        "work": dataclasses.asdict(kernel.sizes),
         "casadi_ops": {
             "instructions": kernel.ops.instructions,
             "arithmetic": kernel.ops.arithmetic,

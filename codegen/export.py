@@ -124,12 +124,23 @@ def api_spec(controller: Controller, options: ExportOptions) -> capi.ApiSpec:
     )
 
 
-def controller_kernel(controller: Controller, options: ExportOptions) -> KernelSource:
-    """Generate the kernel C of ``controller`` (no files written)."""
+def c_sources(
+    controller: Controller, options: ExportOptions
+) -> tuple[capi.ApiSpec, KernelSource, dict[str, str]]:
+    """The C API description, the kernel and the four C files (name -> text) of
+    ``controller``, whose contract :func:`check_contract` has checked (no files written)."""
     spec = api_spec(controller, options)
     fixed = {"p": controller.p} if options.bake_gains else None
     fn = kernel_function(controller.step, spec.kernel, fixed)
-    return generate_kernel(fn, options.real, options.math)
+    kernel = generate_kernel(fn, options.real, options.math)
+    spec = dataclasses.replace(spec, work_iw=kernel.sizes.iw, work_w=kernel.sizes.w)
+    texts = {
+        f"{spec.prefix}.h": capi.header(spec),
+        f"{spec.prefix}.c": capi.source(spec),
+        f"{kernel.name}.h": kernel.header,
+        f"{kernel.name}.c": kernel.source,
+    }
+    return spec, kernel, texts
 
 
 def export_controller(
@@ -169,13 +180,10 @@ def export_controller(
     """
     options = options or ExportOptions()
     check_contract(controller)
-    spec = api_spec(controller, options)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CodegenError(f"--out: {str(out)!r} exists and is not a folder")
-    kernel = controller_kernel(controller, options)
-    spec = dataclasses.replace(spec, work_iw=kernel.sizes.iw, work_w=kernel.sizes.w)
-    header, source = capi.header(spec), capi.source(spec)
+    spec, kernel, c_texts = c_sources(controller, options)
     meta = artifacts.manifest(spec, kernel, controller.describe())
     meta["gains"] = {
         "values": controller.gains.as_dict(),
@@ -193,11 +201,9 @@ def export_controller(
     failures = None
     if release is not None and not release.get("certified", False):
         failures = list(release.get("gate", {}).get("failures", []))
+    roles = ("header", "source", "kernel_header", "kernel_source")
     texts = {
-        "header": (f"{spec.prefix}.h", header),
-        "source": (f"{spec.prefix}.c", source),
-        "kernel_header": (f"{kernel.name}.h", kernel.header),
-        "kernel_source": (f"{kernel.name}.c", kernel.source),
+        **dict(zip(roles, c_texts.items(), strict=True)),
         "makefile": (f"{spec.prefix}.mk", artifacts.makefile(spec)),
         "readme": ("README.md", artifacts.readme(spec, kernel, failures)),
         "manifest": (f"{spec.prefix}.json", json.dumps(meta, indent=2) + "\n"),

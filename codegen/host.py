@@ -27,14 +27,17 @@ def build_shared(
     is_float: bool,
     include: list[Path] | None = None,
     opt: tuple[str, ...] = flags.OPT,
+    shared: bool = True,
+    what: str = "host gcc",
 ) -> Path:
-    """Compile C ``sources`` into the shared library ``out`` with the strict flags."""
+    """Compile C ``sources`` into the shared library ``out`` with the strict flags (into a
+    program with ``shared=False``; ``what`` names the step in a build error)."""
     gcc = host_gcc()
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     incs = [f"-I{p}" for p in (include or sorted({s.parent for s in sources}))]
-    cmd = [gcc, *flags.c_flags(is_float, opt=opt), "-fPIC", "-shared", *incs]
+    cmd = [gcc, *flags.c_flags(is_float, opt=opt), *(["-fPIC", "-shared"] if shared else []), *incs]
     cmd += [str(s) for s in sources] + ["-o", str(out), "-lm"]
-    run(cmd, "host gcc")
+    run(cmd, what)
     return out
 
 

@@ -19,16 +19,15 @@ from typing import Any
 
 import numpy as np
 
-from symtdc.codegen import flags
 from symtdc.codegen.capi import PACKAGE, c_number, literals
 from symtdc.codegen.cortexm import link_firmware, template
 from symtdc.codegen.errors import CodegenError, TargetRunError
 from symtdc.codegen.export import Export
+from symtdc.codegen.host import build_shared
 from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
 from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.codegen.replay import decode
 from symtdc.codegen.sensors import C_ARRAYS, sensor_plan
-from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.errors import DivergenceError
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
@@ -313,12 +312,11 @@ def _write_kernels(kernels: tuple[KernelSource, ...], folder: Path) -> list[Path
 
 def _host_program(export: Export, build: Path) -> Path:
     srcs = [template("pil_main.c"), *export.c_sources, *sorted(build.glob("pil_*.c"))]
-    exe = build / "pil_host"
-    cmd = [host_gcc(), *flags.c_flags(export.options.is_float)]
-    cmd += [f"-I{p}" for p in (build, export.directory, template("target.h").parent)]
-    cmd += [str(s) for s in srcs] + ["-o", str(exe), "-lm"]
-    run(cmd, "host gcc (PIL)")
-    return exe
+    incs = [build, export.directory, template("target.h").parent]
+    is_float = export.options.is_float
+    return build_shared(
+        srcs, build / "pil_host", is_float, incs, shared=False, what="host gcc (PIL)"
+    )
 
 
 def build_pil(

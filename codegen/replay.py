@@ -29,8 +29,8 @@ from symtdc.codegen.capi import PACKAGE, literals
 from symtdc.codegen.cortexm import link_firmware, template
 from symtdc.codegen.errors import TargetRunError
 from symtdc.codegen.export import Export
+from symtdc.codegen.host import build_shared
 from symtdc.codegen.qemu import run_firmware, run_host
-from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
@@ -209,10 +209,15 @@ def build_replay_programs(
     (build_dir / "replay_config.h").write_text(replay_config(export, rec))
     srcs = [template("replay_main.c"), *export.c_sources]
     incs = [build_dir, export.directory, template("target.h").parent]
-    exe = build_dir / "replay_host"
-    cmd = [host_gcc(), *flags.c_flags(export.options.is_float, opt=opt)]
-    cmd += [f"-I{p}" for p in incs] + [str(s) for s in srcs] + ["-o", str(exe), "-lm"]
-    run(cmd, "host gcc (replay)")
+    exe = build_shared(
+        srcs,
+        build_dir / "replay_host",
+        export.options.is_float,
+        incs,
+        opt,
+        False,
+        "host gcc (replay)",
+    )
     elf = link_firmware(srcs, build_dir / "replay.elf", export.options.is_float, incs[:2], opt)
     return exe, elf
 

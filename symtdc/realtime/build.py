@@ -19,7 +19,6 @@ numpy's version.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import importlib.util
 import sys
@@ -33,7 +32,7 @@ import numpy as np
 
 from symtdc.codegen import capi, flags
 from symtdc.codegen.errors import BuildError
-from symtdc.codegen.export import api_spec, check_contract, controller_kernel
+from symtdc.codegen.export import c_sources, check_contract
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
@@ -81,15 +80,7 @@ def generate(controller: Controller, options: ExportOptions) -> Sources:
         If the controller breaks the contract or cannot be made into C.
     """
     check_contract(controller)
-    spec = api_spec(controller, options)
-    kernel = controller_kernel(controller, options)
-    spec = dataclasses.replace(spec, work_iw=kernel.sizes.iw, work_w=kernel.sizes.w)
-    texts = {
-        f"{spec.prefix}.h": capi.header(spec),
-        f"{spec.prefix}.c": capi.source(spec),
-        f"{kernel.name}.h": kernel.header,
-        f"{kernel.name}.c": kernel.source,
-    }
+    spec, _kernel, texts = c_sources(controller, options)
     return Sources(spec, options, texts)
 
 
