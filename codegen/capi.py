@@ -112,55 +112,24 @@ def c_number(x: float, real: str) -> str:
     return text + ("f" if real == "float" else "")
 
 
-def literals(values: object, real: str) -> dict[str, Any]:
-    """C literals of ``values`` on one line (``text``) and the array size (``n``, at
-    least 1: an empty array is written as one zero, since C has no empty arrays)."""
+def literals(values: object, real: str) -> list[str]:
+    """Exact C literals of ``values``; one zero for none (C has no empty arrays)."""
     vals = [c_number(v, real) for v in np.asarray(values, dtype=float).ravel()]
-    return {"n": max(len(vals), 1), "text": ", ".join(vals) or c_number(0.0, real)}
-
-
-def _table(values: np.ndarray, real: str) -> dict[str, Any]:
-    """A constant table: its size and its literals, four to a line."""
-    vals = [c_number(v, real) for v in np.asarray(values, dtype=float).ravel()]
-    vals = vals or [c_number(0.0, real)]
-    return {"n": len(vals), "lines": [", ".join(vals[i : i + 4]) for i in range(0, len(vals), 4)]}
+    return vals or [c_number(0.0, real)]
 
 
 def _struct(spec: ApiSpec, suffix: str, role: str, what: str) -> dict[str, Any]:
-    """One struct of the API: its fields as C members, and their offsets in ``flat``."""
+    """One struct of the API: (field, C member name, array dimensions) per layout field."""
     lay = spec.layouts[role]
     idents = field_identifiers(lay.names, f"{role} layout") if lay.size else ()
-    members = []
-    for f, ident in zip(lay.fields, idents, strict=True):
-        dims = "" if f.size == 1 else f"[{f.rows}]" if f.cols == 1 else f"[{f.cols}][{f.rows}]"
-        members.append(
-            {
-                "field": f,
-                "ident": ident,
-                "decl": f"{spec.prefix}_real {ident}{dims};",
-                "note": f.description.replace("*/", "* /"),
-                "shape": "" if f.cols == 1 else f" ({f.rows}x{f.cols}, column k is {ident}[k])",
-            }
-        )
-    offsets = []
-    if role != "tau" and lay.size:
-        upper = [i.upper() for i in idents]
-        if len(set(upper)) != len(upper):
-            raise CodegenError(
-                f"{role} layout: field names {list(lay.names)} collide in upper case"
-            )
-        offsets = [
-            (u, lay.slice(f.name).start, f.size) for f, u in zip(lay.fields, upper, strict=True)
-        ]
-    return {
-        "suffix": suffix,
-        "role": role,
-        "what": what,
-        "size": lay.size,
-        "size_macro": f"{spec.upper}_N{role.upper()}",
-        "members": members,
-        "offsets": offsets,
-    }
+    if len({i.upper() for i in idents}) != len(idents):  # the offset macros' names
+        raise CodegenError(f"{role} layout: field names {list(lay.names)} collide in upper case")
+    dims = [
+        "" if f.size == 1 else f"[{f.rows}]" if f.cols == 1 else f"[{f.cols}][{f.rows}]"
+        for f in lay.fields
+    ]
+    members = list(zip(lay.fields, idents, dims, strict=True))
+    return {"suffix": suffix, "role": role, "what": what, "layout": lay, "members": members}
 
 
 def context(spec: ApiSpec) -> dict[str, Any]:
@@ -176,8 +145,8 @@ def context(spec: ApiSpec) -> dict[str, Any]:
         "measurement_note": MEASUREMENT_NOTES[spec.measurement],
         "errors": [(k, c, doc) for k, (c, doc) in ERROR_CODES.items()],
         "structs": [_struct(spec, *s) for s in STRUCTS],
-        "z0": _table(spec.z0, spec.real) if np.any(spec.z0) else None,
-        "p_default": _table(spec.p_default, spec.real),
+        "z0": literals(spec.z0, spec.real) if np.any(spec.z0) else None,
+        "p_default": literals(spec.p_default, spec.real),
     }
 
 

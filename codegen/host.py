@@ -88,9 +88,12 @@ class HostController:
         lay = self.spec.layouts
         self.sizes = {k: lay[k].size for k in ("z", "p", "y", "r", "tau")}
 
-    def _buf(self, role: str, values: np.ndarray | None = None) -> ctypes.Array:
-        size = max(self.sizes[role], 1)
-        buf = (self._ct * size)()
+    def _buf(self, role: str, values: np.ndarray | None = None, copies: int = 1) -> ctypes.Array:
+        """max(size, 1) reals of ``role`` (``copies`` times), the first filled from ``values``.
+
+        A ``P_state`` is the z buffer with ``copies=2``: z, then the scratch z_next.
+        """
+        buf = (self._ct * (copies * max(self.sizes[role], 1)))()
         if values is not None:
             arr = np.asarray(values, dtype=float).ravel()
             if arr.size != self.sizes[role]:
@@ -102,15 +105,7 @@ class HostController:
         return np.array(buf[: self.sizes[role]], dtype=self.dtype)
 
     def _state(self, z: np.ndarray | None = None) -> ctypes.Array:
-        """A ``P_state``: z, then the scratch z_next, each max(nz, 1) reals."""
-        nz = max(self.sizes["z"], 1)
-        buf = (self._ct * (2 * nz))()
-        if z is not None:
-            arr = np.asarray(z, dtype=float).ravel()
-            if arr.size != self.sizes["z"]:
-                raise CodegenError(f"z: expected {self.sizes['z']} values, got {arr.size}")
-            buf[: arr.size] = arr.astype(self.dtype).tolist()
-        return buf
+        return self._buf("z", z, copies=2)
 
     def init(self) -> np.ndarray:
         """z0 as the C init function writes it."""

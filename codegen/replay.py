@@ -96,7 +96,7 @@ def record(
 
 def _rows(M: np.ndarray, real: str) -> dict[str, Any]:
     """The rows of a C array of the columns of ``M`` (one sample per row)."""
-    return {"width": max(M.shape[0], 1), "lines": [literals(col, real)["text"] for col in M.T]}
+    return {"width": max(M.shape[0], 1), "lines": [literals(col, real) for col in M.T]}
 
 
 def replay_config(export: Export, rec: Recording, p: np.ndarray | None = None) -> str:
@@ -130,20 +130,21 @@ class ReplayRun:
             return None
         return self.stack[1] - self.stack[0]
 
-    def instructions(self) -> np.ndarray:
-        """Instructions of each step call (needs the MCU calibration)."""
+    def _per_tick(self) -> tuple[float, int, int]:
+        """(ticks per instruction, ticks of the empty call, ticks of the known function)."""
         if self.calibration is None:
             raise TargetRunError("this run has no calibration (host run?)")
-        spin1, spin2, empty, _known = self.calibration
-        ratio = (spin2 - spin1) / SPIN_DIFFERENCE
+        spin1, spin2, empty, known = self.calibration
+        return (spin2 - spin1) / SPIN_DIFFERENCE, empty, known
+
+    def instructions(self) -> np.ndarray:
+        """Instructions of each step call (needs the MCU calibration)."""
+        ratio, empty, _known = self._per_tick()
         return np.rint((self.ticks - empty) / ratio).astype(int) + EMPTY_INSTRUCTIONS
 
     def known_instructions(self) -> int:
         """The 100-instruction calibration function as measured (must be 100)."""
-        if self.calibration is None:
-            raise TargetRunError("this run has no calibration (host run?)")
-        spin1, spin2, empty, known = self.calibration
-        ratio = (spin2 - spin1) / SPIN_DIFFERENCE
+        ratio, empty, known = self._per_tick()
         return round((known - empty) / ratio) + EMPTY_INSTRUCTIONS
 
 
