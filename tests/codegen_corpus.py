@@ -14,10 +14,11 @@
 * the realtime controller's sources (``symtdc.realtime``: codegen's files plus
   ``rt_config.h`` and ``binding.c``).
 
-``python tests/codegen_corpus.py`` writes the SHA-256 of every text into
-``tests/data/codegen_golden.json``; ``tests/test_codegen_golden.py`` regenerates the corpus
-and compares. The fixture is a regression oracle of the generator's output (it was made
-once by the generator that wrote C from Python strings, before the templates), not a
+``python tests/codegen_corpus.py``, run by the interpreter of the generator to record,
+writes the SHA-256 of every text into ``tests/data/codegen_golden.json`` (with the commit
+of that generator); ``tests/test_codegen_golden.py`` regenerates the corpus and compares.
+The fixture is a regression oracle of the generator's output (made once by the generator
+that wrote C from Python strings, before the templates, at the commit it names), not a
 hard-coded result: a change of the generated text that is meant must regenerate it, and
 say why.
 """
@@ -93,22 +94,31 @@ def controller_corpus(name: str, tmp: Path) -> Iterator[tuple[str, str]]:
         yield f"{name}/prefix/{fname}", text
 
 
-def digest(text: str) -> str:
-    """SHA-256 of a text's UTF-8 bytes."""
+def digest(label: str, text: str) -> str:
+    """SHA-256 of a text's UTF-8 bytes; of a manifest without its ``versions`` (of symtdc
+    and CasADi: a release must not change the oracle, and CasADi's C is hashed itself)."""
+    if label.endswith(".json"):
+        manifest = json.loads(text)
+        manifest.pop("versions")
+        text = json.dumps(manifest, indent=2) + "\n"
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def corpus(names: tuple[str, ...], tmp: Path) -> dict[str, str]:
     """File label -> SHA-256, for the controllers ``names``."""
-    return {label: digest(text) for n in names for label, text in controller_corpus(n, tmp)}
+    return {label: digest(label, text) for n in names for label, text in controller_corpus(n, tmp)}
 
 
 def main() -> None:
     """Write the fixture from the generator of the working tree."""
     import tempfile
 
+    import symtdc
+
+    # the commit of the generator that runs (the symtdc imported, not this file's)
+    here = Path(symtdc.__file__).parent
     commit = subprocess.run(
-        ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+        ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, check=True
     ).stdout.strip()
     with tempfile.TemporaryDirectory() as tmp:
         hashes = corpus(CONTROLLER_NAMES, Path(tmp))
