@@ -1,5 +1,5 @@
-"""The files beside the C code: a README for firmware authors, a Makefile fragment and
-a JSON manifest, all written from the same layouts as the C API."""
+"""The JSON manifest beside the C code, written from the same layouts as the C API (the
+README and the Makefile fragment are templates: :func:`symtdc.codegen.capi.text`)."""
 
 from __future__ import annotations
 
@@ -8,39 +8,9 @@ from typing import Any
 
 import casadi as ca
 
-from symtdc.codegen import capi, flags
+from symtdc.codegen import flags
 from symtdc.codegen.capi import ERROR_CODES, ApiSpec
 from symtdc.codegen.kernel import KernelSource
-from symtdc.controllers.base import SENSOR_SIGNALS
-from symtdc.templates import render
-
-
-def _context(spec: ApiSpec) -> dict[str, Any]:
-    return {
-        **capi.context(spec),
-        "c_flags": " ".join(flags.c_flags(spec.real == "float")),
-        "m4f_flags": " ".join(flags.CORTEX_M4F),
-    }
-
-
-def makefile(spec: ApiSpec) -> str:
-    """Text of ``<prefix>.mk``: sources, include path and flags for a firmware Makefile."""
-    return render(capi.PACKAGE, "api.mk.j2", **_context(spec))
-
-
-def readme(spec: ApiSpec, kernel: KernelSource, failures: list[str] | None = None) -> str:
-    """Text of ``README.md`` for the people who put the files into firmware.
-
-    ``failures``: the release gate's, when the export is uncertified (said at the top).
-    """
-    return render(
-        capi.PACKAGE,
-        "README.md.j2",
-        **_context(spec),
-        kernel=kernel,
-        sensors=SENSOR_SIGNALS,
-        failures=failures,
-    )
 
 
 def manifest(spec: ApiSpec, kernel: KernelSource, describe: dict[str, Any]) -> dict[str, Any]:

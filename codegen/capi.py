@@ -26,8 +26,10 @@ from typing import Any
 
 import numpy as np
 
+from symtdc.codegen import flags
 from symtdc.codegen.cnames import field_identifiers
 from symtdc.codegen.errors import CodegenError
+from symtdc.controllers.base import SENSOR_SIGNALS
 from symtdc.layout import Layout
 from symtdc.templates import render
 
@@ -133,8 +135,7 @@ def _struct(spec: ApiSpec, suffix: str, role: str, what: str) -> dict[str, Any]:
 
 
 def context(spec: ApiSpec) -> dict[str, Any]:
-    """What the templates of the export (``api.h.j2``, ``api.c.j2``, ``api.mk.j2``,
-    ``README.md.j2``) are rendered from."""
+    """What the templates of the export are rendered from (:func:`text`)."""
     return {
         "spec": spec,
         "P": spec.prefix,
@@ -147,6 +148,9 @@ def context(spec: ApiSpec) -> dict[str, Any]:
         "structs": [_struct(spec, *s) for s in STRUCTS],
         "z0": literals(spec.z0, spec.real) if np.any(spec.z0) else None,
         "p_default": literals(spec.p_default, spec.real),
+        "c_flags": " ".join(flags.c_flags(spec.real == "float")),
+        "m4f_flags": " ".join(flags.CORTEX_M4F),
+        "sensors": SENSOR_SIGNALS,
     }
 
 
@@ -159,11 +163,7 @@ MEASUREMENT_NOTES: dict[str, str] = {
 }
 
 
-def header(spec: ApiSpec) -> str:
-    """Text of ``<prefix>.h``."""
-    return render(PACKAGE, "api.h.j2", **context(spec))
-
-
-def source(spec: ApiSpec) -> str:
-    """Text of ``<prefix>.c``."""
-    return render(PACKAGE, "api.c.j2", **context(spec))
+def text(template: str, spec: ApiSpec, **extra: Any) -> str:
+    """A file of the export: ``template`` (``api.h.j2`` for ``<prefix>.h``, ``api.c.j2``,
+    ``api.mk.j2``, ``README.md.j2``) rendered from :func:`context` and ``extra``."""
+    return render(PACKAGE, template, **context(spec), **extra)

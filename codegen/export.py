@@ -135,8 +135,8 @@ def c_sources(
     kernel = generate_kernel(fn, options.real, options.math)
     spec = dataclasses.replace(spec, work_iw=kernel.sizes.iw, work_w=kernel.sizes.w)
     texts = {
-        f"{spec.prefix}.h": capi.header(spec),
-        f"{spec.prefix}.c": capi.source(spec),
+        f"{spec.prefix}.h": capi.text("api.h.j2", spec),
+        f"{spec.prefix}.c": capi.text("api.c.j2", spec),
         f"{kernel.name}.h": kernel.header,
         f"{kernel.name}.c": kernel.source,
     }
@@ -204,8 +204,8 @@ def export_controller(
     roles = ("header", "source", "kernel_header", "kernel_source")
     texts = {
         **dict(zip(roles, c_texts.items(), strict=True)),
-        "makefile": (f"{spec.prefix}.mk", artifacts.makefile(spec)),
-        "readme": ("README.md", artifacts.readme(spec, kernel, failures)),
+        "makefile": (f"{spec.prefix}.mk", capi.text("api.mk.j2", spec)),
+        "readme": ("README.md", capi.text("README.md.j2", spec, kernel=kernel, failures=failures)),
         "manifest": (f"{spec.prefix}.json", json.dumps(meta, indent=2) + "\n"),
     }
     out.mkdir(parents=True, exist_ok=True)
