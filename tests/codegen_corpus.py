@@ -12,7 +12,9 @@
   kernels (``--pil``), in float and double; the MCU and the host build compile these
   same files, so the target adds no text of its own;
 * the realtime controller's sources (``symtdc.realtime``: codegen's files plus
-  ``rt_config.h`` and ``binding.c``).
+  ``rt_config.h`` and ``binding.c``);
+* the exports of a toy controller with what no controller of the table has (a matrix
+  field, an empty layout, a nonzero initial memory).
 
 ``python tests/codegen_corpus.py``, run by the interpreter of the generator to record,
 writes the SHA-256 of every text into ``tests/data/codegen_golden.json`` (with the commit
@@ -32,11 +34,16 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+import casadi as ca
+import numpy as np
+
 from symtdc.codegen.export import export_controller
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.pil import pil_config, plant_and_reference
 from symtdc.codegen.replay import record, replay_config
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
+from symtdc.controllers.base import Controller
+from symtdc.layout import Field, Layout
 from symtdc.models import build_model
 from symtdc.params import ArmParams
 from symtdc.realtime.build import generate, plan
@@ -57,6 +64,40 @@ EXPORTS: tuple[tuple[str, ExportOptions], ...] = (
 
 def _texts(folder: Path) -> dict[str, str]:
     return {p.name: p.read_text() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+class _Toy(Controller):
+    """A controller whose memory starts away from zero (no controller of the table does)."""
+
+    def z0(self) -> np.ndarray:
+        return np.arange(1.0, self.z_layout.size + 1.0) / 3.0
+
+
+def toy_controller() -> Controller:
+    """What no controller of the table has, for the branches of the generator: a matrix
+    field, a description holding a comment's end, an empty layout (r), a nonzero z0."""
+    tdc = build_controller("tdc")
+    z_layout = Layout(
+        (Field("A", 2, 2, "a 2x2 block, */ in its text"), Field("s", 1, description="scalar"))
+    )
+    z, y, p = ca.SX.sym("z", 5), ca.SX.sym("y", tdc.y_layout.size), ca.SX.sym("p", tdc.p.size)
+    r = ca.SX.sym("r", 0)
+    tau = z[0:2] * p[0] + y[0:2] + ca.sin(z[4]) * p[1]
+    step = ca.Function(
+        "toy", [z, y, r, p], [tau, z * 0.5 + ca.vertcat(tau, tau, 0)], [*"zyrp"], ["tau", "z_next"]
+    )
+    return _Toy(
+        "toy", 2, 1e-3, 1, step, z_layout, tdc.y_layout, Layout(()), tdc.p_layout, tdc.gains
+    )
+
+
+def toy_corpus(tmp: Path) -> Iterator[tuple[str, str]]:
+    """(file label, text) of the exports of :func:`toy_controller`."""
+    toy = toy_controller()
+    for label, options in EXPORTS:
+        ex = export_controller(toy, tmp / "toy" / label, options)
+        for fname, text in _texts(ex.directory).items():
+            yield f"toy/{label}/{fname}", text
 
 
 def controller_corpus(name: str, tmp: Path) -> Iterator[tuple[str, str]]:
@@ -106,7 +147,8 @@ def digest(label: str, text: str) -> str:
 
 def corpus(names: tuple[str, ...], tmp: Path) -> dict[str, str]:
     """File label -> SHA-256, for the controllers ``names``."""
-    return {label: digest(label, text) for n in names for label, text in controller_corpus(n, tmp)}
+    texts = [pair for n in names for pair in controller_corpus(n, tmp)]
+    return {label: digest(label, text) for label, text in [*texts, *toy_corpus(tmp)]}
 
 
 def main() -> None:

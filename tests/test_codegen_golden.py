@@ -16,7 +16,7 @@ from pathlib import Path
 
 import casadi as ca
 import pytest
-from codegen_corpus import GOLDEN, corpus
+from codegen_corpus import GOLDEN, corpus, toy_corpus
 
 from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.kernel import generate_kernel
@@ -51,6 +51,17 @@ def test_corpus_covers_every_controller_and_kind_of_file(golden):
         for kind in ("README.md", "replay_config.h", "pil_config.h", "rt_config.h", "binding.c"):
             assert kind in names, (name, kind)
         assert {n.rsplit(".", 1)[-1] for n in names} >= {"h", "c", "mk", "md", "json"}
+
+
+def test_the_toy_export_reaches_the_branches_the_table_does_not(tmp_path):
+    texts = dict(toy_corpus(tmp_path))
+    header, source = texts["toy/double-runtime/toy.h"], texts["toy/double-runtime/toy.c"]
+    assert "toy_real A[2][2];" in header and "column k is A[k]" in header
+    assert "* / in its text" in header  # a comment's end in a description is broken up
+    assert "toy_real unused_;" in header and "toy_real flat[1]; toy_ref_fields" in header
+    assert "static const toy_real toy_z0[5]" in source and "= toy_z0[i];" in source
+    assert "toy_ref_is_packed" not in source  # an empty struct is not size-checked
+    assert "(empty)" in texts["toy/double-runtime/README.md"]
 
 
 def test_generated_files_are_byte_identical_to_the_pre_template_generator(golden, regenerated):
