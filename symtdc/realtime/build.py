@@ -113,11 +113,6 @@ def choose_backend(backend: str) -> str:
     return "extension"
 
 
-def _config_header(spec: capi.ApiSpec, module: str) -> str:
-    """``rt_config.h``: the controller's C API under the names binding.c uses."""
-    return render("symtdc.realtime", "rt_config.h.j2", P=spec.prefix, U=spec.upper, module=module)
-
-
 @dataclass(frozen=True)
 class Plan:
     """Everything one build depends on, and its key."""
@@ -145,7 +140,9 @@ def plan(sources: Sources, backend: str) -> Plan:
     module = ""
     if backend == "extension":
         module = f"_symtdc_rt_{key_head.hexdigest()[:16]}"
-        files["rt_config.h"] = _config_header(sources.spec, module)
+        # the controller's C API under the names binding.c uses
+        P, U = sources.spec.prefix, sources.spec.upper
+        files["rt_config.h"] = render("symtdc.realtime", "rt_config.h.j2", P=P, U=U, module=module)
         files["binding.c"] = BINDING_SOURCE.read_text()
         inc = [f"-I{python_headers()}", f"-I{np.get_include()}"]
         commands.append([gcc, *BINDING_FLAGS, "-fPIC", *inc, "-c", "binding.c", "-o", "binding.o"])
