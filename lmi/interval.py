@@ -3,8 +3,10 @@
 The Function's algorithm (its instruction list) is replayed on intervals [lo, hi], each a
 numpy array over a batch of boxes. Every result is rounded outward by one ulp per bound
 (two for the transcendental functions), so the enclosure holds in floating point as well
-as in exact arithmetic. An operation without an interval rule raises
-:class:`IntervalUnsupportedError`; callers then report no guaranteed bound.
+as in exact arithmetic. The rules are a table by CasADi operation (:data:`RULES`), replayed
+by the one walker of instruction lists, :mod:`symtdc.instructions`. An operation without
+an interval rule raises :class:`IntervalUnsupportedError`; callers then report no
+guaranteed bound.
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ from collections.abc import Callable, Sequence
 import casadi as ca
 import numpy as np
 
+from symtdc.instructions import UnsupportedOperationError, program, stack
+
 Interval = tuple[np.ndarray, np.ndarray]
 
 _INF = np.inf
-_OP_NAMES = {getattr(ca, a): a for a in dir(ca) if a.startswith("OP_")}
 
 
-class IntervalUnsupportedError(NotImplementedError):
+class IntervalUnsupportedError(UnsupportedOperationError):
     """The Function uses an operation without an interval rule here."""
 
 
@@ -140,7 +143,8 @@ def _compare(strict: bool) -> Callable[[Interval, Interval], Interval]:
     return g
 
 
-_UNARY: dict[int, Callable[[Interval], Interval]] = {
+#: interval rules by CasADi operation
+RULES: dict[int, Callable[..., Interval]] = {
     ca.OP_NEG: lambda a: (-a[1], -a[0]),
     ca.OP_TWICE: lambda a: _out(2 * a[0], 2 * a[1]),
     ca.OP_SQ: _sq,
@@ -158,8 +162,6 @@ _UNARY: dict[int, Callable[[Interval], Interval]] = {
     ca.OP_FABS: _fabs,
     ca.OP_SIGN: lambda a: (np.sign(a[0]), np.sign(a[1])),
     ca.OP_ASSIGN: lambda a: a,
-}
-_BINARY: dict[int, Callable[[Interval, Interval], Interval]] = {
     ca.OP_ADD: lambda a, b: _out(a[0] + b[0], a[1] + b[1]),
     ca.OP_SUB: lambda a, b: _out(a[0] - b[1], a[1] - b[0]),
     ca.OP_MUL: _mul,
@@ -192,18 +194,8 @@ class IntervalFunction:
         if not f.is_a("SXFunction"):
             raise IntervalUnsupportedError(f"{f.name()}: interval evaluation needs an SX Function")
         self.f = f
-        self.code: list[tuple[int, list[int], list[int], float]] = []
-        for k in range(f.n_instructions()):
-            op = f.instruction_id(k)
-            if op not in _UNARY and op not in _BINARY and op not in (
-                ca.OP_CONST, ca.OP_INPUT, ca.OP_OUTPUT,
-            ):  # fmt: skip
-                raise IntervalUnsupportedError(
-                    f"{f.name()}: no interval rule for {_OP_NAMES.get(op, op)}"
-                )
-            const = f.instruction_constant(k) if op == ca.OP_CONST else 0.0
-            self.code.append((op, f.instruction_input(k), f.instruction_output(k), const))
-        self.n_work = f.sz_w()
+        self.program = program(f)
+        self.program.require(RULES, "interval", IntervalUnsupportedError)
 
     def __call__(self, inputs: Sequence[Interval]) -> list[Interval]:
         """Enclosures of every output nonzero.
@@ -219,25 +211,11 @@ class IntervalFunction:
             Per output, arrays of shape (nnz of the output, batch).
         """
         batch = inputs[0][0].shape[1]
-        w: list[Interval | None] = [None] * max(self.n_work, 1)
-        outs = [
-            (np.zeros((self.f.nnz_out(i), batch)), np.zeros((self.f.nnz_out(i), batch)))
-            for i in range(self.f.n_out())
-        ]
-        for op, ins, outv, const in self.code:
-            if op == ca.OP_CONST:
-                c = np.full(batch, const)
-                w[outv[0]] = (c, c)
-            elif op == ca.OP_INPUT:
-                lo, hi = inputs[ins[0]]
-                w[outv[0]] = (lo[ins[1]], hi[ins[1]])
-            elif op == ca.OP_OUTPUT:
-                val = w[ins[0]]
-                assert val is not None
-                outs[outv[0]][0][outv[1]] = val[0]
-                outs[outv[0]][1][outv[1]] = val[1]
-            elif op in _UNARY:
-                w[outv[0]] = _UNARY[op](w[ins[0]])  # type: ignore[arg-type]
-            else:
-                w[outv[0]] = _BINARY[op](w[ins[0]], w[ins[1]])  # type: ignore[arg-type]
-        return outs
+
+        def constant(c: float) -> Interval:
+            value = np.full(batch, c)
+            return value, value
+
+        boxes = [list(zip(lo, hi, strict=True)) for lo, hi in inputs]
+        outs = self.program.run(RULES, boxes, constant)
+        return [(stack([v[0] for v in o], batch), stack([v[1] for v in o], batch)) for o in outs]

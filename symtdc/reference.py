@@ -9,12 +9,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from symtdc.errors import DimensionError, ParameterError
+from symtdc.instructions import UnsupportedOperationError, evaluate
 
 #: Names allowed in a reference written as text (``--reference``).
 _TEXT_NAMESPACE: dict[str, object] = {
@@ -186,25 +186,6 @@ class Reference:
         return cls.from_expression(t, qd, text)
 
 
-#: CasADi SX operations by their numpy equivalents (unary, then binary)
-_UNARY = {
-    ca.OP_ASSIGN: lambda x: x, ca.OP_NEG: np.negative, ca.OP_EXP: np.exp, ca.OP_LOG: np.log,
-    ca.OP_SQRT: np.sqrt, ca.OP_SQ: np.square, ca.OP_TWICE: lambda x: 2.0 * x,
-    ca.OP_SIN: np.sin, ca.OP_COS: np.cos, ca.OP_TAN: np.tan, ca.OP_ASIN: np.arcsin,
-    ca.OP_ACOS: np.arccos, ca.OP_ATAN: np.arctan, ca.OP_SINH: np.sinh, ca.OP_COSH: np.cosh,
-    ca.OP_TANH: np.tanh, ca.OP_FABS: np.fabs, ca.OP_SIGN: np.sign, ca.OP_INV: np.reciprocal,
-    ca.OP_FLOOR: np.floor, ca.OP_CEIL: np.ceil, ca.OP_NOT: lambda x: (x == 0).astype(float),
-}  # fmt: skip
-_BINARY = {
-    ca.OP_ADD: np.add, ca.OP_SUB: np.subtract, ca.OP_MUL: np.multiply, ca.OP_DIV: np.divide,
-    ca.OP_POW: np.power, ca.OP_CONSTPOW: np.power, ca.OP_FMIN: np.fmin, ca.OP_FMAX: np.fmax,
-    ca.OP_ATAN2: np.arctan2, ca.OP_FMOD: np.fmod, ca.OP_COPYSIGN: np.copysign,
-    ca.OP_LT: lambda a, b: (a < b).astype(float), ca.OP_LE: lambda a, b: (a <= b).astype(float),
-    ca.OP_EQ: lambda a, b: (a == b).astype(float), ca.OP_NE: lambda a, b: (a != b).astype(float),
-    ca.OP_IF_ELSE_ZERO: lambda c, x: np.where(c != 0, x, 0.0),
-}  # fmt: skip
-
-
 def check_range(reference: Reference, h: float, samples: int, limit: float) -> None:
     """Refuse a reference a run cannot track within its divergence test: q_d, q̇_d or q̈_d
     not finite at a sample of the horizon, or |q_d| or |q̇_d| beyond ``limit`` (rad, rad/s),
@@ -235,62 +216,18 @@ def check_range(reference: Reference, h: float, samples: int, limit: float) -> N
 def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | None:
     """Outputs of a scalar-input SX Function at every entry of ``t``, by numpy.
 
-    Walks ``fn``'s instruction list once, applying each operation to whole arrays, so
-    the result is the same arithmetic as CasADi's virtual machine (numpy's and the C
-    library's elementary functions may differ in the last bit). Returns None when ``fn``
-    is not an SX Function of one scalar input or uses an operation not in the tables.
+    Walks ``fn``'s instruction list once (:func:`symtdc.instructions.evaluate`), applying
+    each operation to whole arrays, so the result is the same arithmetic as CasADi's
+    virtual machine (numpy's and the C library's elementary functions may differ in the
+    last bit). Returns None when ``fn`` is not an SX Function of one scalar input or uses
+    an operation numpy does not mirror.
     """
-    program = _program(fn)
-    if program is None:
+    if fn.n_in() != 1 or fn.nnz_in(0) != 1:
         return None
-    work: dict[int, Any] = {}
-    outs = [np.zeros((fn.nnz_out(i), t.size)) for i in range(fn.n_out())]
-    with np.errstate(all="ignore"):  # like CasADi: log(0) is -inf, not a warning
-        for kind, op, args, res in program:
-            if kind == "const":
-                work[res[0]] = op
-            elif kind == "input":
-                work[res[0]] = t
-            elif kind == "output":
-                outs[res[0]][res[1]] = work[args[0]]
-            else:
-                work[res[0]] = op(*(work[a] for a in args))
-    return outs
-
-
-#: instruction lists by Function (held, so the ids stay theirs), for evaluate_on_arrays
-_PROGRAMS: dict[int, tuple[ca.Function, list[tuple[str, Any, list[int], list[int]]] | None]] = {}
-
-
-def _program(fn: ca.Function) -> list[tuple[str, Any, list[int], list[int]]] | None:
-    """``fn``'s instructions as (kind, constant or numpy function, inputs, outputs), read
-    once per Function; None when it is not an SX Function of one scalar or uses an
-    operation not in the tables."""
-    hit = _PROGRAMS.get(id(fn))
-    if hit is not None:
-        return hit[1]
-    program: list[tuple[str, Any, list[int], list[int]]] | None = []
-    if not fn.is_a("SXFunction") or fn.n_in() != 1 or fn.nnz_in(0) != 1:
-        program = None
-    else:
-        for k in range(fn.n_instructions()):
-            op = fn.instruction_id(k)
-            args, res = list(fn.instruction_input(k)), list(fn.instruction_output(k))
-            if op == ca.OP_CONST:
-                program.append(("const", fn.instruction_constant(k), args, res))
-            elif op in (ca.OP_INPUT, ca.OP_OUTPUT):
-                program.append(("input" if op == ca.OP_INPUT else "output", None, args, res))
-            elif op in _UNARY:
-                program.append(("op", _UNARY[op], args[:1], res))
-            elif op in _BINARY:
-                program.append(("op", _BINARY[op], args[:2], res))
-            else:
-                program = None
-                break
-    if len(_PROGRAMS) >= 64:
-        del _PROGRAMS[next(iter(_PROGRAMS))]
-    _PROGRAMS[id(fn)] = (fn, program)
-    return program
+    try:
+        return evaluate(fn, [np.reshape(t, (1, -1))])
+    except UnsupportedOperationError:
+        return None
 
 
 def _as_list(value: object) -> list[object]:
