@@ -26,8 +26,8 @@ from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.floatify import MATH_FUNCTIONS, to_float
 from symtdc.codegen.options import Math, Real
 from symtdc.codegen.portable import portable_source
+from symtdc.instructions import OP_NAMES, program
 
-_OP_NAMES: dict[int, str] = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
 _NOT_ARITHMETIC = {"input", "output", "const", "parameter", "assign"}
 
 
@@ -166,13 +166,11 @@ def kernel_function(
 
 def op_count(fn: ca.Function) -> OpCount:
     """Count the instructions of an SX Function by operation."""
-    fn = as_sx(fn)
-    counts = collections.Counter(
-        _OP_NAMES.get(fn.instruction_id(k), str(fn.instruction_id(k)))
-        for k in range(fn.n_instructions())
-    )
+    code = program(as_sx(fn)).code
+    names = (OP_NAMES[op][3:].lower() if op in OP_NAMES else str(op) for op, *_ in code)
+    counts = collections.Counter(names)
     arithmetic = sum(v for k, v in counts.items() if k not in _NOT_ARITHMETIC)
-    return OpCount(fn.n_instructions(), arithmetic, dict(sorted(counts.items())))
+    return OpCount(len(code), arithmetic, dict(sorted(counts.items())))
 
 
 def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> KernelSource:

@@ -17,14 +17,17 @@ C. For every instruction it carries the double value v and a bound e on |v_float
 
 The float C is then expected within ``2 e`` of the double Function (the factor covers
 second-order terms). This gives a tolerance that is computed per input and per output,
-from the algorithm, instead of a number picked by hand.
+from the algorithm, instead of a number picked by hand. The rules are tables by CasADi
+operation (the double value :data:`_PY`, the bound :data:`_BOUNDS`), replayed by the one
+walker of instruction lists, :mod:`symtdc.instructions`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -33,6 +36,7 @@ from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.kernel import as_sx
 from symtdc.codegen.options import Math
 from symtdc.codegen.portable import LIBM_BOUND, PORTABLE_BOUNDS, ErrorBound
+from symtdc.instructions import program
 
 U = 2.0**-24  # unit roundoff of float (round to nearest)
 EPS = 2.0**-23  # float machine epsilon, ulp(1)
@@ -108,67 +112,37 @@ class _UncertainError(Exception):
     pass
 
 
+class _Float(NamedTuple):
+    """A work entry: double value v, the float program's f, the bound e on |f - v|,
+    whether f is known exactly, and why this instruction may take another branch."""
+
+    v: float
+    f: float
+    e: float
+    exact: bool
+    why: str | None = None
+
+
+def _entry(x: float) -> _Float:
+    """An input or constant: rounded to float."""
+    f = _f32(x)
+    return _Float(x, f, abs(x - f), True)
+
+
+_NO_OPERAND = _Float(0.0, 0.0, 0.0, True)
+
 #: operations that are one correct rounding (or exact) in IEEE 754
-IEEE_OPS: frozenset[int] = frozenset(
-    (
-        ca.OP_ASSIGN,
-        ca.OP_ADD,
-        ca.OP_SUB,
-        ca.OP_MUL,
-        ca.OP_DIV,
-        ca.OP_NEG,
-        ca.OP_FABS,
-        ca.OP_SQ,
-        ca.OP_TWICE,
-        ca.OP_INV,
-        ca.OP_SQRT,
-        ca.OP_FMIN,
-        ca.OP_FMAX,
-        ca.OP_SIGN,
-        ca.OP_COPYSIGN,
-        ca.OP_FLOOR,
-        ca.OP_CEIL,
-        ca.OP_FMOD,
-        ca.OP_LT,
-        ca.OP_LE,
-        ca.OP_EQ,
-        ca.OP_NE,
-        ca.OP_NOT,
-        ca.OP_AND,
-        ca.OP_OR,
-        ca.OP_IF_ELSE_ZERO,
-    )
-)
+IEEE_OPS: frozenset[int] = frozenset((
+    ca.OP_ASSIGN, ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG, ca.OP_FABS, ca.OP_SQ,
+    ca.OP_TWICE, ca.OP_INV, ca.OP_SQRT, ca.OP_FMIN, ca.OP_FMAX, ca.OP_SIGN, ca.OP_COPYSIGN,
+    ca.OP_FLOOR, ca.OP_CEIL, ca.OP_FMOD, ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE, ca.OP_NOT,
+    ca.OP_AND, ca.OP_OR, ca.OP_IF_ELSE_ZERO,
+))  # fmt: skip
 #: operations with a discrete result: a different float result is another branch
-DISCRETE_OPS: frozenset[int] = frozenset(
-    (
-        ca.OP_SIGN,
-        ca.OP_LT,
-        ca.OP_LE,
-        ca.OP_EQ,
-        ca.OP_NE,
-        ca.OP_NOT,
-        ca.OP_AND,
-        ca.OP_OR,
-        ca.OP_FLOOR,
-        ca.OP_CEIL,
-    )
-)
-_UNARY = frozenset(
-    (
-        ca.OP_ASSIGN,
-        ca.OP_NEG,
-        ca.OP_FABS,
-        ca.OP_SQ,
-        ca.OP_TWICE,
-        ca.OP_INV,
-        ca.OP_SQRT,
-        ca.OP_SIGN,
-        ca.OP_FLOOR,
-        ca.OP_CEIL,
-        ca.OP_NOT,
-    )
-)
+DISCRETE_OPS: frozenset[int] = frozenset((
+    ca.OP_SIGN, ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE, ca.OP_NOT, ca.OP_AND, ca.OP_OR,
+    ca.OP_FLOOR, ca.OP_CEIL,
+))  # fmt: skip
 
 
 def _same(a: float, b: float) -> bool:
@@ -196,64 +170,54 @@ def float_error_bound(
         For an operation the analysis has no rule for.
     """
     fn = as_sx(fn)
-    lib = PORTABLE_BOUNDS if math_lib == "portable" else {}
-    ins = [np.asarray(x, dtype=float).ravel() for x in inputs]
-    nw = fn.sz_w()
-    v, f, e = [0.0] * nw, [0.0] * nw, [0.0] * nw
-    exact = [True] * nw
-    shapes = [fn.numel_out(i) for i in range(fn.n_out())]
-    out_v = [np.zeros(m) for m in shapes]
-    out_f = [np.zeros(m) for m in shapes]
-    out_e = [np.zeros(m) for m in shapes]
-    out_x = [np.zeros(m, dtype=bool) for m in shapes]
-    reason = None
-    for k in range(fn.n_instructions()):
-        op = fn.instruction_id(k)
-        i_in = fn.instruction_input(k)
-        o = fn.instruction_output(k)[0]
-        if op == ca.OP_INPUT:
-            x = float(ins[i_in[0]][i_in[1]])
-            v[o], f[o], exact[o] = x, _f32(x), True
-            e[o] = abs(x - f[o])
-            continue
-        if op == ca.OP_CONST:
-            c = float(fn.instruction_constant(k))
-            v[o], f[o], exact[o] = c, _f32(c), True
-            e[o] = abs(c - f[o])
-            continue
-        if op == ca.OP_OUTPUT:
-            a = i_in[0]
-            j = fn.instruction_output(k)
-            out_v[j[0]][j[1]], out_f[j[0]][j[1]] = v[a], f[a]
-            out_e[j[0]][j[1]], out_x[j[0]][j[1]] = e[a], exact[a]
-            continue
-        a = i_in[0]
-        b = i_in[1] if len(i_in) > 1 and op not in _UNARY else a
-        x, fx, ex = v[a], f[a], e[a]
-        y, fy, ey = (v[b], f[b], e[b]) if b != a or op not in _UNARY else (0.0, 0.0, 0.0)
-        z = _value(op, x, y)
-        fz = _f32(_value(op, fx, fy))
-        used_exact = exact[a] and (
-            op in _UNARY or exact[b] or (op == ca.OP_IF_ELSE_ZERO and not fx)
-        )
+    code = program(fn)
+    code.require(_PY, "rounding", CodegenError)
+    reasons: list[str] = []
+
+    def trace(k: int, entry: _Float) -> None:
+        if entry.why is not None:
+            reasons.append(f"instruction {k}: {entry.why}")
+
+    ins = [[_entry(float(x)) for x in np.asarray(a, dtype=float).ravel()] for a in inputs]
+    outs = code.run(_RULES[math_lib], ins, _entry, trace)
+    table = []  # per output: (numel, 4) of v, f, e, exact, the nonzeros first
+    for i, entries in enumerate(outs):
+        t = np.zeros((fn.numel_out(i), 4))
+        t[: len(entries)] = [entry[:4] for entry in entries]
+        table.append(t)
+    return FloatBound(
+        [t[:, 0] for t in table],
+        [t[:, 1] for t in table],
+        [t[:, 2] for t in table],
+        [t[:, 3] == 1.0 for t in table],
+        reasons[0] if reasons else None,
+    )
+
+
+def _rule(op: int, bound: _Bound) -> Callable[..., _Float]:
+    """The rounding rule of one operation, with its error bound ``bound``."""
+
+    def apply(a: _Float, b: _Float = _NO_OPERAND) -> _Float:
+        z = _value(op, a.v, b.v)
+        fz = _f32(_value(op, a.f, b.f))
+        used_exact = a.exact and (b.exact or (op == ca.OP_IF_ELSE_ZERO and not a.f))
+        why = None
         try:
             if op in IEEE_OPS and used_exact:
                 if op in DISCRETE_OPS and not _same(z, fz):
                     raise _UncertainError(f"the float operands take the other branch ({z} vs {fz})")
-                if op == ca.OP_IF_ELSE_ZERO and bool(x) != bool(fx):
+                if op == ca.OP_IF_ELSE_ZERO and bool(a.v) != bool(a.f):
                     raise _UncertainError("the float if_else condition differs from the double one")
-                ez = 0.0 if _same(z, fz) else abs(fz - z)
-                is_exact = True
+                ez, is_exact = 0.0 if _same(z, fz) else abs(fz - z), True
             else:
-                z, ez = _step(op, x, ex, y, ey, lib)
-                is_exact = False
-        except _UncertainError as why:
-            reason = reason or f"instruction {k}: {why}"
-            ez, is_exact = math.inf, False
+                ez, is_exact = bound(a.v, a.e, b.v, b.e, z), False
+        except _UncertainError as exc:
+            why, ez, is_exact = str(exc), math.inf, False
         if math.isfinite(z) and not (abs(z) + ez <= FLOAT_MAX and math.isfinite(fz)):
-            reason = reason or f"instruction {k}: |value| {abs(z):.3g} may overflow float"
-        v[o], f[o], e[o], exact[o] = z, fz, ez, is_exact
-    return FloatBound(out_v, out_f, out_e, out_x, reason)
+            why = why or f"|value| {abs(z):.3g} may overflow float"
+        return _Float(z, fz, ez, is_exact, why)
+
+    return apply
 
 
 def _value(op: int, x: float, y: float) -> float:
@@ -324,122 +288,150 @@ def _round(z: float, lin: float) -> float:
     return lin + U * (abs(z) + lin) + TINY
 
 
-def _uncertain_zero(x: float, ex: float, what: str) -> None:
+def _uncertain_zero(x: float, ex: float, what: str) -> float:
+    """0.0, or :class:`_UncertainError` when ``x`` lies within its error ``ex`` of 0."""
     if ex > 0 and abs(x) <= ex:
         raise _UncertainError(f"{what}: operand {x:.3g} within its error {ex:.3g} of 0")
+    return 0.0
 
 
-def _step(
-    op: int, x: float, ex: float, y: float, ey: float, lib: dict[str, ErrorBound]
-) -> tuple[float, float]:
-    """Value and error bound of one operation."""
-    if op not in _PY:
-        names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
-        raise CodegenError(f"no rounding rule for CasADi operation {names.get(op, op)}")
-    z = _value(op, x, y)
+def _unless(near: object, why: str) -> float:
+    """0.0, or :class:`_UncertainError` when the operands are ``near`` a discontinuity:
+    the float program may take another branch there and no small bound exists."""
+    if near:
+        raise _UncertainError(why)
+    return 0.0
 
-    def fn_bound(name: str, growth_arg: float = 0.0) -> float:
+
+def _pow_bound(x: float, ex: float, y: float, ey: float, z: float, fn: _MathBound) -> float:
+    if x <= 0 or x - ex <= 0:
+        if x == 0 and ex == 0:
+            return 0.0
+        if x < 0 and ex == 0 and ey == 0:
+            return fn("pow", z)
+        raise _UncertainError("pow of a base within its error of 0 or negative")
+    lx = abs(math.log(x))
+    lin = abs(z) * (abs(y) * ex / (x - ex) + lx * ey)
+    lin *= math.exp(min(lin / max(abs(z), 1e-300), 1.0))  # second-order safety
+    return _round(z, lin) + fn("pow", z, abs(y) * lx)
+
+
+def _fmod_bound(x: float, ex: float, y: float, ey: float) -> float:
+    q = [math.trunc((x + sx * ex) / (y + sy * ey)) for sx in (-1, 1) for sy in (-1, 1)]
+    return _unless((ex or ey) and len(set(q)) > 1, "fmod near a multiple") + ex + abs(q[0]) * ey
+
+
+_MathBound = Callable[..., float]
+_Bound = Callable[[float, float, float, float, float], float]
+
+
+def _bounds(lib: Mapping[str, ErrorBound]) -> dict[int, _Bound]:
+    """The error bound of each operation, (x, e_x, y, e_y, z) -> e_z, with the math
+    library's bounds ``lib``; :class:`_UncertainError` where no small one exists."""
+
+    def fn(name: str, z: float, growth_arg: float = 0.0) -> float:
         return _fn_error(lib.get(name, LIBM_BOUND), z, growth_arg)
 
-    if op in (ca.OP_ASSIGN, ca.OP_NEG, ca.OP_FABS):
-        return z, ex
-    if op == ca.OP_TWICE:
-        return z, 2 * ex
-    if op in (ca.OP_ADD, ca.OP_SUB):
-        return z, _round(z, ex + ey)
-    if op == ca.OP_MUL:
-        return z, _round(z, abs(y) * ex + abs(x) * ey + ex * ey)
-    if op == ca.OP_SQ:
-        return z, _round(z, 2 * abs(x) * ex + ex * ex)
-    if op == ca.OP_DIV:
-        _uncertain_zero(y, ey, "division")
-        if ey and abs(y) <= ey * (1 + 1e-12):
-            raise _UncertainError("division by a value within its error of 0")
-        return z, _round(z, (ex + abs(z) * ey) / (abs(y) - ey))
-    if op == ca.OP_INV:
-        if ex and abs(x) <= ex * (1 + 1e-12):
-            raise _UncertainError("inverse of a value within its error of 0")
-        return z, _round(z, ex / (abs(x) * (abs(x) - ex)) if ex else 0.0)
-    if op == ca.OP_SQRT:
-        if ex and x - ex < 0 < x + ex:
-            raise _UncertainError("sqrt of a value within its error of 0")
-        lin = ex / (math.sqrt(x) + math.sqrt(x - ex)) if ex else 0.0
-        return z, _round(z, lin)
-    if op in (ca.OP_FMIN, ca.OP_FMAX):
-        return z, max(ex, ey)
-    if op in (ca.OP_SIN, ca.OP_COS):
-        name = "sin" if op == ca.OP_SIN else "cos"
-        return z, _round(z, min(ex, 2.0)) + fn_bound(name)
-    if op in (ca.OP_ATAN, ca.OP_TANH, ca.OP_ASINH):
-        return z, _round(z, ex) + fn_bound("tanh")
-    if op == ca.OP_ERF:
-        return z, _round(z, 2 / math.sqrt(math.pi) * ex) + fn_bound("erf")
-    if op == ca.OP_EXP:
-        return z, _round(z, abs(z) * math.expm1(ex)) + fn_bound("exp")
-    if op == ca.OP_EXPM1:
-        return z, _round(z, math.exp(x + ex) * ex) + fn_bound("expm1")
-    if op in (ca.OP_LOG, ca.OP_LOG1P):
-        base = x if op == ca.OP_LOG else 1 + x
-        if base - ex <= 0:
-            raise _UncertainError("log of a value within its error of 0")
-        return z, _round(z, math.log(base / (base - ex))) + fn_bound("log")
-    if op in (ca.OP_POW, ca.OP_CONSTPOW):
-        if x <= 0 or x - ex <= 0:
-            if x == 0 and ex == 0:
-                return z, 0.0
-            if x < 0 and ex == 0 and ey == 0:
-                return z, fn_bound("pow")
-            raise _UncertainError("pow of a base within its error of 0 or negative")
-        lx = abs(math.log(x))
-        lin = abs(z) * (abs(y) * ex / (x - ex) + lx * ey)
-        lin *= math.exp(min(lin / max(abs(z), 1e-300), 1.0))  # second-order safety
-        return z, _round(z, lin) + fn_bound("pow", abs(y) * lx)
-    if op == ca.OP_TAN:
-        c = math.cos(x)
-        if abs(c) <= ex:
-            raise _UncertainError("tan near a pole")
-        return z, _round(z, ex / (abs(c) - ex) ** 2) + fn_bound("tan")
-    if op in (ca.OP_ASIN, ca.OP_ACOS):
-        if abs(x) + ex >= 1:
-            raise _UncertainError("asin/acos near +-1")
-        return z, _round(z, ex / math.sqrt(1 - (abs(x) + ex) ** 2)) + fn_bound("asin")
-    if op == ca.OP_ATAN2:
+    def integer(f: Callable[[float], int]) -> _Bound:
+        why = "floor/ceil of a value within its error of an integer"
+        return lambda x, ex, y, ey, z: _unless(ex and f(x - ex) != f(x + ex), why)
+
+    def compare(x: float, ex: float, y: float, ey: float, z: float) -> float:
+        if (ex or ey) and abs(x - y) <= ex + ey:
+            raise _UncertainError(f"comparison of {x:.6g} and {y:.6g} within their errors")
+        return 0.0
+
+    def atan2(x: float, ex: float, y: float, ey: float, z: float) -> float:
         rmin = math.hypot(max(abs(x) - ex, 0), max(abs(y) - ey, 0))
         if rmin == 0 or (y < 0 and abs(x) <= ex):
             raise _UncertainError("atan2 near the origin or its branch cut")
-        return z, _round(z, (ex + ey) / rmin) + fn_bound("atan2")
-    if op in (ca.OP_SINH, ca.OP_COSH):
-        return z, _round(z, math.cosh(abs(x) + ex) * ex) + fn_bound("sinh")
-    if op == ca.OP_HYPOT:
-        return z, _round(z, ex + ey) + fn_bound("hypot")
-    if op == ca.OP_SIGN:
-        _uncertain_zero(x, ex, "sign")
-        return z, 0.0
-    if op == ca.OP_COPYSIGN:
-        _uncertain_zero(y, ey, "copysign")
-        return z, ex
-    if op in (ca.OP_FLOOR, ca.OP_CEIL):
-        f = math.floor if op == ca.OP_FLOOR else math.ceil
-        if ex and f(x - ex) != f(x + ex):
-            raise _UncertainError("floor/ceil of a value within its error of an integer")
-        return z, 0.0
-    if op == ca.OP_FMOD:
-        q = [math.trunc((x + sx * ex) / (y + sy * ey)) for sx in (-1, 1) for sy in (-1, 1)]
-        if (ex or ey) and len(set(q)) > 1:
-            raise _UncertainError("fmod near a multiple")
-        return z, ex + abs(q[0]) * ey
-    if op in (ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE):
-        if (ex or ey) and abs(x - y) <= ex + ey:
-            raise _UncertainError(f"comparison of {x:.6g} and {y:.6g} within their errors")
-        return z, 0.0
-    if op == ca.OP_NOT:
-        _uncertain_zero(x, ex, "logical not")
-        return z, 0.0
-    if op in (ca.OP_AND, ca.OP_OR):
-        _uncertain_zero(x, ex, "logical and/or")
-        _uncertain_zero(y, ey, "logical and/or")
-        return z, 0.0
-    if op == ca.OP_IF_ELSE_ZERO:
-        _uncertain_zero(x, ex, "if_else condition")
-        return z, ey if x != 0 else 0.0
-    raise CodegenError(f"no rounding rule for CasADi operation {op}")
+        return _round(z, (ex + ey) / rmin) + fn("atan2", z)
+
+    def log(base: float, ex: float, z: float) -> float:
+        return (
+            _unless(base - ex <= 0, "log of a value within its error of 0")
+            + _round(z, math.log(base / (base - ex)))
+            + fn("log", z)
+        )
+
+    rules: dict[int, _Bound] = {
+        **dict.fromkeys((ca.OP_ASSIGN, ca.OP_NEG, ca.OP_FABS), lambda x, ex, y, ey, z: ex),
+        ca.OP_TWICE: lambda x, ex, y, ey, z: 2 * ex,
+        **dict.fromkeys((ca.OP_ADD, ca.OP_SUB), lambda x, ex, y, ey, z: _round(z, ex + ey)),
+        ca.OP_MUL: lambda x, ex, y, ey, z: _round(z, abs(y) * ex + abs(x) * ey + ex * ey),
+        ca.OP_SQ: lambda x, ex, y, ey, z: _round(z, 2 * abs(x) * ex + ex * ex),
+        ca.OP_DIV: lambda x, ex, y, ey, z: (
+            _uncertain_zero(y, ey, "division")
+            + _unless(
+                ey and abs(y) <= ey * (1 + 1e-12), "division by a value within its error of 0"
+            )
+            + _round(z, (ex + abs(z) * ey) / (abs(y) - ey))
+        ),
+        ca.OP_INV: lambda x, ex, y, ey, z: (
+            _unless(ex and abs(x) <= ex * (1 + 1e-12), "inverse of a value within its error of 0")
+            + _round(z, ex / (abs(x) * (abs(x) - ex)) if ex else 0.0)
+        ),
+        ca.OP_SQRT: lambda x, ex, y, ey, z: (
+            _unless(ex and x - ex < 0 < x + ex, "sqrt of a value within its error of 0")
+            + _round(z, ex / (math.sqrt(x) + math.sqrt(x - ex)) if ex else 0.0)
+        ),
+        **dict.fromkeys((ca.OP_FMIN, ca.OP_FMAX), lambda x, ex, y, ey, z: max(ex, ey)),
+        ca.OP_SIN: lambda x, ex, y, ey, z: _round(z, min(ex, 2.0)) + fn("sin", z),
+        ca.OP_COS: lambda x, ex, y, ey, z: _round(z, min(ex, 2.0)) + fn("cos", z),
+        **dict.fromkeys(
+            (ca.OP_ATAN, ca.OP_TANH, ca.OP_ASINH),
+            lambda x, ex, y, ey, z: _round(z, ex) + fn("tanh", z),
+        ),
+        ca.OP_ERF: lambda x, ex, y, ey, z: _round(z, 2 / math.sqrt(math.pi) * ex) + fn("erf", z),
+        ca.OP_EXP: lambda x, ex, y, ey, z: _round(z, abs(z) * math.expm1(ex)) + fn("exp", z),
+        ca.OP_EXPM1: lambda x, ex, y, ey, z: _round(z, math.exp(x + ex) * ex) + fn("expm1", z),
+        ca.OP_LOG: lambda x, ex, y, ey, z: log(x, ex, z),
+        ca.OP_LOG1P: lambda x, ex, y, ey, z: log(1 + x, ex, z),
+        **dict.fromkeys(
+            (ca.OP_POW, ca.OP_CONSTPOW),
+            lambda x, ex, y, ey, z: _pow_bound(x, ex, y, ey, z, fn),
+        ),
+        ca.OP_TAN: lambda x, ex, y, ey, z: (
+            _unless(abs(math.cos(x)) <= ex, "tan near a pole")
+            + _round(z, ex / (abs(math.cos(x)) - ex) ** 2)
+            + fn("tan", z)
+        ),
+        **dict.fromkeys(
+            (ca.OP_ASIN, ca.OP_ACOS),
+            lambda x, ex, y, ey, z: (
+                _unless(abs(x) + ex >= 1, "asin/acos near +-1")
+                + _round(z, ex / math.sqrt(1 - (abs(x) + ex) ** 2))
+                + fn("asin", z)
+            ),
+        ),
+        ca.OP_ATAN2: atan2,
+        **dict.fromkeys(
+            (ca.OP_SINH, ca.OP_COSH),
+            lambda x, ex, y, ey, z: _round(z, math.cosh(abs(x) + ex) * ex) + fn("sinh", z),
+        ),
+        ca.OP_HYPOT: lambda x, ex, y, ey, z: _round(z, ex + ey) + fn("hypot", z),
+        ca.OP_SIGN: lambda x, ex, y, ey, z: _uncertain_zero(x, ex, "sign"),
+        ca.OP_COPYSIGN: lambda x, ex, y, ey, z: _uncertain_zero(y, ey, "copysign") + ex,
+        ca.OP_FLOOR: integer(math.floor),
+        ca.OP_CEIL: integer(math.ceil),
+        ca.OP_FMOD: lambda x, ex, y, ey, z: _fmod_bound(x, ex, y, ey),
+        **dict.fromkeys((ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE), compare),
+        ca.OP_NOT: lambda x, ex, y, ey, z: _uncertain_zero(x, ex, "logical not"),
+        **dict.fromkeys(
+            (ca.OP_AND, ca.OP_OR),
+            lambda x, ex, y, ey, z: (
+                _uncertain_zero(x, ex, "logical and/or") + _uncertain_zero(y, ey, "logical and/or")
+            ),
+        ),
+        ca.OP_IF_ELSE_ZERO: lambda x, ex, y, ey, z: (
+            _uncertain_zero(x, ex, "if_else condition") + (ey if x != 0 else 0.0)
+        ),
+    }
+    return rules
+
+
+#: the rule tables the walker replays, by math library
+_RULES: dict[str, dict[int, Callable[..., _Float]]] = {
+    m: {op: _rule(op, bounds[op]) for op in _PY}
+    for m, bounds in (("portable", _bounds(PORTABLE_BOUNDS)), ("libm", _bounds({})))
+}

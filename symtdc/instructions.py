@@ -49,18 +49,20 @@ class Program:
         The Function's name, for messages.
     code
         Per instruction: (``OP_*`` code, operands, results, constant or 0.0).
-    nnz_in, nnz_out
-        Nonzeros of each input and output.
+    nnz_out
+        Nonzeros of each output.
+    ops
+        The operation codes used, each once, in the order of first use.
     """
 
     name: str
     code: tuple[tuple[int, tuple[int, ...], tuple[int, ...], float], ...]
-    nnz_in: tuple[int, ...]
     nnz_out: tuple[int, ...]
+    ops: tuple[int, ...]
 
     def require(self, rules: Rules, what: str, error: type[Exception]) -> None:
         """Raise ``error`` naming the first operation ``rules`` has no rule for."""
-        for op, *_ in self.code:
+        for op in self.ops:
             if op not in rules and op not in DATA_OPS:
                 name = OP_NAMES.get(op, str(op))
                 raise error(f"{self.name}: no {what} rule for CasADi operation {name}")
@@ -102,6 +104,32 @@ class Program:
                     trace(k, value)
         return outs
 
+    def evaluate(self, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The outputs at many points at once, by numpy (:data:`NUMPY`): the same
+        arithmetic as CasADi's virtual machine, each operation on whole arrays (numpy's
+        and the C library's elementary functions may differ in the last bit).
+
+        Parameters
+        ----------
+        inputs
+            Per input, an array of shape (nnz of the input, N): one point per column.
+
+        Returns
+        -------
+        list of ndarray
+            Per output, shape (nnz of the output, N).
+
+        Raises
+        ------
+        UnsupportedOperationError
+            For an operation numpy does not mirror here.
+        """
+        self.require(NUMPY, "numpy", UnsupportedOperationError)
+        width = np.shape(inputs[0])[1] if inputs else 1
+        with np.errstate(all="ignore"):  # like CasADi: log(0) is -inf, not a warning
+            outs = self.run(NUMPY, [np.asarray(x, dtype=float) for x in inputs], float)
+        return [stack(o, width) for o in outs]
+
 
 _PROGRAMS: Memo[Program] = Memo("instruction lists", 64)
 
@@ -130,8 +158,8 @@ def _read(fn: ca.Function) -> Program:
         )
         for k in range(fn.n_instructions())
     )
-    nnz_in = tuple(fn.nnz_in(i) for i in range(fn.n_in()))
-    return Program(fn.name(), code, nnz_in, tuple(fn.nnz_out(i) for i in range(fn.n_out())))
+    nnz_out = tuple(fn.nnz_out(i) for i in range(fn.n_out()))
+    return Program(fn.name(), code, nnz_out, tuple(dict.fromkeys(op for op, *_ in code)))
 
 
 def _bool(f: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
@@ -160,32 +188,3 @@ def stack(rows: Sequence[Any], width: int) -> np.ndarray:
     for j, row in enumerate(rows):
         out[j] = row
     return out
-
-
-def evaluate(fn: ca.Function, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Outputs of an SX Function at many points at once, by numpy (:data:`NUMPY`).
-
-    The same arithmetic as CasADi's virtual machine, each operation applied to whole
-    arrays (numpy's and the C library's elementary functions may differ in the last bit).
-
-    Parameters
-    ----------
-    inputs
-        Per input, an array of shape (nnz of the input, N): one point per column.
-
-    Returns
-    -------
-    list of ndarray
-        Per output, shape (nnz of the output, N).
-
-    Raises
-    ------
-    UnsupportedOperationError
-        If ``fn`` is not SX or uses an operation numpy does not mirror here.
-    """
-    prog = program(fn)
-    prog.require(NUMPY, "numpy", UnsupportedOperationError)
-    width = np.shape(inputs[0])[1] if inputs else 1
-    with np.errstate(all="ignore"):  # like CasADi: log(0) is -inf, not a warning
-        outs = prog.run(NUMPY, [np.asarray(x, dtype=float) for x in inputs], float)
-    return [stack(o, width) for o in outs]

@@ -9,12 +9,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
 from symtdc.errors import DimensionError, ParameterError
-from symtdc.instructions import UnsupportedOperationError, evaluate
+from symtdc.instructions import NUMPY, Program, UnsupportedOperationError, program
 
 #: Names allowed in a reference written as text (``--reference``).
 _TEXT_NAMESPACE: dict[str, object] = {
@@ -95,10 +96,14 @@ class Reference:
         times faster than a ``Function.map`` over a 1000-sample chunk.
         """
         t = np.asarray(t, dtype=float).ravel()
-        outs = evaluate_on_arrays(self.fn, t)
-        if outs is None:  # an operation numpy does not mirror: CasADi's own map
-            outs = [np.asarray(a) for a in self.fn.map(t.size)(t.reshape(1, -1))]
-        return np.vstack(outs)
+        if self._program is None:  # an operation numpy does not mirror: CasADi's own map
+            return np.vstack([np.asarray(a) for a in self.fn.map(t.size)(t.reshape(1, -1))])
+        return np.vstack(self._program.evaluate([t.reshape(1, -1)]))
+
+    @cached_property
+    def _program(self) -> Program | None:
+        """``fn``'s instruction list for numpy, read once per Reference."""
+        return _numpy_program(self.fn)
 
     @classmethod
     def from_expression(cls, t: ca.SX, qd: ca.SX, text: str = "user expression") -> Reference:
@@ -216,18 +221,25 @@ def check_range(reference: Reference, h: float, samples: int, limit: float) -> N
 def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | None:
     """Outputs of a scalar-input SX Function at every entry of ``t``, by numpy.
 
-    Walks ``fn``'s instruction list once (:func:`symtdc.instructions.evaluate`), applying
-    each operation to whole arrays, so the result is the same arithmetic as CasADi's
-    virtual machine (numpy's and the C library's elementary functions may differ in the
-    last bit). Returns None when ``fn`` is not an SX Function of one scalar input or uses
-    an operation numpy does not mirror.
+    Walks ``fn``'s instruction list once (:meth:`symtdc.instructions.Program.evaluate`),
+    applying each operation to whole arrays, so the result is the same arithmetic as
+    CasADi's virtual machine (numpy's and the C library's elementary functions may differ
+    in the last bit). Returns None when ``fn`` is not an SX Function of one scalar input
+    or uses an operation numpy does not mirror.
     """
+    code = _numpy_program(fn)
+    return None if code is None else code.evaluate([np.reshape(t, (1, -1))])
+
+
+def _numpy_program(fn: ca.Function) -> Program | None:
     if fn.n_in() != 1 or fn.nnz_in(0) != 1:
         return None
     try:
-        return evaluate(fn, [np.reshape(t, (1, -1))])
+        code = program(fn)
+        code.require(NUMPY, "numpy", UnsupportedOperationError)
     except UnsupportedOperationError:
         return None
+    return code
 
 
 def _as_list(value: object) -> list[object]:
