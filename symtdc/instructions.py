@@ -163,7 +163,8 @@ def _read(fn: ca.Function) -> Program:
 
 
 def _bool(f: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
-    return lambda *a: f(*a).astype(float)
+    """A comparison giving 1.0 or 0.0 in the operands' precision."""
+    return lambda *a: f(*a).astype(np.result_type(*a))
 
 
 #: numpy evaluation: CasADi's operations on arrays (sign(0) = 0, comparisons give 1.0/0.0)
