@@ -25,6 +25,7 @@ walker of instruction lists, :mod:`symtdc.instructions`.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -129,8 +130,6 @@ def _entry(x: float) -> _Float:
     return _Float(x, f, abs(x - f), True)
 
 
-_NO_OPERAND = _Float(0.0, 0.0, 0.0, True)
-
 #: operations that are one correct rounding (or exact) in IEEE 754
 IEEE_OPS: frozenset[int] = frozenset((
     ca.OP_ASSIGN, ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG, ca.OP_FABS, ca.OP_SQ,
@@ -197,9 +196,10 @@ def float_error_bound(
 def _rule(op: int, bound: _Bound) -> Callable[..., _Float]:
     """The rounding rule of one operation, with its error bound ``bound``."""
 
-    def apply(a: _Float, b: _Float = _NO_OPERAND) -> _Float:
-        z = _value(op, a.v, b.v)
-        fz = _f32(_value(op, a.f, b.f))
+    def apply(*args: _Float) -> _Float:
+        a, b = args[0], args[-1]  # b is a for a unary operation
+        z = _value(op, *(x.v for x in args))
+        fz = _f32(_value(op, *(x.f for x in args)))
         used_exact = a.exact and (b.exact or (op == ca.OP_IF_ELSE_ZERO and not a.f))
         why = None
         try:
@@ -220,68 +220,47 @@ def _rule(op: int, bound: _Bound) -> Callable[..., _Float]:
     return apply
 
 
-def _value(op: int, x: float, y: float) -> float:
-    """The double value of one operation, with CasADi's conventions (sign(0) = 0,
-    comparisons give 1.0 or 0.0, if_else_zero(c, x) = x if c else 0)."""
+def _value(op: int, *xs: float) -> float:
+    """The double value of one operation (:data:`_PY`), with IEEE results where Python
+    raises: x / 0 is a signed infinity, a domain error NaN, an overflow infinity."""
     try:
-        return float(_PY[op](x, y))
+        return float(_PY[op](*xs))
     except ZeroDivisionError:
+        x, y = xs[0], xs[-1]
         return math.copysign(math.inf, x) * math.copysign(1.0, y) if x else math.nan
     except (ValueError, OverflowError):
         return math.nan if op not in (ca.OP_EXP, ca.OP_SINH, ca.OP_COSH, ca.OP_POW) else math.inf
 
 
-def _pow(x: float, y: float) -> float:
-    return math.pow(x, y)
+def _fmin(x: float, y: float) -> float:
+    return y if math.isnan(x) else (x if math.isnan(y) else min(x, y))
 
 
-_PY = {
-    ca.OP_ASSIGN: lambda x, y: x,
-    ca.OP_ADD: lambda x, y: x + y,
-    ca.OP_SUB: lambda x, y: x - y,
-    ca.OP_MUL: lambda x, y: x * y,
-    ca.OP_DIV: lambda x, y: x / y,
-    ca.OP_NEG: lambda x, y: -x,
-    ca.OP_FABS: lambda x, y: abs(x),
-    ca.OP_SQ: lambda x, y: x * x,
-    ca.OP_TWICE: lambda x, y: 2 * x,
-    ca.OP_INV: lambda x, y: 1 / x,
-    ca.OP_SQRT: lambda x, y: math.sqrt(x),
-    ca.OP_EXP: lambda x, y: math.exp(x),
-    ca.OP_LOG: lambda x, y: math.log(x) if x > 0 else (-math.inf if x == 0 else math.nan),
-    ca.OP_POW: _pow,
-    ca.OP_CONSTPOW: _pow,
-    ca.OP_SIN: lambda x, y: math.sin(x),
-    ca.OP_COS: lambda x, y: math.cos(x),
-    ca.OP_TAN: lambda x, y: math.tan(x),
-    ca.OP_ASIN: lambda x, y: math.asin(x),
-    ca.OP_ACOS: lambda x, y: math.acos(x),
-    ca.OP_ATAN: lambda x, y: math.atan(x),
-    ca.OP_ATAN2: lambda x, y: math.atan2(x, y),
-    ca.OP_SINH: lambda x, y: math.sinh(x),
-    ca.OP_COSH: lambda x, y: math.cosh(x),
-    ca.OP_TANH: lambda x, y: math.tanh(x),
-    ca.OP_ASINH: lambda x, y: math.asinh(x),
-    ca.OP_ERF: lambda x, y: math.erf(x),
-    ca.OP_EXPM1: lambda x, y: math.expm1(x),
-    ca.OP_LOG1P: lambda x, y: math.log1p(x),
-    ca.OP_HYPOT: lambda x, y: math.hypot(x, y),
-    ca.OP_FMIN: lambda x, y: y if math.isnan(x) else (x if math.isnan(y) else min(x, y)),
-    ca.OP_FMAX: lambda x, y: y if math.isnan(x) else (x if math.isnan(y) else max(x, y)),
-    ca.OP_SIGN: lambda x, y: (x > 0) - (x < 0) if not math.isnan(x) else x,
-    ca.OP_COPYSIGN: math.copysign,
-    ca.OP_FLOOR: lambda x, y: math.floor(x),
-    ca.OP_CEIL: lambda x, y: math.ceil(x),
-    ca.OP_FMOD: math.fmod,
-    ca.OP_LT: lambda x, y: float(x < y),
-    ca.OP_LE: lambda x, y: float(x <= y),
-    ca.OP_EQ: lambda x, y: float(x == y),
-    ca.OP_NE: lambda x, y: float(x != y),
-    ca.OP_NOT: lambda x, y: float(not x),
-    ca.OP_AND: lambda x, y: float(bool(x) and bool(y)),
-    ca.OP_OR: lambda x, y: float(bool(x) or bool(y)),
+def _fmax(x: float, y: float) -> float:
+    return y if math.isnan(x) else (x if math.isnan(y) else max(x, y))
+
+
+#: the double value of each operation, with CasADi's conventions (sign(0) = 0,
+#: comparisons give 1.0 or 0.0, fmin and fmax ignore a NaN, if_else_zero(c, x) = x if c else 0)
+_PY: dict[int, Callable[..., float]] = {
+    ca.OP_ASSIGN: lambda x: x, ca.OP_ADD: operator.add, ca.OP_SUB: operator.sub,
+    ca.OP_MUL: operator.mul, ca.OP_DIV: operator.truediv, ca.OP_NEG: operator.neg,
+    ca.OP_FABS: abs, ca.OP_SQ: lambda x: x * x, ca.OP_TWICE: lambda x: 2 * x,
+    ca.OP_INV: lambda x: 1 / x, ca.OP_SQRT: math.sqrt, ca.OP_EXP: math.exp,
+    ca.OP_LOG: lambda x: math.log(x) if x > 0 else (-math.inf if x == 0 else math.nan),
+    ca.OP_POW: math.pow, ca.OP_CONSTPOW: math.pow, ca.OP_SIN: math.sin, ca.OP_COS: math.cos,
+    ca.OP_TAN: math.tan, ca.OP_ASIN: math.asin, ca.OP_ACOS: math.acos, ca.OP_ATAN: math.atan,
+    ca.OP_ATAN2: math.atan2, ca.OP_SINH: math.sinh, ca.OP_COSH: math.cosh,
+    ca.OP_TANH: math.tanh, ca.OP_ASINH: math.asinh, ca.OP_ERF: math.erf,
+    ca.OP_EXPM1: math.expm1, ca.OP_LOG1P: math.log1p, ca.OP_HYPOT: math.hypot,
+    ca.OP_FMIN: _fmin, ca.OP_FMAX: _fmax,
+    ca.OP_SIGN: lambda x: (x > 0) - (x < 0) if not math.isnan(x) else x,
+    ca.OP_COPYSIGN: math.copysign, ca.OP_FLOOR: math.floor, ca.OP_CEIL: math.ceil,
+    ca.OP_FMOD: math.fmod, ca.OP_LT: operator.lt, ca.OP_LE: operator.le, ca.OP_EQ: operator.eq,
+    ca.OP_NE: operator.ne, ca.OP_NOT: operator.not_,
+    ca.OP_AND: lambda x, y: bool(x) and bool(y), ca.OP_OR: lambda x, y: bool(x) or bool(y),
     ca.OP_IF_ELSE_ZERO: lambda x, y: y if x else 0.0,
-}
+}  # fmt: skip
 
 
 def _round(z: float, lin: float) -> float:
