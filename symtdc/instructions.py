@@ -1,17 +1,15 @@
 """One walker of a CasADi SX Function's instruction list, with rule tables.
 
-An SX Function is a straight-line program: ``fn.instruction_id(k)`` is an ``OP_*`` code,
-``fn.instruction_input(k)`` its operands and ``fn.instruction_output(k)`` its result.
-Three codes move data: ``OP_INPUT`` reads nonzero j of input i (its operands are (i, j)),
-``OP_OUTPUT`` writes nonzero j of output i (its results are (i, j)), ``OP_CONST`` loads
-``fn.instruction_constant(k)``. Every other code computes a work entry from one or two
-work entries. :func:`program` reads the list once per Function; :meth:`Program.run`
-replays it under one semantics, given as a **rule table**: a dict from ``OP_*`` code to a
-function of the operands' values. The tables are numpy evaluation over arrays
-(:data:`NUMPY`, here), interval arithmetic (``lmi/interval.py``), rounding-error bounds
-(``codegen/rounding.py``); the operation count of ``codegen/kernel.py`` reads
-:attr:`Program.code` with :data:`OP_NAMES`. A code that a table has no rule for, or a
-free variable (``OP_PARAMETER``), is refused by :meth:`Program.require`, naming it.
+Instruction k of an SX Function is an ``OP_*`` code (``instruction_id``), operands
+(``instruction_input``) and results (``instruction_output``). ``OP_INPUT`` reads nonzero j
+of input i (operands (i, j)), ``OP_OUTPUT`` writes nonzero j of output i (results (i, j)),
+``OP_CONST`` loads ``instruction_constant``; every other code computes a work entry from
+one or two. :func:`program` reads the list once; :meth:`Program.run` replays it under a
+**rule table**, a dict from ``OP_*`` code to a function of the operands' values: numpy
+(:data:`NUMPY`), intervals (``lmi/interval.py``), rounding bounds (``codegen/rounding.py``).
+The operation count (``codegen/kernel.py``) reads :attr:`Program.code`. An operation a
+table has no rule for (a free variable's ``OP_PARAMETER``, an ``OP_CALL``) is refused by
+:meth:`Program.require`, by name.
 """
 
 from __future__ import annotations
@@ -29,7 +27,7 @@ from symtdc.memo import Memo
 V = TypeVar("V")
 Rules = Mapping[int, Callable[..., Any]]
 
-#: every CasADi operation code by its name, ``OP_`` included
+#: the name of every CasADi operation code, ``OP_`` included
 OP_NAMES: dict[int, str] = {getattr(ca, a): a for a in dir(ca) if a.startswith("OP_")}
 #: the codes that move data rather than compute: the walker's own
 DATA_OPS = frozenset((ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
@@ -105,19 +103,9 @@ class Program:
         return outs
 
     def evaluate(self, inputs: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """The outputs at many points at once, by numpy (:data:`NUMPY`): the same
-        arithmetic as CasADi's virtual machine, each operation on whole arrays (numpy's
-        and the C library's elementary functions may differ in the last bit).
-
-        Parameters
-        ----------
-        inputs
-            Per input, an array of shape (nnz of the input, N): one point per column.
-
-        Returns
-        -------
-        list of ndarray
-            Per output, shape (nnz of the output, N).
+        """Per output, its (nnz, N) values at N points, given per input as (nnz, N), by
+        numpy (:data:`NUMPY`): CasADi's arithmetic on whole arrays (numpy's and the C
+        library's elementary functions may differ in the last bit).
 
         Raises
         ------
