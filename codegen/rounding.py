@@ -124,6 +124,11 @@ class _Float(NamedTuple):
     why: str | None = None
 
 
+#: an operation's error bound from (x, e_x, y, e_y, z); a math function's bound by name
+_Bound = Callable[[float, float, float, float, float], float]
+_MathBound = Callable[..., float]
+
+
 def _entry(x: float) -> _Float:
     """An input or constant: rounded to float."""
     f = _f32(x)
@@ -298,10 +303,6 @@ def _pow_bound(x: float, ex: float, y: float, ey: float, z: float, fn: _MathBoun
 def _fmod_bound(x: float, ex: float, y: float, ey: float) -> float:
     q = [math.trunc((x + sx * ex) / (y + sy * ey)) for sx in (-1, 1) for sy in (-1, 1)]
     return _unless((ex or ey) and len(set(q)) > 1, "fmod near a multiple") + ex + abs(q[0]) * ey
-
-
-_MathBound = Callable[..., float]
-_Bound = Callable[[float, float, float, float, float], float]
 
 
 def _bounds(lib: Mapping[str, ErrorBound]) -> dict[int, _Bound]:
