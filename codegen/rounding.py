@@ -203,8 +203,10 @@ def _rule(op: int, bound: _Bound) -> Callable[..., _Float]:
 
     def apply(*args: _Float) -> _Float:
         a, b = args[0], args[-1]  # b is a for a unary operation
-        z = _value(op, *(x.v for x in args))
-        fz = _f32(_value(op, *(x.f for x in args)))
+        if len(args) == 1:
+            z, fz = _value(op, a.v), _f32(_value(op, a.f))
+        else:
+            z, fz = _value(op, a.v, b.v), _f32(_value(op, a.f, b.f))
         used_exact = a.exact and (b.exact or (op == ca.OP_IF_ELSE_ZERO and not a.f))
         why = None
         try:
