@@ -16,6 +16,7 @@ from pathlib import Path
 
 from symtdc.codegen import flags
 from symtdc.codegen.errors import BuildError
+from symtdc.codegen.export import Export
 from symtdc.codegen.toolchain import ArmToolchain, run
 
 #: undefined symbols that mean double precision on a single-precision FPU
@@ -157,10 +158,9 @@ def compile_controller(
     prefix: str,
     is_float: bool,
     opt: tuple[str, ...] = flags.OPT,
-    toolchain: ArmToolchain | None = None,
 ) -> ControllerObject:
     """Compile an export's C files for the Cortex-M4F and measure the result."""
-    tc = toolchain or ArmToolchain.find(need_newlib=False)
+    tc = ArmToolchain.find(need_newlib=False)
     # absolute paths: the compiler runs in build_dir (its .su / .ci files land there)
     build_dir = Path(build_dir).resolve()
     sources = [Path(s).resolve() for s in sources]
@@ -199,13 +199,12 @@ def link_firmware(
     is_float: bool,
     includes: list[Path],
     opt: tuple[str, ...] = flags.OPT,
-    toolchain: ArmToolchain | None = None,
 ) -> Path:
     """Compile ``sources`` with our startup code and link a firmware for mps2-an386.
 
     The program is built with newlib and semihosting (``librdimon``) for its output.
     """
-    tc = toolchain or ArmToolchain.find()
+    tc = ArmToolchain.find()
     elf.parent.mkdir(parents=True, exist_ok=True)
     incs = [f"-I{p}" for p in [*includes, template("target.h").parent]]
     cmd = [tc.gcc, *m4f_flags(is_float, opt), "-DSYMTDC_MCU", *incs]
@@ -215,3 +214,27 @@ def link_firmware(
     cmd += ["-Wl,--end-group"]
     run(cmd, "arm-none-eabi-gcc (link)")
     return elf
+
+
+def build_programs(
+    export: Export,
+    build_dir: Path,
+    name: str,
+    sources: list[Path],
+    opt: tuple[str, ...] = flags.OPT,
+    mcu: bool = True,
+) -> tuple[Path, Path | None]:
+    """Build the program ``c/<name>_main.c`` (its ``<name>_config.h`` in ``build_dir``)
+    with the export's C and ``sources``, for the host (``<name>_host``) and, with ``mcu``,
+    for the emulated M4F (``<name>.elf``): (host program, firmware or None)."""
+    from symtdc.codegen.host import build_shared
+
+    srcs = [template(f"{name}_main.c"), *export.c_sources, *sources]
+    incs = [build_dir, export.directory]
+    is_float = export.options.is_float
+    host_incs = [*incs, template("target.h").parent]
+    exe = build_shared(
+        srcs, build_dir / f"{name}_host", is_float, host_incs, opt, False, f"host gcc ({name})"
+    )
+    elf = link_firmware(srcs, build_dir / f"{name}.elf", is_float, incs, opt) if mcu else None
+    return exe, elf

@@ -20,7 +20,7 @@ and ``nm`` finds no ``__aeabi_d*`` helper and no double libm symbol in the objec
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,14 +56,11 @@ class FloatSource:
         Double libm names the text called (``{"pow", "fabs"}``).
     portable
         Of those, the ones now calling portable implementations.
-    inexact_literals
-        ``(text, float value)`` of literals that float cannot hold exactly.
     """
 
     source: str
     functions: frozenset[str]
     portable: frozenset[str]
-    inexact_literals: tuple[tuple[str, float], ...] = field(default=())
 
 
 def is_float_literal(text: str) -> bool:
@@ -74,8 +71,8 @@ def is_float_literal(text: str) -> bool:
     return "." in low or "e" in low
 
 
-def float_literal(text: str) -> tuple[str, bool]:
-    """The float spelling of a double literal, and whether it is exact in float.
+def float_literal(text: str) -> str:
+    """The float spelling of a double literal: the nearest float, read back exactly.
 
     Raises
     ------
@@ -90,8 +87,15 @@ def float_literal(text: str) -> tuple[str, bool]:
             f"constant {text} is beyond the float range (|x| <= {FLOAT_MAX:.7g}); "
             "export with real='double'"
         )
-    spelled = np.format_float_scientific(f32, unique=True, exp_digits=2)
-    return spelled + "f", float(f32) == value
+    return np.format_float_scientific(f32, unique=True, exp_digits=2) + "f"
+
+
+def math_call(toks: list[Token], i: int) -> bool:
+    """Token ``i`` of ``toks`` calls a C99 math function (its double spelling)."""
+    if toks[i].kind != "ident" or toks[i].text not in MATH_FUNCTIONS:
+        return False
+    j = _code(toks, i + 1)
+    return j < len(toks) and toks[j].text == "("
 
 
 def to_float(source: str, math: Math = "portable") -> FloatSource:
@@ -107,31 +111,23 @@ def to_float(source: str, math: Math = "portable") -> FloatSource:
     out: list[Token] = []
     used: set[str] = set()
     portable: set[str] = set()
-    inexact: list[tuple[str, float]] = []
     for i, t in enumerate(toks):
         if t.kind == "number" and is_float_literal(t.text):
-            spelled, exact = float_literal(t.text)
-            if not exact:
-                inexact.append((t.text, float(spelled[:-1])))
-            out.append(Token("number", spelled))
-            continue
-        if t.kind == "ident" and t.text == "double":
+            t = Token("number", float_literal(t.text))
+        elif t.kind == "ident" and t.text == "double":
             raise CodegenError("the generated C declares a double; it cannot be made float")
-        if t.kind == "ident" and t.text in MATH_FUNCTIONS:
-            j = _code(toks, i + 1)
-            if j < len(toks) and toks[j].text == "(":
-                used.add(t.text)
-                if math == "portable" and t.text in APPROX_FUNCTIONS:
-                    if t.text not in PORTABLE_FUNCTIONS:
-                        raise CodegenError(
-                            f"the kernel calls {t.text}(), which portable float math does "
-                            f"not provide (it has {sorted(PORTABLE_FUNCTIONS)}); export "
-                            "with math='libm' (CLI --math libm)"
-                        )
-                    portable.add(t.text)
-                    out.append(Token("ident", PORTABLE_FUNCTIONS[t.text]))
-                else:
-                    out.append(Token("ident", t.text + "f"))
-                continue
+        elif math_call(toks, i):
+            used.add(t.text)
+            if math == "portable" and t.text in APPROX_FUNCTIONS:
+                if t.text not in PORTABLE_FUNCTIONS:
+                    raise CodegenError(
+                        f"the kernel calls {t.text}(), which portable float math does "
+                        f"not provide (it has {sorted(PORTABLE_FUNCTIONS)}); export "
+                        "with math='libm' (CLI --math libm)"
+                    )
+                portable.add(t.text)
+                t = Token("ident", PORTABLE_FUNCTIONS[t.text])
+            else:
+                t = Token("ident", t.text + "f")
         out.append(t)
-    return FloatSource(join(out), frozenset(used), frozenset(portable), tuple(inexact))
+    return FloatSource(join(out), frozenset(used), frozenset(portable))

@@ -23,7 +23,7 @@ import numpy as np
 from symtdc.codegen.capi import PACKAGE
 from symtdc.codegen.ctext import require_all_pointers, silence_unused_parameters, tokenize
 from symtdc.codegen.errors import CodegenError
-from symtdc.codegen.floatify import MATH_FUNCTIONS, to_float
+from symtdc.codegen.floatify import math_call, to_float
 from symtdc.codegen.options import Math, Real
 from symtdc.codegen.portable import portable_source
 from symtdc.instructions import OP_NAMES, program
@@ -48,10 +48,6 @@ class WorkSizes:
     res: int
     iw: int
     w: int
-
-    def bytes(self, real_size: int, pointer_size: int = 4, int_size: int = 4) -> int:
-        """Bytes the step needs for them on a target with these sizes."""
-        return (self.arg + self.res) * pointer_size + self.iw * int_size + self.w * real_size
 
 
 @dataclass(frozen=True)
@@ -208,14 +204,7 @@ def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> Ker
             source = _insert_after_math_include(source, portable_source(set(portable)))
     else:
         toks = tokenize(source)
-        used = frozenset(
-            t.text
-            for i, t in enumerate(toks)
-            if t.kind == "ident"
-            and t.text in MATH_FUNCTIONS
-            and i + 1 < len(toks)
-            and toks[i + 1].text == "("
-        )
+        used = frozenset(t.text for i, t in enumerate(toks) if math_call(toks, i))
     sizes = _declared_sizes(header, name)
     return KernelSource(name, fn, source, header, sizes, op_count(fn), used, portable)
 

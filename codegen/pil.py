@@ -20,10 +20,9 @@ from typing import Any
 import numpy as np
 
 from symtdc.codegen.capi import PACKAGE, c_number, literals
-from symtdc.codegen.cortexm import link_firmware, template
+from symtdc.codegen.cortexm import build_programs
 from symtdc.codegen.errors import CodegenError, TargetRunError
 from symtdc.codegen.export import Export
-from symtdc.codegen.host import build_shared
 from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
 from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.codegen.replay import decode
@@ -299,58 +298,32 @@ def _sim_settings(settings: PilSettings, h: float) -> SimSettings:
     )
 
 
-def _write_kernels(kernels: tuple[KernelSource, ...], folder: Path) -> list[Path]:
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for k in kernels:
-        (folder / f"{k.name}.h").write_text(k.header)
-        path = folder / f"{k.name}.c"
-        path.write_text(k.source)
-        paths.append(path)
-    return paths
-
-
-def _host_program(export: Export, build: Path) -> Path:
-    srcs = [template("pil_main.c"), *export.c_sources, *sorted(build.glob("pil_*.c"))]
-    incs = [build, export.directory, template("target.h").parent]
-    is_float = export.options.is_float
-    return build_shared(
-        srcs, build / "pil_host", is_float, incs, shared=False, what="host gcc (PIL)"
-    )
-
-
 def build_pil(
     export: Export,
     model: RobotModel,
     build_dir: Path,
     settings: PilSettings | None = None,
-    reference: Reference | None = None,
     mcu: bool = True,
 ) -> tuple[Path, Path | None]:
     """Generate and build the PIL program for ``export``: (host exe, MCU elf or None)."""
     settings = settings or PilSettings()
     c = export.controller
     params = settings.model_params or ArmParams.default(c.n)
-    reference = reference or settings.reference or Reference.sine(c.n)
+    reference = settings.reference or Reference.sine(c.n)
     sim = _sim_settings(settings, c.h)
     loop = build_closed_loop(c, model, reference, sim)
     s0 = loop.initial_state(params)
     kernels = plant_and_reference(export, model, params, reference, settings.substeps)
     build_dir.mkdir(parents=True, exist_ok=True)
-    srcs = _write_kernels(kernels, build_dir)
+    for k in kernels:
+        (build_dir / f"{k.name}.h").write_text(k.header)
+        (build_dir / f"{k.name}.c").write_text(k.source)
     (build_dir / "pil_config.h").write_text(
         pil_config(export, kernels, s0, sim.samples, sim.divergence_limit)
     )
-    exe = _host_program(export, build_dir)
-    elf = None
-    if mcu:
-        elf = link_firmware(
-            [template("pil_main.c"), *export.c_sources, *srcs],
-            build_dir / "pil.elf",
-            export.options.is_float,
-            [build_dir, export.directory],
-        )
-    return exe, elf
+    return build_programs(
+        export, build_dir, "pil", [build_dir / f"{k.name}.c" for k in kernels], mcu=mcu
+    )
 
 
 def simulation_metrics(

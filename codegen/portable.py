@@ -23,13 +23,6 @@ PORTABLE_FUNCTIONS: dict[str, str] = {
     "sin": "symtdc_sinf",
     "cos": "symtdc_cosf",
 }
-_SECTION_OF: dict[str, str] = {
-    "exp": "expf",
-    "log": "logf",
-    "pow": "powf",
-    "sin": "sinf",
-    "cos": "cosf",
-}
 
 
 @dataclass(frozen=True)
@@ -98,5 +91,5 @@ def portable_source(functions: set[str]) -> str:
         order.append(name)
 
     for fn in sorted(functions):
-        visit(_SECTION_OF[fn])
+        visit(fn + "f")  # the section of exp is expf ...
     return "".join(sections[s][1] + "\n" for s in order)

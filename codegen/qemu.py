@@ -28,29 +28,22 @@ def run_firmware(elf: Path, icount_shift: int | None = None, timeout: float = 30
     cmd += ["-semihosting-config", "enable=on,target=native", "-kernel", str(elf)]
     if icount_shift is not None:
         cmd += ["-icount", f"shift={icount_shift}"]
+    return run_host(elf, timeout, cmd, f" on QEMU {BOARD}")
+
+
+def run_host(exe: Path, timeout: float = 300, cmd: list[str] | None = None, where: str = "") -> str:
+    """Run a host build of the same program (or ``cmd``, which runs ``exe`` ``where``)
+    and return what it printed; errors as :func:`run_firmware`'s."""
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
-    except subprocess.TimeoutExpired:
-        raise TargetRunError(f"QEMU timed out after {timeout:g} s running {elf}") from None
-    if proc.returncode != 0 or "END" not in proc.stdout:
-        out = proc.stdout + proc.stderr
-        raise TargetRunError(
-            f"running {elf} on QEMU {BOARD}: exit {proc.returncode}, "
-            f"{first_diagnostic(out[-2000:])}{save_log(elf, out)}"
+        proc = subprocess.run(
+            cmd or [str(exe)], capture_output=True, text=True, timeout=timeout, check=False
         )
-    return proc.stdout
-
-
-def run_host(exe: Path, timeout: float = 300) -> str:
-    """Run a host build of the same program and return what it printed."""
-    try:
-        proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        raise TargetRunError(f"{exe} timed out after {timeout:g} s") from None
+        raise TargetRunError(f"running {exe}{where}: timed out after {timeout:g} s") from None
     if proc.returncode != 0 or "END" not in proc.stdout:
         out = proc.stdout + proc.stderr
         raise TargetRunError(
-            f"running {exe}: exit {proc.returncode}, {first_diagnostic(out[-2000:])}"
-            f"{save_log(exe, out)}"
+            f"running {exe}{where}: exit {proc.returncode}, "
+            f"{first_diagnostic(out[-2000:])}{save_log(exe, out)}"
         )
     return proc.stdout

@@ -26,10 +26,9 @@ import numpy as np
 
 from symtdc.codegen import flags
 from symtdc.codegen.capi import PACKAGE, literals
-from symtdc.codegen.cortexm import link_firmware, template
+from symtdc.codegen.cortexm import build_programs
 from symtdc.codegen.errors import TargetRunError
 from symtdc.codegen.export import Export
-from symtdc.codegen.host import build_shared
 from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.controllers.base import Controller
 from symtdc.models.base import RobotModel
@@ -202,32 +201,13 @@ class ReplayResult:
         }
 
 
-def build_replay_programs(
-    export: Export, rec: Recording, build_dir: Path, opt: tuple[str, ...] = flags.OPT
-) -> tuple[Path, Path]:
-    """Build the replay program for the host and for the MCU; returns (exe, elf)."""
-    build_dir.mkdir(parents=True, exist_ok=True)
-    (build_dir / "replay_config.h").write_text(replay_config(export, rec))
-    srcs = [template("replay_main.c"), *export.c_sources]
-    incs = [build_dir, export.directory, template("target.h").parent]
-    exe = build_shared(
-        srcs,
-        build_dir / "replay_host",
-        export.options.is_float,
-        incs,
-        opt,
-        False,
-        "host gcc (replay)",
-    )
-    elf = link_firmware(srcs, build_dir / "replay.elf", export.options.is_float, incs[:2], opt)
-    return exe, elf
-
-
 def replay(
     export: Export, rec: Recording, build_dir: Path, opt: tuple[str, ...] = flags.OPT
 ) -> ReplayResult:
     """Replay ``rec`` through ``export`` on the host and on the emulated M4F."""
-    exe, elf = build_replay_programs(export, rec, build_dir, opt)
+    build_dir.mkdir(parents=True, exist_ok=True)
+    (build_dir / "replay_config.h").write_text(replay_config(export, rec))
+    exe, elf = build_programs(export, build_dir, "replay", [], opt)
     host = parse_replay(run_host(exe))
     mcu = parse_replay(run_firmware(elf, icount_shift=ICOUNT_SHIFT))
     first = None

@@ -40,7 +40,7 @@ def test_float_object_is_single_precision_only(tmp_path, name, bake):
     ex = export_controller(
         build_controller(name), tmp_path, ExportOptions(real="float", bake_gains=bake)
     )
-    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, True, toolchain=arm)
+    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, True)
     undefined = _nm_undefined(arm, obj.path)
     assert [s for s in undefined if DOUBLE_NM.match(s)] == []
     assert double_symbols(obj.undefined) == []
@@ -52,7 +52,7 @@ def test_the_purity_check_can_fail(tmp_path):
     """A double build needs soft-float helpers, and both checks see them."""
     arm = require_arm()
     ex = export_controller(build_controller("tdc"), tmp_path, ExportOptions(real="double"))
-    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, False, toolchain=arm)
+    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, False)
     assert any(DOUBLE_NM.match(s) for s in _nm_undefined(arm, obj.path))
     assert "__aeabi_dmul" in double_symbols(obj.undefined)
 
@@ -60,7 +60,7 @@ def test_the_purity_check_can_fail(tmp_path):
 def test_section_sizes_agree_with_berkeley_size(tmp_path):
     arm = require_arm()
     ex = export_controller(build_controller("velocity-free"), tmp_path, ExportOptions(real="float"))
-    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, True, toolchain=arm)
+    obj = compile_controller(ex.c_sources, tmp_path / "o", ex.prefix, True)
     out = subprocess.run([arm.size, str(obj.path)], capture_output=True, text=True, check=True)
     text, data, bss = (int(v) for v in out.stdout.splitlines()[1].split()[:3])
     assert text == obj.sections[".text"] + obj.sections[".rodata"]

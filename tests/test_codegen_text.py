@@ -96,10 +96,9 @@ def test_float_literal_reads_back_as_the_nearest_float(x):
     text = repr(x)
     if not is_float_literal(text):
         text += ".0"
-    spelled, exact = float_literal(text)
+    spelled = float_literal(text)
     assert spelled.endswith("f") and is_float_literal(spelled[:-1])
     assert np.float32(float(spelled[:-1])) == np.float32(x)  # the C compiler's reading
-    assert exact == (float(np.float32(x)) == x)
 
 
 def test_float_literal_beyond_float_range_is_an_error():
