@@ -63,7 +63,9 @@ def rk4(x: list[float], tau: np.ndarray, h: float, substeps: int = 4) -> list[fl
 
 
 def main(out: Path) -> None:
-    experiment = Experiment(controller="velocity-free", measurement="difference", time=10.0)
+    experiment = Experiment.from_fields(
+        controller="velocity-free", measurement="difference", time=10.0
+    )
     ctrl = RealtimeController.from_experiment(experiment)
     print(f"y = {ctrl.y_layout.names}, r = {ctrl.r_layout.names}, backend {ctrl.backend}")
     h, samples = ctrl.h, round(10.0 / ctrl.h)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from symtdc import _validate as v
 from symtdc import limits
@@ -31,9 +31,10 @@ from symtdc.controllers import (
     controller_spec,
     gains_class,
 )
+from symtdc.controllers.observer import Estimate, FVariant
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.gains_io import GainsFile, open_gains
-from symtdc.models.base import RobotModel
+from symtdc.models.base import Friction, RobotModel
 from symtdc.models.source import (
     PLANAR_NAMES,
     ROBOT_PREFIX,
@@ -43,7 +44,7 @@ from symtdc.models.source import (
     model_scenario,
 )
 from symtdc.models.urdf.robots import ROBOT_NAMES
-from symtdc.options import default_of, flag_of, option, options_of
+from symtdc.options import flag_of, option, options_of
 from symtdc.overrides import apply_overrides
 from symtdc.params import ArmParams
 from symtdc.reference import Reference, check_range
@@ -54,14 +55,20 @@ from symtdc.simulation import (
 )
 from symtdc.simulation.plant_options import PlantOptions
 
-FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
+if TYPE_CHECKING:
+    from symtdc.models.urdf.params import UrdfParams
+    from symtdc.models.urdf.scenario import Scenario
+
+FrictionChoice = Literal["auto", "sign", "tanh"]
+FRICTIONS: tuple[str, ...] = get_args(FrictionChoice)
 #: q_d(t) of the planar arms when ``reference`` is not given
 DEFAULT_REFERENCE = "sin(2*pi*t)"
-#: keywords of :class:`SimSettings` an Experiment takes directly (``Experiment(time=2)``)
+#: keywords of :class:`SimSettings` that :meth:`Experiment.from_fields` takes beside the
+#: experiment's own (``time=2``)
 SETTINGS_NAMES: frozenset[str] = frozenset(
     f.name for f in dataclasses.fields(SimSettings) if f.name != "integrator"
 )
-#: keywords of :class:`IntegratorOptions` an Experiment takes directly, by their names there
+#: keywords of :class:`IntegratorOptions` it takes too, by their names there
 INTEGRATOR_NAMES: dict[str, str] = {"integrator": "name", "substeps": "substeps"}
 
 
@@ -71,10 +78,10 @@ class Resolved:
 
     gains: Gains
     #: ArmParams, or the UrdfParams of a URDF model
-    params: Any
+    params: ArmParams | UrdfParams
     settings: SimSettings
     reference: Reference
-    friction: Literal["sign", "tanh"]
+    friction: Friction
     velocity: str
     observer: ObserverOptions | None
     adaptive: str | None
@@ -83,12 +90,28 @@ class Resolved:
     #: a URDF model, loaded while resolving (it fixes n); None for the planar arms
     model: RobotModel | None = None
     #: a URDF model's default scenario (:mod:`symtdc.models.urdf.scenario`)
-    scenario: Any = None
+    scenario: Scenario | None = None
     #: the gains file the gains came from, if any
     gains_file: GainsFile | None = None
 
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.params.n
 
-@dataclass(frozen=True, init=False)
+
+@dataclass(frozen=True)
+class _Arm:
+    """The model step of :meth:`Experiment.resolve`: the model's name, its joint count,
+    and for a URDF model the loaded model and its default scenario."""
+
+    spec: str
+    n: int
+    model: RobotModel | None = None
+    scenario: Scenario | None = None
+
+
+@dataclass(frozen=True)
 class Experiment:
     """A closed-loop run named the way the command line names it.
 
@@ -97,11 +120,10 @@ class Experiment:
     shared options from these fields and from those of :class:`SimSettings` and
     :class:`IntegratorOptions`.
 
-    The run's settings are a :class:`SimSettings`. Its keywords may also be given
-    directly, as may ``integrator`` (the method's name) and ``substeps``:
-    ``Experiment(time=2.0, substeps=8)`` is
-    ``Experiment(settings=SimSettings(time=2.0, integrator=IntegratorOptions(substeps=8)))``,
-    and ``exp.time`` reads ``exp.settings.time``.
+    The run's settings are a :class:`SimSettings`, kept nested:
+    ``Experiment(controller="tdc", settings=SimSettings(time=2.0))``, and
+    ``exp.settings.time`` reads it. :meth:`from_fields` takes them flat, as the command
+    line gives them: ``Experiment.from_fields(controller="tdc", time=2.0)``.
 
     Parameters
     ----------
@@ -151,8 +173,9 @@ class Experiment:
         (:class:`symtdc.simulation.SimSettings`).
     plant
         The plant: symtdc's own, or MuJoCo with unmodeled dynamics
-        (:class:`symtdc.simulation.plant_options.PlantOptions`; a plant name is short for
-        ``PlantOptions(name=...)``, a mapping for ``PlantOptions(**mapping)``).
+        (:class:`symtdc.simulation.plant_options.PlantOptions`; for :meth:`from_fields`
+        a plant name is short for ``PlantOptions(name=...)``, a mapping for
+        ``PlantOptions(**mapping)``).
     """
 
     controller: str = option(
@@ -169,14 +192,14 @@ class Experiment:
         + "; ".join(f"{name}: {'/'.join(row.velocities)}" for name, row in CONTROLLERS.items())
         + ")",
     )
-    observer_f: str = option(
+    observer_f: FVariant = option(
         "paper",
         choices=F_VARIANTS,
         help="F of the observer (18): 'paper' the delayed acceleration, 'tde' the TDE "
         "prediction with the current torque, 'model' the symbolic model at the estimates",
     )
     observer_substeps: int = option(1, type=int, help="explicit Euler observer steps per sample")
-    observer_estimate: str = option(
+    observer_estimate: Estimate = option(
         "state",
         choices=ESTIMATES,
         help="velocity estimate: 'state' x2 + T x1, or 'derivative' dx1/dt as eq. (21) writes it",
@@ -233,7 +256,7 @@ class Experiment:
         "'difference': backward differences of sampled q",
     )
     delay_steps: int = option(1, type=int, help="d in L = d h")
-    friction: str = option(
+    friction: FrictionChoice = option(
         "auto",
         choices=FRICTIONS,
         help="friction law; auto = sign for rk, tanh(dq/v_s) for cvodes/idas",
@@ -268,38 +291,44 @@ class Experiment:
     settings: SimSettings = dataclasses.field(default_factory=SimSettings)
     plant: PlantOptions = dataclasses.field(default_factory=PlantOptions)
 
-    def __init__(self, settings: SimSettings | None = None, **fields: Any) -> None:
-        if isinstance(fields.get("plant"), str):
-            fields["plant"] = PlantOptions(name=fields["plant"])
-        elif isinstance(fields.get("plant"), Mapping):  # as_dict()'s form
-            fields["plant"] = PlantOptions(**fields["plant"])
-        own = {f.name: f for f in dataclasses.fields(self) if f.name != "settings"}
-        sim = {k: fields.pop(k) for k in list(fields) if k in SETTINGS_NAMES}
-        integ = {INTEGRATOR_NAMES[k]: fields.pop(k) for k in list(fields) if k in INTEGRATOR_NAMES}
-        unknown = sorted(set(fields) - set(own))
+    @classmethod
+    def from_fields(cls, **flat: Any) -> Experiment:
+        """An experiment from flat keywords, as the command line and :meth:`as_dict` give
+        them: the experiment's own fields, the keywords of :class:`SimSettings` beside
+        them, ``integrator`` (the method's name) and ``substeps``, a ``settings`` they
+        change, and ``plant`` also as a name or a mapping (``as_dict()``'s form).
+
+        ``Experiment.from_fields(time=2.0, substeps=8)`` is ``Experiment(settings=
+        SimSettings(time=2.0, integrator=IntegratorOptions(substeps=8)))``.
+
+        Raises
+        ------
+        TypeError
+            For a keyword that is none of these.
+        """
+        settings: SimSettings = flat.pop("settings", None) or SimSettings()
+        sim = {k: flat.pop(k) for k in list(flat) if k in SETTINGS_NAMES}
+        integ = {INTEGRATOR_NAMES[k]: flat.pop(k) for k in list(flat) if k in INTEGRATOR_NAMES}
+        unknown = sorted(set(flat) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise TypeError(f"Experiment() got unexpected keyword argument(s) {unknown}")
-        for name, f in own.items():
-            object.__setattr__(self, name, fields[name] if name in fields else default_of(f))
-        settings = SimSettings() if settings is None else settings
         if integ:
             sim["integrator"] = dataclasses.replace(settings.integrator, **integ)
-        if sim:
-            settings = dataclasses.replace(settings, **sim)
-        object.__setattr__(self, "settings", settings)
+        plant = flat.get("plant")
+        if isinstance(plant, str):
+            flat["plant"] = PlantOptions(name=plant)
+        elif isinstance(plant, Mapping):
+            flat["plant"] = PlantOptions(**plant)
+        return cls(settings=dataclasses.replace(settings, **sim) if sim else settings, **flat)
 
-    def __getattr__(self, name: str) -> Any:
-        # only called when the normal lookup fails: the settings' fields read through
-        if name in INTEGRATOR_NAMES:
-            return getattr(self.settings.integrator, INTEGRATOR_NAMES[name])
-        if name in SETTINGS_NAMES:
-            return getattr(self.settings, name)
-        raise AttributeError(f"'Experiment' object has no attribute {name!r}")
+    def replace(self, **changes: Any) -> Experiment:
+        """This experiment with ``changes``, given as :meth:`from_fields` takes them."""
+        own = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return Experiment.from_fields(**{**own, **changes})
 
     def as_dict(self) -> dict[str, Any]:
         """Every field as plain JSON data, the settings' fields beside the experiment's
-        (``integrator`` is the method's name), in the keywords :class:`Experiment` takes."""
-
+        (``integrator`` is the method's name): the keywords of :meth:`from_fields`."""
         out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
         del out["settings"]
         out["plant"] = self.plant.as_dict()
@@ -311,7 +340,43 @@ class Experiment:
         return out
 
     def resolve(self) -> Resolved:
-        """Validate every field and build gains, parameters, settings and reference."""
+        """Validate every field and build gains, parameters, settings and reference.
+
+        Each step checks its fields once, in this order: the names, the model and its
+        joint count, the costs of the run (:mod:`symtdc.limits`), the velocity source
+        and the observer, the gains and arm parameters, the initial state and the
+        reference; then what a MuJoCo plant needs.
+        """
+        self._check_names()
+        spec = self._model_spec()
+        friction = self._friction()
+        arm = self._arm(spec, friction)
+        self._check_costs(arm.n)
+        velocity, adaptive, observer = self._sources(arm)
+        gains, params, gains_file = self._gains_and_params(arm, velocity)
+        settings = self._initial_state(arm)
+        out = Resolved(
+            gains=gains,
+            params=params,
+            settings=settings,
+            reference=self._reference(arm, settings),
+            friction=friction,
+            velocity=velocity,
+            observer=observer,
+            adaptive=adaptive,
+            model_spec=spec,
+            model=arm.model,
+            scenario=arm.scenario,
+            gains_file=gains_file,
+        )
+        if self.plant.mujoco:
+            from symtdc.simulation.mujoco_experiment import check_mujoco
+
+            check_mujoco(self, out)
+        return out
+
+    def _check_names(self) -> None:
+        """Every name field is one of its choices."""
         for f, opt in options_of(type(self)):
             allowed, value = opt.choice_list(), getattr(self, f.name)
             if allowed is not None and value is not None and value not in allowed:
@@ -319,6 +384,9 @@ class Experiment:
                     f"{f.name.replace('_', ' ')} ({flag_of(f)}): unknown name {value!r}; "
                     f"expected one of {list(allowed)}"
                 )
+
+    def _model_spec(self) -> str:
+        """The model's name, from ``robot`` or ``model`` (one of them)."""
         if self.robot is not None and self.model != "printed":
             raise ParameterError(
                 f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
@@ -327,96 +395,107 @@ class Experiment:
             from symtdc.simulation.plant_options import require_mujoco
 
             require_mujoco()
-        spec = check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
-        settings = self.settings
-        method = settings.integrator.name
-        friction = self.friction
-        if friction == "auto":
-            friction = "sign" if method == "rk" else "tanh"
+        return check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
+
+    def _friction(self) -> Friction:
+        """The friction law, ``auto`` resolved for the integrator, and v_s checked."""
+        method = self.settings.integrator.name
+        tanh = self.friction == "tanh" or (self.friction == "auto" and method != "rk")
+        friction: Friction = "tanh" if tanh else "sign"
         if friction == "sign" and method != "rk":
             raise ParameterError(
                 f"friction: {method!r} cannot step through sign(dq); use friction 'tanh' or 'auto'"
             )
         v.scalar("friction_velocity", self.friction_velocity, sign="positive")
-        model = scen = None
+        return friction
+
+    def _arm(self, spec: str, friction: Friction) -> _Arm:
+        """The joint count: ``links`` of a planar arm, that of a URDF model (loaded here,
+        with its scenario)."""
         if spec in PLANAR_NAMES:
             n = v.positive_int("links", self.links)
             limits.check_build(n)  # the estimate is of the planar Lagrange arm
-        else:
-            model = load_model(spec, None, friction, self.friction_velocity)  # type: ignore[arg-type]
-            n = model.n
-            scen = model_scenario(spec, model)
-            if self.observer_f == "model":
+            if spec == "printed" and n != 2:
                 raise ParameterError(
-                    "observer F 'model' (--observer-f model) is built on the planar arms; "
-                    f"use 'paper' or 'tde' with {spec!r}"
+                    f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}"
                 )
-        if spec == "printed" and n != 2:
-            raise ParameterError(f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}")
+            return _Arm(spec, n)
+        model = load_model(spec, None, friction, self.friction_velocity)
+        if self.observer_f == "model":
+            raise ParameterError(
+                "observer F 'model' (--observer-f model) is built on the planar arms; "
+                f"use 'paper' or 'tde' with {spec!r}"
+            )
+        return _Arm(spec, model.n, model, model_scenario(spec, model))
+
+    def _check_costs(self, n: int) -> None:
+        """The delay line and the run's time within their limits (:mod:`symtdc.limits`)."""
+        s = self.settings
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
-        limits.check_delay(self.delay_steps, n, self.settings.samples, self.settings.h)
-        m = settings.integrator.substeps if method == "rk" else 4  # variable-step: as rk's default
-        limits.check_run(settings.samples, m, n, settings.compiled)
+        limits.check_delay(self.delay_steps, n, s.samples, s.h)
+        m = s.integrator.substeps if s.integrator.name == "rk" else 4  # variable-step: as rk's
+        limits.check_run(s.samples, m, n, s.compiled)
+
+    def _sources(self, arm: _Arm) -> tuple[str, str | None, ObserverOptions | None]:
+        """The velocity source, the adaptive law, and the observer's options (None on
+        measured velocity, where giving any of them is refused)."""
         velocity, adaptive = controller_spec(self.controller).choose(self.velocity, self.adaptive)
         observer = ObserverOptions(
-            self.observer_f,  # type: ignore[arg-type]
-            v.positive_int("observer_substeps (--observer-substeps)", self.observer_substeps),
-            self.observer_estimate,  # type: ignore[arg-type]
-            self.model if spec in PLANAR_NAMES else "printed",
+            F=self.observer_f,
+            substeps=v.positive_int(
+                "observer_substeps (--observer-substeps)", self.observer_substeps
+            ),
+            estimate=self.observer_estimate,
+            model=self.model if arm.spec in PLANAR_NAMES else "printed",
         )
-        if velocity != "observer":
-            if observer != ObserverOptions(model=observer.model):
-                raise ParameterError(
-                    "observer options (--observer-f, --observer-substeps, --observer-estimate) "
-                    f"apply with velocity 'observer' only; {self.controller!r} runs on measured "
-                    "velocity (add --velocity observer)"
-                )
-            observer = None
-        gcls = gains_class(self.controller, velocity)
-        gains: Gains = gcls.default(n)
-        if scen is not None:
-            gains = gains.replace(**scen.gains_for(gains.layout().names))
-        gains, gains_file = self._gains_from_file(gains, velocity, n)
-        base_params = ArmParams.default(n) if model is None else default_params(model)
-        applied = apply_overrides(
-            self.sets, gains=gains, params=base_params, owner=repr(self.controller)
-        )
-        gains, params = applied.gains, applied.params
-        if spec == "printed" and (any(params.I) or params.lc != params.l):
+        if velocity == "observer":
+            return velocity, adaptive, observer
+        if observer != ObserverOptions(model=observer.model):
+            raise ParameterError(
+                "observer options (--observer-f, --observer-substeps, --observer-estimate) "
+                f"apply with velocity 'observer' only; {self.controller!r} runs on measured "
+                "velocity (add --velocity observer)"
+            )
+        return velocity, adaptive, None
+
+    def _gains_and_params(
+        self, arm: _Arm, velocity: str
+    ) -> tuple[Gains, ArmParams | UrdfParams, GainsFile | None]:
+        """The preset gains (with a URDF model's scenario), then the gains file's, then
+        ``sets`` over gains and arm parameters."""
+        gains: Gains = gains_class(self.controller, velocity).default(arm.n)
+        if arm.scenario is not None:
+            gains = gains.replace(**arm.scenario.gains_for(gains.layout().names))
+        gains, gains_file = self._gains_from_file(gains, velocity, arm.n)
+        base = ArmParams.default(arm.n) if arm.model is None else default_params(arm.model)
+        applied = apply_overrides(self.sets, gains=gains, params=base, owner=repr(self.controller))
+        params = applied.params
+        if arm.spec == "printed" and (any(params.I) or params.lc != params.l):
             raise ParameterError(
                 "model 'printed' (eq. (48)) has point masses only: lc must equal l and I be 0"
             )
-        if scen is not None and settings.q0 is None:
-            settings = dataclasses.replace(settings, q0=scen.q0)
-        for label, vec in (("q0", settings.q0), ("dq0", settings.dq0)):
-            if vec is not None and len(vec) != n:
-                raise ParameterError(
-                    f"{label}: expected {n} values (one per joint), got {len(vec)}"
-                )
-        ref_text = self.reference
-        if ref_text is None:
-            ref_text = DEFAULT_REFERENCE if scen is None else scen.reference
-        reference = Reference.parse(ref_text, n)
-        check_range(reference, settings.h, settings.samples, settings.divergence_limit)
-        out = Resolved(
-            gains,
-            params,
-            settings,
-            reference,
-            friction,
-            velocity,
-            observer,
-            adaptive,  # type: ignore[arg-type]
-            spec,
-            model,
-            scen,
-            gains_file,
-        )
-        if self.plant.mujoco:
-            from symtdc.simulation.mujoco_experiment import check_mujoco
+        return applied.gains or gains, params, gains_file
 
-            check_mujoco(self, out)
-        return out
+    def _initial_state(self, arm: _Arm) -> SimSettings:
+        """The settings, with a URDF model's q0 unless given; q0 and dq0 of n values."""
+        settings = self.settings
+        if arm.scenario is not None and settings.q0 is None:
+            settings = dataclasses.replace(settings, q0=arm.scenario.q0)
+        for label, vec in (("q0", settings.q0), ("dq0", settings.dq0)):
+            if vec is not None and len(vec) != arm.n:
+                raise ParameterError(
+                    f"{label}: expected {arm.n} values (one per joint), got {len(vec)}"
+                )
+        return settings
+
+    def _reference(self, arm: _Arm, settings: SimSettings) -> Reference:
+        """q_d(t), within the divergence limit over the whole horizon."""
+        text = self.reference
+        if text is None:
+            text = DEFAULT_REFERENCE if arm.scenario is None else arm.scenario.reference
+        reference = Reference.parse(text, arm.n)
+        check_range(reference, settings.h, settings.samples, settings.divergence_limit)
+        return reference
 
     def _gains_from_file(
         self, gains: Gains, velocity: str, n: int

@@ -112,7 +112,7 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
             fields["sets"] = {**{k: tuple(v) for k, v in value.items()}, **exp.sets}
         elif key not in given:
             fields[key] = tuple(value) if isinstance(value, list) else value
-    return Experiment(settings=exp.settings, **fields)
+    return Experiment.from_fields(settings=exp.settings, **fields)
 
 
 def _run_values(exp: Experiment) -> dict[str, Any]:

@@ -72,7 +72,7 @@ def test_a_delay_line_above_the_limit_is_refused_and_the_limit_can_be_raised(cap
     args = ["simulate", "--delay-steps", "600", "--time", "1", "--quiet"]
     _one_line(capsys, args, 2, "SYMTDC_MAX_DELAY_ENTRIES")
     monkeypatch.setenv("SYMTDC_MAX_DELAY_ENTRIES", "1200")
-    Experiment(delay_steps=600, time=1.0).resolve()  # 600 x 2 entries: now allowed
+    Experiment.from_fields(delay_steps=600, time=1.0).resolve()  # 600 x 2 entries: now allowed
 
 
 # -- item 13: links ------------------------------------------------------------------------
@@ -87,7 +87,9 @@ def test_an_arm_too_large_to_build_is_refused_at_once_naming_the_limit(capsys, m
     assert limits.build_seconds(12) == pytest.approx(0.45)
     assert limits.build_seconds(74) > 60 > limits.build_seconds(73)
     monkeypatch.setenv("SYMTDC_MAX_BUILD_S", "1e9")
-    Experiment(model="lagrange", links=100, time=0.01).resolve()  # resolve builds nothing
+    Experiment.from_fields(
+        model="lagrange", links=100, time=0.01
+    ).resolve()  # resolve builds nothing
 
 
 # -- item 14: kept samples -----------------------------------------------------------------
@@ -98,15 +100,15 @@ def test_a_horizon_whose_samples_do_not_fit_is_refused_naming_the_log_every(caps
     # 1e9 samples x 8 B x (16 n + 1 = 33) x 2 against 2048 MB: log every 246th or more
     need = int(line.split("--log-every ")[1].split()[0])
     assert need == -(-(10**9 * 8 * 33 * 2) // (2048 * 2**20))
-    Experiment(time=1e6, log_every=need).check_kept()  # under the limit
+    Experiment.from_fields(time=1e6, log_every=need).check_kept()  # under the limit
     with pytest.raises(ParameterError, match="--log-every"):
-        Experiment(time=1e6, log_every=need - 1).check_kept()
+        Experiment.from_fields(time=1e6, log_every=need - 1).check_kept()
 
 
 def test_the_python_simulate_checks_kept_samples_too():
     from symtdc.simulation import SimSettings, simulate
 
-    ctrl, model, res = Experiment(time=0.01).build()
+    ctrl, model, res = Experiment.from_fields(time=0.01).build()
     with pytest.raises(ParameterError, match="--log-every"):
         simulate(ctrl, model, res.params, SimSettings(time=1e6), res.reference)
 
@@ -130,7 +132,7 @@ def test_a_reference_not_finite_over_the_horizon_is_bad_input(capsys, ref, time,
 
 
 def test_a_reference_finite_on_every_sample_is_accepted():
-    Experiment(reference="log(t+1)", time=1.0).resolve()
+    Experiment.from_fields(reference="log(t+1)", time=1.0).resolve()
 
 
 # -- item 17: outputs that would overwrite each other, empty folders, stale files -----------

@@ -23,7 +23,7 @@ H = 1e-3
 
 
 def _vf(**kw):  # type: ignore[no-untyped-def]
-    return Experiment(controller="velocity-free", measurement="difference", **kw)
+    return Experiment.from_fields(controller="velocity-free", measurement="difference", **kw)
 
 
 def test_gate_names_condition_5_and_the_divergence(gcc):  # type: ignore[no-untyped-def]

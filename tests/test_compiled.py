@@ -14,7 +14,7 @@ from symtdc.simulation.loop import build_closed_loop
 
 
 def _built(controller="velocity-free", **kw):
-    exp = Experiment(controller=controller, time=1.0, **kw)
+    exp = Experiment.from_fields(controller=controller, time=1.0, **kw)
     return exp.build()
 
 
@@ -37,7 +37,7 @@ def test_cache_hits_on_the_second_run_with_other_gains_and_reference(gcc, tmp_pa
     first = compile_function(loop.step.mapaccum("chunk", 100), tmp_path)
     assert not first.cache_hit
     # other gains, another reference, another initial state: the same structure
-    exp2 = Experiment(
+    exp2 = Experiment.from_fields(
         controller="velocity-free", time=1.0, sets={"beta": (10.0,)},
         reference="0.5*sin(pi*t); cos(t)", q0=(0.5, 1.0),
     )  # fmt: skip
@@ -131,7 +131,9 @@ def test_native_horizon_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
     S2, Y2 = (np.asarray(a) for a in loop.step.mapaccum("m", 300)(s0, U, ctrl.p, res.params.pack()))
     np.testing.assert_allclose(S, S2, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Y, Y2, rtol=1e-12, atol=1e-12)
-    other = Experiment(controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}).build()
+    other = Experiment.from_fields(
+        controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}
+    ).build()
     loop2 = build_closed_loop(other[0], other[1], other[2].reference, other[2].settings)
     assert compile_horizon(loop2.step, tmp_path)[1].cache_hit
 
@@ -152,7 +154,7 @@ def test_compiled_run_keeps_the_metrics_divergence_and_decimation_in_c(
     from symtdc.errors import DivergenceError
 
     def run(**extra):
-        exp = Experiment(controller=controller, **{"time": 0.5, **kw, **extra})
+        exp = Experiment.from_fields(controller=controller, **{"time": 0.5, **kw, **extra})
         try:
             return exp.run(cache=str(tmp_path))
         except DivergenceError as exc:
@@ -174,7 +176,7 @@ def test_compiled_run_keeps_the_metrics_divergence_and_decimation_in_c(
 def test_each_result_owns_its_settings_record(gcc, tmp_path):
     # the settings record is memoised per structure and copied into every result: what a
     # caller does to one result's record must not reach the next result
-    ctrl, model, res = Experiment(time=0.05, compiled=True).build()
+    ctrl, model, res = Experiment.from_fields(time=0.05, compiled=True).build()
 
     def run():
         return simulate(ctrl, model, res.params, res.settings, res.reference, cache=str(tmp_path))

@@ -121,7 +121,11 @@ def test_scenario_changes_is_the_library_call(sim_file):
     path, _ = sim_file
     gf = read_gains(path)
     exp = with_scenario(Experiment(), gf, given=set())
-    assert exp.controller == "velocity-free" and exp.measurement == "difference" and exp.time == 0.2
+    assert (
+        exp.controller == "velocity-free"
+        and exp.measurement == "difference"
+        and exp.settings.time == 0.2
+    )
     assert scenario_changes(gf, exp) == []
     given = with_scenario(
         Experiment(measurement="ideal", delay_steps=2), gf, {"measurement", "delay_steps"}
@@ -495,7 +499,7 @@ def test_the_writer_refuses_what_the_reader_would(tmp_path):
 
 
 def test_settings_keys_round_trip_through_the_file(tmp_path):
-    exp = Experiment(
+    exp = Experiment.from_fields(
         controller="tdc",
         time=0.3,
         h=0.002,

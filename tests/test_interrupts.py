@@ -74,7 +74,7 @@ def default_sigint():
 @pytest.mark.parametrize("compiled", [False, True], ids=["interpreted", "compiled"])
 def test_an_interrupted_run_is_the_start_of_the_whole_run(default_sigint, compiled):
     """The partial result holds exactly the samples a run of that length gives."""
-    exp = Experiment(time=2000.0 if compiled else 200.0, compiled=compiled, chunk=200,
+    exp = Experiment.from_fields(time=2000.0 if compiled else 200.0, compiled=compiled, chunk=200,
                      log_every=5)  # fmt: skip
     sent: list[str] = []
 
@@ -86,10 +86,12 @@ def test_an_interrupted_run_is_the_start_of_the_whole_run(default_sigint, compil
     with pytest.raises(RunInterrupted) as info:
         exp.run(progress=progress)
     part = info.value.result
-    k = round(info.value.time / exp.h)  # samples run
+    k = round(info.value.time / exp.settings.h)  # samples run
     assert 0 < k < exp.settings.samples, sent
     assert part.t.size == -(-k // 5) and part.settings["interrupted_at"] == info.value.time
-    whole = Experiment(time=k * exp.h, compiled=compiled, chunk=200, log_every=5).run()
+    whole = Experiment.from_fields(
+        time=k * exp.settings.h, compiled=compiled, chunk=200, log_every=5
+    ).run()
     np.testing.assert_allclose(part.signals["q"], whole.signals["q"], rtol=0, atol=1e-12)
     for key, vals in whole.metrics.items():
         np.testing.assert_allclose(part.metrics[key], vals, rtol=1e-12, atol=1e-15)

@@ -85,8 +85,10 @@ def test_a_diverging_sweep_case_has_the_single_runs_partial_metrics():
     # first bad sample, as the single run does
     sets = {"Mbar": (0.5, 3.0)}
     with pytest.raises(DivergenceError) as err:
-        Experiment(controller="tdc", time=0.3, sets=sets).run()
-    (row,) = run_batch(Experiment(controller="tdc", time=0.3), [Case(0, {"Mbar_2": 3.0})])
+        Experiment.from_fields(controller="tdc", time=0.3, sets=sets).run()
+    (row,) = run_batch(
+        Experiment.from_fields(controller="tdc", time=0.3), [Case(0, {"Mbar_2": 3.0})]
+    )
     assert row.status == "diverged"
     assert row.diverged_at == pytest.approx(err.value.time)
     for k, v in err.value.result.metrics.items():

@@ -48,7 +48,7 @@ def test_mass_matrix_and_gravity_equal_symtdc_model(robot):
     # rounding; with armature the diagonal of M grows by exactly that much
     exp = Experiment(robot=robot, plant=PlantOptions(name="mujoco", unmodeled={"armature": (0.1,)}))
     model, res, plant = _plant(exp)
-    nominal = _plant(Experiment(robot=robot, plant="mujoco"))[2]
+    nominal = _plant(Experiment.from_fields(robot=robot, plant="mujoco"))[2]
     th = res.params.pack()
     rng = np.random.default_rng(3)
     n = model.n
@@ -72,8 +72,8 @@ def test_mass_matrix_and_gravity_equal_symtdc_model(robot):
 def test_agreement_with_symtdc_plant(robot, controller):
     # docs/mujoco.md, "Agreement": RK4 at symtdc's substeps, same e_abs_max to 1e-9
     base = dict(robot=robot, controller=controller, time=2.0)
-    own = Experiment(**base).run()
-    mj = Experiment(**base, plant="mujoco").run()
+    own = Experiment.from_fields(**base).run()
+    mj = Experiment.from_fields(**base, plant="mujoco").run()
     a, b = np.array(own.metrics["e_abs_max"]), np.array(mj.metrics["e_abs_max"])
     assert a.min() > 1e-6  # the runs track with errors to compare, not zeros
     assert np.abs(a - b).max() <= 1e-9
@@ -86,19 +86,19 @@ def test_unmodeled_damping_and_payload_are_the_plant_parameters_they_stand_for()
     # Fv = 0.003 + 1 and payload_m = 2 (the controller is the same: tdc reads no theta);
     # a payload of theta with its own centre of mass and inertia lands on the same body
     base = dict(robot="panda", time=0.3)
-    own = Experiment(**base, sets={"payload_m": (2.0,), "Fv": (1.003,) * 7}).run()
+    own = Experiment.from_fields(**base, sets={"payload_m": (2.0,), "Fv": (1.003,) * 7}).run()
     um = {"payload": (2.0,), "damping": (1.0,)}
-    mj = Experiment(**base, plant=PlantOptions(name="mujoco", unmodeled=um)).run()
+    mj = Experiment.from_fields(**base, plant=PlantOptions(name="mujoco", unmodeled=um)).run()
     assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
     sets = {
         "payload_m": (2.0,),
         "payload_c": (0.01, 0.02, 0.03),
         "payload_I": (0.01, 0.02, 0.015, 0.001, 0.002, 0.003),
     }
-    own = Experiment(**base, sets=sets).run()
-    mj = Experiment(**base, sets=sets, plant="mujoco").run()
+    own = Experiment.from_fields(**base, sets=sets).run()
+    mj = Experiment.from_fields(**base, sets=sets, plant="mujoco").run()
     assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
-    nominal = Experiment(**base, plant="mujoco").run()
+    nominal = Experiment.from_fields(**base, plant="mujoco").run()
     assert np.abs(nominal["q"] - mj["q"]).max() > 1e-4  # the payload changes the run
 
 
@@ -111,8 +111,8 @@ def test_frictionloss_is_dry_friction_in_the_plant():
     )
     _, _, plant = _plant(exp)
     assert plant.model.dof_frictionloss[plant.vadr].tolist() == [0.5, 0.4, 0.3, 0.2, 0.1, 0.05]
-    r = Experiment(robot="ur5", time=0.2, plant=exp.plant).run()
-    r0 = Experiment(robot="ur5", time=0.2, plant="mujoco").run()
+    r = Experiment.from_fields(robot="ur5", time=0.2, plant=exp.plant).run()
+    r0 = Experiment.from_fields(robot="ur5", time=0.2, plant="mujoco").run()
     assert np.abs(r["q"] - r0["q"]).max() > 1e-6
 
 
@@ -122,7 +122,7 @@ def test_divergence_is_found_at_the_same_sample_as_on_symtdc_plant(tmp_path, mon
     times = []
     for plant in ("symtdc", "mujoco"):
         with pytest.raises(DivergenceError) as info:
-            Experiment(**base, plant=plant).run()
+            Experiment.from_fields(**base, plant=plant).run()
         times.append(info.value.time)
         assert info.value.result.t.size == round(info.value.time / 1e-3)
     assert times[0] == times[1]
@@ -135,7 +135,7 @@ def test_sweep_rows_equal_single_runs(tmp_path):
     from symtdc.sweep import run_sweep
     from symtdc.sweep.spec import grid_cases, monte_carlo_cases
 
-    base = Experiment(robot="panda", time=0.1, plant="mujoco")
+    base = Experiment.from_fields(robot="panda", time=0.1, plant="mujoco")
     grid = {"unmodeled_damping": [0.0, 2.0], "KP": [400.0, 150.0]}
     cases = grid_cases(grid, ["KP", "KD", "Mbar"], 7)
     out = run_sweep(base, cases, tmp_path / "sw", backend="serial", progress=False)
@@ -144,7 +144,7 @@ def test_sweep_rows_equal_single_runs(tmp_path):
     seen = set()
     for row, case in zip(rows, cases, strict=True):
         d, kp = case.changes["unmodeled_damping"], case.changes["KP"]
-        single = Experiment(
+        single = Experiment.from_fields(
             robot="panda", time=0.1, sets={"KP": (kp,) * 7},
             plant=PlantOptions(name="mujoco", unmodeled={"damping": (d,)}),
         ).run()  # fmt: skip
@@ -152,7 +152,9 @@ def test_sweep_rows_equal_single_runs(tmp_path):
         seen.add(row["e_abs_max_7"])
     assert len(seen) == 4  # four different runs
     with pytest.raises(ParameterError, match="--plant mujoco only"):
-        run_sweep(Experiment(robot="panda", time=0.1), cases, tmp_path / "no", progress=False)
+        run_sweep(
+            Experiment.from_fields(robot="panda", time=0.1), cases, tmp_path / "no", progress=False
+        )
     spec = {"runs": 5, "seed": 1, "parameters": {
         "unmodeled_payload": {"dist": "uniform", "low": 0.0, "high": 2.0},
         "unmodeled_armature_7": {"dist": "uniform", "low": 0.0, "high": 0.1},
@@ -233,20 +235,20 @@ def test_contacts_integrator_and_timestep_options():
     # contacts: off by default (no geometry, contact flag off); --contacts keeps the
     # collision meshes. The integrator and timestep reach MuJoCo's options.
     flags = mujoco.mjtDisableBit
-    _, _, off = _plant(Experiment(robot="ur5", plant="mujoco"))
+    _, _, off = _plant(Experiment.from_fields(robot="ur5", plant="mujoco"))
     assert off.model.ngeom == 0 and off.model.opt.disableflags & int(flags.mjDSBL_CONTACT)
     assert off.model.opt.integrator == int(mujoco.mjtIntegrator.mjINT_RK4)
     assert off.model.opt.timestep == 1e-3 / 4 and off.substeps == 4
     opts = PlantOptions(
         name="mujoco", contacts=True, mujoco_integrator="implicitfast", mujoco_timestep=1e-4
     )
-    _, _, on = _plant(Experiment(robot="ur5", plant=opts))
+    _, _, on = _plant(Experiment.from_fields(robot="ur5", plant=opts))
     assert on.model.ngeom > 0 and not on.model.opt.disableflags & int(flags.mjDSBL_CONTACT)
     assert on.model.opt.integrator == int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
     assert on.substeps == 10 and on.model.opt.timestep == 1e-4
     # another integrator is another plant, close to RK4's over a short run
-    a = Experiment(robot="ur5", time=0.2, plant="mujoco").run()
-    b = Experiment(
+    a = Experiment.from_fields(robot="ur5", time=0.2, plant="mujoco").run()
+    b = Experiment.from_fields(
         robot="ur5", time=0.2, plant=PlantOptions(name="mujoco", mujoco_integrator="euler")
     ).run()
     diff = np.abs(a["q"] - b["q"]).max()
@@ -258,7 +260,7 @@ def test_a_refused_compiled_step_stops_the_run_as_a_divergence():
     # records that sample with a non-finite torque and the run diverges there
     from symtdc.simulation.mujoco_run import simulate_mujoco
 
-    exp = Experiment(robot="ur5", time=0.05, plant="mujoco")
+    exp = Experiment.from_fields(robot="ur5", time=0.05, plant="mujoco")
     _model, res, plant = _plant(exp)
     ctrl = exp.build(res)[0]
 
@@ -311,7 +313,7 @@ def test_study_unmodeled_writes_the_runs_it_reports(tmp_path):
         ("tdc", "nominal"), ("tdc", "perturbed"), ("pd-gravity", "nominal"),
         ("pd-gravity", "perturbed"),
     ]  # fmt: skip
-    single = Experiment(
+    single = Experiment.from_fields(
         robot="panda", controller="tdc", time=0.1,
         plant=PlantOptions(name="mujoco", unmodeled=PERTURBED),
     ).run()  # fmt: skip
@@ -339,9 +341,9 @@ def test_every_joint_kind_agrees_and_coulomb_friction_is_mujocos_own():
     arm4 = f"urdf:{Path(__file__).parent / 'data' / 'arm4.urdf'}"
     base = dict(model=arm4, controller="tdc", time=0.3)
     no_fc = {"Fc": (0.0,) * 4}
-    own = Experiment(**base, sets=no_fc).run()
-    mj = Experiment(**base, sets=no_fc, plant="mujoco").run()
+    own = Experiment.from_fields(**base, sets=no_fc).run()
+    mj = Experiment.from_fields(**base, sets=no_fc, plant="mujoco").run()
     assert np.abs(own["q"] - mj["q"]).max() <= 1e-12
-    own = Experiment(**base).run()
-    mj = Experiment(**base, plant="mujoco").run()
+    own = Experiment.from_fields(**base).run()
+    mj = Experiment.from_fields(**base, plant="mujoco").run()
     assert np.abs(own["q"] - mj["q"]).max() > 1e-6

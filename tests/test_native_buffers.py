@@ -33,7 +33,7 @@ def setup(tmp_path_factory):
     if shutil.which("gcc") is None:
         pytest.skip("toolchain test: gcc not found on PATH")
     cache = str(tmp_path_factory.mktemp("cache"))
-    ctrl, model, res = Experiment(time=0.05, compiled=True).build()
+    ctrl, model, res = Experiment.from_fields(time=0.05, compiled=True).build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     native, entry = compiled_loop(loop, cache)
     U = np.asfortranarray(loop.inputs())

@@ -65,7 +65,8 @@ def test_options_read_back_into_each_layer() -> None:
             "rk",
         )
     )
-    assert exp.settings.h == 0.002 and exp.h == 0.002
+    assert exp.settings.h == 0.002
+    assert not hasattr(exp, "h")  # the settings stay nested
     assert exp.settings.time == 0.5
     assert exp.settings.integrator == IntegratorOptions("rk", 2)
     assert exp.warm_start is False
@@ -74,16 +75,16 @@ def test_options_read_back_into_each_layer() -> None:
 
 
 def test_settings_keywords_and_replace() -> None:
-    exp = Experiment(controller="tdc", time=2.0, substeps=8, seed=3)
+    exp = Experiment.from_fields(controller="tdc", time=2.0, substeps=8, seed=3)
     assert exp.settings == SimSettings(time=2.0, seed=3, integrator=IntegratorOptions(substeps=8))
-    moved = dataclasses.replace(exp, dq0=(1.0, 1.0), controller="age")
+    moved = exp.replace(dq0=(1.0, 1.0), controller="age")
     assert moved.settings.dq0 == (1.0, 1.0) and moved.settings.time == 2.0
     assert moved.controller == "age"
     with pytest.raises(TypeError, match="nope"):
-        Experiment(nope=1)
+        Experiment.from_fields(nope=1)
     d = exp.as_dict()
     assert d["time"] == 2.0 and d["substeps"] == 8 and d["integrator"] == "rk"
-    assert Experiment(**d) == exp  # the dict is the keywords
+    assert Experiment.from_fields(**d) == exp  # the dict is the keywords
 
 
 def test_bad_choice_names_the_flag() -> None:

@@ -31,14 +31,14 @@ def test_split_plant_equals_the_fused_one():
 
 @pytest.mark.toolchain
 def test_compiled_split_loop_equals_the_interpreted_fused_one(gcc, tmp_path, monkeypatch):
-    exp = Experiment(controller="velocity-free", time=0.3)
+    exp = Experiment.from_fields(controller="velocity-free", time=0.3)
     fused = exp.run()
     monkeypatch.setattr(plant, "SPLIT_OPERATIONS", 10)  # split even the 2-link arm
     ctrl, model, res = exp.build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     assert loop.step.is_a("MXFunction")  # the calls stay calls
     split_vm = exp.run()
-    split_c = Experiment(controller="velocity-free", time=0.3, compiled=True).run(
+    split_c = Experiment.from_fields(controller="velocity-free", time=0.3, compiled=True).run(
         cache=str(tmp_path)
     )
     for r in (split_vm, split_c):

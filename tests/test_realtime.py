@@ -47,7 +47,7 @@ def cache(tmp_path_factory):
 
 
 def _experiment(name: str, **kw) -> Experiment:
-    return Experiment(controller=name, measurement=default_measurement(name), **kw)
+    return Experiment.from_fields(controller=name, measurement=default_measurement(name), **kw)
 
 
 def _inputs(ctrl, steps: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

@@ -110,17 +110,17 @@ TOLERANCE = {
 def test_every_run_path_gives_the_metrics_of_the_numpy_loop(gcc, tmp_path, ref):
     text, numeric = ref
     cache = str(tmp_path / "cache")
-    interpreted = Experiment(time=SAMPLES * H, reference=text)
+    interpreted = Experiment.from_fields(time=SAMPLES * H, reference=text)
     res = interpreted.resolve()
     assert res.params == ArmParams.paper()  # the numpy loop's plant
     runs = {
         "interpreted": interpreted.run().metrics,
-        "compiled": Experiment(time=SAMPLES * H, reference=text, compiled=True)
+        "compiled": Experiment.from_fields(time=SAMPLES * H, reference=text, compiled=True)
         .run(cache=cache)
         .metrics,
     }
     for compiled in (False, True):
-        base = Experiment(time=SAMPLES * H, compiled=compiled)
+        base = Experiment.from_fields(time=SAMPLES * H, compiled=compiled)
         (row,) = run_batch(base, [Case(0, {"reference": text})], cache=cache)
         assert row.status == "ok", row.status
         runs[f"sweep{' compiled' if compiled else ''}"] = row.metrics
@@ -145,7 +145,7 @@ def test_a_reference_samples_three_n_rows_whatever_its_derivatives(ref, N):
 
 @pytest.mark.parametrize("text", ["0.5", "t", "0.5; -0.25", "1 + 0*t", "t**2; 0.3"])
 def test_the_issue_references_run_interpreted(text):
-    r = Experiment(time=0.2, reference=text).run()
+    r = Experiment.from_fields(time=0.2, reference=text).run()
     assert r.diverged_at is None
     assert np.isfinite(r.metrics["e_abs_max"]).all()
     assert max(r.metrics["e_abs_max"]) < 0.05  # tracked (the issue's MCU: 2e-4 rad at 0.5)
@@ -161,7 +161,7 @@ def test_a_ramp_on_a_fresh_cache_runs_compiled_in_a_new_process(gcc, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "nan" not in out.stdout and "diverged" not in out.stdout + out.stderr
     got = json.loads((tmp_path / "r.json").read_text())["metrics"]
-    ramp = Experiment(time=2.0, reference="t").run()  # interpreted, in this process
+    ramp = Experiment.from_fields(time=2.0, reference="t").run()  # interpreted, in this process
     for k, v in ramp.metrics.items():
         assert_allclose(got[k], v, rtol=1e-12, atol=1e-15, err_msg=k)
 
@@ -185,7 +185,7 @@ def test_a_ramp_on_a_fresh_cache_runs_compiled_in_a_new_process(gcc, tmp_path):
 )
 def test_references_that_cannot_be_tracked_are_refused(text, message):
     with pytest.raises(ParameterError, match=_escaped(message)):
-        Experiment(time=0.2, reference=text).resolve()
+        Experiment.from_fields(time=0.2, reference=text).resolve()
 
 
 def _escaped(message: str) -> str:
@@ -204,7 +204,7 @@ def _escaped(message: str) -> str:
 )
 def test_a_sweep_case_with_such_a_reference_is_invalid_not_diverged(text, message):
     cases = [Case(0, {"reference": "0.5"}), Case(1, {"reference": text})]
-    ok, bad = run_batch(Experiment(time=0.1), cases)
+    ok, bad = run_batch(Experiment.from_fields(time=0.1), cases)
     assert ok.status == "ok" and math.isfinite(ok.metrics["e_rms"][0])
     assert bad.status.startswith("invalid: case 1: ") and message in bad.status, bad.status
 
@@ -212,9 +212,9 @@ def test_a_sweep_case_with_such_a_reference_is_invalid_not_diverged(text, messag
 @pytest.mark.toolchain
 def test_a_set_point_sweep_case_runs_compiled_as_the_single_run(gcc, tmp_path):
     # the issue: a sweep case whose reference is 0.5 was recorded as diverged, exit 0
-    base = Experiment(time=0.3, compiled=True)
+    base = Experiment.from_fields(time=0.3, compiled=True)
     (row,) = run_batch(base, [Case(0, {"reference": "0.5"})], cache=str(tmp_path))
-    single = Experiment(time=0.3, reference="0.5").run()
+    single = Experiment.from_fields(time=0.3, reference="0.5").run()
     assert row.status == "ok"
     for k, v in single.metrics.items():
         assert_allclose(row.metrics[k], v, rtol=1e-12, atol=1e-15, err_msg=k)
@@ -237,7 +237,7 @@ def test_a_set_point_and_a_ramp_run_on_the_emulated_mcu(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().out
     pil = json.loads(js.read_text())["pil"]
     assert pil["passed"] and not pil["diverged"]["mcu"]
-    single = Experiment(time=0.3, reference="0.5; 0.2*t").run()
+    single = Experiment.from_fields(time=0.3, reference="0.5; 0.2*t").run()
     assert_allclose(pil["e_abs_max"]["simulation"], single.metrics["e_abs_max"], rtol=1e-9)
     assert_allclose(pil["e_abs_max"]["mcu"], single.metrics["e_abs_max"], rtol=1e-6, atol=1e-9)
 

@@ -88,7 +88,7 @@ def test_ten_second_numbers_are_pinned(tmp_path):
     ],
 )
 def test_adaptive_gains_stay_nonnegative_and_bounded(controller, adaptive, field):
-    res = Experiment(controller=controller, adaptive=adaptive, time=5.0).run()
+    res = Experiment.from_fields(controller=controller, adaptive=adaptive, time=5.0).run()
     K = res[field]
     assert np.all(np.isfinite(K)) and K.min() >= 0.0
     half = K.shape[0] // 2
@@ -105,7 +105,7 @@ def test_agsm_switching_gain_is_nonnegative_until_it_diverges():
     from symtdc.errors import DivergenceError
 
     with pytest.raises(DivergenceError) as err:
-        Experiment(controller="agsm", time=1.0, sets={"Mbar": (1.0, 0.9)}).run()
+        Experiment.from_fields(controller="agsm", time=1.0, sets={"Mbar": (1.0, 0.9)}).run()
     assert err.value.result["K"].min() >= 0.0
 
 

@@ -84,7 +84,7 @@ def test_double_pendulum_velocity_free_on_encoders(tmp_path):
     old_observer = {k: list(x) if isinstance(x, tuple) else [x] for k, x in paper.items()}
     cell = run_cell("double_pendulum", "velocity-free", "difference", str(tmp_path))
     assert cell.diverged_at is None and cell.e_max < 0.1
-    exp = Experiment(
+    exp = Experiment.from_fields(
         robot="double_pendulum", controller="velocity-free", measurement="difference",
         compiled=True, time=10.0, sets={"Mbar": list(OLD_DP_MBAR), **old_observer},
     )  # fmt: skip

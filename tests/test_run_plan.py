@@ -34,7 +34,7 @@ if sys.argv[3] == "forbid":
     loop.build_closed_loop = run.build_closed_loop = refuse
     Experiment.build = refuse
 lines = []
-exp = Experiment(**json.loads(sys.argv[1]))
+exp = Experiment.from_fields(**json.loads(sys.argv[1]))
 r = exp.run(cache=sys.argv[2], progress=lines.append)
 arrays = {f"s_{k}": v for k, v in r.signals.items()}
 arrays.update({f"z_{k}": v for k, v in r.z.items()})
@@ -85,10 +85,10 @@ def _plans(cache: Path) -> list[Path]:
 
 def test_another_experiment_gets_another_plan_and_the_same_one_reuses_its_own(tmp_path):
     cache = tmp_path / "c"
-    a = Experiment(time=0.2, compiled=True)
+    a = Experiment.from_fields(time=0.2, compiled=True)
     r1 = a.run(cache=str(cache))
     assert len(_plans(cache)) == 1
-    b = Experiment(time=0.2, compiled=True, sets={"KP": (30.0, 30.0)})
+    b = Experiment.from_fields(time=0.2, compiled=True, sets={"KP": (30.0, 30.0)})
     r2 = b.run(cache=str(cache))  # same library (gains are inputs), another plan
     assert len(_plans(cache)) == 2
     assert r1.metrics != r2.metrics
@@ -100,7 +100,7 @@ def test_another_experiment_gets_another_plan_and_the_same_one_reuses_its_own(tm
 
 def test_a_corrupt_plan_or_a_lost_library_means_building_again(tmp_path):
     cache = tmp_path / "c"
-    exp = Experiment(time=0.2, compiled=True)
+    exp = Experiment.from_fields(time=0.2, compiled=True)
     first = exp.run(cache=str(cache))
     (path,) = _plans(cache)
     for garbage in ("{not json", json.dumps({"format": plan.FORMAT}), "[]"):
@@ -123,11 +123,11 @@ def test_a_corrupt_plan_or_a_lost_library_means_building_again(tmp_path):
 
 
 def test_the_key_covers_the_code_the_compiler_and_every_value(tmp_path, monkeypatch):
-    exp = Experiment(time=0.2, compiled=True)
+    exp = Experiment.from_fields(time=0.2, compiled=True)
     res = exp.resolve()
     base = plan.plan_key(exp.plan_material(res))
     assert plan.plan_key(exp.plan_material(res)) == base  # deterministic
-    other = Experiment(time=0.2, compiled=True, sets={"m": (0.5, 0.5000001)})
+    other = Experiment.from_fields(time=0.2, compiled=True, sets={"m": (0.5, 0.5000001)})
     assert plan.plan_key(other.plan_material(other.resolve())) != base  # parameters by value
     # an edited source file (its size or modification time) gives another key
     pkg = tmp_path / "pkg"
@@ -156,9 +156,12 @@ def test_the_key_covers_the_code_the_compiler_and_every_value(tmp_path, monkeypa
 
 
 def test_runs_that_are_not_planned(tmp_path):
-    assert Experiment(time=0.2).plan_material(Experiment(time=0.2).resolve()) is None  # VM
+    assert (
+        Experiment.from_fields(time=0.2).plan_material(Experiment.from_fields(time=0.2).resolve())
+        is None
+    )  # VM
     urdf = Path(__file__).parent / "data" / "paper_2link.urdf"
-    exp = Experiment(time=0.2, compiled=True, model=f"urdf:{urdf}")
+    exp = Experiment.from_fields(time=0.2, compiled=True, model=f"urdf:{urdf}")
     assert exp.plan_material(exp.resolve()) is None  # built from a file while resolving
 
 
@@ -202,7 +205,7 @@ EDITS = [("p", 2, 90.0), ("p", 0, 0.6), ("theta", 0, 0.6), ("s0", 0, 0.1)]
 
 def test_an_edited_plan_is_detected_and_rebuilt_with_the_fresh_result(tmp_path):
     cache = tmp_path / "c"
-    exp = Experiment(time=0.2, compiled=True)
+    exp = Experiment.from_fields(time=0.2, compiled=True)
     fresh = exp.run(cache=str(cache))
     (path,) = _plans(cache)
     saved = json.loads(path.read_text())
@@ -224,7 +227,7 @@ def test_an_edited_plan_is_detected_and_rebuilt_with_the_fresh_result(tmp_path):
 def test_a_plan_whose_sizes_disagree_with_its_library_is_not_used(tmp_path):
     # even with its SHA-256 made to match: the library says what sizes it was built for
     cache = tmp_path / "c"
-    exp = Experiment(time=0.2, compiled=True)
+    exp = Experiment.from_fields(time=0.2, compiled=True)
     exp.run(cache=str(cache))
     (path,) = _plans(cache)
     doc = json.loads(path.read_text())
@@ -242,7 +245,7 @@ def test_a_compiled_library_edited_in_its_entry_is_rebuilt(tmp_path):
     from symtdc.simulation.compiled import compile_function
     from symtdc.simulation.loop import build_closed_loop
 
-    ctrl, model, res = Experiment(time=0.2).build()
+    ctrl, model, res = Experiment.from_fields(time=0.2).build()
     step = build_closed_loop(ctrl, model, res.reference, res.settings).step
     first = compile_function(step, tmp_path)
     manifest = json.loads((first.path / "manifest.json").read_text())

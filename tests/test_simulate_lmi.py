@@ -16,7 +16,9 @@ def test_designed_gains_pass_require_lmi_and_run(tmp_path, capsys):
     args = ["simulate", "--controller", "velocity-free", "--time", "0.2", "--quiet"]
     assert main([*args, "--observer-gains", str(gains), "--require-lmi"]) == 0
     # the file's gains are the ones that ran
-    res = Experiment(controller="velocity-free", time=0.1, observer_gains=str(gains)).resolve()
+    res = Experiment.from_fields(
+        controller="velocity-free", time=0.1, observer_gains=str(gains)
+    ).resolve()
     assert list(res.gains.observer.L1) == designed["L1"]  # type: ignore[attr-defined]
 
 

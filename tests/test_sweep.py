@@ -15,7 +15,7 @@ from symtdc.sweep import run_batch, run_sweep
 from symtdc.sweep.apply import add_payload, nominal_values
 from symtdc.sweep.spec import Case, csv_cases, grid_cases, monte_carlo_cases, parse_grid
 
-BASE = Experiment(controller="tdc", time=0.3)
+BASE = Experiment.from_fields(controller="tdc", time=0.3)
 
 
 def _rows(path):
@@ -32,15 +32,19 @@ def test_a_sweep_row_equals_the_single_run_of_its_case():
     ]
     rows = run_batch(BASE, cases)
     singles = [
-        Experiment(controller="tdc", time=0.3, sets={"m": (0.6, 0.6), "KP": (150.0, 120.0)}),
-        Experiment(
+        Experiment.from_fields(
+            controller="tdc", time=0.3, sets={"m": (0.6, 0.6), "KP": (150.0, 120.0)}
+        ),
+        Experiment.from_fields(
             controller="tdc", time=0.3, sets={"m": (0.5, 0.6)}, q0=(0.0, 0.2), seed=3,
             noise_std=1e-4,
         ),
-        Experiment(
+        Experiment.from_fields(
             controller="tdc", time=0.3, reference="0.5*sin(2*pi*t); 0.2*cos(t)", dq0=(0.5, 0.5)
         ),
-        Experiment(controller="tdc", time=0.3, encoder_counts=4096, sets={"Fc": (0.1, 0.02)}),
+        Experiment.from_fields(
+            controller="tdc", time=0.3, encoder_counts=4096, sets={"Fc": (0.1, 0.02)}
+        ),
     ]  # fmt: skip
     for row, exp in zip(rows, singles, strict=True):
         ref = exp.run().metrics
@@ -66,7 +70,7 @@ def test_diverging_cases_are_rows_not_errors(tmp_path):
     # M̄ = 3 on joint 2 breaks Lemma 2: that case diverges, the others run on
     cases = grid_cases({"Mbar_2": [0.4, 3.0, 0.3]}, ("Mbar", "KD", "KP"), 2)
     with pytest.raises(DivergenceError) as err:
-        Experiment(controller="tdc", time=0.3, sets={"Mbar": (0.5, 3.0)}).run()
+        Experiment.from_fields(controller="tdc", time=0.3, sets={"Mbar": (0.5, 3.0)}).run()
     res = run_sweep(BASE, cases, tmp_path, backend="serial", progress=False)
     rows = _rows(res.table)
     assert [r["status"] for r in rows] == ["ok", "diverged", "ok"]

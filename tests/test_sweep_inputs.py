@@ -34,10 +34,12 @@ def _fails_cleanly(capsys, args, match):
 def test_a_csv_rows_unset_q0_comes_from_its_own_reference(tmp_path):
     f = tmp_path / "cases.csv"
     f.write_text('reference,q0_1\n"sin(2*pi*t);cos(t)",0.0\n')
-    base = Experiment(controller="tdc", time=0.3)
+    base = Experiment.from_fields(controller="tdc", time=0.3)
     (row,) = run_batch(base, csv_cases(f, NAMES, 2))
     # q_d(0) of that reference is (0, cos 0) = (0, 1): the single run starting there
-    single = Experiment(controller="tdc", time=0.3, reference="sin(2*pi*t);cos(t)", q0=(0, 1))
+    single = Experiment.from_fields(
+        controller="tdc", time=0.3, reference="sin(2*pi*t);cos(t)", q0=(0, 1)
+    )
     ref = single.run().metrics
     for k, v in ref.items():
         np.testing.assert_allclose(row.metrics[k], v, rtol=1e-12, err_msg=k)

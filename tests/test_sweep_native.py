@@ -31,13 +31,13 @@ SINGLES = [
 @pytest.mark.toolchain
 @pytest.mark.parametrize("threads", [1, 2])
 def test_native_rows_equal_the_single_runs(gcc, tmp_path, threads):
-    base = Experiment(controller="tdc", time=0.3, compiled=True)
+    base = Experiment.from_fields(controller="tdc", time=0.3, compiled=True)
     rows = run_batch(base, CASES, cache=str(tmp_path), threads=threads)
     assert [r.case for r in rows] == [c.id for c in CASES]
     assert rows[-1].status.startswith("invalid: case 5: m")
     for row, kw in zip(rows, SINGLES, strict=False):
         try:
-            ref, t_bad = Experiment(controller="tdc", time=0.3, **kw).run(), None
+            ref, t_bad = Experiment.from_fields(controller="tdc", time=0.3, **kw).run(), None
         except DivergenceError as exc:
             ref, t_bad = exc.result, exc.time
         assert row.status == ("ok" if t_bad is None else "diverged")

@@ -21,7 +21,7 @@ from symtdc.sweep.lock import HOLDER_NAME, folder_lock
 from symtdc.sweep.spec import grid_cases
 from symtdc.sweep.table import read_rows
 
-BASE = Experiment(controller="tdc", time=0.1)
+BASE = Experiment.from_fields(controller="tdc", time=0.1)
 NAMES = ("Mbar", "KD", "KP")
 CASES = grid_cases({"KP_1": [100.0, 120.0, 140.0, 160.0, 180.0, 200.0]}, NAMES, 2)
 
@@ -62,11 +62,13 @@ def _same_table(path, reference):
 def test_resume_against_another_experiment_is_refused_naming_what_differs(tmp_path):
     _sweep(tmp_path, CASES[:2])
     before = (tmp_path / "sweep.csv").read_bytes()
-    other = Experiment(controller="tdc", time=0.1, sets={"m": (2.0, 2.0)})
+    other = Experiment.from_fields(controller="tdc", time=0.1, sets={"m": (2.0, 2.0)})
     with pytest.raises(ParameterError, match=r"another experiment.*params\.m is \[2\.0, 2\.0\]"):
         _sweep(tmp_path, CASES, base=other, resume=True)
     with pytest.raises(ParameterError, match=r"experiment\.time is 2\.0 here, 0\.1 there"):
-        _sweep(tmp_path, CASES, base=Experiment(controller="tdc", time=2.0), resume=True)
+        _sweep(
+            tmp_path, CASES, base=Experiment.from_fields(controller="tdc", time=2.0), resume=True
+        )
     assert (tmp_path / "sweep.csv").read_bytes() == before  # untouched
     # the same experiment with more cases: resumes, runs only the new ones
     res = _sweep(tmp_path, CASES, resume=True)

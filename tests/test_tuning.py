@@ -24,7 +24,7 @@ TDC_FREE = ("Mbar=0.005:1", "KP=1:2000", "KD=1:500")
 
 
 def _spec(generations: int = 3, **kw) -> TuneSpec:  # type: ignore[no-untyped-def]
-    exp = Experiment(controller="tdc", time=0.5, measurement="difference",
+    exp = Experiment.from_fields(controller="tdc", time=0.5, measurement="difference",
                      encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
     return TuneSpec(exp, tuple(parse_free(TDC_FREE)), Objective({"e_rms": 1.0, "chatter": 1e-4}),
                     generations=generations, popsize=3, seed=4, **kw)  # fmt: skip
@@ -71,7 +71,7 @@ def test_infeasible_candidates_are_marked_not_penalised(done) -> None:  # type: 
 def test_an_injected_lemma1_check_binds(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """A stand-in Lemma 1 that rejects KP > 100 (on a controller without an observer the
     tuner only calls it for gains with an observer, so use velocity-free's k1)."""
-    exp = Experiment(controller="velocity-free", time=0.3, measurement="difference")
+    exp = Experiment.from_fields(controller="velocity-free", time=0.3, measurement="difference")
     spec = TuneSpec(exp, tuple(parse_free(("Mbar=0.01:0.3", "k1=0.01:10"))), Objective(),
                     generations=2, popsize=3, seed=1)  # fmt: skip
     calls: list[float] = []
@@ -273,14 +273,14 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     from symtdc.cli.tune import lemma1_check
     from symtdc.overrides import apply_overrides
 
-    exp = Experiment(controller="velocity-free", time=2.0, measurement="difference",
+    exp = Experiment.from_fields(controller="velocity-free", time=2.0, measurement="difference",
                      encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
     res = exp.resolve()
     check = lemma1_check(res)
     assert "conditions 1-5" in check.rule and "h = 0.001 s" in check.rule
     bad = {"T": [10.0], "L1": [2500.0], "L2": [1000.0], "k1": [0.3]}
     good = {"T": [90.8], "L1": [210.0], "L2": [62.7], "k1": [1.17]}
-    t, l1, l2, h = 10.0, 2500.0, 1000.0, exp.h
+    t, l1, l2, h = 10.0, 2500.0, 1000.0, exp.settings.h
     phi = np.eye(2) + h * np.array([[t - l1, 1.0], [-(t**2) - l2, -t]])
     assert max(abs(np.linalg.eigvals(phi))) == pytest.approx(1.49, abs=0.01)
     for changes, holds in ((bad, False), (good, True)):

@@ -23,7 +23,9 @@ _RSS = (
     _HWM
     + """
 from symtdc.experiment import Experiment
-exp = Experiment(controller="velocity-free", time={T}, compiled=True, log_every={every})
+exp = Experiment.from_fields(
+    controller="velocity-free", time={T}, compiled=True, log_every={every}
+)
 r = exp.run(cache={cache!r})
 print(_peak_kb(), r.t.size)
 """

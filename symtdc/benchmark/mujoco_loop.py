@@ -26,7 +26,7 @@ def mujoco_loop(repeats: int, cache: str | None = None, time_s: float = 10.0) ->
     from symtdc.simulation.mujoco_experiment import plant_source, runner_for
     from symtdc.simulation.mujoco_run import plant_for, simulate_mujoco
 
-    exp = Experiment(robot="panda", controller="tdc", time=time_s, plant="mujoco")
+    exp = Experiment.from_fields(robot="panda", controller="tdc", time=time_s, plant="mujoco")
     ctrl, model, res = exp.build(exp.resolve())
     plant = plant_for(plant_source(res, None), res.params.values, exp.plant, res.settings)
     runner, backend = runner_for(exp, ctrl, cache)

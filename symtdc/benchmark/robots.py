@@ -136,7 +136,7 @@ def panda_loop(cache: str) -> dict[str, float]:
     from symtdc.simulation.loop import build_closed_loop
     from symtdc.simulation.native import compile_horizon
 
-    exp = Experiment(controller="velocity-free", robot="panda", time=10.0)
+    exp = Experiment.from_fields(controller="velocity-free", robot="panda", time=10.0)
     t0 = time.perf_counter()
     ctrl, model, res = exp.build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)

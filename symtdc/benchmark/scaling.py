@@ -25,7 +25,7 @@ def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
     from symtdc.sweep.apply import nominal_values
     from symtdc.sweep.spec import monte_carlo_cases
 
-    base = Experiment(controller="velocity-free", compiled=True)
+    base = Experiment.from_fields(controller="velocity-free", compiled=True)
     res = base.resolve()
     spec = {
         "runs": runs,
@@ -118,7 +118,7 @@ def horizon_scaling(lengths: list[float], cache: str, repeats: int) -> dict[str,
     from symtdc.simulation.metrics import initial
     from symtdc.simulation.run import native_loop
 
-    exp = Experiment(controller="velocity-free", time=max(lengths), compiled=True)
+    exp = Experiment.from_fields(controller="velocity-free", time=max(lengths), compiled=True)
     ctrl, model, res = exp.build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     native = native_loop(loop, cache)
@@ -156,7 +156,9 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
 
     def experiment(model: str, n: int) -> Any:
         sets = {k: (v,) * n for k, v in LINK_GAINS.items()}
-        return Experiment(controller="tdc", model=model, links=n, sets=sets, compiled=True)
+        return Experiment.from_fields(
+            controller="tdc", model=model, links=n, sets=sets, compiled=True
+        )
 
     rows: list[dict[str, Any]] = []
     runs: list[Any] = []
@@ -216,7 +218,7 @@ def batch_scaling(sizes: list[int], cache: str) -> dict[str, Any]:
     from symtdc.sweep import run_sweep
     from symtdc.sweep.spec import Case
 
-    base = Experiment(controller="velocity-free", time=1.0, compiled=True)
+    base = Experiment.from_fields(controller="velocity-free", time=1.0, compiled=True)
     walls = []
     for B in sizes:
         cases = [Case(i, {"m": 0.5 + 0.1 * (i % 7) / 7}) for i in range(B)]

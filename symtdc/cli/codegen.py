@@ -192,9 +192,11 @@ def _experiment(args: argparse.Namespace) -> Any:
     # codegen's options are the experiment's own fields (its --seed and --samples are
     # those of --verify, not the run's); a --gains file's loop fills the rest
     own = {f.name for f in dataclasses.fields(Experiment)}
-    exp, gf, _ = file_scenario(Experiment(**fields), args, only=own)
+    exp, gf, _ = file_scenario(Experiment.from_fields(**fields), args, only=own)
     if args.measurement is None and "measurement" not in ((gf and gf.scenario) or {}):
-        exp = Experiment(**{**exp.as_dict(), "measurement": default_measurement(exp.controller)})
+        exp = Experiment.from_fields(
+            **{**exp.as_dict(), "measurement": default_measurement(exp.controller)}
+        )
     return exp
 
 

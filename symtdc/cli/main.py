@@ -468,7 +468,7 @@ def _save_gains(
     kept = {} if changes else recorded(gf)  # type: ignore[arg-type]
     kept = {k: v for k, v in kept.items() if k != "closed_loop"}
     certificates = {**kept, **certs}
-    certificates["closed_loop"] = closed_loop_record(result, exp.time)  # type: ignore[attr-defined]
+    certificates["closed_loop"] = closed_loop_record(result, exp.settings.time)
     write_gains(
         path,
         exp.controller,  # type: ignore[attr-defined]
@@ -523,7 +523,9 @@ def _study(args: argparse.Namespace) -> int:
     from symtdc.experiment import Experiment
 
     check_output_dir("study --out", args.out)
-    Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
+    Experiment.from_fields(
+        time=args.time
+    )  # a horizon that is not a whole number of samples: exit 2 now
     from symtdc.reproduction.unmodeled import study_unmodeled
 
     t0 = time.perf_counter()

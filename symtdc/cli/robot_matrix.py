@@ -41,7 +41,7 @@ def run_cell(arm: str, controller: str, measurement: str, cache: str | None = No
     if arm != "paper":
         kw["robot"] = arm
     try:
-        res = Experiment(compiled=True, time=10.0, **kw).run(cache=cache)
+        res = Experiment.from_fields(compiled=True, time=10.0, **kw).run(cache=cache)
         at = None
     except DivergenceError as exc:
         res, at = exc.result, exc.time

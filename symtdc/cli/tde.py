@@ -129,8 +129,8 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
                               "time": args.time, "gains": getattr(args, "gains", None)}  # fmt: skip
     if args.reference is not None:
         exp_kw["reference"] = args.reference
-    exp = _with_file(Experiment(**exp_kw), args)
-    probe = Experiment(**{**_fields(exp), "sets": {}}).resolve()
+    exp = _with_file(Experiment.from_fields(**exp_kw), args)
+    probe = Experiment.from_fields(**{**_fields(exp), "sets": {}}).resolve()
     names = probe.gains.layout().names
     if "Mbar" not in names:
         raise ParameterError(f"--controller {exp.controller}: has no Mbar (no TDE)")

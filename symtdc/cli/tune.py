@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
     exp = experiment_from_args(export_sensing_args(args))
-    _check_settle(args.settle, args.objective, exp.time)
+    _check_settle(args.settle, args.objective, exp.settings.time)
     res = exp.resolve()
     if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
         raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")

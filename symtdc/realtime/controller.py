@@ -285,7 +285,9 @@ def _experiment_for_gains(path: str | Path, options: dict[str, Any]) -> Any:
     gf = read_gains(path)
     controller = options.pop("controller", gf.controller)
     measurement = options.pop("measurement", None) or default_measurement(controller)
-    return Experiment(controller=controller, gains=str(path), measurement=measurement, **options)
+    return Experiment.from_fields(
+        controller=controller, gains=str(path), measurement=measurement, **options
+    )
 
 
 #: keywords of from_experiment / from_gains that are export options, not experiment ones

@@ -90,9 +90,12 @@ def distance(e_max: tuple[float, float]) -> float:
 
 def cases(time_s: float = 10.0) -> list[Case]:
     """Every candidate on the AGSM preset, then conventional TDC (for its chatter)."""
-    base = Experiment(controller="agsm", time=time_s)
+    base = Experiment.from_fields(controller="agsm", time=time_s)
     out = [Case(f"agsm, M̄ {k}", base, what, {"Mbar": mb}) for k, (mb, what) in CANDIDATES.items()]
-    return [*out, Case("tdc (chatter reference)", Experiment(controller="tdc", time=time_s))]
+    return [
+        *out,
+        Case("tdc (chatter reference)", Experiment.from_fields(controller="tdc", time=time_s)),
+    ]
 
 
 def evidence(outcomes: list[Outcome] | None = None, time_s: float = 10.0) -> list[Evidence]:
@@ -130,7 +133,7 @@ def _evidence(label, mb, what, o: Outcome, tdc_chatter, printed, lagrange, param
 
 def scale_scan(factors: np.ndarray, time_s: float = 10.0) -> list[tuple[float, str, float]]:
     """s, status and distance to Table 1 for M̄ = s · diag{1, 0.9}: where the fit is best."""
-    base = Experiment(controller="agsm", time=time_s)
+    base = Experiment.from_fields(controller="agsm", time=time_s)
     mb = np.array(CANDIDATES["as printed"][0])
     cases = [Case(f"s = {s:g}", base, changes={"Mbar": tuple(s * mb)}) for s in factors]
     out = []

@@ -101,7 +101,7 @@ def reproduce(
     """
     t_start = time.perf_counter()
     v.scalar("time", time_s, sign="positive")
-    Experiment(time=time_s).resolve()  # horizon checks before any run
+    Experiment.from_fields(time=time_s).resolve()  # horizon checks before any run
     if isinstance(out, str) and not out.strip():
         raise ParameterError("--out: expected a folder, got an empty path")
     outdir = _check_out(Path(out))
@@ -131,7 +131,9 @@ def reproduce(
     def study(cases: list[Case], traces: bool = False) -> list[Outcome]:
         return [report(o) for o in run_study(cases, traces)]
 
-    main = {name: run(Case(name, Experiment(controller=name, time=time_s))) for name in MAIN}
+    main = {
+        name: run(Case(name, Experiment.from_fields(controller=name, time=time_s))) for name in MAIN
+    }
     model = build_model("printed")
     lagrange = build_model("lagrange", 2)
     params = ArmParams.paper()
@@ -157,7 +159,7 @@ def reproduce(
     files.append(write_csv(outdir / "erratum.csv", erratum.HEADER, [e.row() for e in evidence]))
     _write_report(outdir, parts)
 
-    base = Experiment(controller="velocity-free", time=time_s)
+    base = Experiment.from_fields(controller="velocity-free", time=time_s)
     ablation = study(studies.ablation_cases(base))
     parts.ablation = ablation
     files.append(write_rows(outdir / "ablation.csv", ablation))

@@ -51,7 +51,7 @@ def ablation_cases(base: Experiment) -> list[Case]:
             "(15): same law, measured q̇, q̈",
         ),
     ]
-    out = [Case(label, dataclasses.replace(base, **kw), note) for label, kw, note in changes]  # type: ignore[arg-type]
+    out = [Case(label, base.replace(**kw), note) for label, kw, note in changes]
     agsm = dataclasses.replace(base, controller="agsm", velocity=None)
     for label, mbar, note in (
         ("agsm, M̄ as printed", (1.0, 0.9), "§5, [9]: M̄ = diag{1, 0.9} as printed"),
@@ -137,7 +137,7 @@ def noise_cases(time: float, seed: int = 1) -> list[Case]:
     cases = []
     for s_label, s_kw in SENSORS:
         for c_label, c_kw in controllers:
-            exp = Experiment(time=time, seed=seed, **c_kw)  # type: ignore[arg-type]
+            exp = Experiment.from_fields(time=time, seed=seed, **c_kw)
             cases.append(Case(f"{c_label} | {s_label}", exp, changes=dict(s_kw)))
     return cases
 

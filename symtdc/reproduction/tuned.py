@@ -92,7 +92,7 @@ class TunedStudy:
 def experiment(controller: str, time_s: float, noise: float = TUNE_NOISE) -> Experiment:
     """The tuned scenario of one controller."""
     sense = SENSING[controller]
-    return Experiment(controller=controller, time=time_s, encoder_counts=ENCODER,
+    return Experiment.from_fields(controller=controller, time=time_s, encoder_counts=ENCODER,
                       noise_std=noise, seed=1, **sense)  # fmt: skip
 
 

@@ -59,7 +59,7 @@ def study_unmodeled(
     for name in controllers or CONTROLLER_NAMES:
         for plant, unmodeled in (("nominal", {}), ("perturbed", PERTURBED)):
             say(f"{name} on the {plant} MuJoCo plant")
-            exp = Experiment(
+            exp = Experiment.from_fields(
                 robot=ROBOT,
                 controller=name,
                 time=time,

@@ -225,7 +225,11 @@ def run_sweep(
     t0 = time.perf_counter()
     check_options(backend, workers, batch, scheduler, cases)
     if backend == "auto":
-        backend = "thread" if base.compiled and base.integrator == "rk" else "process"
+        backend = (
+            "thread"
+            if base.settings.compiled and base.settings.integrator.name == "rk"
+            else "process"
+        )
     workers = workers or os.cpu_count() or 1
     resolved = base.resolve()
     if not base.plant.mujoco:
@@ -233,7 +237,7 @@ def run_sweep(
         if um:
             raise ParameterError(f"sweep {', '.join(um)}: apply with --plant mujoco only")
     outdir = check_output_dir("sweep --out", out)
-    if base.compiled and cache is not None:
+    if base.settings.compiled and cache is not None:
         check_output_dir("--cache-dir", cache)
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     with folder_lock(outdir), Interrupts() as irq:
@@ -343,7 +347,7 @@ def _run(
         with irq.critical():
             repair(path, table)
     _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
-    if base.compiled and res.settings.integrator.name == "rk":
+    if base.settings.compiled and res.settings.integrator.name == "rk":
         from symtdc.simulation.run import native_loop
 
         native_loop(loop, cache)  # compile once, here; every worker then hits the cache

@@ -131,7 +131,7 @@ def run_batch(
     cases
         The cases.
     cache
-        Directory of compiled code when ``base.compiled``.
+        Directory of compiled code when ``base.settings.compiled``.
     threads
         Threads running the cases at once: with ``compiled``, each case is one call of
         the C loop (:func:`symtdc.simulation.run.native_loop`), which releases the GIL;

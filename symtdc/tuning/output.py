@@ -49,7 +49,7 @@ def closed_loop(best: Any, spec: Any) -> dict[str, Any] | None:
         return None
     e_max = terms.get("e_max")
     stable = best.violation.get("diverged", 0.0) <= 0
-    horizon = float(spec.base.time)
+    horizon = float(spec.base.settings.time)
     return {
         "time": horizon,
         "stable": bool(stable),

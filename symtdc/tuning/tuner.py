@@ -182,7 +182,9 @@ class _Search:
         self.t0 = time.perf_counter()
         self._lemma1_memo: dict[tuple[float, ...], tuple[float, str]] = {}
         model = res.model if res.model is not None else build_model(res.model_spec, self.n)
-        region = Region(time=spec.base.time, step=max(spec.base.h, 5e-3), samples=500)
+        region = Region(
+            time=spec.base.settings.time, step=max(spec.base.settings.h, 5e-3), samples=500
+        )
         arms = {}
         for i, sc in enumerate(spec.scenarios):
             try:
@@ -258,7 +260,7 @@ class _Search:
         return Record(self.generation, key, viol, nan, math.inf, note)
 
     def _scored(self, key, v1, v2, note, scores: list[Score]) -> Record:  # type: ignore[no-untyped-def]
-        T = self.spec.base.time
+        T = self.spec.base.settings.time
         div = [1.0 - (s.diverged_at or T) / T + (1e-3 if s.status != "ok" else 0.0) for s in scores]
         invalid = [s.status for s in scores if s.status.startswith("invalid")]
         terms = self.spec.objective.terms([s.metrics for s in scores])
