@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import json_name, record
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.lmi._data import LemmaData
 
@@ -61,8 +62,8 @@ class Certificate:
         Who produced it (for reports), e.g. ``"CLARABEL: min R"``.
     """
 
-    p1: tuple[float, ...]
-    p2: tuple[float, ...]
+    p1: tuple[float, ...] = json_name("P1")
+    p2: tuple[float, ...] = json_name("P2")
     sigma: float
     claimed_Lambda: float | None = None
     claimed_R: float | None = None
@@ -87,16 +88,8 @@ class Certificate:
         """P = diag{P1, P2}, 2n × 2n."""
         return np.diag(np.r_[self.p1, self.p2])
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            "P1": list(self.p1),
-            "P2": list(self.p2),
-            "sigma": self.sigma,
-            "claimed_Lambda": self.claimed_Lambda,
-            "claimed_R": self.claimed_R,
-            "source": self.source,
-        }
+    #: Plain-JSON view
+    as_dict = record
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Certificate:
@@ -139,17 +132,17 @@ class Verification:
         Claims of the certificate that its numbers do not deliver.
     """
 
-    p_ok: bool
-    p_cond: float
+    p_ok: bool = json_name("P_positive")
+    p_cond: float = json_name("P_condition_number")
     lambda_max_Q: float
     Q_scale: float
     Lambda: float
     decay_rate: float
     R: float | None
     eta: float | None
-    cond2_gap: tuple[float, ...]
-    cond4: tuple[float, ...]
-    cond4_margin: float
+    cond2_gap: tuple[float, ...] = json_name("l1_minus_t")
+    cond4: tuple[float, ...] = json_name("condition4_per_joint")
+    cond4_margin: float = json_name("condition4_margin")
     holds: dict[str, bool] = field(default_factory=dict)
     mismatches: tuple[str, ...] = ()
 
@@ -158,23 +151,8 @@ class Verification:
         """True when the certificate delivers everything it claims."""
         return not self.mismatches
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            "P_positive": self.p_ok,
-            "P_condition_number": self.p_cond,
-            "lambda_max_Q": self.lambda_max_Q,
-            "Q_scale": self.Q_scale,
-            "Lambda": self.Lambda,
-            "decay_rate": self.decay_rate,
-            "R": self.R,
-            "eta": self.eta,
-            "l1_minus_t": list(self.cond2_gap),
-            "condition4_per_joint": list(self.cond4),
-            "condition4_margin": self.cond4_margin,
-            "holds": dict(self.holds),
-            "mismatches": list(self.mismatches),
-        }
+    #: Plain-JSON view
+    as_dict = record
 
 
 def q_matrix(data: LemmaData, cert: Certificate) -> np.ndarray:

@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import plain, record
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.lmi._data import LemmaData, check_lipschitz, switching_weight
@@ -127,9 +128,8 @@ class DesignSpec:
                 f"solve_for: unknown {self.solve_for!r}; expected one of {list(SOLVE_FOR)}"
             )
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+    #: Plain-JSON view
+    as_dict = record
 
 
 @dataclass(frozen=True)
@@ -181,9 +181,7 @@ class DesignResult:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view; ``"gains"`` is ``ObserverGains.as_dict()``."""
-        from symtdc.lmi.report import _finite
-
-        return _finite(
+        return plain(
             {
                 "ok": self.ok,
                 "reason": self.reason,
@@ -198,7 +196,8 @@ class DesignResult:
                 "solve_time_s": self.solve_time,
                 "notes": list(self.notes),
                 "sampling": self.sampling.as_dict() if self.sampling else None,
-            }
+            },
+            finite=True,
         )
 
     def format(self) -> str:

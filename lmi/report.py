@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
+from symtdc._outputs import plain
 from symtdc.lmi.certificate import TOLERANCES, Certificate, Verification
 from symtdc.lmi.solvers import SolveInfo
 
@@ -193,7 +194,7 @@ class Lemma1Report:
                 "eta": ver.eta if ver else None,
                 "decay_rate": ver.decay_rate if ver else None,
             }
-        return _finite(
+        return plain(
             {
                 "holds": self.holds,
                 "verdict": self.verdict,
@@ -213,7 +214,8 @@ class Lemma1Report:
                 "tolerances": TOLERANCES,
                 "notes": list(self.notes),
                 "sampled_data": self.sampled.as_dict() if self.sampled else None,
-            }
+            },
+            finite=True,
         )
 
     def format(self) -> str:
@@ -251,14 +253,3 @@ _MARK: dict[str, str] = {"holds": "ok  ", "fails": "FAIL", "undecided": "??  "}
 
 def _fmt(x: tuple[float, ...]) -> str:
     return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
-
-
-def _finite(obj: Any) -> Any:
-    """Replace inf and NaN by None, recursively, so the JSON is valid."""
-    if isinstance(obj, float):
-        return obj if obj == obj and abs(obj) != float("inf") else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj

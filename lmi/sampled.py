@@ -48,6 +48,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
+from symtdc._outputs import json_name, record
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
 from symtdc.lmi.report import Condition
@@ -67,15 +68,13 @@ from symtdc.lmi.solvers import SolveInfo, solve
 class SampledCertificate:
     """(P, σ') of condition 5: diagonals of P1, P2 and σ' = τ / dt (0 when C̄ = 0)."""
 
-    p1: tuple[float, ...]
-    p2: tuple[float, ...]
+    p1: tuple[float, ...] = json_name("P1")
+    p2: tuple[float, ...] = json_name("P2")
     sigma: float
     source: str
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {"P1": list(self.p1), "P2": list(self.p2), "sigma": self.sigma,
-                "source": self.source}  # fmt: skip
+    #: Plain-JSON view
+    as_dict = record
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import record
 from symtdc.errors import UnknownNameError
 
 #: integration rules of the observer (the one the controller implements)
@@ -60,9 +61,8 @@ class Sampling:
         s = "s" if self.substeps > 1 else ""
         return f"h = {self.h:g} s, {self.substeps} explicit Euler substep{s}"
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return {"h": self.h, "substeps": self.substeps, "rule": self.rule}
+    #: Plain-JSON view
+    as_dict = record
 
 
 def step_matrix(A: np.ndarray, dt: float) -> np.ndarray:

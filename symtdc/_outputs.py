@@ -1,7 +1,10 @@
-"""Checks on output paths, made before a run so a finished run is never lost to them."""
+"""Checks on output paths, made before a run so a finished run is never lost to them; and
+the one JSON-plain helper (:func:`plain`, :func:`record`)."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -99,15 +102,37 @@ def check_distinct(paths: dict[str, Path | str | None]) -> None:
         seen[key] = label
 
 
-def plain(v: Any) -> Any:
-    """A JSON-like copy of ``v``: mappings with text keys, tuples to lists, numpy arrays
-    and scalars to Python lists and numbers."""
+def plain(v: Any, finite: bool = False) -> Any:
+    """A JSON-like copy of ``v``: mappings with text keys, tuples, lists and sets to
+    lists, numpy arrays and scalars to Python lists and numbers; with ``finite``, NaN and
+    infinities to None (valid JSON). The one JSON-plain helper of the package."""
     if isinstance(v, Mapping):
-        return {str(k): plain(x) for k, x in v.items()}
-    if isinstance(v, (tuple, list)):
-        return [plain(x) for x in v]
+        return {str(k): plain(x, finite) for k, x in v.items()}
+    if isinstance(v, (tuple, list, set, frozenset)):
+        return [plain(x, finite) for x in v]
     if hasattr(v, "tolist") and getattr(v, "ndim", 0) > 0:  # numpy arrays
-        return plain(v.tolist())
+        return plain(v.tolist(), finite)
     if hasattr(v, "item") and not isinstance(v, (str, bytes)):
-        return v.item()
+        v = v.item()
+    if finite and isinstance(v, float) and not math.isfinite(v):
+        return None
     return v
+
+
+#: metadata key of the name a dataclass field has in its :func:`record`
+JSON_NAME = "symtdc.json"
+
+
+def json_name(name: str, **field_options: Any) -> Any:
+    """A dataclass field that :func:`record` writes under ``name``."""
+    return dataclasses.field(metadata={JSON_NAME: name}, **field_options)
+
+
+def record(obj: Any) -> dict[str, Any]:
+    """The plain-JSON view of dataclass ``obj``: every field in declaration order, under
+    its name (or the one :func:`json_name` gives it), through :func:`plain`. A dataclass
+    whose view is just its fields takes it as its ``as_dict`` (``as_dict = record``)."""
+    return {
+        f.metadata.get(JSON_NAME, f.name): plain(getattr(obj, f.name))
+        for f in dataclasses.fields(obj)
+    }

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from symtdc._outputs import plain
 from symtdc.gains_io import GainsFile
 
 #: the certificate kinds, in the order they are written
@@ -30,10 +31,7 @@ KINDS: tuple[str, ...] = ("lemma1", "lemma2", "closed_loop")
 
 
 def _finite(x: Any) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return x if x == x and abs(x) != float("inf") else None
+    return None if x is None else plain(float(x), finite=True)
 
 
 def lemma1_record(report: Any) -> dict[str, Any]:
@@ -56,24 +54,31 @@ def lemma1_record(report: Any) -> dict[str, Any]:
 
 def lemma2_record(report: Any) -> dict[str, Any]:
     """The ``lemma2`` record of a :class:`symtdc.lemma2.Lemma2Report`."""
+    return _lemma2(report.holds, report.worst.norm, report.margin, report.summary())
+
+
+def _lemma2(holds: Any, worst_norm: Any, margin: Any, summary: str) -> dict[str, Any]:
     return {
-        "holds": bool(report.holds),
-        "worst_norm": float(report.worst.norm),
-        "margin": float(report.margin),
-        "summary": report.summary(),
+        "holds": bool(holds),
+        "worst_norm": float(worst_norm),
+        "margin": float(margin),
+        "summary": summary,
     }
 
 
 def closed_loop_record(result: Any, horizon: float) -> dict[str, Any]:
     """The ``closed_loop`` record of a :class:`symtdc.simulation.SimulationResult` of a
     run over ``horizon`` seconds (diverged or not)."""
-    diverged = result.diverged_at
+    return _closed_loop(horizon, result.diverged_at, result.metrics["e_abs_max"])
+
+
+def _closed_loop(horizon: float, diverged: float | None, e_abs_max: Any) -> dict[str, Any]:
     return {
         "time": float(horizon),
         "stable": diverged is None,
         "stable_for": float(horizon if diverged is None else diverged),
         "diverged_at": None if diverged is None else float(diverged),
-        "e_abs_max": [_finite(x) for x in result.metrics["e_abs_max"]],
+        "e_abs_max": [_finite(x) for x in e_abs_max],
     }
 
 
@@ -98,22 +103,10 @@ def from_gate(gate: dict[str, Any]) -> dict[str, dict[str, Any]]:
         }
     if "Lemma 2" in checks:
         c = checks["Lemma 2"]
-        out["lemma2"] = {
-            "holds": bool(c["holds"]),
-            "worst_norm": float(c["worst_norm"]),
-            "margin": float(c["margin"]),
-            "summary": c["summary"],
-        }
+        out["lemma2"] = _lemma2(c["holds"], c["worst_norm"], c["margin"], c["summary"])
     if "closed loop" in checks:
         c = checks["closed loop"]
-        diverged = c.get("diverged_at")
-        out["closed_loop"] = {
-            "time": float(c["time"]),
-            "stable": diverged is None,
-            "stable_for": float(c["time"] if diverged is None else diverged),
-            "diverged_at": None if diverged is None else float(diverged),
-            "e_abs_max": [_finite(x) for x in c["e_abs_max"]],
-        }
+        out["closed_loop"] = _closed_loop(c["time"], c.get("diverged_at"), c["e_abs_max"])
     return out
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import record
 from symtdc.errors import UnknownNameError
 from symtdc.layout import Field, Layout
 
@@ -100,11 +101,8 @@ class ArmParams:
             {k: getattr(self, k) for k in ("m", "l", "lc", "I", "g", "Fc", "Fv")}
         )
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return {
-            k: (list(x) if isinstance(x, tuple) else x) for k, x in dataclasses.asdict(self).items()
-        }
+    #: Plain-JSON view
+    as_dict = record
 
 
 def arm_layout(n: int) -> Layout:

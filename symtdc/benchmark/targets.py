@@ -10,8 +10,10 @@ Both are reported for every row.
 from __future__ import annotations
 
 import statistics
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
+
+from symtdc._outputs import record
 
 
 @dataclass(frozen=True)
@@ -26,9 +28,8 @@ class Target:
     met: bool
     judged_on: str
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return asdict(self)
+    #: Plain-JSON view
+    as_dict = record
 
 
 def _row(name: str, target: str, measured: str, ratio: float, limit: float, on: str) -> Target:

@@ -22,6 +22,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from symtdc._outputs import record
 from symtdc.errors import DimensionError, UnknownNameError
 from symtdc.layout import Field, Layout
 from symtdc.signals import SENSOR_SIGNALS
@@ -104,12 +105,8 @@ class Gains:
         """The gains by field name, as stored (tuples for diagonals)."""
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            k: (list(v) if isinstance(v, tuple) else v)
-            for k, v in dataclasses.asdict(self).items()  # type: ignore[call-overload]
-        }
+    #: Plain-JSON view
+    as_dict = record
 
 
 @dataclass(frozen=True)

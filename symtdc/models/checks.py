@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import record
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
@@ -64,9 +65,8 @@ class CheckResult:
     tolerance: float
     detail: str
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return asdict(self)
+    #: Plain-JSON view
+    as_dict = record
 
 
 @dataclass(frozen=True)
@@ -78,9 +78,8 @@ class EntryDifference:
     max_rel_diff: float
     fraction_of_samples: float
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return asdict(self)
+    #: Plain-JSON view
+    as_dict = record
 
 
 def _stack(mapped: ca.DM, samples: int) -> np.ndarray:

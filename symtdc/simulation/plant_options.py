@@ -28,6 +28,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from symtdc._outputs import record
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.options import option
 
@@ -227,16 +228,8 @@ class PlantOptions:
             )
         return k
 
-    def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return {
-            "name": self.name,
-            "mjcf": self.mjcf,
-            "mujoco_integrator": self.mujoco_integrator,
-            "mujoco_timestep": self.mujoco_timestep,
-            "contacts": self.contacts,
-            "unmodeled": {k: list(v) for k, v in self.unmodeled.items()},
-        }
+    #: Plain-JSON view
+    as_dict = record
 
 
 def require_mujoco() -> object:

@@ -11,20 +11,15 @@ from typing import Any
 import numpy as np
 
 from symtdc._atomic import atomic_open, write_atomic
+from symtdc._outputs import plain
 from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 
 __all__ = ["METRIC_DOCS", "MetricAccumulator", "SimulationResult", "compute_metrics"]
 
 
 def finite_or_null(obj: Any) -> Any:
-    """Replace NaN and infinities by None, so the JSON is valid JSON."""
-    if isinstance(obj, dict):
-        return {k: finite_or_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [finite_or_null(v) for v in obj]
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
+    """Replace NaN and infinities by None, so the JSON is valid JSON (:func:`plain`)."""
+    return plain(obj, finite=True)
 
 
 @dataclass(frozen=True)

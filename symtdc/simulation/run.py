@@ -11,7 +11,6 @@ every sample, so memory stays bounded on long runs.
 from __future__ import annotations
 
 import contextlib
-import copy
 import signal
 import threading
 import time
@@ -21,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from symtdc._outputs import plain
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, DivergenceError, RunInterrupted
 from symtdc.layout import Layout
@@ -498,7 +498,7 @@ def _finish(
     signals = {k: tr[k] for k in ("q", "dq", "tau", "qd", "q_meas")}
     signals["e"] = signals["qd"] - signals["q"]
     z_tr = shape.z.unpack(tr["z"].T) if shape.z.size else {}
-    meta = _copy_plain(meta)  # the caller's own: the memoised record stays as it is
+    meta = plain(meta)  # the caller's own: the memoised record stays as it is
     t_bad = None if k_bad is None else float(k_bad * settings.h)
     result = SimulationResult(
         t=t,
@@ -519,17 +519,3 @@ def _finish(
             result,
         )
     return result
-
-
-def _copy_plain(v: Any) -> Any:
-    """A copy of JSON-like data (dicts, lists, tuples of plain values), faster than
-    :func:`copy.deepcopy` on the settings record of every run."""
-    if isinstance(v, dict):
-        return {k: _copy_plain(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_copy_plain(x) for x in v]
-    if isinstance(v, tuple):
-        return tuple(_copy_plain(x) for x in v)
-    if v is None or isinstance(v, (str, int, float)):  # bool is an int
-        return v
-    return copy.deepcopy(v)

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from symtdc._atomic import write_atomic
+from symtdc._outputs import plain
 from symtdc.controllers import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
 from symtdc.experiment import Experiment
@@ -463,13 +464,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    write_atomic(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return list(v) if isinstance(v, (tuple, set)) else str(v)
+    write_atomic(path, json.dumps(plain(data), indent=2, default=str) + "\n")
 
 
 HISTORY_HEAD = ["generation", "feasible", "objective", *CONSTRAINTS, *TERMS, "note"]
