@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from symtdc._outputs import plain
 from symtdc.errors import DivergenceError
 
 #: names of the checks, in the order the gate runs them
@@ -276,7 +277,12 @@ def _lemma1(res: Any) -> GateCheck:
     details = {
         "rule": check.rule,
         "conditions": [
-            {"name": c.name, "holds": c.holds, "margin": _finite(c.margin), "detail": c.detail}
+            {
+                "name": c.name,
+                "holds": c.holds,
+                "margin": plain(c.margin, finite=True),
+                "detail": c.detail,
+            }
             for c in rep.conditions
         ],
     }
@@ -295,7 +301,3 @@ def _short(expression: str) -> str:
     """The head of a condition's expression: ``sampled-data`` for condition 5,
     ``k1 - R = eta > 0`` for condition 3."""
     return re.split(r"[:,(]", expression)[0].strip()
-
-
-def _finite(x: float | None) -> float | None:
-    return x if x is None or (x == x and abs(x) != float("inf")) else None

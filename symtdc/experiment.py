@@ -94,16 +94,10 @@ class Resolved:
     #: the gains file the gains came from, if any
     gains_file: GainsFile | None = None
 
-    @property
-    def n(self) -> int:
-        """Number of joints."""
-        return self.params.n
-
 
 @dataclass(frozen=True)
 class _Arm:
-    """The model step of :meth:`Experiment.resolve`: the model's name, its joint count,
-    and for a URDF model the loaded model and its default scenario."""
+    """The model's name and joint count; a URDF model's model and scenario (resolve's)."""
 
     spec: str
     n: int
@@ -293,19 +287,12 @@ class Experiment:
 
     @classmethod
     def from_fields(cls, **flat: Any) -> Experiment:
-        """An experiment from flat keywords, as the command line and :meth:`as_dict` give
-        them: the experiment's own fields, the keywords of :class:`SimSettings` beside
-        them, ``integrator`` (the method's name) and ``substeps``, a ``settings`` they
-        change, and ``plant`` also as a name or a mapping (``as_dict()``'s form).
-
+        """An experiment from the flat keywords of the command line and :meth:`as_dict`:
+        its fields, those of :class:`SimSettings` (changing ``settings``), ``integrator``
+        (the method's name), ``substeps``, and ``plant`` as a name or a mapping too.
         ``Experiment.from_fields(time=2.0, substeps=8)`` is ``Experiment(settings=
-        SimSettings(time=2.0, integrator=IntegratorOptions(substeps=8)))``.
-
-        Raises
-        ------
-        TypeError
-            For a keyword that is none of these.
-        """
+        SimSettings(time=2.0, integrator=IntegratorOptions(substeps=8)))``; any other
+        keyword is a TypeError."""
         settings: SimSettings = flat.pop("settings", None) or SimSettings()
         sim = {k: flat.pop(k) for k in list(flat) if k in SETTINGS_NAMES}
         integ = {INTEGRATOR_NAMES[k]: flat.pop(k) for k in list(flat) if k in INTEGRATOR_NAMES}
@@ -523,7 +510,6 @@ class Experiment:
     def build(self, resolved: Resolved | None = None) -> tuple[Controller, RobotModel, Resolved]:
         """Build the controller and the model (the CasADi work)."""
         res = resolved or self.resolve()
-        extra: dict[str, Any] = {"adaptive": res.adaptive} if res.adaptive else {}
         ctrl = build_controller(
             self.controller,
             n=res.params.n,
@@ -535,7 +521,7 @@ class Experiment:
             velocity=res.velocity,
             observer=res.observer,
             model=res.model_spec,
-            **extra,
+            adaptive=res.adaptive,
         )
         model = res.model or load_model(
             res.model_spec,

@@ -434,15 +434,6 @@ def gains_from_dict(d: Mapping[str, Any]) -> ObserverGains:
     return ObserverGains(**{k: tuple(x) if isinstance(x, list) else x for k, x in d.items()})
 
 
-def is_gains_file(path: str | Path) -> bool:
-    """True if ``path`` reads as JSON with the ``"format"`` of a gains file (either)."""
-    try:
-        data = json.loads(Path(path).read_bytes())
-    except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and data.get("format") in FORMATS
-
-
 def open_gains(path: str | Path, flag: str = "--gains") -> GainsFile | ObserverGains:
     """A gains file (:func:`read_gains`), or the observer gains of an older ``symtdc lmi
     design --json`` report (an object ``"gains"`` and no ``"format"``).

@@ -115,10 +115,6 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
     return Experiment.from_fields(settings=exp.settings, **fields)
 
 
-def _run_values(exp: Experiment) -> dict[str, Any]:
-    return plain(exp.as_dict())
-
-
 def _file_gain(gf: GainsFile, name: str) -> Any:
     base, joint = split_joint(name)
     if base not in gain_names(gf):
@@ -152,7 +148,7 @@ def scenario_changes(gf: GainsFile | None, exp: Experiment) -> list[str]:
     """
     if gf is None or gf.scenario is None:
         return []
-    run = _run_values(exp)
+    run = exp.as_dict()
     out = []
     if exp.controller != gf.controller:
         out.append("controller")
@@ -202,7 +198,7 @@ def change_notice(gf: GainsFile, exp: Experiment, changes: list[str] | None = No
     """
     changes = scenario_changes(gf, exp) if changes is None else changes
     file_values = {"controller": gf.controller, **(gf.scenario or {})}
-    run = _run_values(exp)
+    run = exp.as_dict()
     return notice_line(
         gf, [(k, _value(k, file_values, True, gf), _value(k, run, False, gf)) for k in changes]
     )

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import record
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError
 from symtdc.layout import Layout
@@ -169,26 +170,14 @@ class SimSettings:
         return round(self.time / self.h)
 
     def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return {
-            "time": self.time,
-            "h": self.h,
-            "samples": self.samples,
-            "integrator": self.integrator.name,
-            "substeps": self.integrator.substeps if self.integrator.name == "rk" else None,
-            "abstol": self.integrator.abstol,
-            "reltol": self.integrator.reltol,
-            "q0": None if self.q0 is None else list(self.q0),
-            "dq0": None if self.dq0 is None else list(self.dq0),
-            "noise_std": self.noise_std,
-            "encoder_counts": self.encoder_counts,
-            "seed": self.seed,
-            "divergence_limit": self.divergence_limit,
-            "jit": self.jit,
-            "compiled": self.compiled,
-            "chunk": self.chunk,
-            "log_every": self.log_every,
-        }
+        """Plain-JSON view: the fields (:func:`symtdc._outputs.record`), N after h, and
+        the integrator's in place of it (``substeps`` for ``rk`` only)."""
+        opts, rest = self.integrator, record(self)
+        head = {"time": rest.pop("time"), "h": rest.pop("h"), "samples": self.samples}
+        del rest["integrator"]
+        substeps = opts.substeps if opts.name == "rk" else None
+        return {**head, "integrator": opts.name, "substeps": substeps,
+                "abstol": opts.abstol, "reltol": opts.reltol, **rest}  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from symtdc._outputs import record
 from symtdc.errors import ParameterError
 
 #: term -> what it measures
@@ -67,8 +68,8 @@ class Objective:
         """The weighted sum."""
         return float(sum(w * terms[k] for k, w in self.weights.items()))
 
-    def as_dict(self) -> dict[str, object]:
-        return {"weights": dict(self.weights), "settle": self.settle, "tau_limit": self.tau_limit}
+    #: Plain-JSON view
+    as_dict = record
 
 
 def parse_weights(text: str) -> dict[str, float]:
