@@ -307,7 +307,8 @@ def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
                 f"{section}.{name}", where, entry, joints
             )
         sections[section] = values
-    if sections["gains"] is None:
+    law = sections["gains"]
+    if law is None:
         raise GainsFileError(f"{where}: gains: missing (the control law's gains)")
     if fmt == FORMAT:
         from symtdc.gains_schema import validate
@@ -316,18 +317,18 @@ def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
     prov = data.get("provenance")
     written_by = prov.get("written_by", "") if isinstance(prov, dict) else ""
     return GainsFile(
-        p,
-        controller,
-        joints,
-        sections["gains"],  # type: ignore[arg-type]
-        sections["observer"],
-        units,
-        hashlib.sha256(raw).hexdigest(),
-        fmt,  # type: ignore[arg-type]
-        data.get("scenario") if fmt == FORMAT else None,
-        dict(data.get("certificates") or {}),
-        data.get("infeasible"),
-        written_by if isinstance(written_by, str) else "",
+        path=p,
+        controller=controller,
+        joints=joints,
+        law=law,
+        observer=sections["observer"],
+        units=units,
+        sha256=hashlib.sha256(raw).hexdigest(),
+        format=str(fmt),
+        scenario=data.get("scenario") if fmt == FORMAT else None,
+        certificates=dict(data.get("certificates") or {}),
+        infeasible=data.get("infeasible"),
+        written_by=written_by if isinstance(written_by, str) else "",
     )
 
 

@@ -122,8 +122,8 @@ def apply_overrides(
     """
     if n is None:
         n = params.n if params is not None else gains.n if gains is not None else 0
-    gain_lay = gains.layout() if gains is not None else None
-    gain_names = tuple(gain_lay.names) if gain_lay is not None else ()
+    gain_sizes = {f.name: f.size for f in gains.layout().fields} if gains is not None else {}
+    gain_names = tuple(gain_sizes)
     sizes: dict[str, int | None] = params.sizes() if params is not None else {}
     arm_names = tuple(sizes)
     g_now = gains.values() if gains is not None else {}
@@ -144,7 +144,7 @@ def apply_overrides(
             extra[name] = value
             continue
         if base in gain_names:
-            size = gain_lay.field(base).size  # type: ignore[union-attr]
+            size = gain_sizes[base]
             scalar = not isinstance(g_now[base], tuple)
             current = g_new.get(base, g_now[base])
             g_new[base] = _values(label, name, value, current, index, size, scalar, broadcast)
