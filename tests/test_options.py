@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
+import numpy as np
 import pytest
 
+from symtdc._outputs import plain, record
 from symtdc.cli.args import experiment_from_args
 from symtdc.cli.main import _parser
 from symtdc.controllers import default_gains
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.experiment import Experiment
+from symtdc.lmi.certificate import Certificate
 from symtdc.options import default_of, flag_of, options_of
 from symtdc.overrides import ARM_NAMES, apply_overrides
 from symtdc.params import ArmParams
 from symtdc.simulation import IntegratorOptions, SimSettings
+from symtdc.simulation.plant_options import PlantOptions
 
 CLASSES = (Experiment, SimSettings, IntegratorOptions)
 
@@ -85,6 +90,35 @@ def test_settings_keywords_and_replace() -> None:
     d = exp.as_dict()
     assert d["time"] == 2.0 and d["substeps"] == 8 and d["integrator"] == "rk"
     assert Experiment.from_fields(**d) == exp  # the dict is the keywords
+    # nested by hand is the same experiment; a plant by name or as as_dict() writes it
+    nested = Experiment(
+        controller="tdc",
+        settings=SimSettings(time=2.0, seed=3, integrator=IntegratorOptions(substeps=8)),
+    )
+    assert nested == exp
+    on = Experiment.from_fields(plant="mujoco")
+    assert on.plant == PlantOptions(name="mujoco")
+    assert Experiment.from_fields(plant=on.plant.as_dict()) == on
+
+
+def test_resolve_names_its_result() -> None:
+    res = Experiment.from_fields(controller="velocity-free", time=0.5, friction="auto").resolve()
+    assert {f.name for f in dataclasses.fields(res)} >= {"gains", "params", "settings"}
+    assert res.friction == "sign" and res.velocity == "observer" and res.model_spec == "printed"
+    assert res.observer is not None and res.adaptive == "printed" and res.params.n == 2
+    cv = Experiment.from_fields(time=0.5, integrator="cvodes").resolve()
+    assert cv.friction == "tanh" and cv.observer is None  # tdc runs on measured velocity
+
+
+def test_plain_and_record() -> None:
+    nan = float("nan")
+    assert plain({"a": (1, np.float64(2.0)), 3: np.arange(2)}) == {"a": [1, 2.0], "3": [0, 1]}
+    assert plain([nan, np.inf, 1.5], finite=True) == [None, None, 1.5]
+    assert plain(nan) != plain(nan)  # kept without finite=True
+    cert = Certificate((1.0, 2.0), (3.0, 4.0), 0.5, source="s")
+    assert record(cert) == {"P1": [1.0, 2.0], "P2": [3.0, 4.0], "sigma": 0.5,
+                            "claimed_Lambda": None, "claimed_R": None, "source": "s"}  # fmt: skip
+    assert Certificate.from_dict(json.loads(json.dumps(cert.as_dict()))) == cert
 
 
 def test_bad_choice_names_the_flag() -> None:

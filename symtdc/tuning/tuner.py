@@ -103,20 +103,17 @@ class TuneSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (written to tune.json and compared on resume)."""
-        return json.loads(
-            json.dumps(
-                {
-                    "experiment": self.base.as_dict(),
-                    "free": [dataclasses.asdict(f) for f in self.free],
-                    "objective": self.objective.as_dict(),
-                    "scenarios": [dict(s) for s in self.scenarios],
-                    "generations": self.generations,
-                    "popsize": self.popsize,
-                    "seed": self.seed,
-                    "start": dict(self.start or {}),
-                },
-                default=list,
-            )
+        return plain(
+            {
+                "experiment": self.base.as_dict(),
+                "free": [dataclasses.asdict(f) for f in self.free],
+                "objective": self.objective.as_dict(),
+                "scenarios": [dict(s) for s in self.scenarios],
+                "generations": self.generations,
+                "popsize": self.popsize,
+                "seed": self.seed,
+                "start": dict(self.start or {}),
+            }
         )
 
 
