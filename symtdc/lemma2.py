@@ -25,6 +25,7 @@ import numpy as np
 from scipy import optimize
 
 from symtdc import _validate as v
+from symtdc._outputs import plain, record
 from symtdc.errors import ParameterError
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
@@ -151,31 +152,25 @@ class Lemma2Report:
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
-
-        def worst(w: Worst) -> dict[str, object]:
-            return {"norm": w.norm, "q": list(w.q), "t": w.t}
-
-        return {
-            "model": self.model,
-            "n": self.n,
-            "Mbar": list(self.Mbar),
-            "holds": self.holds,
-            "margin": self.margin,
-            "worst": worst(self.worst),
-            "trajectory": worst(self.trajectory),
-            "box": {
-                **worst(self.box),
-                "q_max": list(self.box_q_max),
-                "lo": list(self.box_lo),
-                "hi": list(self.box_hi),
-            },
-            "best_norm": self.best_norm,
-            "scale_range": None if self.scale is None else list(self.scale),
-            "optimal_Mbar": None if self.optimal_Mbar is None else list(self.optimal_Mbar),
-            "optimal_norm": self.optimal_norm,
-            "optimal_status": self.optimal_status,
-            "samples": self.samples,
-        }
+        box = {"q_max": self.box_q_max, "lo": self.box_lo, "hi": self.box_hi}
+        return plain(
+            {
+                "model": self.model,
+                "n": self.n,
+                "Mbar": self.Mbar,
+                "holds": self.holds,
+                "margin": self.margin,
+                "worst": record(self.worst),
+                "trajectory": record(self.trajectory),
+                "box": {**record(self.box), **box},
+                "best_norm": self.best_norm,
+                "scale_range": self.scale,
+                "optimal_Mbar": self.optimal_Mbar,
+                "optimal_norm": self.optimal_norm,
+                "optimal_status": self.optimal_status,
+                "samples": self.samples,
+            }
+        )
 
 
 def inertia(model: RobotModel, params: ArmParams, Q: np.ndarray) -> np.ndarray:
