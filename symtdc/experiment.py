@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from symtdc import _validate as v
 from symtdc import limits
-from symtdc._outputs import plain
+from symtdc._outputs import plain, record
 from symtdc.controllers import (
     ADAPTIVE_LAWS,
     CONTROLLER_NAMES,
@@ -316,15 +316,10 @@ class Experiment:
     def as_dict(self) -> dict[str, Any]:
         """Every field as plain JSON data, the settings' fields beside the experiment's
         (``integrator`` is the method's name): the keywords of :meth:`from_fields`."""
-        out = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
-        del out["settings"]
+        out, sim, opts = record(self), record(self.settings), self.settings.integrator
+        del out["settings"], sim["integrator"]
         out["plant"] = self.plant.as_dict()
-        for f in dataclasses.fields(self.settings):
-            if f.name != "integrator":
-                out[f.name] = plain(getattr(self.settings, f.name))
-        for name, attr in INTEGRATOR_NAMES.items():
-            out[name] = getattr(self.settings.integrator, attr)
-        return out
+        return {**out, **sim, "integrator": opts.name, "substeps": opts.substeps}
 
     def resolve(self) -> Resolved:
         """Validate every field and build gains, parameters, settings and reference.

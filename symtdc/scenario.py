@@ -98,9 +98,7 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
     none, leaves ``exp`` as it is."""
     if gf is None or gf.scenario is None:
         return exp
-    fields = {f.name: getattr(exp, f.name) for f in dataclasses.fields(exp) if f.name != "settings"}
-    if "controller" not in given:
-        fields["controller"] = gf.controller
+    fields: dict[str, Any] = {} if "controller" in given else {"controller": gf.controller}
     known = scenario_options()
     # a model source the user names replaces the file's (robot, or model and links)
     source = {"robot"} if "robot" in given else {"model", "links"} if "model" in given else set()
@@ -112,7 +110,7 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
             fields["sets"] = {**{k: tuple(v) for k, v in value.items()}, **exp.sets}
         elif key not in given:
             fields[key] = tuple(value) if isinstance(value, list) else value
-    return Experiment.from_fields(settings=exp.settings, **fields)
+    return exp.replace(**fields)
 
 
 def _file_gain(gf: GainsFile, name: str) -> Any:
