@@ -73,7 +73,7 @@ def add_options(p: argparse.ArgumentParser, cls: type) -> None:
         if opt.kind in ("switch", "inverse"):
             kw["action"] = "store_true"
         elif opt.kind == "sets":
-            add_sets(p, opt.help, flag_of(f), dest=kw["dest"], metavar=opt.metavar)
+            add_sets(p, opt.help, flag_of(f), dest=kw["dest"], metavar=opt.metavar or "NAME=VALUES")
             continue
         else:
             default = default_of(f)
@@ -171,9 +171,9 @@ def given_keys(args: argparse.Namespace, only: Collection[str] | None = None) ->
 
     given = getattr(args, GIVEN, None)
     out = set()
-    keys = {"controller": (Experiment, _field(Experiment, "controller"))}
-    keys.update({k: (c, f) for k, (c, f, _) in scenario_options().items()})
-    for key, (_, f) in keys.items():
+    keys = {"controller": _field(Experiment, "controller")}
+    keys.update({k: f for k, (_, f, _) in scenario_options().items()})
+    for key, f in keys.items():
         if only is not None and key not in only:
             continue
         dest = _dest(f)
