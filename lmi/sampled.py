@@ -48,7 +48,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
-from symtdc._outputs import json_name, record
+from symtdc._outputs import json_name, plain, record
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
 from symtdc.lmi.report import Condition
@@ -107,9 +107,8 @@ class SampledVerification:
     h_max: float
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {k: finite_or_none(float(getattr(self, k))) if k != "holds" else self.holds
-                for k in self.__dataclass_fields__}  # fmt: skip
+        """Plain-JSON view (NaN and infinities as None)."""
+        return plain(record(self), finite=True)
 
 
 def m_matrix(data: LemmaData, P: np.ndarray, tau: float, dt: float) -> np.ndarray:

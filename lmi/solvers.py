@@ -20,6 +20,7 @@ from typing import Any
 
 import cvxpy as cp
 
+from symtdc._outputs import json_name, record
 from symtdc.errors import UnknownNameError
 from symtdc.lmi.errors import SolverError
 
@@ -97,22 +98,15 @@ class SolveInfo:
     solver: str
     status: str
     accurate: bool
-    solve_time: float
-    wall_time: float
+    solve_time: float = json_name("solve_time_s")
+    wall_time: float = json_name("wall_time_s")
     iterations: int | None
-    what: str = ""
+    what: str = json_name("problem", default="")
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            "problem": self.what,
-            "solver": self.solver,
-            "status": self.status,
-            "accurate": self.accurate,
-            "solve_time_s": self.solve_time,
-            "wall_time_s": self.wall_time,
-            "iterations": self.iterations,
-        }
+        """Plain-JSON view, the problem first."""
+        out = record(self)
+        return {"problem": out.pop("problem"), **out}
 
 
 #: solvers whose C library prints on the process's stdout itself when it fails (SCS:
