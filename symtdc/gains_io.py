@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from symtdc._outputs import plain
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError, UnknownNameError
 
@@ -347,15 +348,11 @@ def gains_document(
     the gains passed on it (:mod:`symtdc.scenario`), ``infeasible`` why they are not
     certified; each is left out when not given.
     """
-    values, units = gains.values(), gains.units()
+    values, units = plain(gains.values()), gains.units()
     obs = _observer_names()
 
     def entries(names: Sequence[str]) -> dict[str, Any]:
-        out = {}
-        for k in names:
-            v = values[k]
-            out[k] = {"value": list(v) if isinstance(v, tuple) else v, "unit": units[k]}
-        return out
+        return {k: {"value": values[k], "unit": units[k]} for k in names}
 
     doc: dict[str, Any] = {
         "format": FORMAT,

@@ -448,7 +448,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
     return {
         "feasible": res.feasible,
-        "gains": {k: list(v) if isinstance(v, tuple) else v for k, v in res.gains.values().items()},
+        "gains": plain(res.gains.values()),
         "free": space.changes(res.best.x),
         "best": rec(res.best),
         "start": rec(res.start),
