@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from symtdc._outputs import plain
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError, UnknownNameError
 
@@ -307,7 +308,8 @@ def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
                 f"{section}.{name}", where, entry, joints
             )
         sections[section] = values
-    if sections["gains"] is None:
+    law = sections["gains"]
+    if law is None:
         raise GainsFileError(f"{where}: gains: missing (the control law's gains)")
     if fmt == FORMAT:
         from symtdc.gains_schema import validate
@@ -316,18 +318,18 @@ def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
     prov = data.get("provenance")
     written_by = prov.get("written_by", "") if isinstance(prov, dict) else ""
     return GainsFile(
-        p,
-        controller,
-        joints,
-        sections["gains"],  # type: ignore[arg-type]
-        sections["observer"],
-        units,
-        hashlib.sha256(raw).hexdigest(),
-        fmt,  # type: ignore[arg-type]
-        data.get("scenario") if fmt == FORMAT else None,
-        dict(data.get("certificates") or {}),
-        data.get("infeasible"),
-        written_by if isinstance(written_by, str) else "",
+        path=p,
+        controller=controller,
+        joints=joints,
+        law=law,
+        observer=sections["observer"],
+        units=units,
+        sha256=hashlib.sha256(raw).hexdigest(),
+        format=str(fmt),
+        scenario=data.get("scenario") if fmt == FORMAT else None,
+        certificates=dict(data.get("certificates") or {}),
+        infeasible=data.get("infeasible"),
+        written_by=written_by if isinstance(written_by, str) else "",
     )
 
 
@@ -346,15 +348,11 @@ def gains_document(
     the gains passed on it (:mod:`symtdc.scenario`), ``infeasible`` why they are not
     certified; each is left out when not given.
     """
-    values, units = gains.values(), gains.units()
+    values, units = plain(gains.values()), gains.units()
     obs = _observer_names()
 
     def entries(names: Sequence[str]) -> dict[str, Any]:
-        out = {}
-        for k in names:
-            v = values[k]
-            out[k] = {"value": list(v) if isinstance(v, tuple) else v, "unit": units[k]}
-        return out
+        return {k: {"value": values[k], "unit": units[k]} for k in names}
 
     doc: dict[str, Any] = {
         "format": FORMAT,
@@ -432,15 +430,6 @@ def gains_from_dict(d: Mapping[str, Any]) -> ObserverGains:
     if missing:
         raise ParameterError(f"gains: missing {missing}")
     return ObserverGains(**{k: tuple(x) if isinstance(x, list) else x for k, x in d.items()})
-
-
-def is_gains_file(path: str | Path) -> bool:
-    """True if ``path`` reads as JSON with the ``"format"`` of a gains file (either)."""
-    try:
-        data = json.loads(Path(path).read_bytes())
-    except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and data.get("format") in FORMATS
 
 
 def open_gains(path: str | Path, flag: str = "--gains") -> GainsFile | ObserverGains:
