@@ -8,7 +8,7 @@ signs, definiteness, finiteness) before any CasADi work starts.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -478,51 +478,41 @@ class Experiment:
         n = self.links if self.robot is None and self.model in PLANAR_NAMES else 1
         limits.check_kept(s.samples, s.log_every, n, s.h)
 
-    def run(
-        self,
-        progress: Callable[[str], None] | None = None,
-        cache: str | None = None,
-        resolved: Resolved | None = None,
-    ) -> SimulationResult:
+    def run(self, cache: str | None = None, resolved: Resolved | None = None) -> SimulationResult:
         """Resolve, build and simulate; raises DivergenceError with the partial result.
 
         ``cache`` is the directory of compiled code (``compiled=True``); ``resolved`` an
         earlier :meth:`resolve` of this experiment, to skip doing it again. A compiled
-        run saves its run plan in the cache, and a run of the same experiment in another
-        process starts from it without building (:mod:`symtdc.simulation.plan`).
+        run saves its start in its library's cache entry, and a run of the same
+        experiment in another process starts from it without building
+        (:class:`~symtdc.simulation.run.CompiledLoop`).
         """
+        import logging
+
+        from symtdc.simulation.run import CompiledLoop, run_key
+
         self.check_kept()
         res = resolved or self.resolve()
         if self.plant.mujoco:
             from symtdc.simulation.mujoco_experiment import run_on_mujoco
 
-            return run_on_mujoco(self, res, progress, cache)
+            return run_on_mujoco(self, res, logging.getLogger(__name__).info, cache)
         material = self.plan_material(res)
-        if material is None:
-            ctrl, model, res = self.build(res)
-            return simulate(
-                ctrl, model, res.params, res.settings, res.reference, progress=progress, cache=cache
+        key = None if material is None else run_key(material)
+        if key is not None and (loop := CompiledLoop.load(cache, key, res.settings)):
+            logging.getLogger(__name__).info(
+                f"compiled loop and initial state from the run plan {key[:12]} (no build)"
             )
-        from symtdc.simulation import plan
-        from symtdc.simulation.run import prepare_native, run_native
-
-        say = progress or (lambda _msg: None)
-        key = plan.plan_key(material)
-        run = plan.load_plan(cache, key, res.settings)
-        if run is None:
-            ctrl, model, res = self.build(res)
-            say(f"building the compiled loop for {res.settings.samples} samples")
-            run = prepare_native(ctrl, model, res.params, res.settings, res.reference, cache)
-            plan.save_plan(cache, key, run)
-        else:
-            say(f"compiled loop and initial state from the run plan {key[:12]} (no build)")
-        say("running")
-        return run_native(run, res.reference, say=say)
+            return loop.run(res.reference)
+        ctrl, model, res = self.build(res)
+        return simulate(
+            ctrl, model, res.params, res.settings, res.reference, cache=cache, record=key
+        )
 
     def plan_material(self, resolved: Resolved) -> dict[str, Any] | None:
-        """What a compiled run of this experiment depends on, by value: the key of its
-        run plan (:mod:`symtdc.simulation.plan`). None when its runs are not planned:
-        not compiled, or on a URDF model (built from a file while resolving)."""
+        """What a compiled run of this experiment depends on, by value: what names its
+        run record (:func:`~symtdc.simulation.run.run_key`). None when its runs are not
+        recorded: not compiled, or on a URDF model (built from a file while resolving)."""
         if not self.settings.compiled or resolved.model is not None or self.plant.mujoco:
             return None
         res = resolved

@@ -119,21 +119,28 @@ def test_metric_accumulator_equals_compute_metrics():
 
 
 @pytest.mark.toolchain
-def test_native_horizon_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
-    from symtdc.simulation.native import compile_horizon
+def test_the_c_loop_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
+    # the compiled run's C loop writes the trace of each sample and the state after the
+    # last: the same as CasADi's mapaccum of the step; another experiment of the same
+    # structure (other gains) loads the same library
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.run import CompiledLoop
 
     ctrl, model, res = _built()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
-    s0, U = loop.initial_state(res.params), loop.inputs(slice(0, 300))
-    native, first = compile_horizon(loop.step, tmp_path)
-    assert not first.cache_hit
-    S, Y = native(s0, U, ctrl.p, res.params.pack())
+    run = CompiledLoop.build(loop, res.params, str(tmp_path))
+    s0, U = loop.initial_state(res.params), np.asfortranarray(loop.inputs(slice(0, 300)))
+    s, Y = s0.copy(), np.empty((loop.trace.size, 300))
+    limit = np.array([res.settings.divergence_limit])
+    assert run.native.run(s, U, ctrl.p, res.params.pack(), limit, initial(ctrl.n), Y) == 300
     S2, Y2 = (np.asarray(a) for a in loop.step.mapaccum("m", 300)(s0, U, ctrl.p, res.params.pack()))
-    np.testing.assert_allclose(S, S2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(s, S2[:, -1], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Y, Y2, rtol=1e-12, atol=1e-12)
     other = Experiment(controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}).build()
     loop2 = build_closed_loop(other[0], other[1], other[2].reference, other[2].settings)
-    assert compile_horizon(loop2.step, tmp_path)[1].cache_hit
+    again = CompiledLoop.build(loop2, other[2].params, str(tmp_path))
+    assert again.key == run.key and again.entry == run.entry
+    assert len(list(tmp_path.glob("??/*/manifest.json"))) == 1
 
 
 @pytest.mark.toolchain
@@ -203,7 +210,7 @@ def test_the_run_loop_without_a_trace_keeps_state_and_metrics_bit_for_bit(gcc, t
     # and the running metrics must not depend on it (noise and quantization on: every
     # branch of the measurement runs)
     from symtdc.simulation.metrics import initial
-    from symtdc.simulation.run import native_loop
+    from symtdc.simulation.run import native_loop  # what a batch runs, case after case
 
     ctrl, model, res = _built(noise_std=1e-4, encoder_counts=4096, compiled=True)
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
@@ -242,3 +249,35 @@ def test_generated_helpers_are_static_inline(gcc, tmp_path):
     finally:
         CODEGEN_OPTIONS.clear()
         CODEGEN_OPTIONS.update(saved)
+
+
+def test_the_run_driver_template_renders_the_c_the_python_text_gave():
+    # the driver's C moved from a Python string to templates/run_driver.c.j2; what it
+    # renders is part of the library's cache key, so it must be the same bytes: the
+    # SHA-256 below is of the text the old code generated for this Function
+    import hashlib
+
+    import casadi as ca
+
+    from symtdc.simulation.native import run_driver
+
+    sizes = (("s", 7), ("u", 12), ("p", 5), ("theta", 9), ("acc", 11), ("limit", 1))
+    ins = [ca.SX.sym(name, k) for name, k in sizes]
+    outs = [ins[0] * 2, ca.vertcat(ins[1], ins[0][:2]), ins[4] + 1, ins[5]]
+    observed = ca.Function("observed_step", ins, outs)
+    text = run_driver(observed)
+    assert text.startswith("#define SYMTDC_SZ_ARG 6\n#define SYMTDC_SZ_RES 4\n")
+    assert "#define SYMTDC_NY 14\n#define SYMTDC_NACC 11\n" in text
+    assert hashlib.sha256(text.encode()).hexdigest() == (
+        "76eccf4396973da8ced74aa1c7511d9621f2fb16fd548d34fe5453b732bbe24a"
+    )
+
+
+def test_no_python_file_of_the_simulation_holds_c_preprocessor_text():
+    from pathlib import Path
+
+    import symtdc.simulation
+
+    for path in Path(symtdc.simulation.__file__).parent.glob("*.py"):
+        text = path.read_text()
+        assert "#include" not in text and "#define" not in text, path.name

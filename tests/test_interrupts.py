@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -72,19 +73,27 @@ def default_sigint():
 
 
 @pytest.mark.parametrize("compiled", [False, True], ids=["interpreted", "compiled"])
-def test_an_interrupted_run_is_the_start_of_the_whole_run(default_sigint, compiled):
+def test_an_interrupted_run_is_the_start_of_the_whole_run(default_sigint, compiled, caplog):
     """The partial result holds exactly the samples a run of that length gives."""
     exp = Experiment(time=2000.0 if compiled else 200.0, compiled=compiled, chunk=200,
                      log_every=5)  # fmt: skip
     sent: list[str] = []
 
-    def progress(msg: str) -> None:
-        if msg.startswith("t = ") and not sent:  # between chunks, a second into the run
-            sent.append(msg)
-            os.kill(os.getpid(), signal.SIGINT)
+    class Interrupt(logging.Handler):  # on the run's first status line "t = ... s of ..."
+        def emit(self, record: logging.LogRecord) -> None:
+            msg = record.getMessage()
+            if msg.startswith("t = ") and not sent:  # between chunks, a second into the run
+                sent.append(msg)
+                os.kill(os.getpid(), signal.SIGINT)
 
-    with pytest.raises(RunInterrupted) as info:
-        exp.run(progress=progress)
+    caplog.set_level(logging.INFO, logger="symtdc")
+    handler = Interrupt()
+    logging.getLogger("symtdc").addHandler(handler)
+    try:
+        with pytest.raises(RunInterrupted) as info:
+            exp.run()
+    finally:
+        logging.getLogger("symtdc").removeHandler(handler)
     part = info.value.result
     k = round(info.value.time / exp.h)  # samples run
     assert 0 < k < exp.settings.samples, sent

@@ -1,4 +1,4 @@
-"""The native drivers touch only what they were given: every array's size, type and
+"""The native driver touches only what it was given: every array's size, type and
 layout is checked against what the C loop reads or writes, in Python before the call,
 and the C loop itself refuses arguments that would make it write outside its trace
 buffer. Fuzzed over shapes and lengths (issue 21, point 1: a ramp reference gave the C
@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 from symtdc.experiment import Experiment
 from symtdc.simulation.loop import build_closed_loop
 from symtdc.simulation.metrics import initial
-from symtdc.simulation.native import compile_horizon, load_native_loop
-from symtdc.simulation.run import compiled_loop
+from symtdc.simulation.native import load_native_loop
+from symtdc.simulation.run import CompiledLoop
 
 pytestmark = pytest.mark.toolchain
 
@@ -35,7 +35,8 @@ def setup(tmp_path_factory):
     cache = str(tmp_path_factory.mktemp("cache"))
     ctrl, model, res = Experiment(time=0.05, compiled=True).build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
-    native, entry = compiled_loop(loop, cache)
+    run = CompiledLoop.build(loop, res.params, cache)
+    native, entry = run.native, run.entry
     U = np.asfortranarray(loop.inputs())
     good = {
         "s": loop.initial_state(res.params),
@@ -173,33 +174,12 @@ def test_a_library_of_other_sizes_is_refused_when_loaded(setup, wrong):
     _, native, entry, _, _ = setup
     import json
 
-    lib = entry.path / json.loads((entry.path / "manifest.json").read_text())["library"]
+    lib = entry / json.loads((entry / "manifest.json").read_text())["library"]
     sizes = [native.ns, native.nu, native.ny, native.nacc, native.np_, native.nth]
     assert load_native_loop(lib, *sizes).nu == native.nu
     sizes[wrong] += 1
     with pytest.raises(ValueError, match="built for sizes"):
         load_native_loop(lib, *sizes)
-
-
-@FUZZ
-@given(
-    data=st.data(),
-    which=st.sampled_from(["s0", "U", "p", "theta"]),
-    delta=st.integers(-3, 3).filter(bool),
-)
-def test_the_horizon_driver_checks_its_inputs_too(setup, data, which, delta):
-    loop, _, _, good, cache = setup
-    horizon = compile_horizon(loop.step, cache)[0]
-    m = data.draw(st.integers(0, 30))
-    args = {"s0": good["s"], "U": good["U"][:, :m], "p": good["p"], "theta": good["theta"]}
-    S, Y = horizon(**args)
-    assert S.shape == (horizon.ns, m) and Y.shape == (horizon.ny, m)
-    if which == "U":
-        args["U"] = np.zeros((horizon.nu + delta, m))
-    else:
-        args[which] = np.zeros(max(0, args[which].size + delta))
-    with pytest.raises(ValueError, match=f"native horizon: {which}"):
-        horizon(**args)
 
 
 def test_ctypes_pointer_sizes_are_what_the_driver_declares(setup):

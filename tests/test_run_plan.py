@@ -1,9 +1,12 @@
-"""Run plans (symtdc.simulation.plan): a compiled run of a known experiment in a new
-process builds nothing in CasADi, and gives the result the full path gives, bit for bit."""
+"""Run records (symtdc.simulation.run.CompiledLoop.save/load): a compiled run of a known
+experiment in a new process builds nothing in CasADi, and gives the result the full path
+gives, bit for bit; the record lives in its library's cache entry, listed with its
+SHA-256 in the entry's manifest, and an edited entry is rebuilt, never used."""
 
 from __future__ import annotations
 
 import json
+import logging
 import os
 import subprocess
 import sys
@@ -13,7 +16,10 @@ import numpy as np
 import pytest
 
 from symtdc.experiment import Experiment
-from symtdc.simulation import plan
+from symtdc.memo import clear_all
+from symtdc.simulation import compiled
+from symtdc.simulation import run as runmod
+from symtdc.simulation.run import CompiledLoop, run_key
 from symtdc.toolchain import have_tool
 
 pytestmark = pytest.mark.skipif(not have_tool("gcc"), reason="needs gcc (compiled runs)")
@@ -22,7 +28,7 @@ pytestmark = pytest.mark.skipif(not have_tool("gcc"), reason="needs gcc (compile
 #: building in CasADi made to fail when argv[3] is "forbid"; prints the result's arrays
 #: and what the run printed as progress
 SCRIPT = """
-import json, sys
+import json, logging, sys
 import numpy as np
 from symtdc.experiment import Experiment
 import symtdc.simulation.loop as loop, symtdc.simulation.run as run
@@ -34,8 +40,15 @@ if sys.argv[3] == "forbid":
     loop.build_closed_loop = run.build_closed_loop = refuse
     Experiment.build = refuse
 lines = []
+
+class Lines(logging.Handler):
+    def emit(self, record):
+        lines.append(record.getMessage())
+
+logging.getLogger("symtdc").addHandler(Lines())
+logging.getLogger("symtdc").setLevel(logging.INFO)
 exp = Experiment(**json.loads(sys.argv[1]))
-r = exp.run(cache=sys.argv[2], progress=lines.append)
+r = exp.run(cache=sys.argv[2])
 arrays = {f"s_{k}": v for k, v in r.signals.items()}
 arrays.update({f"z_{k}": v for k, v in r.z.items()})
 arrays.update({f"m_{k}": np.array(v) for k, v in r.metrics.items()})
@@ -70,7 +83,7 @@ def test_a_new_process_runs_the_plan_without_building_and_gets_the_same_result(t
     fields = {**fields, "compiled": True}
     cold, a = _run(tmp_path, fields, cache, "build", "cold")
     assert any("building the compiled loop" in s for s in cold["lines"])
-    assert len(list((cache / "plans").glob("*/*.json"))) == 1
+    assert len(_plans(cache)) == 1
     warm, b = _run(tmp_path, fields, cache, "forbid", "warm")  # any build raises
     assert any("from the run plan" in s for s in warm["lines"]), warm["lines"]
     assert a.keys() == b.keys() and len(a) > 10
@@ -80,7 +93,22 @@ def test_a_new_process_runs_the_plan_without_building_and_gets_the_same_result(t
 
 
 def _plans(cache: Path) -> list[Path]:
-    return sorted((cache / "plans").glob("*/*.json"))
+    """The run records of the cache: files of library entries, named run-<key>.json."""
+    return sorted(cache.glob("??/*/run-*.json"))
+
+
+@pytest.fixture
+def lines(caplog):
+    """The status lines the library logs (what the command line prints)."""
+    caplog.set_level(logging.INFO, logger="symtdc")
+    caplog.clear()
+    return caplog
+
+
+def _said(caplog, text: str) -> bool:
+    found = any(text in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    return found
 
 
 def test_another_experiment_gets_another_plan_and_the_same_one_reuses_its_own(tmp_path):
@@ -92,67 +120,79 @@ def test_another_experiment_gets_another_plan_and_the_same_one_reuses_its_own(tm
     r2 = b.run(cache=str(cache))  # same library (gains are inputs), another plan
     assert len(_plans(cache)) == 2
     assert r1.metrics != r2.metrics
-    assert len([p for p in cache.glob("*/*") if p.parent.name != "plans"]) == 1  # one library
+    assert len(list(cache.glob("??/*/manifest.json"))) == 1  # one library entry holds both
+    assert _plans(cache)[0].parent == _plans(cache)[1].parent
     again = a.run(cache=str(cache))
     assert len(_plans(cache)) == 2
     assert np.array_equal(again.signals["q"], r1.signals["q"])
 
 
-def test_a_corrupt_plan_or_a_lost_library_means_building_again(tmp_path):
+def test_a_corrupt_record_or_a_lost_library_means_building_again(tmp_path, lines):
     cache = tmp_path / "c"
     exp = Experiment(time=0.2, compiled=True)
     first = exp.run(cache=str(cache))
     (path,) = _plans(cache)
-    for garbage in ("{not json", json.dumps({"format": plan.FORMAT}), "[]"):
+    key = path.name[len("run-") : -len(".json")]
+    for garbage in ("{not json", json.dumps({"format": runmod.RECORD_FORMAT}), "[]"):
         path.write_text(garbage)
-        lines: list[str] = []
-        r = exp.run(cache=str(cache), progress=lines.append)
-        assert any("building the compiled loop" in s for s in lines), garbage
+        r = exp.run(cache=str(cache))
+        assert _said(lines, "building the compiled loop"), garbage
         assert np.array_equal(r.signals["tau"], first.signals["tau"])
-        assert json.loads(path.read_text())["format"] == plan.FORMAT  # saved again, whole
-    doc = json.loads(path.read_text())
-    lib_key = doc["library_key"]
-    entry = cache / lib_key[:2] / lib_key
+        assert json.loads(path.read_text())["format"] == runmod.RECORD_FORMAT  # saved again
+    entry = path.parent
     manifest = json.loads((entry / "manifest.json").read_text())
     # replaced, not written over: this process has the library mapped, and truncating a
     # mapped file kills the process with SIGBUS when it next touches the pages
     spoiled = entry / "spoiled"
     spoiled.write_bytes(b"not a library")
     os.replace(spoiled, entry / manifest["library"])
-    assert plan.load_plan(cache, doc["key"], exp.resolve().settings) is None  # hash checked
+    assert CompiledLoop.load(str(cache), key, exp.resolve().settings) is None  # hash checked
+    clear_all()  # as a new process: this one keeps running the library it loaded
+    again = exp.run(cache=str(cache))  # the entry is rebuilt, library and record
+    assert _said(lines, "building the compiled loop")
+    assert np.array_equal(again.signals["tau"], first.signals["tau"])
+    assert CompiledLoop.load(str(cache), key, exp.resolve().settings) is not None
 
 
 def test_the_key_covers_the_code_the_compiler_and_every_value(tmp_path, monkeypatch):
     exp = Experiment(time=0.2, compiled=True)
     res = exp.resolve()
-    base = plan.plan_key(exp.plan_material(res))
-    assert plan.plan_key(exp.plan_material(res)) == base  # deterministic
+    base = run_key(exp.plan_material(res))
+    assert run_key(exp.plan_material(res)) == base  # deterministic
     other = Experiment(time=0.2, compiled=True, sets={"m": (0.5, 0.5000001)})
-    assert plan.plan_key(other.plan_material(other.resolve())) != base  # parameters by value
-    # an edited source file (its size or modification time) gives another key
+    assert run_key(other.plan_material(other.resolve())) != base  # parameters by value
+    # an edited source file (its contents, not its modification time) gives another key
     pkg = tmp_path / "pkg"
     (pkg / "sub").mkdir(parents=True)
     (pkg / "sub" / "a.py").write_text("x = 1\n")
-    monkeypatch.setattr(plan, "_PACKAGE", pkg)
-    plan.code_identity.cache_clear()
-    ident = plan.code_identity()
+    monkeypatch.setattr(runmod, "_PACKAGE", str(pkg))
+    runmod.code_identity.cache_clear()
+    ident = runmod.code_identity()
     os.utime(pkg / "sub" / "a.py", ns=(1, 1))
-    plan.code_identity.cache_clear()
-    assert plan.code_identity() != ident
-    ident = plan.code_identity()
-    (pkg / "sub" / "b.c").write_text("int x;\n")
-    plan.code_identity.cache_clear()
-    assert plan.code_identity() != ident
-    plan.code_identity.cache_clear()
+    runmod.code_identity.cache_clear()
+    assert runmod.code_identity() == ident  # touched, not changed
+    (pkg / "sub" / "a.py").write_text("x = 2\n")  # the same size, another content
+    runmod.code_identity.cache_clear()
+    assert runmod.code_identity() != ident
+    ident = runmod.code_identity()
+    for name in ("b.c", "c.j2"):
+        (pkg / "sub" / name).write_text("int x;\n")
+        runmod.code_identity.cache_clear()
+        assert runmod.code_identity() != ident
+        ident = runmod.code_identity()
+    (pkg / "cli").mkdir()  # a folder a run does not import
+    (pkg / "cli" / "d.py").write_text("y = 1\n")
+    runmod.code_identity.cache_clear()
+    assert runmod.code_identity() == ident
     monkeypatch.undo()
-    plan.code_identity.cache_clear()
+    runmod.code_identity.cache_clear()
     # another compiler on PATH gives another key
     fake = tmp_path / "bin"
     fake.mkdir()
     (fake / "gcc").write_text("#!/bin/sh\nexit 0\n")
     (fake / "gcc").chmod(0o755)
     monkeypatch.setenv("PATH", f"{fake}{os.pathsep}{os.environ['PATH']}")
-    assert plan.plan_key(exp.plan_material(res)) != base
+    assert run_key(exp.plan_material(res)) != base
 
 
 def test_runs_that_are_not_planned(tmp_path):
@@ -181,12 +221,12 @@ def test_cli_twice_from_another_folder_with_a_relative_cache_writes_the_same_fil
     assert outs[0].stdout.replace("a.", "b.") == outs[1].stdout  # the same metrics table
     for ext in ("csv", "json"):
         assert (work / "out" / f"a.{ext}").read_bytes() == (work / "out" / f"b.{ext}").read_bytes()
-    assert list((work / "cache" / "plans").glob("*/*.json"))
+    assert _plans(work / "cache")
 
 
 def _edit_one_digit(path: Path, field: str, index: int, new: float) -> None:
-    """Rewrite one number of a plan's ``field`` in its text, as an editor would (the
-    plan's own SHA-256 is left as it was)."""
+    """Rewrite one number of a record's ``field`` in its text, as an editor would (the
+    entry's manifest is left as it was)."""
     text = path.read_text()
     doc = json.loads(text)
     old = json.dumps(doc[field])
@@ -196,45 +236,48 @@ def _edit_one_digit(path: Path, field: str, index: int, new: float) -> None:
     path.write_text(text.replace(old, json.dumps(values), 1))
 
 
-#: one number of a plan edited: the issue's KD_1 = 80 made 90, Mbar_1, a link mass, q(0)
+#: one number of a record edited: the issue's KD_1 = 80 made 90, Mbar_1, a link mass, q(0)
 EDITS = [("p", 2, 90.0), ("p", 0, 0.6), ("theta", 0, 0.6), ("s0", 0, 0.1)]
 
 
-def test_an_edited_plan_is_detected_and_rebuilt_with_the_fresh_result(tmp_path):
+def test_an_edited_record_is_detected_and_rebuilt_with_the_fresh_result(tmp_path, lines):
     cache = tmp_path / "c"
     exp = Experiment(time=0.2, compiled=True)
     fresh = exp.run(cache=str(cache))
     (path,) = _plans(cache)
-    saved = json.loads(path.read_text())
-    assert saved["sha256"] == plan.content_sha256(saved)
-    for field, index, new in EDITS:  # one library for all: only the plan is edited
+    key = path.name[len("run-") : -len(".json")]
+    saved = path.read_text()
+    listed = json.loads((path.parent / "manifest.json").read_text())["extra"][path.name]
+    assert compiled._sha256(path) == listed
+    for field, index, new in EDITS:  # one library for all: only the record is edited
         _edit_one_digit(path, field, index, new)
         assert json.loads(path.read_text())[field][index] == new
-        assert plan.load_plan(cache, saved["key"], exp.resolve().settings) is None  # detected
-        lines: list[str] = []
-        again = exp.run(cache=str(cache), progress=lines.append)
-        assert any("building the compiled loop" in s for s in lines), field
-        assert json.loads(path.read_text()) == saved  # rebuilt: the plan a fresh build saves
+        assert CompiledLoop.load(str(cache), key, exp.resolve().settings) is None  # detected
+        again = exp.run(cache=str(cache))
+        assert _said(lines, "building the compiled loop"), field
+        assert path.read_text() == saved  # rebuilt: the record a fresh build saves
         for k in fresh.signals:
             assert np.array_equal(again.signals[k], fresh.signals[k]), (field, k)
         assert again.metrics == fresh.metrics
         assert again.settings["controller"]["gains"]["KD"] == [80.0, 60.0]
 
 
-def test_a_plan_whose_sizes_disagree_with_its_library_is_not_used(tmp_path):
-    # even with its SHA-256 made to match: the library says what sizes it was built for
+def test_a_record_whose_sizes_disagree_with_its_library_is_not_used(tmp_path):
+    # even listed in the manifest with its new SHA-256: the library says what sizes it
+    # was built for
     cache = tmp_path / "c"
     exp = Experiment(time=0.2, compiled=True)
     exp.run(cache=str(cache))
     (path,) = _plans(cache)
+    key = path.name[len("run-") : -len(".json")]
     doc = json.loads(path.read_text())
     settings = exp.resolve().settings
-    assert plan.load_plan(cache, doc["key"], settings) is not None
+    assert CompiledLoop.load(str(cache), key, settings) is not None
+    entry = path.parent
     for i in range(6):
         bad = {**doc, "sizes": [s + (j == i) for j, s in enumerate(doc["sizes"])]}
-        bad["sha256"] = plan.content_sha256(bad)
-        path.write_text(json.dumps(bad))
-        assert plan.load_plan(cache, doc["key"], settings) is None, i
+        assert compiled.add_extra(entry, entry.name, path.name, json.dumps(bad))
+        assert CompiledLoop.load(str(cache), key, settings) is None, i
 
 
 def test_a_compiled_library_edited_in_its_entry_is_rebuilt(tmp_path):
@@ -246,16 +289,17 @@ def test_a_compiled_library_edited_in_its_entry_is_rebuilt(tmp_path):
     step = build_closed_loop(ctrl, model, res.reference, res.settings).step
     first = compile_function(step, tmp_path)
     manifest = json.loads((first.path / "manifest.json").read_text())
-    lib = first.path / manifest["library"]
-    data = bytearray(lib.read_bytes())
-    data[-1] ^= 1  # one bit of the file
-    spoiled = first.path / "spoiled"
-    spoiled.write_bytes(bytes(data))
-    os.replace(spoiled, lib)  # replaced, not written over: it is mapped in this process
-    from symtdc.simulation import compiled
-
-    compiled._LOADED.clear()
-    again = compile_function(step, tmp_path)
-    assert not again.cache_hit
-    after = json.loads((again.path / "manifest.json").read_text())
-    assert compiled._sha256(again.path / after["library"]) == after["library_sha256"]
+    assert set(manifest["files"]) == {manifest["library"], f"{step.name()}.c"}
+    for name in manifest["files"]:  # the library's bytes, then the C source's
+        data = bytearray((first.path / name).read_bytes())
+        data[-1] ^= 1  # one bit of the file
+        spoiled = first.path / "spoiled"
+        spoiled.write_bytes(bytes(data))
+        os.replace(spoiled, first.path / name)  # replaced, not written over: it is mapped
+        compiled._LOADED.clear()
+        again = compile_function(step, tmp_path)
+        assert not again.cache_hit, name
+        after = json.loads((again.path / "manifest.json").read_text())
+        for f, digest in after["files"].items():
+            assert compiled._sha256(again.path / f) == digest
+    assert compile_function(step, tmp_path).cache_hit

@@ -134,21 +134,25 @@ def chain_cost(ns: list[int]) -> dict[str, object]:
 def panda_loop(cache: str) -> dict[str, float]:
     from symtdc.experiment import Experiment
     from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.native import compile_horizon
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.native import compile_loop
+    from symtdc.simulation.observed import observed_step
 
     exp = Experiment(controller="velocity-free", robot="panda", time=10.0)
     t0 = time.perf_counter()
     ctrl, model, res = exp.build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     build = time.perf_counter() - t0
-    fn, compiled = compile_horizon(loop.step, cache)
-    s0, U = loop.initial_state(res.params), loop.inputs()
+    native, compiled = compile_loop(observed_step(loop), cache)  # the loop simulate() runs
+    s0, U = loop.initial_state(res.params), np.asfortranarray(loop.inputs())
+    p, th, lim = ctrl.p.copy(), res.params.pack(), np.array([res.settings.divergence_limit])
     runs = []
     for _ in range(3):
+        s = s0.copy()
         t0 = time.perf_counter()
-        S, _ = fn(s0, U, ctrl.p, res.params.pack())
+        done = native.run(s, U, p, th, lim, initial(ctrl.n))
         runs.append(time.perf_counter() - t0)
-    assert np.isfinite(np.asarray(S)).all()
+    assert done == U.shape[1] and np.isfinite(s).all()
     evals = U.shape[1] * res.settings.integrator.substeps * 4  # RK4: 4 stages
     pin = import_pinocchio()
     r = ROBOTS["panda"]

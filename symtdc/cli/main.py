@@ -412,7 +412,7 @@ def _simulate(args: argparse.Namespace) -> int:
         print(lemma2_line(bounds))
         _print_certificates(exp, resolved)
     try:
-        result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
+        result = exp.run(cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED

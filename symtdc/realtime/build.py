@@ -300,19 +300,8 @@ def load(sources: Sources, backend: str, cache: str | Path | None = None) -> Loa
     if root.exists() and not root.is_dir():
         raise SymtdcInputError(f"cache: {root} exists and is not a directory")
     entry = root / p.key[:2] / p.key
-    memo = compiled._LOADED.get((str(entry), p.key))
-    if memo is not None and compiled._intact(entry, p.key, memo[1]):
-        return Loaded(memo[0], p, entry, True, time.perf_counter() - t0)
     loader = _extension_loader(p.module) if backend == "extension" else _ctypes_loader
-    lib = compiled._load(entry, p.sources.spec.prefix, p.key, loader)
-    hit = lib is not None
-    if lib is None:
-        _build(p, entry)
-        lib = compiled._load(entry, p.sources.spec.prefix, p.key, loader)
-        if lib is None:
-            raise compiled.CompilerError(f"compiled library in {entry} could not be loaded")
-    manifest = compiled._manifest(entry)
-    if manifest is None:
-        raise compiled.CompilerError(f"compiled library in {entry} lost its manifest while loading")
-    compiled._LOADED[(str(entry), p.key)] = (lib, manifest["library"])
+    lib, hit = compiled.open_entry(
+        entry, p.key, p.sources.spec.prefix, loader, lambda: _build(p, entry)
+    )
     return Loaded(lib, p, entry, hit, time.perf_counter() - t0)

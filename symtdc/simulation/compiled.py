@@ -7,9 +7,11 @@ anything that changes the code changes the key, and nothing else does. Gains,
 parameters, initial states and references are inputs of the closed-loop step, so runs
 that differ only in them share one library.
 
-Each entry is a directory holding the C source, the library and a ``manifest.json`` with
-the key and the library's own SHA-256. An entry whose manifest is missing or unreadable,
-whose library hash does not match, or that fails to load is rebuilt, never used.
+Each entry is a directory holding the C source, the library, whatever else its builder
+keeps beside them (a compiled loop's run records, :mod:`symtdc.simulation.run`) and a
+``manifest.json`` with the key and the SHA-256 of every one of those files. An entry whose
+manifest is missing or unreadable, one of whose files does not match its hash, or that
+fails to load is rebuilt, never used; a file the manifest does not list is never read.
 
 Location: ``$SYMTDC_CACHE_DIR`` if set, else the platform's cache directory
 (``$XDG_CACHE_HOME/symtdc`` or ``~/.cache/symtdc`` on Linux, ``~/Library/Caches/symtdc``
@@ -32,6 +34,7 @@ from typing import Any
 import casadi as ca
 
 from symtdc.errors import SymtdcInputError, ToolchainNotFoundError
+from symtdc.memo import Memo
 from symtdc.toolchain import find_tool
 
 
@@ -74,16 +77,18 @@ class CompiledFunction:
 #: same, so are the results.
 CODEGEN_OPTIONS: dict[str, bool] = {"with_header": False, "static_aux": True, "inline_aux": True}
 
-#: libraries loaded in this process, by (entry, key): the Function and its file name
-_LOADED: dict[tuple[str, str], tuple[Any, str]] = {}
+#: libraries loaded in this process, by (entry, key): the loaded object and its file name
+_LOADED: Memo[tuple[Any, str]] = Memo("loaded libraries", 64)
 
 
-def _manifest(entry: Path) -> dict[str, str] | None:
+def _manifest(entry: Path) -> dict[str, Any] | None:
     """The entry's manifest if it is readable and of the right shape, else None.
 
     Right shape: an object whose ``key``, ``library`` and ``library_sha256`` are strings,
-    ``library`` a plain file name inside the entry. Anything else (valid JSON of another
-    shape included) marks the entry corrupt, to be rebuilt.
+    ``library`` a plain file name inside the entry, and whose ``files`` (what the build
+    made) and ``extra`` (added since, :func:`add_extra`) map plain file names to their
+    SHA-256, the library's among the files. Anything else (valid JSON of another shape
+    included) marks the entry corrupt, to be rebuilt.
     """
     try:
         manifest = json.loads((entry / "manifest.json").read_text())
@@ -94,24 +99,41 @@ def _manifest(entry: Path) -> dict[str, str] | None:
     fields = ("key", "library", "library_sha256")
     if not all(isinstance(manifest.get(f), str) for f in fields):
         return None
-    lib = manifest["library"]
-    if not lib or Path(lib).name != lib or lib in (".", ".."):
+    files = manifest.setdefault("files", {manifest["library"]: manifest["library_sha256"]})
+    if not isinstance(files, dict) or files.get(manifest["library"]) != manifest["library_sha256"]:
         return None
+    extra = manifest.setdefault("extra", {})
+    if not isinstance(extra, dict):
+        return None
+    for name, digest in (*files.items(), *extra.items()):
+        if not (isinstance(digest, str) and _plain_name(name)):
+            return None
     return manifest
+
+
+def _plain_name(name: object) -> bool:
+    """A plain file name inside an entry (no folder, not ``.`` or ``..``)."""
+    return isinstance(name, str) and Path(name).name == name and name not in ("", ".", "..")
+
+
+def _verified(entry: Path, manifest: dict[str, Any]) -> bool:
+    """Every file the build made is in the entry with its SHA-256 (the files added later,
+    :func:`add_extra`, are checked one by one when read)."""
+    try:
+        return all(_sha256(entry / n) == d for n, d in manifest["files"].items())
+    except OSError:
+        return False
 
 
 def _intact(entry: Path, key: str, library: str) -> bool:
     """The entry still holds the library this process loaded, unchanged on disk."""
     manifest = _manifest(entry)
-    try:
-        return (
-            manifest is not None
-            and manifest["key"] == key
-            and manifest["library"] == library
-            and _sha256(entry / library) == manifest["library_sha256"]
-        )
-    except OSError:
-        return False
+    return (
+        manifest is not None
+        and manifest["key"] == key
+        and manifest["library"] == library
+        and _verified(entry, manifest)
+    )
 
 
 def default_cache_dir() -> Path:
@@ -162,10 +184,13 @@ def _sha256(path: Path) -> str:
 
 
 def _publish(tmp: Path, entry: Path, manifest: dict[str, Any]) -> None:
-    """Write ``manifest`` into the built folder ``tmp`` and make it the cache ``entry``
-    (atomic: a concurrent reader sees the old or the new entry)."""
+    """Write ``manifest``, with the SHA-256 of every file of the built folder ``tmp``, into
+    it and make it the cache ``entry`` (atomic: a concurrent reader sees the old or the
+    new entry)."""
     import shutil
 
+    files = sorted(p.name for p in tmp.iterdir() if p.is_file() and p.name != "manifest.json")
+    manifest = {**manifest, "files": {name: _sha256(tmp / name) for name in files}}
     (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     if entry.exists():
         shutil.rmtree(entry)
@@ -186,15 +211,77 @@ def _external(name: str, lib: Path) -> ca.Function:
 def _load(entry: Path, name: str, key: str, loader: Loader = _external) -> Any:
     """The cached library loaded by ``loader``, or None when absent, stale or corrupt."""
     manifest = _manifest(entry)
-    if manifest is None or manifest["key"] != key:
+    if manifest is None or manifest["key"] != key or not _verified(entry, manifest):
         return None
     try:
-        lib = entry / manifest["library"]
-        if _sha256(lib) != manifest["library_sha256"]:
-            return None
-        return loader(name, lib)
+        return loader(name, entry / manifest["library"])
     except (OSError, ValueError, RuntimeError):
         return None
+
+
+def open_entry(
+    entry: Path, key: str, name: str, loader: Loader, build: Callable[[], None]
+) -> tuple[Any, bool]:
+    """The library of cache ``entry`` (key ``key``) loaded by ``loader``, and whether it
+    was in the cache: loaded once per process while its files stay as they were, else
+    loaded from disk, else ``build()`` makes the entry first.
+
+    Raises
+    ------
+    CompilerError
+        If the entry ``build`` made cannot be loaded.
+    """
+    memo = _LOADED.peek((str(entry), key))
+    if memo is not None and _intact(entry, key, memo[1]):  # loaded before in this process
+        return memo[0], True
+    loaded = _load(entry, name, key, loader)
+    hit = loaded is not None
+    if loaded is None:
+        build()
+        loaded = _load(entry, name, key, loader)
+        if loaded is None:
+            raise CompilerError(f"compiled library in {entry} could not be loaded")
+    manifest = _manifest(entry)
+    if manifest is None:
+        raise CompilerError(f"compiled library in {entry} lost its manifest while loading")
+    _LOADED.drop((str(entry), key))
+    _LOADED.get((str(entry), key), lambda: (loaded, manifest["library"]))
+    return loaded, hit
+
+
+def read_extra(entry: Path, key: str, name: str) -> str | None:
+    """The text of file ``name`` that :func:`add_extra` put into cache ``entry``, or None
+    when the entry or the file is missing, edited or not in its manifest."""
+    manifest = _manifest(entry)
+    if manifest is None or manifest["key"] != key or name not in manifest["extra"]:
+        return None
+    try:
+        data = (entry / name).read_bytes()
+    except OSError:
+        return None
+    if hashlib.sha256(data).hexdigest() != manifest["extra"][name]:
+        return None
+    return data.decode("utf-8", errors="replace")
+
+
+def add_extra(entry: Path, key: str, name: str, text: str) -> bool:
+    """Add file ``name`` holding ``text`` to cache ``entry`` and to its manifest (each
+    written whole, then renamed into place); False when the entry is not that of ``key``
+    or not writable. Two processes adding at once may lose one file's listing: an unlisted
+    file is never read, so the worst is building it again."""
+    from symtdc._atomic import write_atomic
+
+    manifest = _manifest(entry)
+    if manifest is None or manifest["key"] != key or not _plain_name(name):
+        return False
+    try:
+        write_atomic(entry / name, text)
+        extra = {**manifest["extra"], name: _sha256(entry / name)}
+        text = json.dumps({**manifest, "extra": extra}, indent=2) + "\n"
+        write_atomic(entry / "manifest.json", text)
+    except OSError:
+        return False
+    return True
 
 
 def _build(
@@ -267,20 +354,9 @@ def _cached(
         raise SymtdcInputError(f"cache: {root} exists and is not a directory")
     key = cache_key(fn, options, extra_c)
     entry = root / key[:2] / key
-    memo = _LOADED.get((str(entry), key))
-    if memo is not None and _intact(entry, key, memo[1]):  # loaded before in this process
-        return CompiledFunction(memo[0], key, entry, True, time.perf_counter() - t0)
-    loaded = _load(entry, fn.name(), key, loader)
-    hit = loaded is not None
-    if loaded is None:
-        _build(fn, entry, key, options, extra_c)
-        loaded = _load(entry, fn.name(), key, loader)
-        if loaded is None:
-            raise CompilerError(f"compiled library in {entry} could not be loaded")
-    manifest = _manifest(entry)
-    if manifest is None:
-        raise CompilerError(f"compiled library in {entry} lost its manifest while loading")
-    _LOADED[(str(entry), key)] = (loaded, manifest["library"])
+    loaded, hit = open_entry(
+        entry, key, fn.name(), loader, lambda: _build(fn, entry, key, options, extra_c)
+    )
     return CompiledFunction(loaded, key, entry, hit, time.perf_counter() - t0)
 
 
@@ -304,7 +380,10 @@ __all__ = [
     "CompiledFunction",
     "CompilerError",
     "CompilerOptions",
+    "add_extra",
     "cache_key",
     "compile_function",
     "default_cache_dir",
+    "open_entry",
+    "read_extra",
 ]

@@ -18,10 +18,11 @@ step serves a whole sweep over gains, parameters, references and sensors.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -30,6 +31,7 @@ from symtdc import _validate as v
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError
 from symtdc.layout import Layout
+from symtdc.memo import Memo
 from symtdc.models.base import RobotModel
 from symtdc.options import option
 from symtdc.params import ArmParams
@@ -156,8 +158,6 @@ class SimSettings:
                     f"{flag}: only the 'rk' integrator can be compiled, "
                     f"got {self.integrator.name!r}"
                 )
-            if getattr(self, flag) and not have_tool("gcc"):
-                raise ParameterError(f"{flag}: needs gcc on PATH (Debian package 'gcc')")
         if self.jit and self.compiled:
             raise ParameterError("jit and compiled: choose one")
         object.__setattr__(self, "chunk", v.positive_int("chunk", self.chunk))
@@ -167,6 +167,13 @@ class SimSettings:
     def samples(self) -> int:
         """Number of samples N."""
         return round(self.time / self.h)
+
+    def check_compiler(self) -> None:
+        """Refuse a ``jit`` or ``compiled`` run when gcc is not on PATH (asked where the
+        code is compiled, not when the settings are made)."""
+        for flag in ("jit", "compiled"):
+            if getattr(self, flag) and not have_tool("gcc"):
+                raise ParameterError(f"{flag}: needs gcc on PATH (Debian package 'gcc')")
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
@@ -208,6 +215,11 @@ class ClosedLoop:
     step: ca.Function
 
     @property
+    def key(self) -> tuple[str, str, float, IntegratorOptions, bool]:
+        """The values the step is built from (:func:`step_key`)."""
+        return step_key(self.controller, self.model, self.settings)
+
+    @property
     def trace(self) -> Layout:
         """Layout of the trace column."""
         return trace_layout(self.controller)
@@ -229,16 +241,6 @@ class ClosedLoop:
             return H
         ins = [ca.MX.sym(H.name_in(i), H.sparsity_in(i)) for i in range(H.n_in())]
         return ca.Function("horizon_jit", ins, H.call(ins), H.name_in(), H.name_out(), JIT_OPTIONS)
-
-    def chunk_function(self, samples: int, cache: str | None = None) -> Any:
-        """``(s, U, p, theta) -> (S, Y)`` over ``samples``: the interpreted or JIT-compiled
-        ``mapaccum`` of the step, or, with ``compiled``, the step in a C loop of ours,
-        compiled and cached (:mod:`symtdc.simulation.native`; any number of samples)."""
-        if self.settings.compiled:
-            from symtdc.simulation.native import compile_horizon
-
-            return compile_horizon(self.step, cache)[0]
-        return self.horizon(samples)
 
     def initial_state(
         self,
@@ -378,10 +380,38 @@ def reference_samples(reference: Reference, t: np.ndarray) -> np.ndarray:
     return reference.sample(t)
 
 
-#: built steps by structure: (controller, model, h, integrator) -> (controller, model,
-#: step); the objects are held, so their ids stay theirs while they are keys
-_STEPS: dict[tuple[int, int, float, IntegratorOptions], tuple[Any, Any, ca.Function]] = {}
-_MAX_STEPS = 16
+def value_key(obj: Controller | RobotModel | Reference) -> str:
+    """SHA-256 of what a controller, a model or a reference is made of: each field's name
+    and value, a CasADi Function serialized; a controller's gains aside (they are the
+    input p of its step). Computed once per object and kept in its ``__dict__`` (they are
+    frozen: what they are made of does not change), so equal objects built apart share
+    their cached steps and libraries."""
+    got = obj.__dict__.get("_value_key")
+    if got is None:
+        h = hashlib.sha256(type(obj).__qualname__.encode())
+        for f in dataclasses.fields(obj):
+            if f.name == "gains":
+                continue
+            v = getattr(obj, f.name)
+            h.update(f"\0{f.name}=".encode())
+            h.update((v.serialize() if isinstance(v, ca.Function) else repr(v)).encode())
+        got = obj.__dict__["_value_key"] = h.hexdigest()
+    return str(got)
+
+
+def step_key(
+    controller: Controller, model: RobotModel, settings: SimSettings
+) -> tuple[str, str, float, IntegratorOptions, bool]:
+    """The values a closed-loop step is built from: controller, model, h, integrator, and
+    whether the plant's sample is split into calls (:func:`~symtdc.simulation.plant.splits`)."""
+    return (
+        value_key(controller), value_key(model), settings.h, settings.integrator,
+        splits(model, settings.integrator),
+    )  # fmt: skip
+
+
+#: built closed-loop steps by :func:`step_key`
+_STEPS: Memo[ca.Function] = Memo("closed-loop steps", 16)
 
 
 def build_closed_loop(
@@ -393,8 +423,9 @@ def build_closed_loop(
     """Wire a contract controller to a plant model and a reference.
 
     The step depends only on the controller, the model, h and the integrator; it is built
-    once per such structure in a process (the 16 most recent are kept), so a run that
-    changes gains, parameters, reference, horizon, noise or initial state reuses it.
+    once per such structure in a process (by their values, :func:`value_key`; the 16 most
+    recent are kept), so a run that changes gains, parameters, reference, horizon, noise
+    or initial state reuses it.
 
     Raises
     ------
@@ -413,13 +444,9 @@ def build_closed_loop(
             f"h: controller {controller.name!r} was built for h={controller.h}, "
             f"settings ask for h={settings.h}"
         )
-    key = (id(controller), id(model), settings.h, settings.integrator)
-    hit = _STEPS.get(key)
-    if hit is None:
-        if len(_STEPS) >= _MAX_STEPS:
-            del _STEPS[next(iter(_STEPS))]
-        hit = _STEPS[key] = (controller, model, _build_step(controller, model, settings))
-    return ClosedLoop(controller, model, reference, settings, hit[2])
+    key = step_key(controller, model, settings)
+    step = _STEPS.get(key, lambda: _build_step(controller, model, settings))
+    return ClosedLoop(controller, model, reference, settings, step)
 
 
 def _build_step(controller: Controller, model: RobotModel, settings: SimSettings) -> ca.Function:

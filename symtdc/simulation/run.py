@@ -1,40 +1,71 @@
-"""Run a closed loop: chunks of the horizon, each one call into CasADi, then post-process.
+"""Run a closed loop: chunks of the horizon, each one call into CasADi or C, then
+post-process.
 
-The horizon is cut into chunks of ``settings.chunk`` samples, each a ``mapaccum`` of the
-closed-loop step, interpreted, JIT-compiled or compiled and cached (``settings.jit``,
-``settings.compiled``). One chunk Function serves the whole run, so build time does not
-grow with the horizon; the run stops at the first chunk that diverges; and with
-``settings.log_every`` > 1 only every m-th sample is kept while the metrics still see
-every sample, so memory stays bounded on long runs.
+:func:`simulate` is the one way to run a closed loop. Interpreted or JIT-compiled
+(``settings.jit``), the horizon is cut into chunks of ``settings.chunk`` samples, each a
+``mapaccum`` of the closed-loop step. Compiled (``settings.compiled``), it is a
+:class:`CompiledLoop`: the observed step in its C driver (:mod:`symtdc.simulation.native`),
+which keeps the metrics, the divergence test and the trace itself, and where the run
+starts. One chunk Function serves the whole run, so build time does not grow with the
+horizon; the run stops at the first chunk that diverges; and with ``settings.log_every``
+> 1 only every m-th sample is kept while the metrics still see every sample, so memory
+stays bounded on long runs.
+
+A compiled run's start can be saved in its library's cache entry as a run record
+(:meth:`CompiledLoop.save`), named by the content of the experiment it belongs to
+(:func:`run_key`); a new process running that experiment again loads the record and the
+library (:meth:`CompiledLoop.load`) and builds nothing in CasADi. The per-sample inputs
+are sampled again with numpy (:func:`~symtdc.simulation.loop.sample_inputs`). A record,
+like every file of the entry, is used only while its SHA-256 matches the entry's manifest
+(:mod:`symtdc.simulation.compiled`); anything else means no record, and the run builds as
+usual and saves a new one.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import ctypes
+import functools
+import hashlib
+import json
+import logging
+import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from symtdc.controllers.base import Controller
-from symtdc.errors import DimensionError, DivergenceError, RunInterrupted
-from symtdc.layout import Layout
+from symtdc.errors import DimensionError, DivergenceError, RunInterrupted, ToolchainNotFoundError
+from symtdc.layout import Field, Layout
 from symtdc.limits import check_kept
+from symtdc.memo import Memo
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.signals import plant_state
-from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, sample_inputs
+from symtdc.simulation.compiled import add_extra, default_cache_dir, open_entry, read_extra
+from symtdc.simulation.loop import (
+    ClosedLoop,
+    SimSettings,
+    build_closed_loop,
+    sample_inputs,
+    value_key,
+)
 from symtdc.simulation.metrics import MetricAccumulator, finalise, initial, metric_layout
 from symtdc.simulation.result import SimulationResult
+from symtdc.toolchain import find_tool
 
 if TYPE_CHECKING:
     from symtdc.simulation.native import NativeLoop
+
+log = logging.getLogger(__name__)
 
 
 def simulate(
@@ -45,8 +76,9 @@ def simulate(
     reference: Reference | None = None,
     p: np.ndarray | None = None,
     z0: np.ndarray | None = None,
-    progress: Callable[[str], None] | None = None,
     cache: str | None = None,
+    *,
+    record: str | None = None,
 ) -> SimulationResult:
     """Simulate ``controller`` on ``model`` and return the result.
 
@@ -66,11 +98,15 @@ def simulate(
         Gain vector; the controller's default gains when ``None``.
     z0
         Initial controller memory; zeros when ``None``.
-    progress
-        Called with short status lines.
     cache
         Directory of compiled code for ``settings.compiled``
         (:mod:`symtdc.simulation.compiled`); the platform's cache by default.
+    record
+        With ``settings.compiled``: save the run's start in its library's cache entry
+        under this name (:meth:`CompiledLoop.save`; :meth:`Experiment.run
+        <symtdc.experiment.Experiment.run>` names it by the experiment's content).
+
+    Status lines go to the ``logging`` logger of this module, at INFO.
 
     Raises
     ------
@@ -81,44 +117,69 @@ def simulate(
     settings = settings or SimSettings(h=controller.h)
     params = params or ArmParams.default(controller.n)
     reference = reference or Reference.sine(controller.n)
-    say = progress or (lambda _msg: None)
-    loop = _checked_loop(controller, model, params, settings, reference)
+    if params.n != controller.n:
+        raise DimensionError(
+            f"params: controller has {controller.n} joints, params have {params.n}"
+        )
+    check_kept(settings.samples, settings.log_every, controller.n, settings.h)
+    settings.check_compiler()
+    loop = build_closed_loop(controller, model, reference, settings)
+    N = settings.samples
+    if settings.compiled:
+        log.info(f"building the compiled loop for {N} samples")
+        compiled = CompiledLoop.build(loop, params, cache, z0)
+        if record is not None:
+            compiled.save(record)
+        return compiled.run(reference, p if p is None else controller.gains.from_p(p).pack())
     prep = _prepared(loop, params, z0)
     # a raw gain vector is validated like the gains dataclass it stands for
     pvec = prep.p if p is None else controller.gains.from_p(p).pack()
-    s0, theta = prep.s0.copy(), prep.theta
-    N = settings.samples
     K = min(settings.chunk, N)
-    mode = "compiled" if settings.compiled else ("JIT" if settings.jit else "VM")
-    say(f"building a {K}-sample chunk ({mode}) for {N} samples")
-    if settings.compiled:
-        run = native_run(loop, prep, cache)
-        say("running")
-        return run_native(run, reference, pvec, say)
-    fn = loop.chunk_function(K, cache)
-    say("running")
-    log = _Log(loop, settings.log_every)
-    s, k, failure, k_bad = s0, 0, None, None
-    last_say = time.perf_counter()
+    log.info(f"building a {K}-sample chunk ({'JIT' if settings.jit else 'VM'}) for {N} samples")
+    fn = loop.horizon(K)
+    log.info("running")
+    trace = _Log(loop, settings.log_every)
+    s, k, failure, k_bad = prep.s0.copy(), 0, None, None
+    clock = _Clock(settings)
     with stop_on_sigint() as stop:
         while k < N and not stop.requested:
-            k, s, failure, k_bad, last_say = _interpreted_chunk(
-                loop, fn, log, s, k, K, pvec, theta, say, last_say
-            )
+            k, s, failure, k_bad = _interpreted_chunk(loop, fn, trace, s, k, K, pvec, prep.theta)
             if k_bad is not None:
                 break
+            clock.tick(k)
     if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
-        metrics, count = log.acc.metrics(), log.acc.count
-        part = _finish(prep.shape, prep.meta, log.Y, metrics, count, None, None)
+        metrics, count = trace.acc.metrics(), trace.acc.count
+        part = _finish(prep.shape, prep.meta, trace.Y, metrics, count, None, None)
         _interrupted(part, k, N, settings.h)
     if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
         k_bad = N  # the state after the last sample is bad: the last interval failed
-    metrics, count = log.acc.metrics(), log.acc.count
-    return _finish(prep.shape, prep.meta, log.Y, metrics, count, k_bad, failure)
+    metrics, count = trace.acc.metrics(), trace.acc.count
+    return _finish(prep.shape, prep.meta, trace.Y, metrics, count, k_bad, failure)
 
 
-def _interpreted_chunk(loop, fn, log, s, k, K, pvec, theta, say, last_say):  # type: ignore[no-untyped-def]
-    """One chunk of the interpreted run from sample k: (k, s, failure, k_bad, last_say)."""
+class _Clock:
+    """Logs ``t = ... s of ... s`` at most once a second."""
+
+    def __init__(self, settings: SimSettings) -> None:
+        self.h, self.N, self.last = settings.h, settings.samples, time.perf_counter()
+
+    def tick(self, k: int) -> None:
+        if time.perf_counter() - self.last > 1.0:
+            log.info(f"t = {k * self.h:g} s of {self.N * self.h:g} s")
+            self.last = time.perf_counter()
+
+
+def _interpreted_chunk(
+    loop: ClosedLoop,
+    fn: Any,
+    trace: _Log,
+    s: np.ndarray,
+    k: int,
+    K: int,
+    pvec: np.ndarray,
+    theta: np.ndarray,
+) -> tuple[int, np.ndarray, str | None, int | None]:
+    """One chunk of the interpreted run from sample k: (k, s, failure, k_bad)."""
     settings, N = loop.settings, loop.settings.samples
     failure = None
     m = min(K, N - k)
@@ -131,17 +192,13 @@ def _interpreted_chunk(loop, fn, log, s, k, K, pvec, theta, say, last_say):  # t
         S, Y, failure = _one_by_one(loop, s, U[:, :m], pvec, theta, k)
     bad = _first_bad(loop, Y, settings.divergence_limit)
     if bad is not None:
-        log.add(k, Y[:, :bad])
-        return k + bad, s, failure, k + bad, last_say
-    log.add(k, Y)
+        trace.add(k, Y[:, :bad])
+        return k + bad, s, failure, k + bad
+    trace.add(k, Y)
     k += Y.shape[1]
     if failure is not None:  # the solver failed over the sample after the last one kept
-        return k, s, failure, k, last_say
-    s = S[:, -1]
-    if time.perf_counter() - last_say > 1.0:  # at most one line a second
-        say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
-        last_say = time.perf_counter()
-    return k, s, None, None, last_say
+        return k, s, failure, k
+    return k, S[:, -1], None, None
 
 
 class _Stop:
@@ -183,92 +240,11 @@ def _interrupted(result: SimulationResult, k: int, N: int, h: float) -> None:
 
 
 @dataclass(frozen=True)
-class _Prepared:
-    """What a run computes from its inputs before the first sample."""
-
-    s0: np.ndarray
-    theta: np.ndarray
-    p: np.ndarray
-    meta: dict[str, Any]
-    shape: RunShape
-
-
-#: (controller, model, params, settings, reference) -> (the objects, their _Prepared)
-_PREPARED: dict[tuple[Any, ...], tuple[tuple[Any, ...], _Prepared]] = {}
-
-
-def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
-    """Initial state, packed parameters and gains, and the result's settings record;
-    remembered for a run of the same controller, model, parameters, settings and
-    reference again (the 16 most recent), unless ``z0`` is given."""
-    held = (loop.controller, loop.model, params, loop.settings, loop.reference)
-    try:  # by value (a new ArmParams equal to the last); a URDF model's by identity
-        hash(params)
-        pkey: Any = params
-    except TypeError:
-        pkey = ("id", id(params))
-    key = (id(held[0]), id(held[1]), pkey, loop.settings, id(held[4]))
-    hit = _PREPARED.get(key) if z0 is None else None
-    if hit is not None:
-        return hit[1]
-    ctrl = loop.controller
-    meta: dict[str, Any] = {
-        "controller": ctrl.describe(),
-        "model": {
-            "name": loop.model.name,
-            "n": loop.model.n,
-            "friction": loop.model.friction,
-            "friction_velocity": loop.model.friction_velocity,
-        },
-        "params": params.as_dict(),
-        "reference": loop.reference.text,
-        "simulation": loop.settings.as_dict(),
-    }
-    prep = _Prepared(loop.initial_state(params, z0), params.pack(), ctrl.p, meta, RunShape.of(loop))
-    for arr in (prep.s0, prep.theta, prep.p):
-        arr.flags.writeable = False
-    if z0 is None:
-        if len(_PREPARED) >= 16:
-            del _PREPARED[next(iter(_PREPARED))]
-        _PREPARED[key] = (held, prep)
-    return prep
-
-
-def compiled_loop(loop: ClosedLoop, cache: str | None = None) -> tuple[NativeLoop, Any]:
-    """The loop's observed step compiled in its C driver and its cache entry
-    (:class:`~symtdc.simulation.compiled.CompiledFunction`), loaded once per step and cache
-    folder in a process (the cache key is computed on the first call only)."""
-    key = (id(loop.step), None if cache is None else str(cache))
-    hit = _NATIVE.get(key)
-    if hit is None:
-        from symtdc.simulation.native import compile_loop
-        from symtdc.simulation.observed import observed_step
-
-        if len(_NATIVE) >= 16:
-            del _NATIVE[next(iter(_NATIVE))]
-        hit = _NATIVE[key] = (loop.step, *compile_loop(observed_step(loop), cache))
-    return hit[1], hit[2]
-
-
-def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
-    """The loop's observed step compiled in its C driver (:func:`compiled_loop`)."""
-    return compiled_loop(loop, cache)[0]
-
-
-#: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
-NATIVE_CHUNK = 16384
-
-#: (id of the step, cache folder) -> (step, its native loop, its cache entry); the step
-#: is held
-_NATIVE: dict[tuple[int, str | None], tuple[Any, NativeLoop, Any]] = {}
-
-
-@dataclass(frozen=True)
 class RunShape:
     """What turns a run's raw output into its result: the layouts and the names.
 
-    Built from a :class:`ClosedLoop` (:meth:`of`) or read back from a run plan
-    (:mod:`symtdc.simulation.plan`); it holds no CasADi object.
+    Built from a :class:`ClosedLoop` (:meth:`of`) or read back from a run record
+    (:meth:`CompiledLoop.load`); it holds no CasADi object.
     """
 
     n: int
@@ -294,108 +270,305 @@ class RunShape:
 
 
 @dataclass(frozen=True)
-class NativeRun:
-    """A compiled run before its first sample: the C loop, the initial state, the packed
-    gains and parameters, the result's shape and settings record, and the library's
-    cache key (what :mod:`symtdc.simulation.plan` saves)."""
+class _Prepared:
+    """What a run computes from its inputs before the first sample."""
+
+    s0: np.ndarray
+    theta: np.ndarray
+    p: np.ndarray
+    meta: dict[str, Any]
+    shape: RunShape
+
+
+#: the starts of runs: by the values of controller, model, parameters, settings, reference
+_PREPARED: Memo[_Prepared] = Memo("run starts", 16)
+
+
+def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
+    """Initial state, packed parameters and gains, and the result's settings record;
+    remembered for a run of the same values again, unless ``z0`` is given."""
+    if z0 is not None:
+        return _prepare(loop, params, z0)
+    key = (
+        *loop.key, repr(loop.controller.gains), repr(params), loop.settings,
+        value_key(loop.reference),
+    )  # fmt: skip
+    return _PREPARED.get(key, lambda: _prepare(loop, params, None))
+
+
+def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
+    meta: dict[str, Any] = {
+        "controller": loop.controller.describe(),
+        "model": {
+            "name": loop.model.name,
+            "n": loop.model.n,
+            "friction": loop.model.friction,
+            "friction_velocity": loop.model.friction_velocity,
+        },
+        "params": params.as_dict(),
+        "reference": loop.reference.text,
+        "simulation": loop.settings.as_dict(),
+    }
+    s0, theta, p = loop.initial_state(params, z0), params.pack(), loop.controller.p
+    for arr in (s0, theta, p):
+        arr.flags.writeable = False
+    return _Prepared(s0, theta, p, meta, RunShape.of(loop))
+
+
+#: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
+NATIVE_CHUNK = 16384
+
+#: format tag of a compiled loop's run records
+RECORD_FORMAT = "symtdc-run/3"
+
+#: compiled libraries by (closed-loop structure, cache folder): the C loop, its cache
+#: key and its entry
+_LIBRARIES: Memo[tuple[NativeLoop, str, Path]] = Memo("compiled loops", 16)
+
+
+def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
+    """The observed step of ``loop`` in its C driver (:mod:`symtdc.simulation.native`),
+    compiled on a cold cache, loaded once per structure and cache folder in a process:
+    what a batch runs case after case."""
+    return _library(loop, cache)[0]
+
+
+def _library(loop: ClosedLoop, cache: str | None) -> tuple[NativeLoop, str, Path]:
+    def build() -> tuple[NativeLoop, str, Path]:
+        from symtdc.simulation.native import compile_loop
+        from symtdc.simulation.observed import observed_step
+
+        native, compiled = compile_loop(observed_step(loop), cache)
+        return native, compiled.key, compiled.path
+
+    return _LIBRARIES.get((loop.key, None if cache is None else str(cache)), build)
+
+
+@dataclass(frozen=True)
+class CompiledLoop:
+    """A closed loop compiled with its C driver, and where its runs start.
+
+    It holds no CasADi object: the C loop (:class:`~symtdc.simulation.native.NativeLoop`),
+    its cache key and entry (:mod:`symtdc.simulation.compiled`), the initial state s_0,
+    the packed gains p and parameters theta, the result's shape and settings record.
+    :meth:`build` makes it from a :class:`ClosedLoop`; :meth:`save` writes its start into
+    the library's cache entry as a run record, and :meth:`load` reads one back in a new
+    process, so that a run of a known experiment builds nothing in CasADi.
+    """
 
     native: NativeLoop
+    key: str
+    entry: Path
     s0: np.ndarray
     p: np.ndarray
     theta: np.ndarray
     shape: RunShape
     meta: dict[str, Any]
-    library_key: str
 
+    @classmethod
+    def build(
+        cls,
+        loop: ClosedLoop,
+        params: ArmParams,
+        cache: str | None = None,
+        z0: np.ndarray | None = None,
+    ) -> CompiledLoop:
+        """The compiled run of ``loop`` on ``params`` (compiling it on a cold cache)."""
+        native, key, entry = _library(loop, cache)
+        prep = _prepared(loop, params, z0)
+        return cls(native, key, entry, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
 
-def native_run(loop: ClosedLoop, prep: _Prepared, cache: str | None = None) -> NativeRun:
-    """The compiled run of ``loop`` from ``prep`` (compiling the loop on a cold cache)."""
-    native, compiled = compiled_loop(loop, cache)
-    return NativeRun(native, prep.s0, prep.p, prep.theta, prep.shape, prep.meta, compiled.key)
+    def save(self, name: str) -> bool:
+        """Save this run's start in the library's cache entry as ``run-<name>.json``
+        (listed with its SHA-256 in the entry's manifest); False when it was not saved:
+        the settings record does not survive JSON unchanged, or the entry is not writable
+        (a record only saves time, so neither is an error)."""
+        shape = self.shape
+        doc = {
+            "format": RECORD_FORMAT,
+            "name": name,
+            "library_key": self.key,
+            "sizes": [getattr(self.native, k) for k in _SIZES],
+            "s0": self.s0.tolist(),
+            "p": self.p.tolist(),
+            "theta": self.theta.tolist(),
+            "n": shape.n,
+            "controller": shape.controller,
+            "model": shape.model,
+            "layouts": {k: _fields(getattr(shape, k)) for k in ("trace", "state", "z")},
+            "meta": self.meta,
+        }
+        try:
+            text = json.dumps(doc)
+        except (TypeError, ValueError):
+            return False
+        if json.loads(text)["meta"] != self.meta:  # e.g. a tuple, which JSON makes a list
+            return False
+        return add_extra(self.entry, self.key, f"run-{name}.json", text + "\n")
 
+    @classmethod
+    def load(cls, cache: str | None, name: str, settings: SimSettings) -> CompiledLoop | None:
+        """The compiled run saved as ``name`` (:meth:`save`) in the cache, its library
+        loaded, or None when there is none that can be used: the record or the library
+        missing, edited (their SHA-256 against the entry's manifest) or built for other
+        sizes."""
+        root = Path(cache) if cache is not None else default_cache_dir()
+        for path in root.glob(f"??/*/run-{name}.json"):
+            entry = path.parent
+            text = read_extra(entry, entry.name, path.name)
+            try:
+                doc = json.loads(text) if text is not None else None
+                if isinstance(doc, dict) and doc.get("format") == RECORD_FORMAT:
+                    return cls._from_record(doc, name, entry, settings)
+            except (OSError, ValueError, KeyError, TypeError, IndexError, ctypes.ArgumentError):
+                pass
+        return None
 
-def prepare_native(
-    controller: Controller,
-    model: RobotModel,
-    params: ArmParams,
-    settings: SimSettings,
-    reference: Reference,
-    cache: str | None = None,
-) -> NativeRun:
-    """:func:`simulate`'s compiled run up to its first sample, with its checks."""
-    loop = _checked_loop(controller, model, params, settings, reference)
-    return native_run(loop, _prepared(loop, params, None), cache)
+    @classmethod
+    def _from_record(
+        cls, doc: dict[str, Any], name: str, entry: Path, settings: SimSettings
+    ) -> CompiledLoop | None:
+        from symtdc.simulation.native import load_native_loop
 
-
-def _checked_loop(
-    controller: Controller,
-    model: RobotModel,
-    params: ArmParams,
-    settings: SimSettings,
-    reference: Reference,
-) -> ClosedLoop:
-    """The closed loop of a run, after the checks that come before building it: the
-    parameters' joint count, and the memory of the samples the run keeps."""
-    if params.n != controller.n:
-        raise DimensionError(
-            f"params: controller has {controller.n} joints, params have {params.n}"
+        key, sizes = str(doc["library_key"]), [int(x) for x in doc["sizes"]]
+        if doc["name"] != name or key != entry.name or len(sizes) != len(_SIZES):
+            return None
+        layouts = {k: _layout(v) for k, v in doc["layouts"].items()}
+        shape = RunShape(
+            int(doc["n"]), str(doc["controller"]), str(doc["model"]), layouts["trace"],
+            layouts["state"], layouts["z"], settings,
+        )  # fmt: skip
+        s0, p, theta = (np.array(doc[k], dtype=float) for k in ("s0", "p", "theta"))
+        ns, _, ny, _, np_, nth = sizes
+        if (s0.size, p.size, theta.size, shape.trace.size) != (ns, np_, nth, ny):
+            return None
+        if not isinstance(doc["meta"], dict):
+            return None
+        native, _ = open_entry(
+            entry, key, "", lambda _n, lib: load_native_loop(lib, *sizes), _no_build
         )
-    check_kept(settings.samples, settings.log_every, controller.n, settings.h)
-    return build_closed_loop(controller, model, reference, settings)
+        if [getattr(native, k) for k in _SIZES] != sizes:  # loaded before, for other sizes
+            return None
+        for a in (s0, p, theta):
+            a.flags.writeable = False
+        return cls(native, key, entry, s0, p, theta, shape, doc["meta"])
 
-
-def run_native(
-    run: NativeRun,
-    reference: Reference,
-    pvec: np.ndarray | None = None,
-    say: Callable[[str], None] | None = None,
-) -> SimulationResult:
-    """The compiled run: per chunk one call of the C loop, which accumulates the metrics,
-    tests divergence and keeps every m-th trace column itself. ``pvec`` replaces the
-    run's gain vector."""
-    say = say or (lambda _msg: None)
-    native, shape = run.native, run.shape
-    settings, n = shape.settings, shape.n
-    N, every = settings.samples, settings.log_every
-    # chunks hold only the inputs (the C loop keeps the trace), so they may be long
-    K = min(max(settings.chunk, NATIVE_CHUNK), N)
-    s = np.array(run.s0, dtype=float)
-    acc = initial(n)
-    p = np.ascontiguousarray(run.p if pvec is None else pvec, dtype=float)
-    th = np.ascontiguousarray(run.theta, dtype=float)
-    limit = np.array([settings.divergence_limit])
-    Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
-    k, col, k_bad = 0, 0, None
-    last_say = time.perf_counter()
-    with stop_on_sigint() as stop:
-        while k < N and not stop.requested:
-            m = min(K, N - k)
-            U = _native_inputs(settings, n, reference, k, m)
-            first = (-k) % every
-            done = native.run(s, U, p, th, limit, acc, Y[:, col:], first, every)
-            col += max(0, -(-(done - first) // every))
-            k += done
-            if done < m:
-                k_bad = k
-                break
-            if time.perf_counter() - last_say > 1.0:  # at most one line a second
-                say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
-                last_say = time.perf_counter()
-    if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
+    def run(self, reference: Reference, p: np.ndarray | None = None) -> SimulationResult:
+        """The run on ``reference``: per chunk one call of the C loop, which accumulates
+        the metrics, tests divergence and keeps every m-th trace column itself. ``p``
+        replaces the run's gain vector."""
+        native, shape = self.native, self.shape
+        settings, n = shape.settings, shape.n
+        N, every = settings.samples, settings.log_every
+        # chunks hold only the inputs (the C loop keeps the trace), so they may be long
+        K = min(max(settings.chunk, NATIVE_CHUNK), N)
+        s = np.array(self.s0, dtype=float)
+        acc = initial(n)
+        pv = np.ascontiguousarray(self.p if p is None else p, dtype=float)
+        th = np.ascontiguousarray(self.theta, dtype=float)
+        limit = np.array([settings.divergence_limit])
+        Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
+        k, col, k_bad = 0, 0, None
+        log.info("running")
+        clock = _Clock(settings)
+        with stop_on_sigint() as stop:
+            while k < N and not stop.requested:
+                m = min(K, N - k)
+                U = _native_inputs(settings, n, reference, k, m)
+                first = (-k) % every
+                done = native.run(s, U, pv, th, limit, acc, Y[:, col:], first, every)
+                col += max(0, -(-(done - first) // every))
+                k += done
+                if done < m:
+                    k_bad = k
+                    break
+                clock.tick(k)
         count = round(float(acc[metric_layout(n).slice("count")][0]))
-        part = _finish(shape, run.meta, Y[:, :col], finalise(acc, n), count, None, None)
-        _interrupted(part, k, N, settings.h)
-    if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
-        k_bad = N  # the state after the last sample is bad: the last interval failed
-    metrics = finalise(acc, n)
-    count = round(float(acc[metric_layout(n).slice("count")][0]))
-    return _finish(shape, run.meta, Y[:, :col], metrics, count, k_bad, None)
+        if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
+            part = _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, None, None)
+            _interrupted(part, k, N, settings.h)
+        if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
+            k_bad = N  # the state after the last sample is bad: the last interval failed
+        return _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, k_bad, None)
+
+
+#: the sizes a run record states and its library checks: state, input, trace, metric
+#: accumulators, gains, parameters
+_SIZES = ("ns", "nu", "ny", "nacc", "np_", "nth")
+
+
+def _no_build() -> None:
+    raise ValueError("no library in the entry")  # a record never compiles: it is not used
+
+
+def _layout(fields: Any) -> Layout:
+    return Layout(tuple(Field(str(f[0]), int(f[1]), int(f[2])) for f in fields))
+
+
+def _fields(layout: Layout) -> list[list[Any]]:
+    return [[f.name, f.rows, f.cols] for f in layout.fields]
+
+
+@functools.cache
+def code_identity() -> str:
+    """SHA-256 of the relative path and the contents of every ``.py``, ``.c`` and ``.j2``
+    file of the installed ``symtdc`` package that a run is made of (all but the
+    ``benchmark``, ``cli``, ``realtime``, ``reproduction``, ``sweep`` and ``tuning``
+    folders, which a run of an experiment does not import)."""
+    h = hashlib.sha256()
+    root = _PACKAGE
+    for dirpath, dirnames, filenames in os.walk(root):
+        top = dirpath == root
+        dirnames[:] = sorted(
+            d for d in dirnames if d != "__pycache__" and not (top and d in _NOT_RUN)
+        )
+        rel = os.path.relpath(dirpath, root).replace(os.sep, "/")
+        for name in sorted(filenames):
+            if name.endswith((".py", ".c", ".j2")):
+                with open(os.path.join(dirpath, name), "rb") as fh:
+                    data = fh.read()
+                h.update(f"{rel}/{name}:{len(data)}\n".encode())
+                h.update(data)
+    return h.hexdigest()
+
+
+_PACKAGE = str(Path(__file__).resolve().parents[1])
+_NOT_RUN = frozenset({"benchmark", "cli", "realtime", "reproduction", "sweep", "tuning"})
+
+
+def run_key(material: Mapping[str, Any]) -> str:
+    """The name of the run record of an experiment described by ``material``
+    (:meth:`Experiment.plan_material <symtdc.experiment.Experiment.plan_material>`): a
+    SHA-256 of it, of the code (:func:`code_identity`), of the CasADi and numpy versions
+    and of the C compiler (its path, size and modification time). Other code, another
+    CasADi or another compiler gives another name, so a record is never used for code it
+    was not made by."""
+    import casadi as ca
+
+    from symtdc.simulation.compiled import CompilerOptions
+
+    options = CompilerOptions()
+    try:
+        exe = Path(find_tool(options.compiler)).resolve()
+        st = exe.stat()
+        compiler = f"{exe}:{st.st_size}:{st.st_mtime_ns}"
+    except (ToolchainNotFoundError, OSError):
+        compiler = f"{options.compiler}: not found"
+    doc = {
+        "format": RECORD_FORMAT,
+        "code": code_identity(),
+        "casadi": ca.__version__,
+        "numpy": np.__version__,
+        "compiler": [options.compiler, list(options.flags), compiler],
+        "experiment": material,
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
 #: noise-free inputs of runs up to this many samples are kept for the next run
 _MEMO_SAMPLES = 200_000
-#: (reference, h, k, m, encoder counts) -> (reference, read-only inputs), most recent last
-_INPUTS: dict[tuple[int, float, int, int, int], tuple[Reference, np.ndarray]] = {}
+#: read-only inputs by (reference, h, k, m, encoder counts)
+_INPUTS: Memo[np.ndarray] = Memo("noise-free inputs", 8)
 
 
 def _native_inputs(
@@ -405,18 +578,15 @@ def _native_inputs(
     the reference, h and the encoder, so a run of the same structure again samples the
     reference once, not once per run."""
     st = settings
-    if st.noise_std > 0 or st.samples > _MEMO_SAMPLES:
-        return np.asfortranarray(sample_inputs(st, n, reference, slice(k, k + m)))
-    key = (id(reference), st.h, k, m, st.encoder_counts)
-    hit = _INPUTS.pop(key, None)
-    if hit is None:
+
+    def sample() -> np.ndarray:
         U = np.asfortranarray(sample_inputs(st, n, reference, slice(k, k + m)))
         U.flags.writeable = False
-        hit = (reference, U)
-        if len(_INPUTS) >= 8:
-            del _INPUTS[next(iter(_INPUTS))]
-    _INPUTS[key] = hit
-    return hit[1]
+        return U
+
+    if st.noise_std > 0 or st.samples > _MEMO_SAMPLES:
+        return sample()
+    return _INPUTS.get((value_key(reference), st.h, k, m, st.encoder_counts), sample)
 
 
 def _first_bad(loop: ClosedLoop, Y: np.ndarray, lim: float) -> int | None:
