@@ -126,17 +126,19 @@ def test_the_c_loop_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
     from symtdc.simulation.metrics import initial
     from symtdc.simulation.run import CompiledLoop
 
-    ctrl, model, res = _built()
+    ctrl, model, res = _built(compiled=True)
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     run = CompiledLoop.build(loop, res.params, str(tmp_path))
     s0, U = loop.initial_state(res.params), np.asfortranarray(loop.inputs(slice(0, 300)))
     s, Y = s0.copy(), np.empty((loop.trace.size, 300))
     limit = np.array([res.settings.divergence_limit])
-    assert run.native.run(s, U, ctrl.p, res.params.pack(), limit, initial(ctrl.n), Y) == 300
+    assert run.driver.run(s, U, ctrl.p, res.params.pack(), limit, initial(ctrl.n), Y) == 300
     S2, Y2 = (np.asarray(a) for a in loop.step.mapaccum("m", 300)(s0, U, ctrl.p, res.params.pack()))
     np.testing.assert_allclose(s, S2[:, -1], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Y, Y2, rtol=1e-12, atol=1e-12)
-    other = Experiment(controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}).build()
+    other = Experiment(
+        controller="velocity-free", time=1.0, sets={"k1": (1e-3,)}, compiled=True
+    ).build()
     loop2 = build_closed_loop(other[0], other[1], other[2].reference, other[2].settings)
     again = CompiledLoop.build(loop2, other[2].params, str(tmp_path))
     assert again.key == run.key and again.entry == run.entry

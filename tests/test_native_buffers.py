@@ -36,7 +36,7 @@ def setup(tmp_path_factory):
     ctrl, model, res = Experiment(time=0.05, compiled=True).build()
     loop = build_closed_loop(ctrl, model, res.reference, res.settings)
     run = CompiledLoop.build(loop, res.params, cache)
-    native, entry = run.native, run.entry
+    native, entry = run.driver, run.entry
     U = np.asfortranarray(loop.inputs())
     good = {
         "s": loop.initial_state(res.params),

@@ -58,7 +58,8 @@ from symtdc.simulation.loop import (
     sample_inputs,
     value_key,
 )
-from symtdc.simulation.metrics import MetricAccumulator, finalise, initial, metric_layout
+from symtdc.simulation.metrics import finalise, initial, metric_layout
+from symtdc.simulation.observed import CasadiLoop, StepFailedError
 from symtdc.simulation.result import SimulationResult
 from symtdc.toolchain import find_tool
 
@@ -124,37 +125,11 @@ def simulate(
     check_kept(settings.samples, settings.log_every, controller.n, settings.h)
     settings.check_compiler()
     loop = build_closed_loop(controller, model, reference, settings)
-    N = settings.samples
-    if settings.compiled:
-        log.info(f"building the compiled loop for {N} samples")
-        compiled = CompiledLoop.build(loop, params, cache, z0)
-        if record is not None:
-            compiled.save(record)
-        return compiled.run(reference, p if p is None else controller.gains.from_p(p).pack())
-    prep = _prepared(loop, params, z0)
+    run = CompiledLoop.build(loop, params, cache, z0)
+    if record is not None and settings.compiled:
+        run.save(record)
     # a raw gain vector is validated like the gains dataclass it stands for
-    pvec = prep.p if p is None else controller.gains.from_p(p).pack()
-    K = min(settings.chunk, N)
-    log.info(f"building a {K}-sample chunk ({'JIT' if settings.jit else 'VM'}) for {N} samples")
-    fn = loop.horizon(K)
-    log.info("running")
-    trace = _Log(loop, settings.log_every)
-    s, k, failure, k_bad = prep.s0.copy(), 0, None, None
-    clock = _Clock(settings)
-    with stop_on_sigint() as stop:
-        while k < N and not stop.requested:
-            k, s, failure, k_bad = _interpreted_chunk(loop, fn, trace, s, k, K, pvec, prep.theta)
-            if k_bad is not None:
-                break
-            clock.tick(k)
-    if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
-        metrics, count = trace.acc.metrics(), trace.acc.count
-        part = _finish(prep.shape, prep.meta, trace.Y, metrics, count, None, None)
-        _interrupted(part, k, N, settings.h)
-    if k_bad is None and not _finite_within(loop.plant_state(s), settings.divergence_limit):
-        k_bad = N  # the state after the last sample is bad: the last interval failed
-    metrics, count = trace.acc.metrics(), trace.acc.count
-    return _finish(prep.shape, prep.meta, trace.Y, metrics, count, k_bad, failure)
+    return run.run(reference, None if p is None else controller.gains.from_p(p).pack())
 
 
 class _Clock:
@@ -167,38 +142,6 @@ class _Clock:
         if time.perf_counter() - self.last > 1.0:
             log.info(f"t = {k * self.h:g} s of {self.N * self.h:g} s")
             self.last = time.perf_counter()
-
-
-def _interpreted_chunk(
-    loop: ClosedLoop,
-    fn: Any,
-    trace: _Log,
-    s: np.ndarray,
-    k: int,
-    K: int,
-    pvec: np.ndarray,
-    theta: np.ndarray,
-) -> tuple[int, np.ndarray, str | None, int | None]:
-    """One chunk of the interpreted run from sample k: (k, s, failure, k_bad)."""
-    settings, N = loop.settings, loop.settings.samples
-    failure = None
-    m = min(K, N - k)
-    U = loop.inputs(slice(k, k + m))
-    if m < K:  # pad with the last column; the padded samples are dropped
-        U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
-    try:
-        S, Y = (np.asarray(a)[:, :m] for a in fn(s, U, pvec, theta))
-    except RuntimeError:  # a variable-step solver gave up: locate the sample
-        S, Y, failure = _one_by_one(loop, s, U[:, :m], pvec, theta, k)
-    bad = _first_bad(loop, Y, settings.divergence_limit)
-    if bad is not None:
-        trace.add(k, Y[:, :bad])
-        return k + bad, s, failure, k + bad
-    trace.add(k, Y)
-    k += Y.shape[1]
-    if failure is not None:  # the solver failed over the sample after the last one kept
-        return k, s, failure, k
-    return k, S[:, -1], None, None
 
 
 class _Stop:
@@ -356,9 +299,9 @@ class CompiledLoop:
     process, so that a run of a known experiment builds nothing in CasADi.
     """
 
-    native: NativeLoop
-    key: str
-    entry: Path
+    driver: NativeLoop | CasadiLoop
+    key: str | None
+    entry: Path | None
     s0: np.ndarray
     p: np.ndarray
     theta: np.ndarray
@@ -373,22 +316,34 @@ class CompiledLoop:
         cache: str | None = None,
         z0: np.ndarray | None = None,
     ) -> CompiledLoop:
-        """The compiled run of ``loop`` on ``params`` (compiling it on a cold cache)."""
-        native, key, entry = _library(loop, cache)
+        """The run of ``loop`` on ``params``: with ``settings.compiled`` its C loop
+        (compiled on a cold cache), else its CasADi loop (interpreted, or JIT-compiled
+        with ``settings.jit``)."""
+        settings = loop.settings
+        N = settings.samples
         prep = _prepared(loop, params, z0)
-        return cls(native, key, entry, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
+        if settings.compiled:
+            log.info(f"building the compiled loop for {N} samples")
+            native, key, entry = _library(loop, cache)
+            return cls(native, key, entry, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
+        K = min(settings.chunk, N)
+        log.info(f"building a {K}-sample chunk ({'JIT' if settings.jit else 'VM'}) for {N} samples")
+        driver = CasadiLoop(loop, K)
+        return cls(driver, None, None, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
 
     def save(self, name: str) -> bool:
         """Save this run's start in the library's cache entry as ``run-<name>.json``
         (listed with its SHA-256 in the entry's manifest); False when it was not saved:
         the settings record does not survive JSON unchanged, or the entry is not writable
         (a record only saves time, so neither is an error)."""
+        if self.key is None or self.entry is None:
+            raise ValueError("only a compiled loop has a cache entry to save its run in")
         shape = self.shape
         doc = {
             "format": RECORD_FORMAT,
             "name": name,
             "library_key": self.key,
-            "sizes": [getattr(self.native, k) for k in _SIZES],
+            "sizes": [getattr(self.driver, k) for k in _SIZES],
             "s0": self.s0.tolist(),
             "p": self.p.tolist(),
             "theta": self.theta.tolist(),
@@ -454,21 +409,22 @@ class CompiledLoop:
         return cls(native, key, entry, s0, p, theta, shape, doc["meta"])
 
     def run(self, reference: Reference, p: np.ndarray | None = None) -> SimulationResult:
-        """The run on ``reference``: per chunk one call of the C loop, which accumulates
+        """The run on ``reference``: per chunk one call of the loop, which accumulates
         the metrics, tests divergence and keeps every m-th trace column itself. ``p``
         replaces the run's gain vector."""
-        native, shape = self.native, self.shape
+        driver, shape = self.driver, self.shape
         settings, n = shape.settings, shape.n
         N, every = settings.samples, settings.log_every
-        # chunks hold only the inputs (the C loop keeps the trace), so they may be long
-        K = min(max(settings.chunk, NATIVE_CHUNK), N)
+        # the C loop's chunks hold only the inputs (it keeps the trace), so they may be long
+        K = driver.samples if isinstance(driver, CasadiLoop) else max(settings.chunk, NATIVE_CHUNK)
+        K = min(K, N)
         s = np.array(self.s0, dtype=float)
         acc = initial(n)
         pv = np.ascontiguousarray(self.p if p is None else p, dtype=float)
         th = np.ascontiguousarray(self.theta, dtype=float)
         limit = np.array([settings.divergence_limit])
-        Y = np.empty((native.ny, -(-N // every)))  # each signal's samples contiguous
-        k, col, k_bad = 0, 0, None
+        Y = np.empty((driver.ny, -(-N // every)))  # each signal's samples contiguous
+        k, col, k_bad, failure = 0, 0, None, None
         log.info("running")
         clock = _Clock(settings)
         with stop_on_sigint() as stop:
@@ -476,7 +432,14 @@ class CompiledLoop:
                 m = min(K, N - k)
                 U = _native_inputs(settings, n, reference, k, m)
                 first = (-k) % every
-                done = native.run(s, U, pv, th, limit, acc, Y[:, col:], first, every)
+                try:
+                    done = driver.run(s, U, pv, th, limit, acc, Y[:, col:], first, every)
+                except StepFailedError as exc:  # a variable-step solver gave up
+                    done, t = exc.done, (k + exc.done) * settings.h
+                    failure = (
+                        f"integrator {settings.integrator.name!r} failed over the sample at "
+                        f"t = {t:g} s ({exc.why})"
+                    )
                 col += max(0, -(-(done - first) // every))
                 k += done
                 if done < m:
@@ -489,7 +452,7 @@ class CompiledLoop:
             _interrupted(part, k, N, settings.h)
         if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
             k_bad = N  # the state after the last sample is bad: the last interval failed
-        return _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, k_bad, None)
+        return _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, k_bad, failure)
 
 
 #: the sizes a run record states and its library checks: state, input, trace, metric
@@ -603,52 +566,6 @@ def _first_bad(loop: ClosedLoop, Y: np.ndarray, lim: float) -> int | None:
 
 def _finite_within(x: np.ndarray, lim: float) -> bool:
     return bool(np.isfinite(x).all() and (np.abs(x) <= lim).all())
-
-
-class _Log:
-    """Keeps every ``every``-th trace column, and metrics over all samples."""
-
-    def __init__(self, loop: ClosedLoop, every: int) -> None:
-        self.loop, self.every = loop, every
-        self.cols: list[np.ndarray] = []
-        self.acc = MetricAccumulator(loop.controller.n)
-
-    def add(self, k0: int, Y: np.ndarray) -> None:
-        if Y.shape[1] == 0:
-            return
-        tr = self.loop.trace
-        self.acc.add(Y[tr.slice("qd")].T - Y[tr.slice("q")].T, Y[tr.slice("tau")].T)
-        first = (-k0) % self.every
-        # a copy: a strided view would keep the whole chunk alive
-        self.cols.append(Y[:, first :: self.every].copy() if self.every > 1 else Y)
-
-    @property
-    def Y(self) -> np.ndarray:
-        if not self.cols:
-            return np.zeros((self.loop.trace.size, 0))
-        return np.hstack(self.cols)
-
-
-def _one_by_one(
-    loop: ClosedLoop, s: np.ndarray, U: np.ndarray, p: np.ndarray, theta: np.ndarray, k0: int
-) -> tuple[np.ndarray, np.ndarray, str | None]:
-    S_cols = [np.zeros((s.size, 0))]
-    Y_cols = [np.zeros((loop.trace.size, 0))]
-    for j in range(U.shape[1]):
-        try:
-            sn, y = (np.asarray(a) for a in loop.step(s, U[:, j], p, theta))
-        except RuntimeError as exc:
-            lines = str(exc).strip().splitlines()
-            t = (k0 + j) * loop.settings.h
-            why = (
-                f"integrator {loop.settings.integrator.name!r} failed over the sample at "
-                f"t = {t:g} s ({lines[-1] if lines else 'no message'})"
-            )
-            return np.hstack(S_cols), np.hstack(Y_cols), why
-        S_cols.append(sn)
-        Y_cols.append(y)
-        s = sn.ravel()
-    return np.hstack(S_cols), np.hstack(Y_cols), None  # the chunk failed, its samples did not
 
 
 def _finish(
