@@ -84,16 +84,24 @@ def test_variable_step_solver_refuses_sign_friction(printed):
 
 
 def test_horizon_equals_a_per_sample_loop(printed, paper_arm):
+    # the interpreted run's chunk (the observed step's mapaccum, CasadiLoop) against the
+    # closed-loop step called once per sample
+    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.observed import CasadiLoop
+
     c = build_tdc()
     s = SimSettings(time=0.2)
     loop = build_closed_loop(c, printed, Reference.sine(2), s)
     s0, U = loop.initial_state(paper_arm), loop.inputs()
-    S, Y = (np.asarray(a) for a in loop.horizon()(s0, U, c.p, paper_arm.pack()))
+    chunk = CasadiLoop(loop, U.shape[1])
+    S, Y = s0.copy(), np.empty((loop.trace.size, U.shape[1]))
+    limit = np.array([s.divergence_limit])
+    assert chunk.run(S, U, c.p, paper_arm.pack(), limit, initial(c.n), Y) == U.shape[1]
     x = s0
     for k in range(U.shape[1]):
         x, y = (np.asarray(a).ravel() for a in loop.step(x, U[:, k], c.p, paper_arm.pack()))
         assert_allclose(y, Y[:, k], rtol=1e-12, atol=1e-12)
-    assert_allclose(x, S[:, -1], rtol=1e-12, atol=1e-12)
+    assert_allclose(x, S, rtol=1e-12, atol=1e-12)
 
 
 def test_conventional_tdc_tracks_on_printed(printed, paper_arm):

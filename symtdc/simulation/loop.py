@@ -176,26 +176,18 @@ class SimSettings:
                 raise ParameterError(f"{flag}: needs gcc on PATH (Debian package 'gcc')")
 
     def as_dict(self) -> dict[str, object]:
-        """Plain-JSON view."""
-        return {
-            "time": self.time,
-            "h": self.h,
-            "samples": self.samples,
-            "integrator": self.integrator.name,
-            "substeps": self.integrator.substeps if self.integrator.name == "rk" else None,
-            "abstol": self.integrator.abstol,
-            "reltol": self.integrator.reltol,
-            "q0": None if self.q0 is None else list(self.q0),
-            "dq0": None if self.dq0 is None else list(self.dq0),
-            "noise_std": self.noise_std,
-            "encoder_counts": self.encoder_counts,
-            "seed": self.seed,
-            "divergence_limit": self.divergence_limit,
-            "jit": self.jit,
-            "compiled": self.compiled,
-            "chunk": self.chunk,
-            "log_every": self.log_every,
-        }
+        """Plain-JSON view: the fields in order, ``samples`` after ``h``, and the
+        integrator's name, ``substeps`` (rk only), ``abstol`` and ``reltol`` in its place."""
+        ig = self.integrator
+        out: dict[str, object] = {
+            "time": self.time, "h": self.h, "samples": self.samples, "integrator": ig.name,
+            "substeps": ig.substeps if ig.name == "rk" else None, "abstol": ig.abstol,
+            "reltol": ig.reltol,
+        }  # fmt: skip
+        for f in dataclasses.fields(self)[3:]:  # after time, h, integrator
+            value = getattr(self, f.name)
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
 
 
 @dataclass(frozen=True)
@@ -232,15 +224,6 @@ class ClosedLoop:
     def plant_state(self, s: np.ndarray) -> np.ndarray:
         """x = (q, dq) of a state s, or of each column of a (size, B) array of states."""
         return plant_state(self.state, s)
-
-    def horizon(self, samples: int | None = None, jit: bool | None = None) -> ca.Function:
-        """``mapaccum`` of the step over N samples, JIT-compiled if asked."""
-        N = samples or self.settings.samples
-        H = self.step.mapaccum("horizon", N)
-        if not (self.settings.jit if jit is None else jit):
-            return H
-        ins = [ca.MX.sym(H.name_in(i), H.sparsity_in(i)) for i in range(H.n_in())]
-        return ca.Function("horizon_jit", ins, H.call(ins), H.name_in(), H.name_out(), JIT_OPTIONS)
 
     def initial_state(
         self,
