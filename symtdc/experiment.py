@@ -496,13 +496,10 @@ class Experiment:
         if self.plant.mujoco:
             from symtdc.simulation.mujoco_experiment import run_on_mujoco
 
-            return run_on_mujoco(self, res, logging.getLogger(__name__).info, cache)
+            return run_on_mujoco(self, res, logging.getLogger(CompiledLoop.__module__).debug, cache)
         material = self.plan_material(res)
         key = None if material is None else run_key(material)
         if key is not None and (loop := CompiledLoop.load(cache, key, res.settings)):
-            logging.getLogger(__name__).info(
-                f"compiled loop and initial state from the run plan {key[:12]} (no build)"
-            )
             return loop.run(res.reference)
         ctrl, model, res = self.build(res)
         return simulate(

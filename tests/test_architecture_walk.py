@@ -1,18 +1,17 @@
 """docs/architecture.md, "One compiled run, stage by stage", is the walk the code runs:
-``symtdc simulate --controller velocity-free --compiled``, run in-process under
-``sys.setprofile``, calls functions of exactly the first-party modules the page lists,
+``symtdc simulate --controller velocity-free --compiled``, run under ``sys.setprofile``
+in a new process, calls functions of exactly the first-party modules the page lists,
 as many as it states, in no more stages than the issue's budget."""
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-
-from symtdc.cli.main import main
-from symtdc.memo import clear_all
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "architecture.md"
 SECTION = "## One compiled run, stage by stage"
@@ -27,27 +26,44 @@ def _section() -> str:
     return text[start : end if end > 0 else None]
 
 
-def _walked(args: list[str]) -> set[str]:
-    """First-party modules whose functions run while ``main(args)`` runs (module-level
-    import code left out)."""
-    seen: set[str] = set()
+#: run in a fresh process (as a user runs the command: no cache of an earlier call warm),
+#: argv[1] the command's arguments as JSON; prints the walked modules as JSON
+SCRIPT = """
+import json, sys
+from symtdc.cli.main import main
 
-    def profile(frame, event, arg):
-        if event == "call" and frame.f_code.co_name != "<module>":
-            name = frame.f_globals.get("__name__", "")
-            if name == "symtdc" or name.startswith("symtdc."):
-                seen.add(name)
+seen = set()
 
-    sys.setprofile(profile)
-    try:
-        assert main(args) == 0
-    finally:
-        sys.setprofile(None)
-    return seen
+def profile(frame, event, arg):
+    if event == "call" and frame.f_code.co_name != "<module>":
+        name = frame.f_globals.get("__name__", "")
+        if name == "symtdc" or name.startswith("symtdc."):
+            seen.add(name)
+
+sys.setprofile(profile)
+try:
+    code = main(json.loads(sys.argv[1]))
+finally:
+    sys.setprofile(None)
+print(json.dumps({"code": code, "modules": sorted(seen)}))
+"""
+
+
+def _walked(args: list[str], cwd: Path) -> set[str]:
+    """First-party modules whose functions run while ``symtdc ARGS`` runs, in a new
+    process (module-level import code left out)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", SCRIPT, json.dumps(args)], capture_output=True, text=True,
+        cwd=cwd, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.splitlines()[-1])
+    assert out["code"] == 0, proc.stderr[-3000:]
+    return set(out["modules"])
 
 
 @pytest.mark.toolchain
-def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path, capsys):
+def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path):
     section = _section()
     rows = [line for line in section.splitlines() if re.match(r"\| \d+\. ", line)]
     listed = [m for row in rows for m in re.findall(r"`(symtdc(?:\.\w+)*)`", row.split("|")[3])]
@@ -59,16 +75,13 @@ def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path, capsys):
 
     args = ["simulate", "--controller", "velocity-free", "--compiled", "--time", "0.5",
             "--cache-dir", str(tmp_path / "cache"), "--json", str(tmp_path / "r.json")]  # fmt: skip
-    clear_all()  # nothing built before by another test: the first run of this command
-    cold = _walked(args)
+    cold = _walked(args, tmp_path)  # the first run: an empty cache
     assert cold == set(listed), (sorted(cold - set(listed)), sorted(set(listed) - cold))
     assert len(cold) == modules
     assert ("not met yet" in section) == (modules > MAX_MODULES)
 
     warm = re.search(r"crosses (\d+) modules", section)
     assert warm, "the section states the warm run's module count"
-    clear_all()  # as a new process: the run record and the library come from the cache
-    again = _walked(args)
+    again = _walked(args, tmp_path)  # the run record and the library from the cache
     assert again < cold and len(again) == int(warm[1]), sorted(again)
     assert not {"symtdc.controllers.velocity_free", "symtdc.simulation.observed"} & again
-    capsys.readouterr()

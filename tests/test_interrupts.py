@@ -86,7 +86,7 @@ def test_an_interrupted_run_is_the_start_of_the_whole_run(default_sigint, compil
                 sent.append(msg)
                 os.kill(os.getpid(), signal.SIGINT)
 
-    caplog.set_level(logging.INFO, logger="symtdc")
+    caplog.set_level(logging.DEBUG, logger="symtdc.simulation.run")
     handler = Interrupt()
     logging.getLogger("symtdc").addHandler(handler)
     try:

@@ -46,7 +46,7 @@ class Lines(logging.Handler):
         lines.append(record.getMessage())
 
 logging.getLogger("symtdc").addHandler(Lines())
-logging.getLogger("symtdc").setLevel(logging.INFO)
+logging.getLogger("symtdc.simulation.run").setLevel(logging.DEBUG)  # a run's status lines
 exp = Experiment(**json.loads(sys.argv[1]))
 r = exp.run(cache=sys.argv[2])
 arrays = {f"s_{k}": v for k, v in r.signals.items()}
@@ -99,8 +99,8 @@ def _plans(cache: Path) -> list[Path]:
 
 @pytest.fixture
 def lines(caplog):
-    """The status lines the library logs (what the command line prints)."""
-    caplog.set_level(logging.INFO, logger="symtdc")
+    """The status lines a run logs (at DEBUG; the command line prints them)."""
+    caplog.set_level(logging.DEBUG, logger="symtdc.simulation.run")
     caplog.clear()
     return caplog
 

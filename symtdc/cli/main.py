@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import time
@@ -411,6 +412,10 @@ def _simulate(args: argparse.Namespace) -> int:
         )
         print(lemma2_line(bounds))
         _print_certificates(exp, resolved)
+    # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet
+    run_log = logging.getLogger("symtdc.simulation.run")
+    level = run_log.level
+    run_log.setLevel(logging.WARNING if args.quiet else logging.DEBUG)
     try:
         result = exp.run(cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
@@ -419,6 +424,8 @@ def _simulate(args: argparse.Namespace) -> int:
     except RunInterrupted as exc:  # Ctrl-C between chunks: the samples run are kept
         print(f"symtdc: {exc}; writing the partial outputs", file=sys.stderr)
         result, status = exc.result, EXIT_INTERRUPTED
+    finally:
+        run_log.setLevel(level)
     say("writing outputs")
     _write_outputs(result, args)
     if args.save_gains is not None:

@@ -66,6 +66,8 @@ from symtdc.toolchain import find_tool
 if TYPE_CHECKING:
     from symtdc.simulation.native import NativeLoop
 
+#: the status lines of one run ("building ...", "running", "t = ..."), at DEBUG: a batch
+#: runs thousands; ``symtdc simulate`` shows them (it sets this logger's level)
 log = logging.getLogger(__name__)
 
 
@@ -107,7 +109,7 @@ def simulate(
         under this name (:meth:`CompiledLoop.save`; :meth:`Experiment.run
         <symtdc.experiment.Experiment.run>` names it by the experiment's content).
 
-    Status lines go to the ``logging`` logger of this module, at INFO.
+    Status lines go to the ``logging`` logger of this module, at DEBUG.
 
     Raises
     ------
@@ -140,7 +142,7 @@ class _Clock:
 
     def tick(self, k: int) -> None:
         if time.perf_counter() - self.last > 1.0:
-            log.info(f"t = {k * self.h:g} s of {self.N * self.h:g} s")
+            log.debug(f"t = {k * self.h:g} s of {self.N * self.h:g} s")
             self.last = time.perf_counter()
 
 
@@ -323,11 +325,12 @@ class CompiledLoop:
         N = settings.samples
         prep = _prepared(loop, params, z0)
         if settings.compiled:
-            log.info(f"building the compiled loop for {N} samples")
+            log.debug(f"building the compiled loop for {N} samples")
             native, key, entry = _library(loop, cache)
             return cls(native, key, entry, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
         K = min(settings.chunk, N)
-        log.info(f"building a {K}-sample chunk ({'JIT' if settings.jit else 'VM'}) for {N} samples")
+        mode = "JIT" if settings.jit else "VM"
+        log.debug(f"building a {K}-sample chunk ({mode}) for {N} samples")
         driver = CasadiLoop(loop, K)
         return cls(driver, None, None, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
 
@@ -374,7 +377,13 @@ class CompiledLoop:
             try:
                 doc = json.loads(text) if text is not None else None
                 if isinstance(doc, dict) and doc.get("format") == RECORD_FORMAT:
-                    return cls._from_record(doc, name, entry, settings)
+                    found = cls._from_record(doc, name, entry, settings)
+                    if found is not None:
+                        log.debug(
+                            f"compiled loop and initial state from the run plan {name[:12]} "
+                            "(no build)"
+                        )
+                        return found
             except (OSError, ValueError, KeyError, TypeError, IndexError, ctypes.ArgumentError):
                 pass
         return None
@@ -425,7 +434,7 @@ class CompiledLoop:
         limit = np.array([settings.divergence_limit])
         Y = np.empty((driver.ny, -(-N // every)))  # each signal's samples contiguous
         k, col, k_bad, failure = 0, 0, None, None
-        log.info("running")
+        log.debug("running")
         clock = _Clock(settings)
         with stop_on_sigint() as stop:
             while k < N and not stop.requested:
