@@ -4,12 +4,13 @@ from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, t
 from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 from symtdc.simulation.plant import INTEGRATORS, IntegratorOptions, plant_step
 from symtdc.simulation.result import SimulationResult
-from symtdc.simulation.run import simulate
+from symtdc.simulation.run import CompiledLoop, simulate
 
 __all__ = [
     "INTEGRATORS",
     "METRIC_DOCS",
     "ClosedLoop",
+    "CompiledLoop",
     "IntegratorOptions",
     "MetricAccumulator",
     "SimSettings",

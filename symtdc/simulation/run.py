@@ -291,14 +291,19 @@ def _library(loop: ClosedLoop, cache: str | None) -> tuple[NativeLoop, str, Path
 
 @dataclass(frozen=True)
 class CompiledLoop:
-    """A closed loop compiled with its C driver, and where its runs start.
+    """A closed loop ready to run: its loop over the samples, and where its runs start.
 
-    It holds no CasADi object: the C loop (:class:`~symtdc.simulation.native.NativeLoop`),
-    its cache key and entry (:mod:`symtdc.simulation.compiled`), the initial state s_0,
-    the packed gains p and parameters theta, the result's shape and settings record.
-    :meth:`build` makes it from a :class:`ClosedLoop`; :meth:`save` writes its start into
-    the library's cache entry as a run record, and :meth:`load` reads one back in a new
-    process, so that a run of a known experiment builds nothing in CasADi.
+    The loop is the observed step (:mod:`symtdc.simulation.observed`: the step with the
+    metrics and the divergence test) in the C driver, compiled and cached
+    (:class:`~symtdc.simulation.native.NativeLoop`, ``settings.compiled``; ``key`` and
+    ``entry`` name its cache entry, :mod:`symtdc.simulation.compiled`), or in CasADi,
+    interpreted or JIT-compiled (:class:`~symtdc.simulation.observed.CasadiLoop`); both
+    take the same arguments and keep the same trace, metrics and divergence test. Beside
+    it: the initial state s_0, the packed gains p and parameters theta, the result's
+    shape and settings record. :meth:`build` makes it from a :class:`ClosedLoop`. A
+    compiled one holds no CasADi object: :meth:`save` writes its start into the library's
+    cache entry as a run record, and :meth:`load` reads one back in a new process, so
+    that a run of a known experiment builds nothing in CasADi.
     """
 
     driver: NativeLoop | CasadiLoop
