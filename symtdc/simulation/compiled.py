@@ -125,17 +125,6 @@ def _verified(entry: Path, manifest: dict[str, Any]) -> bool:
         return False
 
 
-def _intact(entry: Path, key: str, library: str) -> bool:
-    """The entry still holds the library this process loaded, unchanged on disk."""
-    manifest = _manifest(entry)
-    return (
-        manifest is not None
-        and manifest["key"] == key
-        and manifest["library"] == library
-        and _verified(entry, manifest)
-    )
-
-
 def default_cache_dir() -> Path:
     """The platform's cache directory for symtdc (module docstring)."""
     env = os.environ.get("SYMTDC_CACHE_DIR")
@@ -231,8 +220,13 @@ def open_entry(
     CompilerError
         If the entry ``build`` made cannot be loaded.
     """
-    memo = _LOADED.peek((str(entry), key))
-    if memo is not None and _intact(entry, key, memo[1]):  # loaded before in this process
+    memo, manifest = _LOADED.peek((str(entry), key)), _manifest(entry)
+    if (  # loaded before in this process, and its entry still holds what was loaded
+        memo is not None
+        and manifest is not None
+        and (manifest["key"], manifest["library"]) == (key, memo[1])
+        and _verified(entry, manifest)
+    ):
         return memo[0], True
     loaded = _load(entry, name, key, loader)
     hit = loaded is not None

@@ -214,24 +214,15 @@ class RunShape:
         return plant_state(self.state, s)
 
 
-@dataclass(frozen=True)
-class _Prepared:
-    """What a run computes from its inputs before the first sample."""
-
-    s0: np.ndarray
-    theta: np.ndarray
-    p: np.ndarray
-    meta: dict[str, Any]
-    shape: RunShape
-
-
+#: where a run starts: s_0, p, theta, the result's shape and settings record
+_Start = tuple[np.ndarray, np.ndarray, np.ndarray, RunShape, dict[str, Any]]
 #: the starts of runs: by the values of controller, model, parameters, settings, reference
-_PREPARED: Memo[_Prepared] = Memo("run starts", 16)
+_PREPARED: Memo[_Start] = Memo("run starts", 16)
 
 
-def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
-    """Initial state, packed parameters and gains, and the result's settings record;
-    remembered for a run of the same values again, unless ``z0`` is given."""
+def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Start:
+    """Initial state, packed gains and parameters, the result's shape and settings
+    record; remembered for a run of the same values again, unless ``z0`` is given."""
     if z0 is not None:
         return _prepare(loop, params, z0)
     key = (
@@ -241,7 +232,7 @@ def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Pr
     return _PREPARED.get(key, lambda: _prepare(loop, params, None))
 
 
-def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Prepared:
+def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Start:
     meta: dict[str, Any] = {
         "controller": loop.controller.describe(),
         "model": {
@@ -254,10 +245,10 @@ def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Pre
         "reference": loop.reference.text,
         "simulation": loop.settings.as_dict(),
     }
-    s0, theta, p = loop.initial_state(params, z0), params.pack(), loop.controller.p
-    for arr in (s0, theta, p):
+    s0, p, theta = loop.initial_state(params, z0), loop.controller.p, params.pack()
+    for arr in (s0, p, theta):
         arr.flags.writeable = False
-    return _Prepared(s0, theta, p, meta, RunShape.of(loop))
+    return s0, p, theta, RunShape.of(loop), meta
 
 
 #: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
@@ -328,16 +319,14 @@ class CompiledLoop:
         with ``settings.jit``)."""
         settings = loop.settings
         N = settings.samples
-        prep = _prepared(loop, params, z0)
+        start = _prepared(loop, params, z0)
         if settings.compiled:
             log.debug(f"building the compiled loop for {N} samples")
-            native, key, entry = _library(loop, cache)
-            return cls(native, key, entry, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
+            return cls(*_library(loop, cache), *start)
         K = min(settings.chunk, N)
         mode = "JIT" if settings.jit else "VM"
         log.debug(f"building a {K}-sample chunk ({mode}) for {N} samples")
-        driver = CasadiLoop(loop, K)
-        return cls(driver, None, None, prep.s0, prep.p, prep.theta, prep.shape, prep.meta)
+        return cls(CasadiLoop(loop, K), None, None, *start)
 
     def save(self, name: str) -> bool:
         """Save this run's start in the library's cache entry as ``run-<name>.json``
