@@ -378,7 +378,15 @@ class CompiledLoop:
                             "(no build)"
                         )
                         return found
-            except (OSError, ValueError, KeyError, TypeError, IndexError, ctypes.ArgumentError):
+            except (
+                OSError,
+                ValueError,
+                KeyError,
+                TypeError,
+                IndexError,
+                RuntimeError,
+                ctypes.ArgumentError,
+            ):
                 pass
         return None
 
