@@ -98,9 +98,7 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
     none, leaves ``exp`` as it is."""
     if gf is None or gf.scenario is None:
         return exp
-    fields = {f.name: getattr(exp, f.name) for f in dataclasses.fields(exp) if f.name != "settings"}
-    if "controller" not in given:
-        fields["controller"] = gf.controller
+    fields: dict[str, Any] = {} if "controller" in given else {"controller": gf.controller}
     known = scenario_options()
     # a model source the user names replaces the file's (robot, or model and links)
     source = {"robot"} if "robot" in given else {"model", "links"} if "model" in given else set()
@@ -112,11 +110,7 @@ def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str])
             fields["sets"] = {**{k: tuple(v) for k, v in value.items()}, **exp.sets}
         elif key not in given:
             fields[key] = tuple(value) if isinstance(value, list) else value
-    return Experiment(settings=exp.settings, **fields)
-
-
-def _run_values(exp: Experiment) -> dict[str, Any]:
-    return plain(exp.as_dict())
+    return exp.replace(**fields)
 
 
 def _file_gain(gf: GainsFile, name: str) -> Any:
@@ -152,7 +146,7 @@ def scenario_changes(gf: GainsFile | None, exp: Experiment) -> list[str]:
     """
     if gf is None or gf.scenario is None:
         return []
-    run = _run_values(exp)
+    run = exp.as_dict()
     out = []
     if exp.controller != gf.controller:
         out.append("controller")
@@ -202,7 +196,7 @@ def change_notice(gf: GainsFile, exp: Experiment, changes: list[str] | None = No
     """
     changes = scenario_changes(gf, exp) if changes is None else changes
     file_values = {"controller": gf.controller, **(gf.scenario or {})}
-    run = _run_values(exp)
+    run = exp.as_dict()
     return notice_line(
         gf, [(k, _value(k, file_values, True, gf), _value(k, run, False, gf)) for k in changes]
     )

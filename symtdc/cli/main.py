@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 import time
@@ -411,14 +412,20 @@ def _simulate(args: argparse.Namespace) -> int:
         )
         print(lemma2_line(bounds))
         _print_certificates(exp, resolved)
+    # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet
+    run_log = logging.getLogger("symtdc.simulation.run")
+    level = run_log.level
+    run_log.setLevel(logging.WARNING if args.quiet else logging.DEBUG)
     try:
-        result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
+        result = exp.run(cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED
     except RunInterrupted as exc:  # Ctrl-C between chunks: the samples run are kept
         print(f"symtdc: {exc}; writing the partial outputs", file=sys.stderr)
         result, status = exc.result, EXIT_INTERRUPTED
+    finally:
+        run_log.setLevel(level)
     say("writing outputs")
     _write_outputs(result, args)
     if args.save_gains is not None:
@@ -468,7 +475,7 @@ def _save_gains(
     kept = {} if changes else recorded(gf)  # type: ignore[arg-type]
     kept = {k: v for k, v in kept.items() if k != "closed_loop"}
     certificates = {**kept, **certs}
-    certificates["closed_loop"] = closed_loop_record(result, exp.time)  # type: ignore[attr-defined]
+    certificates["closed_loop"] = closed_loop_record(result, exp.settings.time)
     write_gains(
         path,
         exp.controller,  # type: ignore[attr-defined]
@@ -523,7 +530,9 @@ def _study(args: argparse.Namespace) -> int:
     from symtdc.experiment import Experiment
 
     check_output_dir("study --out", args.out)
-    Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
+    Experiment.from_fields(
+        time=args.time
+    )  # a horizon that is not a whole number of samples: exit 2 now
     from symtdc.reproduction.unmodeled import study_unmodeled
 
     t0 = time.perf_counter()

@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from symtdc._atomic import write_atomic
+from symtdc._outputs import plain
 from symtdc.controllers import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
 from symtdc.experiment import Experiment
@@ -102,20 +103,17 @@ class TuneSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (written to tune.json and compared on resume)."""
-        return json.loads(
-            json.dumps(
-                {
-                    "experiment": self.base.as_dict(),
-                    "free": [dataclasses.asdict(f) for f in self.free],
-                    "objective": self.objective.as_dict(),
-                    "scenarios": [dict(s) for s in self.scenarios],
-                    "generations": self.generations,
-                    "popsize": self.popsize,
-                    "seed": self.seed,
-                    "start": dict(self.start or {}),
-                },
-                default=list,
-            )
+        return plain(
+            {
+                "experiment": self.base.as_dict(),
+                "free": [dataclasses.asdict(f) for f in self.free],
+                "objective": self.objective.as_dict(),
+                "scenarios": [dict(s) for s in self.scenarios],
+                "generations": self.generations,
+                "popsize": self.popsize,
+                "seed": self.seed,
+                "start": dict(self.start or {}),
+            }
         )
 
 
@@ -182,7 +180,9 @@ class _Search:
         self.t0 = time.perf_counter()
         self._lemma1_memo: dict[tuple[float, ...], tuple[float, str]] = {}
         model = res.model if res.model is not None else build_model(res.model_spec, self.n)
-        region = Region(time=spec.base.time, step=max(spec.base.h, 5e-3), samples=500)
+        region = Region(
+            time=spec.base.settings.time, step=max(spec.base.settings.h, 5e-3), samples=500
+        )
         arms = {}
         for i, sc in enumerate(spec.scenarios):
             try:
@@ -258,7 +258,7 @@ class _Search:
         return Record(self.generation, key, viol, nan, math.inf, note)
 
     def _scored(self, key, v1, v2, note, scores: list[Score]) -> Record:  # type: ignore[no-untyped-def]
-        T = self.spec.base.time
+        T = self.spec.base.settings.time
         div = [1.0 - (s.diverged_at or T) / T + (1e-3 if s.status != "ok" else 0.0) for s in scores]
         invalid = [s.status for s in scores if s.status.startswith("invalid")]
         terms = self.spec.objective.terms([s.metrics for s in scores])
@@ -448,7 +448,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
     return {
         "feasible": res.feasible,
-        "gains": {k: list(v) if isinstance(v, tuple) else v for k, v in res.gains.values().items()},
+        "gains": plain(res.gains.values()),
         "free": space.changes(res.best.x),
         "best": rec(res.best),
         "start": rec(res.start),
@@ -461,13 +461,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    write_atomic(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return list(v) if isinstance(v, (tuple, set)) else str(v)
+    write_atomic(path, json.dumps(plain(data), indent=2, default=str) + "\n")
 
 
 HISTORY_HEAD = ["generation", "feasible", "objective", *CONSTRAINTS, *TERMS, "note"]
