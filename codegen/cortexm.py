@@ -10,7 +10,7 @@ not in a firmware linked with ``--gc-sections``.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -40,15 +40,6 @@ def template(name: str) -> Path:
 
 
 @dataclass(frozen=True)
-class StackFrame:
-    """One function's static stack frame from ``-fstack-usage``."""
-
-    function: str
-    bytes: int
-    kind: str
-
-
-@dataclass(frozen=True)
 class ControllerObject:
     """The controller code alone, compiled and measured.
 
@@ -60,8 +51,6 @@ class ControllerObject:
         Bytes of .text, .rodata, .data and .bss (every section of that family summed).
     undefined
         Symbols it needs from elsewhere (libm, libgcc, memcpy).
-    frames
-        Stack frames of its functions.
     stack
         Worst-case stack of the step: its frame plus the deepest chain of frames of
         the functions it calls within the object (calls into libm are listed in
@@ -73,9 +62,8 @@ class ControllerObject:
     path: Path
     sections: dict[str, int]
     undefined: tuple[str, ...]
-    frames: tuple[StackFrame, ...]
     stack: int
-    external_calls: tuple[str, ...] = field(default=())
+    external_calls: tuple[str, ...] = ()
 
     @property
     def flash(self) -> int:
@@ -115,13 +103,10 @@ def _section_sizes(tc: ArmToolchain, obj: Path) -> dict[str, int]:
     return sizes
 
 
-def _frames(su_files: list[Path]) -> tuple[StackFrame, ...]:
-    frames = []
-    for su in su_files:
-        for line in su.read_text().splitlines():
-            loc, nbytes, kind = line.split("\t")
-            frames.append(StackFrame(loc.rsplit(":", 1)[-1], int(nbytes), kind))
-    return tuple(frames)
+def _frames(su_files: list[Path]) -> dict[str, int]:
+    """Bytes of each function's static frame, from ``-fstack-usage`` (``file:line:col:name``)."""
+    lines = [line.split("\t") for su in su_files for line in su.read_text().splitlines()]
+    return {loc.rsplit(":", 1)[-1]: int(nbytes) for loc, nbytes, _kind in lines}
 
 
 def _call_graph(ci_files: list[Path]) -> dict[str, list[str]]:
@@ -180,14 +165,11 @@ def compile_controller(
     )
     su = [build_dir / (s.stem + ".su") for s in sources]
     ci = [build_dir / (s.stem + ".ci") for s in sources]
-    frames = _frames(su)
-    by_name = {f.function: f.bytes for f in frames}
-    stack, external = _worst_stack(f"{prefix}_step", by_name, _call_graph(ci))
+    stack, external = _worst_stack(f"{prefix}_step", _frames(su), _call_graph(ci))
     return ControllerObject(
         combined,
         _section_sizes(tc, combined),
         _nm_undefined(tc, combined),
-        frames,
         stack,
         tuple(sorted(external)),
     )

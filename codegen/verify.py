@@ -46,20 +46,6 @@ class Tally:
     failures: list[str] = field(default_factory=list)
 
 
-def reference_outputs(export: Export, z, y, r, p) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
-    """Outputs of the controller's CasADi step Function, in double."""
-    out = export.controller.step(z, y, r, p)
-    return [np.asarray(o, dtype=float).ravel() for o in out]
-
-
-def kernel_inputs(export: Export, z, y, r, p) -> list[np.ndarray]:  # type: ignore[no-untyped-def]
-    """Inputs of the generated kernel (p dropped when baked)."""
-    ins = [np.asarray(a, dtype=float).ravel() for a in (z, y, r)]
-    if not export.options.bake_gains:
-        ins.append(np.asarray(p, dtype=float).ravel())
-    return ins
-
-
 def compare_once(
     host: HostController,
     z: np.ndarray,
@@ -75,7 +61,7 @@ def compare_once(
     """
     tally = tally if tally is not None else Tally()
     export = host.export
-    ref = reference_outputs(export, z, y, r, p)
+    ref = [np.asarray(o, dtype=float).ravel() for o in export.controller.step(z, y, r, p)]
     res = host.step(z, y, r, p)
     if not all(np.isfinite(o).all() for o in ref):
         # the Function overflows or divides by zero here: double C must say so; float
@@ -85,33 +71,33 @@ def compare_once(
         return []
     got = [res.tau, res.z]
     if export.options.is_float:
+        ins = [np.asarray(a, dtype=float).ravel() for a in (z, y, r, p)]  # the kernel's
         bound = float_error_bound(
-            export.kernel.function, kernel_inputs(export, z, y, r, p), export.options.math
+            export.kernel.function,
+            ins[:3] if export.options.bake_gains else ins,
+            export.options.math,
         )
         if bound.uncertain:
             tally.skipped_uncertain += 1
             return []
-        if res.code != ERROR["OK"]:
-            return [f"C returned {res.code} for finite inputs and outputs"]
+    if res.code != ERROR["OK"]:
+        return [f"C returned {res.code} for finite inputs and outputs"]
+    if export.options.is_float:
         bad = bound.check(got, FLOAT_FACTOR)
-        tally.compared += 1
         for g, v, b, ex in zip(got, bound.values, bound.bounds, bound.exact, strict=True):
             tally.exact_entries += int(ex.sum())
             tally.bounded_entries += int((~ex).sum())
             if (~ex).any():
                 ratio = np.abs(np.asarray(g, float) - v)[~ex] / np.maximum(b[~ex], 1e-300)
                 tally.worst_ratio = max(tally.worst_ratio, float(ratio.max()))
-        tally.failures += bad
-        return bad
-    if res.code != ERROR["OK"]:
-        return [f"C returned {res.code} for finite inputs and outputs"]
-    bad = []
-    for i, (g, v) in enumerate(zip(got, ref, strict=True)):
-        scale = max(1.0, float(np.max(np.abs(v)))) if v.size else 1.0
-        err = np.abs(g - v)
-        tally.worst_relative = max(tally.worst_relative, float(err.max(initial=0.0)) / scale)
-        if not np.all(err <= DOUBLE_RTOL * np.maximum(np.abs(v), scale)):
-            bad.append(f"output {i}: max |C - Function| {err.max():.3e} beyond 1e-12 relative")
+    else:
+        bad = []
+        for i, (g, v) in enumerate(zip(got, ref, strict=True)):
+            scale = max(1.0, float(np.max(np.abs(v)))) if v.size else 1.0
+            err = np.abs(g - v)
+            tally.worst_relative = max(tally.worst_relative, float(err.max(initial=0.0)) / scale)
+            if not np.all(err <= DOUBLE_RTOL * np.maximum(np.abs(v), scale)):
+                bad.append(f"output {i}: max |C - Function| {err.max():.3e} beyond 1e-12 relative")
     tally.compared += 1
     tally.failures += bad
     return bad
@@ -120,9 +106,10 @@ def compare_once(
 def random_inputs(export: Export, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     """One random (z, y, r, p) in the ranges of :data:`RANDOM_SCALE`."""
     c = export.controller
-    z = rng.uniform(-RANDOM_SCALE, RANDOM_SCALE, c.z_layout.size)
-    y = rng.uniform(-RANDOM_SCALE, RANDOM_SCALE, c.y_layout.size)
-    r = rng.uniform(-RANDOM_SCALE, RANDOM_SCALE, c.r_layout.size)
+    z, y, r = (
+        rng.uniform(-RANDOM_SCALE, RANDOM_SCALE, n)
+        for n in (c.z_layout.size, c.y_layout.size, c.r_layout.size)
+    )
     p = c.p if export.options.bake_gains else c.p * rng.uniform(0.5, 2.0, c.p.size)
     return z, y, r, p
 
@@ -136,14 +123,9 @@ def check_nonfinite(host: HostController, z, y, r, p) -> list[str]:  # type: ign
         if host.sizes[role] == 0:
             continue
         for value in (np.nan, np.inf, -np.inf):
-            args = {
-                "z": np.array(z, float),
-                "y": np.array(y, float),
-                "r": np.array(r, float),
-                "p": np.array(p, float),
-            }
+            args = {k: np.array(v, float) for k, v in zip("zyrp", (z, y, r, p), strict=True)}
             args[role][host.sizes[role] // 2] = value
-            res = host.step(args["z"], args["y"], args["r"], args["p"], tau_before=sentinel)
+            res = host.step(**args, tau_before=sentinel)
             same_z = np.array_equal(res.z, args["z"].astype(host.dtype), equal_nan=True)
             if (
                 res.code != ERROR["ERR_NONFINITE_INPUT"]
