@@ -24,7 +24,6 @@ usual and saves a new one.
 from __future__ import annotations
 
 import contextlib
-import copy
 import ctypes
 import functools
 import hashlib
