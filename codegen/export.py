@@ -128,7 +128,8 @@ def c_sources(
     controller: Controller, options: ExportOptions
 ) -> tuple[capi.ApiSpec, KernelSource, dict[str, str]]:
     """The C API description, the kernel and the four C files (name -> text) of
-    ``controller``, whose contract :func:`check_contract` has checked (no files written)."""
+    ``controller``, once :func:`check_contract` has passed (no files written)."""
+    check_contract(controller)
     spec = api_spec(controller, options)
     fixed = {"p": controller.p} if options.bake_gains else None
     fn = kernel_function(controller.step, spec.kernel, fixed)
@@ -179,7 +180,6 @@ def export_controller(
         If the controller breaks the contract, or cannot be made into C as asked.
     """
     options = options or ExportOptions()
-    check_contract(controller)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CodegenError(f"--out: {str(out)!r} exists and is not a folder")

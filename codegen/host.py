@@ -139,19 +139,5 @@ class HostController:
         code = self._step(zb, pb, yb, rb, ob)
         return StepResult(int(code), self._array(ob, "tau"), self._array(zb, "z"))
 
-    def run(self, z0: np.ndarray, Y: np.ndarray, R: np.ndarray, p: np.ndarray | None = None):
-        """Steps over a sequence (columns of Y and R): codes (N,), tau (n, N), z (nz, N+1)."""
-        N = Y.shape[1]
-        z = np.asarray(z0, dtype=self.dtype)
-        codes = np.zeros(N, dtype=int)
-        taus = np.zeros((self.sizes["tau"], N), dtype=self.dtype)
-        zs = np.zeros((self.sizes["z"], N + 1), dtype=self.dtype)
-        zs[:, 0] = z
-        for k in range(N):
-            res = self.step(z, Y[:, k], R[:, k], p)
-            codes[k], taus[:, k], z = res.code, res.tau, res.z
-            zs[:, k + 1] = z
-        return codes, taus, zs
-
 
 ERROR = {name: code for name, (code, _) in ERROR_CODES.items()}

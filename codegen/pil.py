@@ -72,7 +72,6 @@ class PilRun:
     status: int
     e_abs_max: np.ndarray
     tau_abs_max: np.ndarray
-    e_sq_sum: np.ndarray
     raw: dict[str, str] = field(default_factory=dict)
 
 
@@ -287,7 +286,6 @@ def parse_pil(text: str, real: str) -> PilRun:
         status,
         decode(raw["E"], real).astype(float),
         decode(raw["T"], real).astype(float),
-        decode(raw["Q"], real).astype(float),
         raw,
     )
 

@@ -17,7 +17,6 @@ and a function of exactly 100 instructions must come out as 100.
 
 from __future__ import annotations
 
-import statistics
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -196,7 +195,7 @@ class ReplayResult:
         counts = self.mcu.instructions()
         return {
             "min": int(counts.min()),
-            "mean": float(statistics.fmean(counts.tolist())),
+            "mean": float(counts.mean()),
             "max": int(counts.max()),
         }
 
@@ -210,11 +209,8 @@ def replay(
     exe, elf = build_programs(export, build_dir, "replay", [], opt)
     host = parse_replay(run_host(exe))
     mcu = parse_replay(run_firmware(elf, icount_shift=ICOUNT_SHIFT))
-    first = None
-    for k in range(min(len(host.tau_hex), len(mcu.tau_hex))):
-        if host.tau_hex[k] != mcu.tau_hex[k] or host.codes[k] != mcu.codes[k]:
-            first = k
-            break
+    pairs = enumerate(zip(host.tau_hex, mcu.tau_hex, host.codes, mcu.codes, strict=False))
+    first = next((k for k, (a, b, c, d) in pairs if a != b or c != d), None)
     same = (
         first is None
         and len(host.tau_hex) == len(mcu.tau_hex) == rec.samples

@@ -148,7 +148,7 @@ def _pil_result(mcu_status, mcu_samples, sim_diverged, sim_samples, e_mcu, e_sim
     from symtdc.codegen.pil import PilResult, PilRun, SimulationMetrics, pil_tolerance
 
     e_mcu, e_sim = np.asarray(e_mcu, float), np.asarray(e_sim, float)
-    run = PilRun(mcu_samples, mcu_status, e_mcu, e_mcu, e_mcu, {"K": "x"})
+    run = PilRun(mcu_samples, mcu_status, e_mcu, e_mcu, {"K": "x"})
     sim = SimulationMetrics(e_sim, e_sim, sim_samples, sim_diverged)
     return PilResult(run, run, None, sim, pil_tolerance(e_sim), True, h=1e-3)
 

@@ -97,17 +97,21 @@ def test_replay_on_the_mcu_is_bit_exact(tmp_path, printed, name, real):
     # a third path: the same inputs through the ctypes host build, stepped from Python
     host = HostController(ex, tmp_path / "lib")
     Y, R = (np.asarray(a, host.dtype).astype(float) for a in (rec.Y, rec.R))
-    codes, taus, zs = host.run(host.init(), Y, R)
-    np.testing.assert_array_equal(codes, res.mcu.codes)
+    z, steps = host.init(), []
+    for k in range(rec.samples):
+        steps.append(host.step(z, Y[:, k], R[:, k]))
+        z = steps[-1].z
+    taus = np.array([s.tau for s in steps]).T
+    np.testing.assert_array_equal([s.code for s in steps], res.mcu.codes)
     mcu_tau = np.array([decode(t, real) for t in res.mcu.tau_hex]).T
     mcu_z = decode(res.mcu.z_hex, real)
     if libm:  # a few ulp of the largest torque: one last-bit difference in cos, scaled
         ulp = np.spacing(np.abs(taus).max())
         np.testing.assert_allclose(mcu_tau, taus, rtol=0, atol=4 * ulp)
-        np.testing.assert_allclose(mcu_z, zs[:, -1], rtol=0, atol=4 * ulp)
+        np.testing.assert_allclose(mcu_z, z, rtol=0, atol=4 * ulp)
     else:
         np.testing.assert_array_equal(mcu_tau, taus)
-        np.testing.assert_array_equal(mcu_z, zs[:, -1])
+        np.testing.assert_array_equal(mcu_z, z)
     # the instruction counter measures a function of exactly 100 instructions as 100
     assert res.mcu.known_instructions() == 100
     assert res.instructions()["min"] > 50

@@ -32,7 +32,7 @@ import numpy as np
 
 from symtdc.codegen import capi, flags
 from symtdc.codegen.errors import BuildError
-from symtdc.codegen.export import c_sources, check_contract
+from symtdc.codegen.export import c_sources
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
@@ -79,7 +79,6 @@ def generate(controller: Controller, options: ExportOptions) -> Sources:
     symtdc.codegen.CodegenError
         If the controller breaks the contract or cannot be made into C.
     """
-    check_contract(controller)
     spec, _kernel, texts = c_sources(controller, options)
     return Sources(spec, options, texts)
 
