@@ -37,11 +37,7 @@ class Token:
 
 def tokenize(source: str) -> list[Token]:
     """Split C source into tokens; joining their texts gives ``source`` back."""
-    out = []
-    for m in _TOKEN.finditer(source):
-        kind = m.lastgroup or "punct"
-        out.append(Token(kind, m.group()))
-    return out
+    return [Token(m.lastgroup or "punct", m.group()) for m in _TOKEN.finditer(source)]
 
 
 def join(tokens: list[Token]) -> str:

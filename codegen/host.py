@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -71,9 +72,7 @@ class HostController:
         self.spec = export.spec
         self.dtype = np.float32 if export.options.is_float else np.float64
         self._ct = ctypes.c_float if export.options.is_float else ctypes.c_double
-        build_dir = Path(build_dir or export.directory)
-        build_dir.mkdir(parents=True, exist_ok=True)
-        lib_path = build_dir / f"lib{self.spec.prefix}.so"
+        lib_path = Path(build_dir or export.directory) / f"lib{self.spec.prefix}.so"
         build_shared(export.c_sources, lib_path, export.options.is_float)
         self._lib = ctypes.CDLL(str(lib_path))
         P = self.spec.prefix
@@ -104,20 +103,19 @@ class HostController:
     def _array(self, buf: ctypes.Array, role: str) -> np.ndarray:
         return np.array(buf[: self.sizes[role]], dtype=self.dtype)
 
-    def _state(self, z: np.ndarray | None = None) -> ctypes.Array:
-        return self._buf("z", z, copies=2)
+    def _written(self, fn: Any, role: str, copies: int = 1) -> np.ndarray:
+        """What the C function ``fn`` writes into a fresh ``role`` buffer."""
+        buf = self._buf(role, copies=copies)
+        fn(buf)
+        return self._array(buf, role)
 
     def init(self) -> np.ndarray:
-        """z0 as the C init function writes it."""
-        buf = self._state()
-        self._init(buf)
-        return self._array(buf, "z")
+        """z0 as the C init function writes it (into a ``P_state``: z, then z_next)."""
+        return self._written(self._init, "z", copies=2)
 
     def params_default(self) -> np.ndarray:
         """The default gains as the C API writes them."""
-        buf = self._buf("p")
-        self._params_default(buf)
-        return self._array(buf, "p")
+        return self._written(self._params_default, "p")
 
     def step(
         self,
@@ -133,7 +131,7 @@ class HostController:
         ``tau_before`` pre-fills ``out`` (to check that an error leaves it alone);
         ``p_null`` passes a NULL params pointer.
         """
-        zb, yb, rb = self._state(z), self._buf("y", y), self._buf("r", r)
+        zb, yb, rb = self._buf("z", z, copies=2), self._buf("y", y), self._buf("r", r)
         pb = None if p_null else self._buf("p", self.export.controller.p if p is None else p)
         ob = self._buf("tau", tau_before if tau_before is not None else np.zeros(self.sizes["tau"]))
         code = self._step(zb, pb, yb, rb, ob)

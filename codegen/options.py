@@ -53,10 +53,9 @@ class ExportOptions:
     prefix: str | None = None
 
     def __post_init__(self) -> None:
-        if self.real not in REALS:
-            raise CodegenError(f"real: unknown {self.real!r}; expected one of {list(REALS)}")
-        if self.math not in MATHS:
-            raise CodegenError(f"math: unknown {self.math!r}; expected one of {list(MATHS)}")
+        for name, value, known in (("real", self.real, REALS), ("math", self.math, MATHS)):
+            if value not in known:
+                raise CodegenError(f"{name}: unknown {value!r}; expected one of {list(known)}")
         if not isinstance(self.bake_gains, bool):
             raise CodegenError(f"bake_gains: expected True or False, got {self.bake_gains!r}")
         if self.prefix is not None and c_identifier(self.prefix) != self.prefix:
