@@ -11,7 +11,6 @@ from symtdc.codegen.errors import (
     CodegenError,
     TargetRunError,
     ToolchainNotFoundError,
-    VerificationError,
 )
 from symtdc.codegen.export import Export, export_controller
 from symtdc.codegen.gate import GateReport, release_gate
@@ -25,7 +24,6 @@ __all__ = [
     "GateReport",
     "TargetRunError",
     "ToolchainNotFoundError",
-    "VerificationError",
     "export_controller",
     "release_gate",
 ]

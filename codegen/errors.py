@@ -13,7 +13,6 @@ __all__ = [
     "CodegenError",
     "TargetRunError",
     "ToolchainNotFoundError",
-    "VerificationError",
 ]
 
 
@@ -27,7 +26,3 @@ class BuildError(RuntimeError):
 
 class TargetRunError(RuntimeError):
     """A program built for the host or the emulated MCU failed or printed nonsense."""
-
-
-class VerificationError(AssertionError):
-    """Generated C disagrees with the CasADi Function beyond the stated tolerance."""

@@ -52,7 +52,6 @@ class Recording:
 
     Y: np.ndarray
     R: np.ndarray
-    h: float
 
     @property
     def samples(self) -> int:
@@ -89,7 +88,7 @@ def record(
     x = loop.plant_state(states)
     ok = np.isfinite(Y).all(axis=0) & (np.abs(x) <= settings.divergence_limit).all(axis=0)
     keep = int(np.argmin(ok)) if not ok.all() else ok.size
-    return Recording(Y[:, :keep], R[:, :keep], controller.h)
+    return Recording(Y[:, :keep], R[:, :keep])
 
 
 def _rows(M: np.ndarray, real: str) -> dict[str, Any]:
