@@ -17,17 +17,11 @@ from pathlib import Path
 from symtdc.codegen import flags
 from symtdc.codegen.errors import BuildError
 from symtdc.codegen.export import Export
+from symtdc.codegen.floatify import MATH_FUNCTIONS
 from symtdc.codegen.toolchain import ArmToolchain, run
 
 #: undefined symbols that mean double precision on a single-precision FPU
 _DOUBLE_HELPER = re.compile(r"^__aeabi_(d|cd)\w*$|^__aeabi_\w*2d$|^__(add|sub|mul|div)df3$")
-#: double-precision C99 math functions (their float variants end in f)
-DOUBLE_LIBM: frozenset[str] = frozenset(
-    "acos asin atan atan2 cos sin tan acosh asinh atanh cosh sinh tanh exp exp2 expm1 "
-    "log log10 log1p log2 cbrt hypot pow erf erfc lgamma tgamma fabs fmin fmax sqrt floor "
-    "ceil trunc round rint nearbyint fmod remainder copysign fdim ldexp scalbn frexp "
-    "nextafter".split()
-)
 _SIZE_GROUPS = (".text", ".rodata", ".data", ".bss")
 
 
@@ -82,8 +76,9 @@ def m4f_flags(is_float: bool, opt: tuple[str, ...] = flags.OPT) -> list[str]:
 
 
 def double_symbols(undefined: tuple[str, ...] | list[str]) -> list[str]:
-    """The undefined symbols that betray double precision."""
-    return sorted(s for s in undefined if _DOUBLE_HELPER.match(s) or s in DOUBLE_LIBM)
+    """The undefined symbols that betray double precision (soft-float helpers, and the
+    double C99 math functions: their float variants end in f)."""
+    return sorted(s for s in undefined if _DOUBLE_HELPER.match(s) or s in MATH_FUNCTIONS)
 
 
 def _nm_undefined(tc: ArmToolchain, obj: Path) -> tuple[str, ...]:

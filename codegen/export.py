@@ -79,13 +79,8 @@ def check_contract(controller: Controller) -> None:
             f"{name}: step must be (z, y, r, p) -> (tau, z_next), got "
             f"({', '.join(step.name_in())}) -> ({', '.join(step.name_out())})"
         )
-    sizes = {
-        "z": controller.z_layout.size,
-        "y": controller.y_layout.size,
-        "r": controller.r_layout.size,
-        "p": controller.p_layout.size,
-    }
-    for i, key in enumerate(("z", "y", "r", "p")):
+    sizes = {k: getattr(controller, f"{k}_layout").size for k in ("z", "y", "r", "p")}
+    for i, key in enumerate(sizes):
         if step.numel_in(i) != sizes[key] or (step.size2_in(i) > 1 and step.size1_in(i) > 1):
             raise CodegenError(
                 f"{name}: input {key} has shape {step.size_in(i)}, its layout {sizes[key]} entries"
@@ -107,13 +102,7 @@ def api_spec(controller: Controller, options: ExportOptions) -> capi.ApiSpec:
         prefix=prefix,
         controller=controller.name,
         real=options.real,
-        layouts={
-            "z": controller.z_layout,
-            "p": controller.p_layout,
-            "y": controller.y_layout,
-            "r": controller.r_layout,
-            "tau": tau,
-        },
+        layouts={**{k: getattr(controller, f"{k}_layout") for k in "zpyr"}, "tau": tau},
         z0=controller.z0(),
         p_default=controller.p,
         baked=options.bake_gains,
