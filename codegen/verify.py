@@ -189,14 +189,8 @@ class VerifyReport:
                     f"(tolerance {FLOAT_FACTOR:g}), {t.skipped_uncertain} skipped (branch)"
                 )
             out += [f"    {m}" for m in t.failures[:5]]
-        out.append(
-            "  non-finite inputs and NULL: "
-            + (
-                "error codes, nothing written"
-                if not self.nonfinite
-                else "; ".join(self.nonfinite[:3])
-            )
-        )
+        nonfinite = "; ".join(self.nonfinite[:3]) or "error codes, nothing written"
+        out.append(f"  non-finite inputs and NULL: {nonfinite}")
         return out
 
 
