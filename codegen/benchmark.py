@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import tempfile
 from pathlib import Path
@@ -77,9 +78,8 @@ def main() -> int:
     if unknown or not names:
         ap.error(f"--controllers: unknown {unknown or names}; expected {list(CONTROLLER_NAMES)}")
     args.out.mkdir(parents=True, exist_ok=True)
-    rows = footprint_report(
-        names, samples=args.samples, progress=lambda m: print(m, file=sys.stderr)
-    )
+    logging.basicConfig(level=logging.INFO, format="%(message)s")  # footprint's lines
+    rows = footprint_report(names, samples=args.samples)
     md = to_markdown(rows)
     pil_md, pil_rows = pil_table(args.time, names)
     md += (

@@ -18,8 +18,9 @@ baked gains, what the controller code costs on a Cortex-M4F.
 from __future__ import annotations
 
 import json
+import logging
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,8 @@ from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 from symtdc.errors import ParameterError
 from symtdc.models import build_model
+
+log = logging.getLogger(__name__)
 
 #: the issue's targets for the velocity-free control (controller and observer), float,
 #: runtime gains
@@ -155,11 +158,10 @@ def footprint_report(
     names: Sequence[str] | None = None,
     samples: int = 200,
     opt: tuple[str, ...] = flags.OPT,
-    progress: Callable[[str], None] | None = None,
     robot: str | None = None,
 ) -> list[FootprintRow]:
     """Measure every controller (the registry by default) in the four builds (for a
-    robot of example-robot-data with ``robot``).
+    robot of example-robot-data with ``robot``); one INFO line per build measured.
 
     Raises
     ------
@@ -171,12 +173,11 @@ def footprint_report(
         raise ParameterError(f"--controllers: {', '.join(twice)} given twice; name each once")
     check_tools()
     rows = []
-    say = progress or (lambda _m: None)
     for name in names or CONTROLLER_NAMES:
         for real in ("float", "double"):
             for bake in (False, True):
                 options = ExportOptions(real=real, bake_gains=bake)  # type: ignore[arg-type]
-                say(f"measuring {name} {options.tag()}")
+                log.info("measuring %s %s", name, options.tag())
                 with tempfile.TemporaryDirectory(prefix="symtdc-fp-") as tmp:
                     rows.append(measure(name, options, Path(tmp), samples, opt=opt, robot=robot))
     return rows

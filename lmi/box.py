@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.errors import ParameterError
 from symtdc.reference import Reference
 
@@ -30,18 +31,14 @@ Q_MARGIN = 1.2
 DQ_MARGIN = 1.6
 #: smallest half-width (rad, rad/s), for a constant reference
 FLOOR = 0.1
-#: the reference's text when none is given (symtdc simulate's default)
-DEFAULT_REFERENCE = "sin(2*pi*t)"
-#: the horizon when none is given (symtdc simulate's default), s
-DEFAULT_TIME = 10.0
 
 
 def reference_box(
-    reference: Reference | str = DEFAULT_REFERENCE,
-    n: int = 2,
+    reference: Reference | str = defaults.REFERENCE,
+    n: int = defaults.LINKS,
     *,
-    time: float = DEFAULT_TIME,
-    h: float = 1e-3,
+    time: float = defaults.TIME,
+    h: float = defaults.H,
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The box (q_max, dq_max) per joint for a reference tracked over [0, time].
 

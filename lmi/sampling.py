@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.errors import UnknownNameError
 
 #: integration rules of the observer (the one the controller implements)
@@ -40,7 +41,7 @@ class Sampling:
         ``"euler"``: explicit Euler, the rule of the observer.
     """
 
-    h: float = 1e-3
+    h: float = defaults.H
     substeps: int = 1
     rule: str = "euler"
 

@@ -31,6 +31,7 @@ from symtdc.controllers import (
     controller_spec,
     gains_class,
 )
+from symtdc.defaults import LINKS, REFERENCE
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.gains_io import GainsFile, open_gains
 from symtdc.models.base import RobotModel
@@ -56,7 +57,7 @@ from symtdc.simulation.plant_options import PlantOptions
 
 FRICTIONS: tuple[str, ...] = ("auto", "sign", "tanh")
 #: q_d(t) of the planar arms when ``reference`` is not given
-DEFAULT_REFERENCE = "sin(2*pi*t)"
+DEFAULT_REFERENCE = REFERENCE
 #: keywords of :class:`SimSettings` an Experiment takes directly (``Experiment(time=2)``)
 SETTINGS_NAMES: frozenset[str] = frozenset(
     f.name for f in dataclasses.fields(SimSettings) if f.name != "integrator"
@@ -222,7 +223,7 @@ class Experiment:
         "(pip install 'symtdc[robots]'; docs/robots.md)",
     )
     links: int = option(
-        2,
+        LINKS,
         type=int,
         help="number of links (lagrange); n != 2 uses Mbar = 0.05, KD = 80, KP = 200 per joint",
     )

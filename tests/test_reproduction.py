@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import logging
 
 import numpy as np
 import pytest
@@ -15,6 +17,30 @@ from symtdc.reproduction.paper_values import FIGURES
 from symtdc.reproduction.report import CHOICES
 
 
+class _Lines(logging.Handler):
+    def __init__(self, lines: list[str]) -> None:
+        super().__init__(logging.INFO)
+        self.lines = lines
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(record.getMessage())
+
+
+@contextlib.contextmanager
+def _log_lines(name: str, lines: list[str]):
+    """The INFO records of logger ``name`` while the block runs, as text in ``lines``."""
+    handler = _Lines(lines)
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+
+
 def _rows(path):
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
@@ -22,7 +48,8 @@ def _rows(path):
 
 def test_reproduction_end_to_end_on_a_short_horizon(tmp_path):
     lines: list[str] = []
-    rep = reproduce(tmp_path, time_s=0.2, progress=lines.append)
+    with _log_lines("symtdc.reproduction.paper", lines):
+        rep = reproduce(tmp_path, time_s=0.2)
     for num in FIGURES:
         assert (tmp_path / f"fig{num:02d}.png").stat().st_size > 10_000
     rows = {r["controller"]: r for r in _rows(tmp_path / "table1.csv")}
@@ -45,6 +72,7 @@ def test_reproduction_end_to_end_on_a_short_horizon(tmp_path):
     printed = next(o for o in rep.ablation if o.label == "agsm, M̄ as printed")
     assert printed.diverged_at == pytest.approx(0.009) and "Lemma 2 fails" in printed.case.note
     assert len(lines) == 3 + 9 + len(rep.ablation)  # one progress line per run
+    assert lines[0].startswith(f"[ 1/{len(lines)}] tdc: ok")
 
 
 def test_sensitivity_and_noise_studies_complete(tmp_path):

@@ -269,14 +269,13 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     """The tuner's Lemma 1 constraint is simulate --require-lmi's: issue 16's example passes
     the four printed conditions but its sampled linear part I + hA has spectral radius 1.49
     (computed here in numpy), so both refuse it; a certified set passes both."""
-    from symtdc.cli.main import _require_lmi
-    from symtdc.cli.tune import lemma1_check
+    from symtdc.lmi.run_check import lemma1_constraint, run_lemma1
     from symtdc.overrides import apply_overrides
 
     exp = Experiment(controller="velocity-free", time=2.0, measurement="difference",
                      encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
     res = exp.resolve()
-    check = lemma1_check(res)
+    check = lemma1_constraint(res)
     assert "conditions 1-5" in check.rule and "h = 0.001 s" in check.rule
     bad = {"T": [10.0], "L1": [2500.0], "L2": [1000.0], "k1": [0.3]}
     good = {"T": [90.8], "L1": [210.0], "L2": [62.7], "k1": [1.17]}
@@ -286,7 +285,8 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     for changes, holds in ((bad, False), (good, True)):
         gains = apply_overrides(changes, gains=res.gains, broadcast=True).gains
         v, text = check(gains)
-        refused = _require_lmi(dataclasses.replace(res, gains=gains))
+        rep = run_lemma1(dataclasses.replace(res, gains=gains))(gains)  # --require-lmi's
+        refused = None if rep.holds else rep.summary()
         assert (v == 0) is holds and (refused is None) is holds, text
         if not holds:
             assert "sampled-data" in text and "sampled-data" in refused

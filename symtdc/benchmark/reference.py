@@ -26,6 +26,7 @@ from symtdc.simulation.compiled import CompilerError
 from symtdc.toolchain import find_tool
 
 SOURCE = Path(__file__).with_name("reference_loop.c")
+#: the controllers reference_loop.c implements: the paper scenario of `symtdc bench`
 CONTROLLERS: tuple[str, ...] = ("tdc", "velocity-free")
 FLAGS: tuple[str, ...] = ("-O3",)
 

@@ -12,7 +12,7 @@ from typing import Any
 from symtdc._outputs import check_output_dir
 from symtdc.benchmark.common import Log, machine
 from symtdc.benchmark.memory import peak_rss
-from symtdc.benchmark.reference import build_reference
+from symtdc.benchmark.reference import CONTROLLERS, build_reference
 from symtdc.benchmark.scaling import batch_scaling, batch_throughput, horizon_scaling, links_scaling
 from symtdc.benchmark.scenario import paper_scenario, ratios
 from symtdc.benchmark.startup import cli_startup
@@ -86,7 +86,7 @@ def run_suite(
     exe = build_reference(tempfile.mkdtemp(prefix="symtdc-bench-c-"))
     data: dict[str, Any] = {"machine": machine(), "quick": quick}
     log(f"machine: {data['machine']['cpu']}, {data['machine']['cores']} cores")
-    for ctrl in ("tdc", "velocity-free"):
+    for ctrl in CONTROLLERS:
         r = paper_scenario(ctrl, repeats, cache, exe)
         r["ratios"] = ratios(r)
         data[f"paper_{ctrl}"] = r
@@ -189,7 +189,7 @@ def render_markdown(data: dict[str, Any]) -> str:
     }
     for key, label in labels.items():
         cells = [label]
-        for ctrl in ("tdc", "velocity-free"):
+        for ctrl in CONTROLLERS:
             r = data[f"paper_{ctrl}"]
             cpu, wall = r[f"{key}_cpu_s"], r[f"{key}_s"]
             cells.append(f"{cpu * 1e3:.2f} ms ({wall * 1e3:.2f} ms)")
@@ -201,11 +201,11 @@ def render_markdown(data: dict[str, Any]) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
-        "| | tdc | velocity-free |",
-        "|---|---|---|",
+        "| | " + " | ".join(CONTROLLERS) + " |",
+        "|---|" + "---|" * len(CONTROLLERS),
         *[
             f"| {label} | "
-            + " | ".join(fmt(data[f"paper_{c}"]) for c in ("tdc", "velocity-free"))
+            + " | ".join(fmt(data[f"paper_{c}"]) for c in CONTROLLERS)
             + " |"
             for label, fmt in (
                 ("step operations", lambda r: str(r["step_ops"])),

@@ -13,6 +13,8 @@ import statistics
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from symtdc.benchmark.reference import CONTROLLERS
+
 
 @dataclass(frozen=True)
 class Target:
@@ -39,7 +41,7 @@ def targets(data: dict[str, Any]) -> list[Target]:
     """The rows that ``data`` (a suite run, :func:`symtdc.benchmark.suite.run_suite`) can
     judge; a quick run lacks some."""
     rows = []
-    for ctrl in ("tdc", "velocity-free"):
+    for ctrl in CONTROLLERS:
         r = data.get(f"paper_{ctrl}")
         if r is None:
             continue

@@ -465,12 +465,7 @@ def _report(args: argparse.Namespace) -> int:
         if path is not None:
             check_output_path(label, path)
     opt = (f"-{args.opt}",)
-
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(msg, file=sys.stderr)
-
-    rows = footprint_report(names, args.report_samples, opt, progress=say, robot=args.report_robot)
+    rows = footprint_report(names, args.report_samples, opt, robot=args.report_robot)
     write_report(rows, args.report_markdown, args.report_json, opt)
     print(to_markdown(rows, opt), end="")
     for label, path in (("markdown", args.report_markdown), ("JSON", args.report_json)):

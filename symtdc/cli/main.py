@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from symtdc import __version__
 from symtdc._atomic import write_atomic
@@ -30,11 +31,14 @@ from symtdc.cli.args import (
     given_dests,
 )
 from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
+from symtdc.experiment import Experiment, Resolved
+from symtdc.gains_io import GainsFile
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
 from symtdc.simulation.plant_options import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
+log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # the shell's code for a process ended by SIGINT (128 + 2)
 EPILOG = (
@@ -217,7 +221,7 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     return top
 
 
-def _add_study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     study = sub.add_parser("study", help="studies beyond the paper (docs/mujoco.md)")
     ssub = study.add_subparsers(dest="study_command", required=True, metavar="STUDY")
     um = ssub.add_parser(
@@ -296,72 +300,50 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
 
 
-def _lemma1(resolved: object) -> object:
-    """Lemma 1 and the sampled-data condition at the run's h and observer substeps (the
-    rule of ``symtdc tune``'s Lemma 1 constraint too: symtdc.lmi.run_check); the report."""
-    from symtdc.lmi.run_check import run_lemma1
-
-    return run_lemma1(resolved)(resolved.gains)  # type: ignore[attr-defined]
-
-
-def _require_lmi(resolved: object) -> str | None:
-    """The failing conditions of :func:`_lemma1`, or None when they all hold."""
-    rep = _lemma1(resolved)
-    return None if rep.holds else rep.summary()  # type: ignore[attr-defined]
-
-
-def _lemma2(exp: object, resolved: object) -> object:
-    """Lemma 2 over the run's reference trajectory and horizon; the report (the rule of
-    codegen's release gate too: symtdc.codegen.gate.run_lemma2)."""
-    from symtdc.codegen.gate import run_lemma2
-
-    return run_lemma2(resolved)
-
-
-def _require_tde(exp: object, resolved: object) -> str | None:
-    """The summary of :func:`_lemma2` when it fails, or None when it holds."""
-    report = _lemma2(exp, resolved)
-    return None if report.holds else report.summary()  # type: ignore[attr-defined]
-
-
 def _certify(
-    args: argparse.Namespace, exp: object, resolved: object, gf: object, changes: list[str]
+    args: argparse.Namespace, resolved: Resolved, gf: GainsFile | None, changes: list[str]
 ) -> tuple[int | None, dict[str, object]]:
     """``--require-lmi`` and ``--require-tde``, and the re-check of the certificates the
     gains file records when this run leaves its loop; an exit code to stop with (or None)
-    and the certificate records of this run's scenario."""
+    and the certificate records of this run's scenario. Lemma 1 is the rule of ``symtdc
+    tune``'s constraint too (:func:`symtdc.lmi.run_check.run_lemma1`), Lemma 2 that of
+    codegen's release gate (:func:`symtdc.codegen.gate.run_lemma2`)."""
     from symtdc.certificates import lemma1_record, lemma2_record, recorded
 
-    claims = recorded(gf) if changes else {}  # type: ignore[arg-type]
-    has_observer = resolved.velocity == "observer"  # type: ignore[attr-defined]
-    has_mbar = "Mbar" in resolved.gains.layout().names  # type: ignore[attr-defined]
+    claims = recorded(gf) if changes else {}
+    has_observer = resolved.velocity == "observer"
     if args.require_lmi and not has_observer:
         raise SymtdcInputError("--require-lmi: the run has no observer (velocity 'observer')")
     certs: dict[str, object] = {}
+
+    def verdict(kind: str, required: bool, report: Any) -> int | None:
+        if kind in claims:
+            print(f"symtdc: re-checked for this run: {report.summary()}", file=sys.stderr)
+        if required and not report.holds:  # every input checked before CasADi work
+            print(f"symtdc: refusing to run: {report.summary()}", file=sys.stderr)
+            return EXIT_VIOLATION
+        return None
+
     if args.require_lmi or ("lemma1" in claims and has_observer):
         from symtdc.lmi.errors import SolverError
+        from symtdc.lmi.run_check import run_lemma1
 
         try:
-            rep = _lemma1(resolved)
+            rep = run_lemma1(resolved)(resolved.gains)
         except SolverError as exc:  # undecided: neither certified nor refused, as lmi check
             print(f"symtdc: solver failure: {exc}", file=sys.stderr)
             if args.require_lmi:
                 return EXIT_FAILED, certs
         else:
             certs["lemma1"] = lemma1_record(rep)
-            if "lemma1" in claims:
-                print(f"symtdc: re-checked for this run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
-            if args.require_lmi and not rep.holds:  # type: ignore[attr-defined]
-                print(f"symtdc: refusing to run: {rep.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
-                return EXIT_VIOLATION, certs  # every input checked before CasADi work
-    if args.require_tde or ("lemma2" in claims and has_mbar):
-        rep2 = _lemma2(exp, resolved)
+            if verdict("lemma1", args.require_lmi, rep) is not None:
+                return EXIT_VIOLATION, certs
+    if args.require_tde or ("lemma2" in claims and "Mbar" in resolved.gains.layout().names):
+        from symtdc.codegen.gate import run_lemma2
+
+        rep2 = run_lemma2(resolved)
         certs["lemma2"] = lemma2_record(rep2)
-        if "lemma2" in claims:
-            print(f"symtdc: re-checked for this run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
-        if args.require_tde and not rep2.holds:  # type: ignore[attr-defined]
-            print(f"symtdc: refusing to run: {rep2.summary()}", file=sys.stderr)  # type: ignore[attr-defined]
-            return EXIT_VIOLATION, certs
+        return verdict("lemma2", args.require_tde, rep2), certs
     return None, certs
 
 
@@ -369,35 +351,19 @@ def _simulate(args: argparse.Namespace) -> int:
     exp, gf, changes = experiment_and_file(args)
     exp.check_kept()  # before resolve: it samples the reference over the whole horizon
     resolved = exp.resolve()
-    check_distinct(
-        {
-            "--csv": args.csv,
-            "--json": args.json,
-            "--plot": args.plot,
-            "--save-gains": args.save_gains,
-        }
-    )
-    for label, path in (
-        ("--csv", args.csv),
-        ("--json", args.json),
-        ("--plot", args.plot),
-        ("--save-gains", args.save_gains),
-    ):
+    outputs = {"--csv": args.csv, "--json": args.json, "--plot": args.plot,
+               "--save-gains": args.save_gains}  # fmt: skip
+    check_distinct(outputs)
+    for label, path in outputs.items():
         if path is not None:  # matplotlib is imported only when a plot is asked for
             check_output_path(label, path, plot_formats() if label == "--plot" else None)
-    stop, certs = _certify(args, exp, resolved, gf, changes)
+    stop, certs = _certify(args, resolved, gf, changes)
     if stop is not None:
         return stop
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(f"[{time.perf_counter() - t0:6.2f} s] {msg}", file=sys.stderr)
-
-    say(
-        f"building {exp.controller} ({resolved.velocity} velocity, {exp.measurement}) and "
-        f"model '{resolved.model_spec}' (n={resolved.params.n})"
-    )
+    log.info(
+        "building %s (%s velocity, %s) and model '%s' (n=%d)", exp.controller,
+        resolved.velocity, exp.measurement, resolved.model_spec, resolved.params.n,
+    )  # fmt: skip
     status = EXIT_OK
     if resolved.model is not None and "Mbar" in resolved.gains.layout().names:
         from symtdc.models.urdf.scenario import lemma2_line, lemma2_on
@@ -412,14 +378,14 @@ def _simulate(args: argparse.Namespace) -> int:
         print(lemma2_line(bounds))
         _print_certificates(exp, resolved)
     try:
-        result = exp.run(progress=say, cache=args.cache_dir, resolved=resolved)
+        result = exp.run(progress=log.info, cache=args.cache_dir, resolved=resolved)
     except DivergenceError as exc:
         print(f"symtdc: run failed: {exc}", file=sys.stderr)
         result, status = exc.result, EXIT_FAILED
     except RunInterrupted as exc:  # Ctrl-C between chunks: the samples run are kept
         print(f"symtdc: {exc}; writing the partial outputs", file=sys.stderr)
         result, status = exc.result, EXIT_INTERRUPTED
-    say("writing outputs")
+    log.info("writing outputs")
     _write_outputs(result, args)
     if args.save_gains is not None:
         _save_gains(args.save_gains, exp, resolved, gf, changes, certs, result)
@@ -427,7 +393,7 @@ def _simulate(args: argparse.Namespace) -> int:
     return status
 
 
-def _print_certificates(exp: object, resolved: object) -> None:
+def _print_certificates(exp: Experiment, resolved: Resolved) -> None:
     """Lemma 1 and the sampled TDE loop beside Lemma 2 (URDF models; docs/robots.md)."""
     from symtdc.cli.certificates import certificate_lines
     from symtdc.lemma2 import trajectory_samples
@@ -447,9 +413,9 @@ def _print_certificates(exp: object, resolved: object) -> None:
 
 def _save_gains(
     path: Path,
-    exp: object,
-    resolved: object,
-    gf: object,
+    exp: Experiment,
+    resolved: Resolved,
+    gf: GainsFile | None,
     changes: list[str],
     certs: dict[str, object],
     result: SimulationResult,
@@ -462,49 +428,27 @@ def _save_gains(
 
     provenance: dict[str, object] = {"written_by": "symtdc simulate"}
     if gf is not None:
-        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}  # type: ignore[attr-defined]
-    if exp.sets:  # type: ignore[attr-defined]
-        provenance["sets"] = {k: list(v) for k, v in exp.sets.items()}  # type: ignore[attr-defined]
-    kept = {} if changes else recorded(gf)  # type: ignore[arg-type]
-    kept = {k: v for k, v in kept.items() if k != "closed_loop"}
-    certificates = {**kept, **certs}
-    certificates["closed_loop"] = closed_loop_record(result, exp.time)  # type: ignore[attr-defined]
-    write_gains(
-        path,
-        exp.controller,  # type: ignore[attr-defined]
-        resolved.gains,  # type: ignore[attr-defined]
-        provenance,
-        scenario=scenario_of(exp, resolved),  # type: ignore[arg-type]
-        certificates=certificates,
-    )
+        provenance["started_from"] = {"file": str(gf.path), "sha256": gf.sha256}
+    if exp.sets:
+        provenance["sets"] = {k: list(v) for k, v in exp.sets.items()}
+    kept = {k: v for k, v in ({} if changes else recorded(gf)).items() if k != "closed_loop"}
+    certificates = {**kept, **certs, "closed_loop": closed_loop_record(result, exp.time)}
+    write_gains(path, exp.controller, resolved.gains, provenance,
+                scenario=scenario_of(exp, resolved), certificates=certificates)  # fmt: skip
     print(f"wrote {path}")
 
 
 def _paper(args: argparse.Namespace) -> int:
     from symtdc.reproduction import reproduce
 
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
-
     if args.quick and not args.tuned:
         raise SymtdcInputError("--quick: applies to --tuned only")
     lemma1 = None
-    if args.tuned:
-        from symtdc.cli.tune import lemma1_check as lemma1
+    if args.tuned:  # the core does not import symtdc.lmi: the command line hands it in
+        from symtdc.lmi.run_check import lemma1_constraint as lemma1
 
-    rep = reproduce(
-        args.out,
-        time_s=args.time,
-        sensitivity=args.sensitivity,
-        noise=args.noise,
-        tuned=args.tuned,
-        quick=args.quick,
-        lemma1=lemma1,
-        progress=say,
-    )
+    rep = reproduce(args.out, time_s=args.time, sensitivity=args.sensitivity, noise=args.noise,
+                    tuned=args.tuned, quick=args.quick, lemma1=lemma1)  # fmt: skip
     print((rep.out / "table1.md").read_text())
     for name, o in rep.main.items():
         if o.diverged_at is not None:
@@ -520,19 +464,12 @@ def _study(args: argparse.Namespace) -> int:
     if not args.time > 0:
         raise SymtdcInputError(f"--time: expected a number > 0, got {args.time}")
     from symtdc._outputs import check_output_dir
-    from symtdc.experiment import Experiment
 
     check_output_dir("study --out", args.out)
     Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
     from symtdc.reproduction.unmodeled import study_unmodeled
 
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr)
-
-    files = study_unmodeled(args.out, time=args.time, progress=say)
+    files = study_unmodeled(args.out, time=args.time)
     print(files[1].read_text())
     for f in files:
         print(f"wrote {f}")
@@ -600,7 +537,7 @@ def _model_check(args: argparse.Namespace) -> int:
     return EXIT_VIOLATION if (args.strict and not report.clean) else EXIT_OK
 
 
-def _print_check(report: dict) -> None:  # type: ignore[type-arg]
+def _print_check(report: dict[str, Any]) -> None:
     for name, checks in report["checks"].items():
         print(f"model '{name}':")
         for c in checks:

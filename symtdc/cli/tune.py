@@ -1,9 +1,10 @@
 """``symtdc tune``: certified gain tuning; and the certificates the tuner is handed.
 
-The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module builds
-its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with the release
-gate of ``symtdc codegen`` (:func:`symtdc.codegen.gate.release_gate`: the host closed
-loop, Lemma 1's five conditions, Lemma 2). The loop tuned is the loop that ships: without
+The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module hands
+it the Lemma 1 constraint (:func:`symtdc.lmi.run_check.lemma1_constraint`) and re-checks
+the result with the release gate of ``symtdc codegen``
+(:func:`symtdc.codegen.gate.release_gate`: the host closed loop, Lemma 1's five
+conditions, Lemma 2). The loop tuned is the loop that ships: without
 ``--measurement`` it is the controller's export sensing (the ``measurement`` column of
 the controller table, :class:`symtdc.controllers.ControllerSpec`), as ``codegen``
 exports it. Exit codes: 0 tuned gains that pass every constraint and the gate, 3 no
@@ -14,10 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 from typing import Any
 
+log = logging.getLogger(__name__)
 EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as sweep (128 + SIGINT)
 EPILOG = (
@@ -50,8 +53,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     add_experiment_arguments(p)
     _default_to_export_sensing(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
-                   help="a gain to tune and its bounds; repeatable (default for tdc, agsm, "
-                   "velocity-free: the search space of docs/tuning.md)")  # fmt: skip
+                   help="a gain to tune and its bounds; repeatable (default for "
+                   f"{', '.join(_tuned())}: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
     p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
@@ -72,6 +75,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
+
+
+def _tuned() -> list[str]:
+    """The controllers with a default search space (the controller table's column)."""
+    from symtdc.controllers import CONTROLLERS
+
+    return [name for name, row in CONTROLLERS.items() if row.tuning is not None]
 
 
 def _default_to_export_sensing(p: argparse.ArgumentParser) -> None:
@@ -101,39 +111,6 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
-def lemma1_check(resolved: Any) -> Any:
-    """The tuner's Lemma 1 check for the run's observer, or None without an observer.
-
-    The check ``simulate --require-lmi`` performs (:func:`symtdc.lmi.run_check.run_lemma1`):
-    the four conditions of Lemma 1 and the sampled-data condition 5 at the run's h and
-    observer substeps, C̄ over the run's reference box. Violation: per failing condition,
-    1e-6 + |margin| / (1 + |margin|) (1 without a margin); 1 when the solver cannot decide.
-    """
-    if resolved.observer is None:
-        return None
-    from symtdc.lmi import SolverError
-    from symtdc.lmi.run_check import run_lemma1
-
-    report_of = run_lemma1(resolved)
-
-    def check(gains: Any) -> tuple[float, str]:
-        try:
-            rep = report_of(gains)
-        except (SolverError, ValueError) as exc:
-            return 1.0, f"Lemma 1 not decided ({exc})"
-        if rep.holds:
-            return 0.0, rep.summary()
-        v = sum(
-            1e-6 + (abs(c.margin) / (1 + abs(c.margin)) if c.margin is not None else 1.0)
-            for c in rep.conditions
-            if not c.holds
-        )
-        return float(v), rep.summary()
-
-    check.rule = report_of.rule  # type: ignore[attr-defined]
-    return check
-
-
 def final_check(
     experiment: Any, resolved: Any, gains: Any, cache: str | None = None
 ) -> dict[str, Any]:
@@ -159,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
     from symtdc.errors import SymtdcInputError
+    from symtdc.lmi.run_check import lemma1_constraint
     from symtdc.overrides import parse_sets
     from symtdc.sweep.apply import nominal_values
     from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
@@ -176,12 +154,11 @@ def run(args: argparse.Namespace) -> int:
             res.gains.layout().names, res.params.n, args.runs, args.mc_seed,
         )  # fmt: skip
         scenarios += [dict(c.changes) for c in mc]
-    from symtdc.tuning.presets import DEFAULT_SPACES
+    from symtdc.controllers import controller_spec
 
-    free_texts, start = args.free, {}
-    if not free_texts and exp.controller in DEFAULT_SPACES:
-        free_texts, start = DEFAULT_SPACES[exp.controller]
-        start = dict(start)
+    free_texts, start, space = args.free, {}, controller_spec(exp.controller).tuning
+    if not free_texts and space is not None:
+        free_texts, start = space.free, dict(space.start)
     start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
     spec = TuneSpec(
         exp,
@@ -198,7 +175,6 @@ def run(args: argparse.Namespace) -> int:
     SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
     _check_cost(spec, res, args.workers)
     check_output_dir("--out", args.out)  # before the search: its files must land
-    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
 
@@ -216,9 +192,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         with Interrupts():  # SIGTERM as Ctrl-C: stop the workers, keep the history
             result = tune(
-                spec, args.out, lemma1=lemma1_check(res), backend=backend,
+                spec, args.out, lemma1=lemma1_constraint(res), backend=backend,
                 workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                progress=say, finish=write_checks,
+                progress=log.info, finish=write_checks,
             )  # fmt: skip
     except KeyboardInterrupt:
         print(

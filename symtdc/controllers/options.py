@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.controllers.observer import ObserverOptions
 from symtdc.controllers.tde import MEASUREMENTS, Measurement
 from symtdc.errors import ParameterError, UnknownNameError
@@ -47,8 +48,8 @@ class BuildOptions:
         parameters are :meth:`symtdc.params.ArmParams.default` (docs/controllers.md).
     """
 
-    n: int = 2
-    h: float = 1e-3
+    n: int = defaults.LINKS
+    h: float = defaults.H
     measurement: Measurement = "ideal"
     delay_steps: int = 1
     warm_start: bool = True

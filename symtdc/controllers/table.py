@@ -32,6 +32,22 @@ Builder = Callable[[BuildOptions, Gains], Controller]
 
 
 @dataclass(frozen=True)
+class TuningSpace:
+    """The search space ``symtdc tune`` takes without ``--free`` (docs/tuning.md).
+
+    Parameters
+    ----------
+    free
+        Free gains as ``NAME=LO:HI`` (:func:`symtdc.tuning.parse_free`).
+    start
+        Start member's values ``(name, value)`` where the preset gains would not do.
+    """
+
+    free: tuple[str, ...]
+    start: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """One row of the controller table.
 
@@ -59,6 +75,11 @@ class ControllerSpec:
         reads encoder positions only; ``"ideal"`` also reads the velocity and the delayed
         acceleration where the law needs them. With the default velocity source
         (:attr:`default_velocity`) it is the controller's export sensing.
+    tuning
+        The default search space of ``symtdc tune`` (and of ``symtdc paper --tuned``), or
+        None: then ``--free`` is required. Bounds span the gains' useful decades on the
+        paper's arm; M̄ up to 1 reaches past Lemma 2's limit, so the constraint, not the
+        bound, decides.
     """
 
     name: str
@@ -68,6 +89,7 @@ class ControllerSpec:
     velocities: tuple[str, ...] = VELOCITIES
     adaptive_laws: tuple[str, ...] = ()
     measurement: str = "ideal"
+    tuning: TuningSpace | None = None
 
     def __post_init__(self) -> None:
         bad = [x for x in self.velocities if x not in VELOCITIES] or not self.velocities
@@ -143,11 +165,13 @@ _ROWS = (
     ControllerSpec(
         "tdc", tdc.build, tdc.TDCGains,
         "conventional time delay control, eq. (6)",
+        tuning=TuningSpace(("Mbar=0.005:1", "KP=1:2000", "KD=1:500")),
     ),
     ControllerSpec(
         "agsm", agsm.build, agsm.AGSMGains,
         "adaptive-gain sliding-mode TDC of ref. [9]",
         adaptive_laws=agsm.AGSM_LAWS,
+        tuning=TuningSpace(("Mbar=0.005:1", "KS=0.5:100", "beta=1:500", "alpha=0.1:1000")),
     ),
     ControllerSpec(
         "ge", ge.build, ge.GEGains,
@@ -163,6 +187,14 @@ _ROWS = (
         "the paper's velocity-free adaptive TDC, eq. (21): age on the observer (18)",
         velocities=("observer",), adaptive_laws=tuple(ADAPTIVE_LAWS),
         measurement="difference",  # encoders only: the paper's velocity-free point
+        # the start member's observer is certified (symtdc lmi design --T 10,10 --eta-min
+        # 0.01, docs/lmi.md): the paper's fails Lemma 1, and a feasible start member lets
+        # the search begin inside the feasible set
+        tuning=TuningSpace(
+            ("Mbar=0.005:1", "KS=0.5:100", "beta=1:500", "T=1:100", "L1=1:1000",
+             "L2=1:10000", "k1=0.01:100"),
+            (("T", 10.0), ("L1", 10.32), ("L2", 26.66), ("k1", 0.27)),
+        ),
     ),
     ControllerSpec(
         "pd-gravity", pd_gravity.build, pd_gravity.PDGravityGains,
@@ -240,6 +272,7 @@ __all__ = [
     "BuildOptions",
     "Builder",
     "ControllerSpec",
+    "TuningSpace",
     "build_controller",
     "controller_spec",
     "default_gains",

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from symtdc.defaults import TIME
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
 from symtdc.models import build_model
@@ -88,14 +89,14 @@ def distance(e_max: tuple[float, float]) -> float:
     return float(np.max(np.abs(np.asarray(e_max) / paper - 1.0)))
 
 
-def cases(time_s: float = 10.0) -> list[Case]:
+def cases(time_s: float = TIME) -> list[Case]:
     """Every candidate on the AGSM preset, then conventional TDC (for its chatter)."""
     base = Experiment(controller="agsm", time=time_s)
     out = [Case(f"agsm, M̄ {k}", base, what, {"Mbar": mb}) for k, (mb, what) in CANDIDATES.items()]
     return [*out, Case("tdc (chatter reference)", Experiment(controller="tdc", time=time_s))]
 
 
-def evidence(outcomes: list[Outcome] | None = None, time_s: float = 10.0) -> list[Evidence]:
+def evidence(outcomes: list[Outcome] | None = None, time_s: float = TIME) -> list[Evidence]:
     """The evidence of every candidate from the outcomes of :func:`cases` (run when None)."""
     outs = outcomes if outcomes is not None else run_study(cases(time_s))
     tdc_chatter = np.asarray(outs[-1].metrics["tau_chatter"])
@@ -128,7 +129,7 @@ def _evidence(label, mb, what, o: Outcome, tdc_chatter, printed, lagrange, param
     )
 
 
-def scale_scan(factors: np.ndarray, time_s: float = 10.0) -> list[tuple[float, str, float]]:
+def scale_scan(factors: np.ndarray, time_s: float = TIME) -> list[tuple[float, str, float]]:
     """s, status and distance to Table 1 for M̄ = s · diag{1, 0.9}: where the fit is best."""
     base = Experiment(controller="agsm", time=time_s)
     mb = np.array(CANDIDATES["as printed"][0])

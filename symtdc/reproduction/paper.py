@@ -7,6 +7,7 @@ late in the run keeps what was written before it.
 
 from __future__ import annotations
 
+import logging
 import platform
 import time
 from collections.abc import Callable
@@ -20,6 +21,7 @@ from symtdc import __version__
 from symtdc import _validate as v
 from symtdc._atomic import write_atomic
 from symtdc.controllers import default_gains
+from symtdc.defaults import TIME
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
@@ -31,6 +33,8 @@ from symtdc.reproduction.paper_values import TABLE1
 from symtdc.reproduction.report import ReportParts, render
 from symtdc.reproduction.runs import Case, Outcome, run_case, run_study
 from symtdc.reproduction.tables import write_csv, write_json, write_rows, write_table1
+
+log = logging.getLogger(__name__)
 
 #: the three controllers of Table 1, with the paper's presets
 MAIN: tuple[str, ...] = tuple(TABLE1)
@@ -74,13 +78,12 @@ def _check_out(out: Path) -> Path:
 def reproduce(
     out: str | Path,
     *,
-    time_s: float = 10.0,
+    time_s: float = TIME,
     sensitivity: bool = False,
     noise: bool = False,
     tuned: bool = False,
     quick: bool = False,
     lemma1: Callable[[object], object] | None = None,
-    progress: Callable[[str], None] | None = None,
 ) -> Reproduction:
     """Run the paper's scenario and write the reproduction into ``out``.
 
@@ -95,9 +98,10 @@ def reproduce(
     tuned, quick, lemma1
         Add the like-for-like tuned comparison (:mod:`symtdc.reproduction.tuned`), with
         the quick (CI) budget, and the Lemma 1 check factory for the observer (the command
-        line passes one built on :mod:`symtdc.lmi`; without it Lemma 1 is not checked).
-    progress
-        Called with one line per run.
+        line passes :func:`symtdc.lmi.run_check.lemma1_constraint`; without it Lemma 1
+        is not checked).
+
+    One INFO line per run goes to this module's logger.
     """
     t_start = time.perf_counter()
     v.scalar("time", time_s, sign="positive")
@@ -109,7 +113,6 @@ def reproduce(
         if not wanted:
             for name in OPTIONAL_FILES[study_name]:
                 (outdir / name).unlink(missing_ok=True)  # stale, from an earlier run
-    say = progress or (lambda _m: None)
     files: list[Path] = []
     plan = (
         len(MAIN)
@@ -122,7 +125,7 @@ def reproduce(
 
     def report(o: Outcome) -> Outcome:
         done[0] += 1
-        say(f"[{done[0]:2d}/{plan}] {o.label}: {o.status} ({o.seconds:.1f} s)")
+        log.info("[%2d/%d] %s: %s (%.1f s)", done[0], plan, o.label, o.status, o.seconds)
         return o
 
     def run(case: Case) -> Outcome:
@@ -182,7 +185,7 @@ def reproduce(
         from symtdc.reproduction.tuned import run_tuned, section
 
         t_tuned = time.perf_counter()
-        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1, progress=say)
+        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1)
         files += study_t.files
         parts.tuned = section(study_t)
         parts.notes.append(f"tuned comparison: {time.perf_counter() - t_tuned:.1f} s")

@@ -12,6 +12,7 @@ differenced positions). Then the tuned and the paper's gains run at every noise 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,7 +25,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from symtdc._atomic import write_atomic
-from symtdc.controllers import Gains, default_gains
+from symtdc.controllers import CONTROLLERS, Gains, default_gains
+from symtdc.defaults import TIME
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
 from symtdc.models import build_model
@@ -34,7 +36,8 @@ from symtdc.reproduction.tables import markdown, write_csv
 from symtdc.sweep.runner import run_batch
 from symtdc.sweep.spec import Case
 from symtdc.tuning import Objective, TuneSpec, parse_free, tune
-from symtdc.tuning.presets import DEFAULT_SPACES
+
+log = logging.getLogger(__name__)
 
 #: encoder of every tuned run (counts per revolution)
 ENCODER = 4096
@@ -47,17 +50,16 @@ OBJECTIVE = Objective({"e_rms": 1.0, "chatter": 1e-4})
 POPULATION = 36
 GENERATIONS = 12
 
-#: how each controller senses in the tuned scenario; the search spaces are
-#: :data:`symtdc.tuning.presets.DEFAULT_SPACES`
-SENSING: dict[str, dict[str, Any]] = {
-    "tdc": {"measurement": "difference"},
-    "agsm": {"measurement": "difference"},
-    "velocity-free": {"measurement": "difference"},
-}
+#: the controllers tuned: those with a search space in the controller table
+#: (:attr:`symtdc.controllers.ControllerSpec.tuning`); each senses differenced encoder
+#: positions (the observer's F reads them too)
+TUNED: tuple[str, ...] = tuple(name for name, row in CONTROLLERS.items() if row.tuning)
+MEASUREMENT = "difference"
 #: what the quick (CI) budget changes
 QUICK = {"population": 10, "generations": 2, "time": 2.0, "noise": (0.0, 1e-3)}
 
-#: Lemma 1 check factory handed in by the command line: resolved experiment -> check
+#: Lemma 1 check factory (:func:`symtdc.lmi.run_check.lemma1_constraint`, handed in by
+#: the command line: the core does not import symtdc.lmi): resolved experiment -> check
 Lemma1Factory = Callable[[Any], Any]
 
 
@@ -91,24 +93,21 @@ class TunedStudy:
 
 def experiment(controller: str, time_s: float, noise: float = TUNE_NOISE) -> Experiment:
     """The tuned scenario of one controller."""
-    sense = SENSING[controller]
     return Experiment(controller=controller, time=time_s, encoder_counts=ENCODER,
-                      noise_std=noise, seed=1, **sense)  # fmt: skip
+                      noise_std=noise, seed=1, measurement=MEASUREMENT)  # fmt: skip
 
 
 def run_tuned(
     out: Path,
-    time_s: float = 10.0,
+    time_s: float = TIME,
     *,
     quick: bool = False,
     lemma1: Lemma1Factory | None = None,
     backend: str = "process",
     workers: int | None = None,
     resume: bool = True,
-    progress: Callable[[str], None] | None = None,
 ) -> TunedStudy:
     """Tune the three controllers and compare them; write tuned.csv/.md and pareto.png."""
-    say = progress or (lambda _m: None)
     pop = QUICK["population"] if quick else POPULATION
     gens = QUICK["generations"] if quick else GENERATIONS
     horizon = min(time_s, QUICK["time"]) if quick else time_s  # type: ignore[type-var]
@@ -117,18 +116,20 @@ def run_tuned(
     improvements: dict[str, float] = {}
     seconds: dict[str, float] = {}
     checks: dict[str, Any] = {}
-    for name in SENSING:
-        free, start = DEFAULT_SPACES[name]
+    for name in TUNED:
+        space = CONTROLLERS[name].tuning
+        assert space is not None  # TUNED holds the rows with a search space
+        free, start = space.free, dict(space.start)
         exp = experiment(name, horizon)  # type: ignore[arg-type]
         res = exp.resolve()
         check = lemma1(res) if lemma1 is not None else None
         checks[name] = check
         spec = TuneSpec(exp, tuple(parse_free(free)), OBJECTIVE, ({},), gens,
                         max(2, round(pop / len(free))), 0, start or None)  # fmt: skip
-        say(f"tuning {name}: {len(free)} free gains, {gens} generations")
+        log.info("tuning %s: %d free gains, %d generations", name, len(free), gens)
         folder = out / (f"tune_{name}" + ("_quick" if quick else ""))
         r = tune(spec, folder, lemma1=check, backend=backend, workers=workers,
-                 resume=resume, progress=say)  # fmt: skip
+                 resume=resume, progress=log.info)  # fmt: skip
         tuned[name] = r.gains if r.feasible else res.gains
         improvements[name] = r.improvement if r.feasible else math.nan
         seconds[name] = r.seconds

@@ -12,14 +12,17 @@ perturbed to nominal) and ``unmodeled.png``.
 from __future__ import annotations
 
 import csv
-from collections.abc import Callable
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 from symtdc._atomic import atomic_open, write_atomic
+from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
 from symtdc.simulation.plant_options import PlantOptions
+
+log = logging.getLogger(__name__)
 
 #: the perturbed plant's unmodeled dynamics (--unmodeled values)
 PERTURBED: dict[str, tuple[float, ...]] = {
@@ -45,20 +48,19 @@ class StudyRow:
 def study_unmodeled(
     out: str | Path,
     *,
-    time: float = 10.0,
+    time: float = TIME,
     controllers: tuple[str, ...] | None = None,
-    progress: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Run the study and write its files into ``out``; returns their paths."""
+    """Run the study and write its files into ``out``; returns their paths (one INFO
+    line per run)."""
     from symtdc.controllers import CONTROLLER_NAMES
 
-    say = progress or (lambda _msg: None)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     rows: list[StudyRow] = []
     for name in controllers or CONTROLLER_NAMES:
         for plant, unmodeled in (("nominal", {}), ("perturbed", PERTURBED)):
-            say(f"{name} on the {plant} MuJoCo plant")
+            log.info("%s on the %s MuJoCo plant", name, plant)
             exp = Experiment(
                 robot=ROBOT,
                 controller=name,

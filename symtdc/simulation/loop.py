@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError
 from symtdc.layout import Layout
@@ -90,8 +91,8 @@ class SimSettings:
         Keep every m-th sample in the result (the metrics use all of them).
     """
 
-    time: float = option(10.0, help="horizon (s); a whole number of samples", type=float)
-    h: float = option(1e-3, flag="--step", help="sample time h (s)", type=float)
+    time: float = option(defaults.TIME, help="horizon (s); a whole number of samples", type=float)
+    h: float = option(defaults.H, flag="--step", help="sample time h (s)", type=float)
     integrator: IntegratorOptions = field(default_factory=IntegratorOptions)
     q0: tuple[float, ...] | None = option(
         None, kind="floats", help="initial q (rad); default q_d(0)"
