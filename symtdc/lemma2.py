@@ -25,8 +25,10 @@ import numpy as np
 from scipy import optimize
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.errors import ParameterError
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 
@@ -54,11 +56,14 @@ class Region:
         Seed of the box samples.
     """
 
-    time: float = 10.0
-    step: float = 1e-3
-    q_max: Sequence[float] | None = None
-    samples: int = 2000
-    seed: int = 0
+    time: float = option(defaults.TIME, type=float, help="horizon of the trajectory (s)")
+    step: float = option(defaults.H, type=float, help="trajectory sampling step (s)")
+    q_max: Sequence[float] | None = option(
+        None, kind="floats",
+        help="box |q_i| <= Q_MAX (rad), one value or one per joint; default the trajectory's",
+    )  # fmt: skip
+    samples: int = option(2000, type=int, help="random points in the box")
+    seed: int = option(0, type=int, help="sampling seed")
 
     def __post_init__(self) -> None:
         v.scalar("time", self.time, sign="positive")

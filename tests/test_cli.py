@@ -284,7 +284,7 @@ def test_model_check_takes_a_box_and_arm_parameters(capsys):
     ("argv", "needle"),
     [
         (["--set", "KP=1,1"], "unknown name 'KP'"),
-        (["--dq-max=-1"], "dq_max: must be > 0"),
+        (["--dq-max=-1"], "--dq-max: must be > 0"),
         (["--samples", "0"], "--samples: expected a positive integer"),
         (["--model", "printed", "--links", "3"], "2-link"),
         (["--set", "m=1,1,1"], "expected 2 values"),

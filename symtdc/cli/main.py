@@ -30,6 +30,7 @@ from symtdc.cli.args import (
     folder,
     given_dests,
 )
+from symtdc.defaults import LINKS, TIME
 from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
 from symtdc.experiment import Experiment, Resolved
 from symtdc.gains_io import GainsFile
@@ -120,7 +121,7 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         )
         paper.add_argument("--out", type=folder, default=Path("out/paper"), help="output directory")
-        paper.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
+        paper.add_argument("--time", type=float, default=TIME, help="horizon of every run (s)")
         paper.add_argument(
             "--sensitivity",
             action="store_true",
@@ -145,6 +146,7 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         paper.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
     if only in (None, "model"):
+        from symtdc.cli.args import add_options
         from symtdc.models.checks import Box
         from symtdc.models.urdf.robots import ROBOT_NAMES
 
@@ -177,17 +179,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             help="second model for the entry-by-entry comparison (same names as --model)",
         )
         chk.add_argument(
-            "--links", type=int, default=2, help="number of links (planar; a URDF has its own)"
+            "--links", type=int, default=LINKS, help="number of links (planar; a URDF has its own)"
         )
-        chk.add_argument("--samples", type=int, default=256, help="states sampled in the box")
-        chk.add_argument("--seed", type=int, default=0, help="sampling seed")
-        chk.add_argument("--q-max", type=float, default=Box.q_max, help="box: |q_i| <= Q_MAX (rad)")
-        chk.add_argument(
-            "--dq-max", type=float, default=Box.dq_max, help="box: |dq_i| <= DQ_MAX (rad/s)"
-        )
-        chk.add_argument(
-            "--tau-max", type=float, default=Box.tau_max, help="box: |tau_i| <= TAU_MAX (N m)"
-        )
+        add_options(chk, Box)
         add_sets(
             chk,
             "override a parameter of --model (planar: m, l, lc, I, g, Fc, Fv; URDF: Fc, Fv, "
@@ -235,7 +229,7 @@ def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     um.add_argument("--out", type=folder, default=Path("out/unmodeled"), help="output directory")
-    um.add_argument("--time", type=float, default=10.0, help="horizon of every run (s)")
+    um.add_argument("--time", type=float, default=TIME, help="horizon of every run (s)")
     um.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -504,22 +498,19 @@ def _model_check(args: argparse.Namespace) -> int:
         raise SymtdcInputError(f"--robot {args.robot} and --model {args.model}: give one of them")
     spec = check_spec(ROBOT_PREFIX + args.robot if args.robot else args.model)
     against = check_spec(args.against) if args.against else None
-    if args.samples < 1:
-        raise SymtdcInputError(f"--samples: expected a positive integer, got {args.samples}")
-    if "printed" in (spec, against) and args.links != 2:
-        raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
-    if args.seed < 0:
-        raise SymtdcInputError(f"--seed: expected an integer >= 0, got {args.seed}")
-    if args.json not in (None, "-"):
-        check_output_path("--json", args.json)
+    from symtdc.cli.declared import build
     from symtdc.models.checks import Box
 
-    box = Box(args.q_max, args.dq_max, args.tau_max, args.samples, args.seed)
+    box = build(Box, args)
+    if "printed" in (spec, against) and args.links != LINKS:
+        raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
+    if args.json not in (None, "-"):
+        check_output_path("--json", args.json)
     sets = parse_sets(args.sets or [])
     planar = spec in MODEL_NAMES
     model = load_model(spec, args.links if planar else None)
     params = apply_overrides(sets, params=default_params(model)).params
-    if not planar and args.links != 2:
+    if not planar and args.links != LINKS:
         raise SymtdcInputError(f"--links: {spec} has its own {model.n} joints; drop --links")
     other = other_params = None
     if against is not None:

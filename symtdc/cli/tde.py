@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc.cli.args import add_json_report, add_sets, floats
+from symtdc.cli.args import add_json_report, add_options, add_sets
+from symtdc.defaults import LINKS
 
-EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
+EXIT_OK, EXIT_VIOLATION = 0, 3
 #: the experiment's keys that tde check's options set (its --step and --seed sample the
 #: check, not the run); a gains file's loop fills the rest
 FILE_KEYS: frozenset[str] = frozenset(
@@ -26,6 +26,7 @@ EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``tde`` and its ``check`` subcommand to the ``symtdc`` subparsers ``sub``."""
     from symtdc.controllers import CONTROLLER_NAMES
+    from symtdc.lemma2 import Region
     from symtdc.models import MODEL_NAMES
 
     tde = sub.add_parser(
@@ -56,7 +57,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="a robot of example-robot-data with its scenario (reference, Mbar), instead "
         "of --model (pip install 'symtdc[robots]')",
     )
-    chk.add_argument("--links", type=int, default=2, help="number of joints (lagrange)")
+    chk.add_argument("--links", type=int, default=LINKS, help="number of joints (lagrange)")
     chk.add_argument(
         "--gains",
         default=None,
@@ -80,32 +81,12 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         default=None,
         help="q_d(t), as for simulate (default: sin(2*pi*t), or a robot's scenario)",
     )
-    chk.add_argument("--time", type=float, default=10.0, help="horizon of the trajectory (s)")
-    chk.add_argument("--step", type=float, default=1e-3, help="trajectory sampling step (s)")
-    chk.add_argument(
-        "--q-max",
-        type=floats,
-        default=None,
-        help="box |q_i| <= Q_MAX (rad), one value or one per joint; default the trajectory's",
-    )
-    chk.add_argument("--samples", type=int, default=2000, help="random points in the box")
-    chk.add_argument("--seed", type=int, default=0, help="sampling seed")
+    add_options(chk, Region)
     chk.add_argument(
         "--no-optimise", action="store_true", help="skip the search for the best diagonal Mbar"
     )
     add_json_report(chk)
     return tde
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``symtdc tde check``; returns the exit code."""
-    from symtdc.errors import SymtdcInputError
-
-    try:
-        return _check(args)
-    except SymtdcInputError as exc:
-        print(f"symtdc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
 
 
 def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...], Any, Any]:
@@ -115,6 +96,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
     the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
     """
+    from symtdc.cli.declared import build
     from symtdc.errors import ParameterError
     from symtdc.experiment import Experiment
     from symtdc.lemma2 import Region
@@ -130,7 +112,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     if args.reference is not None:
         exp_kw["reference"] = args.reference
     exp = _with_file(Experiment(**exp_kw), args)
-    probe = Experiment(**{**_fields(exp), "sets": {}}).resolve()
+    probe = Experiment(**{**exp.as_dict(), "sets": {}}).resolve()
     names = probe.gains.layout().names
     if "Mbar" not in names:
         raise ParameterError(f"--controller {exp.controller}: has no Mbar (no TDE)")
@@ -141,15 +123,8 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     n = res.params.n
     if args.q_max is not None and len(args.q_max) not in (1, n):
         raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
-    region = Region(
-        time=res.settings.time,
-        step=args.step,
-        q_max=None
-        if args.q_max is None
-        else tuple(args.q_max) * (n if len(args.q_max) == 1 else 1),
-        samples=args.samples,
-        seed=args.seed,
-    )
+    q_max = None if args.q_max is None else args.q_max * (n if len(args.q_max) == 1 else 1)
+    region = build(Region, args, time=res.settings.time, q_max=q_max)
     _check_cost(args, n)
     if args.json not in (None, "-"):
         from symtdc._outputs import check_output_path
@@ -157,11 +132,6 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         check_output_path("--json", Path(args.json))
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region
-
-
-def _fields(exp: Any) -> dict[str, Any]:
-    """The keywords that rebuild ``exp`` (its settings included)."""
-    return exp.as_dict()
 
 
 def _with_file(exp: Any, args: argparse.Namespace) -> Any:
@@ -186,7 +156,8 @@ def _check_cost(args: argparse.Namespace, n: int) -> None:
     limits.check_tde(round(t / h) + 1 + k + 1 + corners, n)
 
 
-def _check(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Run ``symtdc tde check``; returns the exit code."""
     from symtdc.lemma2 import check_lemma2
 
     model, params, mbar, reference, region = resolve_check(args)

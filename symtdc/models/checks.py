@@ -19,6 +19,7 @@ import numpy as np
 from symtdc import _validate as v
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 from symtdc.params import ArmParams
 
 #: Relative tolerance of every identity. The expressions are evaluated in double
@@ -30,11 +31,11 @@ RTOL = 1e-9
 class Box:
     """Sampling box: |q_i| <= q_max (rad), |dq_i| <= dq_max (rad/s), |tau_i| <= tau_max (N m)."""
 
-    q_max: float = np.pi
-    dq_max: float = 10.0
-    tau_max: float = 20.0
-    samples: int = 256
-    seed: int = 0
+    q_max: float = option(np.pi, type=float, help="box: |q_i| <= Q_MAX (rad)")
+    dq_max: float = option(10.0, type=float, help="box: |dq_i| <= DQ_MAX (rad/s)")
+    tau_max: float = option(20.0, type=float, help="box: |tau_i| <= TAU_MAX (N m)")
+    samples: int = option(256, type=int, help="states sampled in the box")
+    seed: int = option(0, type=int, help="sampling seed")
 
     def __post_init__(self) -> None:
         for name in ("q_max", "dq_max", "tau_max"):

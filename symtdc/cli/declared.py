@@ -1,0 +1,39 @@
+"""The library's own options dataclasses as command options: declared once, on the field.
+
+``model check`` samples a :class:`symtdc.models.checks.Box`, ``tde check`` a
+:class:`symtdc.lemma2.Region`, ``lmi`` designs to a :class:`symtdc.lmi.design.DesignSpec`
+at a :class:`symtdc.lmi.sampling.Sampling`, ``codegen`` exports with
+:class:`symtdc.codegen.options.ExportOptions`, ``paper`` reproduces a
+:class:`symtdc.reproduction.paper.PaperOptions`: every field made with
+:func:`symtdc.options.option` carries its flag, help, type and default, the parser gets
+the option from it (:func:`symtdc.cli.args.add_options`) and :func:`build` makes the
+dataclass from the parsed options. The dataclass validates itself; :func:`build` names
+the option in its message (``--samples: expected a positive integer, got 0``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, TypeVar
+
+from symtdc.cli.args import read_options
+from symtdc.errors import SymtdcInputError
+from symtdc.options import flag_of, options_of
+
+T = TypeVar("T")
+
+
+def build(cls: type[T], args: argparse.Namespace, **given: Any) -> T:
+    """``cls`` from the options of its fields in ``args``, ``given`` taking precedence;
+    a validation error names the option (``samples: ...`` becomes ``--samples: ...``)."""
+    try:
+        return cls(**{**read_options(args, cls), **given})
+    except SymtdcInputError as exc:
+        text = str(exc)
+        for f, _ in options_of(cls):
+            if text.startswith(f"{f.name}:") and f.name not in given:
+                raise type(exc)(flag_of(f) + text[len(f.name) :]) from None
+        raise
+
+
+__all__ = ["build"]
