@@ -29,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.lmi._data import LemmaData, check_lipschitz, switching_weight
@@ -39,6 +40,7 @@ from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
 from symtdc.lmi.report import Lemma1Report
 from symtdc.lmi.sampling import Sampling
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
+from symtdc.options import option
 
 Objective = Literal["R", "decay"]
 OBJECTIVES: tuple[str, ...] = ("R", "decay")
@@ -86,18 +88,21 @@ class DesignSpec:
     """
 
     lipschitz: float = 0.0
-    eta_min: float = 1e-3
-    decay_min: float = 0.0
-    l1_margin: float = 0.0
-    l1_max: float = 1e4
-    l2_min: float = 1e-3
-    l2_max: float = 1e4
-    objective: Objective = "R"
-    solve_for: SolveFor = "k1"
-    k1_max: float = 1e6
-    h: float | None = 1e-3
+    eta_min: float = option(1e-3, type=float, help="k1 - R >= ETA_MIN (rad/s)")
+    decay_min: float = option(0.0, type=float, help="Q + DECAY_MIN P <= 0 (1/s)")
+    l1_margin: float = option(0.0, type=float, help="l1_i >= t_i + L1_MARGIN")
+    l1_max: float = option(1e4, type=float, help="l1_i <= L1_MAX")
+    l2_min: float = option(1e-3, type=float, help="l2_i >= L2_MIN")
+    l2_max: float = option(1e4, type=float, help="l2_i <= L2_MAX")
+    objective: Objective = option("R", choices=OBJECTIVES, help="minimise R or maximise the decay")
+    solve_for: SolveFor = option("k1", choices=SOLVE_FOR, help="the smallest k1 or the largest chi")
+    k1_max: float = option(1e6, type=float, help="largest acceptable k1")
+    h: float | None = defaults.H
     substeps: int | None = None
-    sampled_decay_min: float = 0.1
+    sampled_decay_min: float = option(
+        0.1, type=float, help="condition 5 with V(e+) <= (1 - dt rate) V(e) per substep, "
+        "rate = min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lipschitz", check_lipschitz(self.lipschitz))

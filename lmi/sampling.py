@@ -22,6 +22,7 @@ import numpy as np
 from symtdc import _validate as v
 from symtdc import defaults
 from symtdc.errors import UnknownNameError
+from symtdc.options import option
 
 #: integration rules of the observer (the one the controller implements)
 RULES: tuple[str, ...] = ("euler",)
@@ -41,8 +42,13 @@ class Sampling:
         ``"euler"``: explicit Euler, the rule of the observer.
     """
 
-    h: float = defaults.H
-    substeps: int = 1
+    h: float = option(
+        defaults.H, flag="--h", type=float, help="sample time of the observer that runs (s)"
+    )
+    substeps: int = option(
+        1, type=int, help="explicit Euler substeps per sample (the run's --observer-substeps; "
+        "lmi design's default: the fewest of 1, 2, 4, 8, 16 that admit gains)",
+    )  # fmt: skip
     rule: str = "euler"
 
     def __post_init__(self) -> None:

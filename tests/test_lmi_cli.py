@@ -86,7 +86,7 @@ def test_design_with_no_solution_exits_3(capsys):
         (["lmi", "check", "--observer-gains", "/nonexistent/x.json"], "cannot read"),
         (["lmi", "check", "--set", "gamma=1.5"], "gamma"),
         (["lmi", "lipschitz", "--q-max", "0"], "q_max"),
-        (["lmi", "design", "--eta-min", "0"], "eta_min"),
+        (["lmi", "design", "--eta-min", "0"], "--eta-min: must be > 0"),
         (["lmi", "design", "--T", "1,-1"], "T"),
         (["lmi", "lipschitz", "--reference", "foo(t)"], "--reference: cannot parse"),
         (["lmi", "check", "--F", "model", "--time", "0"], "time"),

@@ -14,8 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from symtdc._atomic import write_atomic
-from symtdc.cli.args import add_json_report, add_sets, floats
+from symtdc.cli.args import add_json_report, add_options, add_sets, floats
 from symtdc.controllers import F_VARIANTS
+from symtdc.defaults import LINKS, REFERENCE, TIME, H
 from symtdc.models import MODEL_NAMES
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
@@ -24,7 +25,8 @@ EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1
 
 def _gains_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--links", type=int, default=None, help="number of joints n (default 2, or the file's)"
+        "--links", type=int, default=None,
+        help=f"number of joints n (default {LINKS}, or the file's)",
     )
     p.add_argument(
         "--robot",
@@ -98,11 +100,11 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
     )
     p.add_argument(
         "--reference",
-        default="sin(2*pi*t)",
+        default=REFERENCE,
         help="q_d(t) of the run, as 'symtdc simulate --reference' takes it: the default box",
     )
     p.add_argument(
-        "--time", type=float, default=10.0, help="horizon over which --reference is sampled (s)"
+        "--time", type=float, default=TIME, help="horizon over which --reference is sampled (s)"
     )
     p.add_argument("--samples", type=int, default=20_000, help="random points sampled in the box")
     p.add_argument("--seed", type=int, default=0, help="sampling seed")
@@ -116,16 +118,11 @@ def _solver_arg(p: argparse.ArgumentParser) -> None:
 
 
 def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
-    p.add_argument(
-        "--h", type=float, default=1e-3, help="sample time of the observer that runs (s)"
-    )
-    p.add_argument(
-        "--substeps",
-        type=int,
-        default=None if design else 1,
-        help="explicit Euler substeps per sample (the run's --observer-substeps)"
-        + ("; default: the fewest of 1, 2, 4, 8, 16 that admit gains" if design else ""),
-    )
+    from symtdc.lmi.sampling import Sampling
+
+    add_options(p, Sampling)
+    if design:
+        p.set_defaults(substeps=None)
     p.add_argument(
         "--continuous-only",
         action="store_true",
@@ -172,7 +169,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     lip.add_argument("--F", dest="F", choices=F_VARIANTS, default="model")
-    lip.add_argument("--links", type=int, default=2, help="number of joints n")
+    lip.add_argument("--links", type=int, default=LINKS, help="number of joints n")
     _box_args(lip, with_f=False)
     lip.add_argument(
         "--no-guaranteed", action="store_true", help="skip the interval-arithmetic bound"
@@ -210,22 +207,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     des.add_argument(
         "--T-grid", type=floats, default=None, metavar="S1,S2,...", help="search T = s T"
     )
-    des.add_argument("--eta-min", type=float, default=1e-3, help="k1 - R >= ETA_MIN (rad/s)")
-    des.add_argument("--decay-min", type=float, default=0.0, help="Q + DECAY_MIN P <= 0 (1/s)")
-    des.add_argument("--l1-margin", type=float, default=0.0, help="l1_i >= t_i + L1_MARGIN")
-    des.add_argument("--l1-max", type=float, default=1e4, help="l1_i <= L1_MAX")
-    des.add_argument("--l2-min", type=float, default=1e-3, help="l2_i >= L2_MIN")
-    des.add_argument("--l2-max", type=float, default=1e4, help="l2_i <= L2_MAX")
-    des.add_argument("--objective", choices=("R", "decay"), default="R")
-    des.add_argument("--solve-for", choices=("k1", "chi"), default="k1")
-    des.add_argument("--k1-max", type=float, default=1e6, help="largest acceptable k1")
-    des.add_argument(
-        "--sampled-decay-min",
-        type=float,
-        default=0.1,
-        help="condition 5 with V(e+) <= (1 - dt rate) V(e) per substep, rate = "
-        "min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
-    )
+    from symtdc.lmi.design import DesignSpec
+
+    add_options(des, DesignSpec)
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     des.add_argument(
         "--controller",
@@ -281,7 +265,7 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
     spec = check_spec(ROBOT_PREFIX + robot if robot is not None else model)
     plant = load_model(spec, None)
     scen = model_scenario(spec, plant)
-    if args.reference == "sin(2*pi*t)":
+    if args.reference == REFERENCE:
         args.reference, args.time = scen.reference, scen.time
         args.reference_from_arm = True
     args.arm_flag = f"--robot {robot}" if robot is not None else f"--model {model}"
@@ -297,7 +281,6 @@ def _controllers() -> tuple[str, ...]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc lmi ...``; returns the exit code."""
-    from symtdc.errors import SymtdcInputError
     from symtdc.lmi.errors import SolverError
 
     try:
@@ -306,17 +289,9 @@ def run(args: argparse.Namespace) -> int:
         if args.lmi_command == "lipschitz":
             return _lipschitz(args)
         return _design(args)
-    except SymtdcInputError as exc:
-        print(f"symtdc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
     except SolverError as exc:
         print(f"symtdc: solver failure: {exc}", file=sys.stderr)
         return EXIT_FAILED
-
-
-def _gains(args: argparse.Namespace) -> Any:
-    """The observer gains to check or to start the design from."""
-    return _start(args)[0]
 
 
 def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
@@ -374,7 +349,7 @@ def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
     if q_max is None or dq_max is None:
         from symtdc.lmi.box import reference_box
 
-        rq, rdq = reference_box(args.reference, n, time=args.time, h=getattr(args, "h", 1e-3))
+        rq, rdq = reference_box(args.reference, n, time=args.time, h=getattr(args, "h", H))
         q_max = rq if q_max is None else q_max
         dq_max = rdq if dq_max is None else dq_max
     return lipschitz_bound(
@@ -432,13 +407,12 @@ def _check_paths(args: argparse.Namespace) -> None:
         check_output_path("--json", args.json)
 
 
-def _sampling(args: argparse.Namespace, substeps: int | None = None) -> Any:
+def _sampling(args: argparse.Namespace) -> Any:
     """The Sampling of --h and --substeps, or None with --continuous-only."""
+    from symtdc.cli.declared import build
     from symtdc.lmi.sampling import Sampling
 
-    if args.continuous_only:
-        return None
-    return Sampling(args.h, args.substeps if substeps is None else substeps)
+    return None if args.continuous_only else build(Sampling, args)
 
 
 #: lmi check's options that a gains file's scenario fills: dest -> scenario key
@@ -535,6 +509,7 @@ def _t_given(args: argparse.Namespace) -> bool:
 
 def _design(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_path
+    from symtdc.cli.declared import build
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
 
@@ -544,13 +519,8 @@ def _design(args: argparse.Namespace) -> int:
         if path is not None:
             check_output_path(label, path)
     C, lip, how = _cbar(args, g.n)
-    spec = DesignSpec(
-        lipschitz=C, eta_min=args.eta_min, decay_min=args.decay_min, l1_margin=args.l1_margin,
-        l1_max=args.l1_max, l2_min=args.l2_min, l2_max=args.l2_max, objective=args.objective,
-        solve_for=args.solve_for, k1_max=args.k1_max,
-        h=None if args.continuous_only else args.h, substeps=args.substeps,
-        sampled_decay_min=args.sampled_decay_min,
-    )  # fmt: skip
+    h = None if args.continuous_only else args.h
+    spec = build(DesignSpec, args, lipschitz=C, h=h, substeps=args.substeps)
     search = args.T is None and args.T_grid is None and not _t_given(args)
     res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
     print(how)
@@ -582,12 +552,12 @@ def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-f
     if res.sampling is not None:
         if res.sampling.substeps > 1:
             cmd.append(f"--observer-substeps {res.sampling.substeps}")
-        if res.sampling.h != 1e-3:
+        if res.sampling.h != H:
             cmd.append(f"--step {res.sampling.h:g}")
     if not getattr(args, "reference_from_arm", False):
-        if args.reference != "sin(2*pi*t)":
+        if args.reference != REFERENCE:
             cmd.append(f"--reference '{args.reference}'")
-        if args.time != 10.0:
+        if args.time != TIME:
             cmd.append(f"--time {args.time:g}")
     if args.save_gains is not None:
         cmd.append(f"--gains {args.save_gains}")
