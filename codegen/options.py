@@ -8,6 +8,7 @@ from typing import Literal, get_args
 from symtdc.codegen.cnames import c_identifier
 from symtdc.codegen.errors import CodegenError
 from symtdc.controllers import controller_spec
+from symtdc.options import option
 
 Real = Literal["double", "float"]
 REALS: tuple[str, ...] = get_args(Real)
@@ -47,16 +48,25 @@ class ExportOptions:
         (``velocity-free`` -> ``velocity_free``) when ``None``.
     """
 
-    real: Real = "double"
-    bake_gains: bool = False
-    math: Math = "portable"
-    prefix: str | None = None
+    real: Real = option("double", choices=REALS, help="floating-point type")
+    bake_gains: bool = option(
+        False, kind="switch",
+        help="gains (from --gains and --set) as constants instead of run-time params",
+    )  # fmt: skip
+    math: Math = option(
+        "portable", choices=MATHS,
+        help="float only: our portable exp/log/pow/sin/cos (same bits everywhere) or the "
+        "platform libm",
+    )  # fmt: skip
+    prefix: str | None = option(None, help="C prefix (default: the controller name)")
 
     def __post_init__(self) -> None:
         if self.real not in REALS:
             raise CodegenError(f"real: unknown {self.real!r}; expected one of {list(REALS)}")
         if self.math not in MATHS:
             raise CodegenError(f"math: unknown {self.math!r}; expected one of {list(MATHS)}")
+        if self.real == "double" and self.math != "portable":
+            raise CodegenError("math: only float builds choose their math; double uses libm")
         if not isinstance(self.bake_gains, bool):
             raise CodegenError(f"bake_gains: expected True or False, got {self.bake_gains!r}")
         if self.prefix is not None and c_identifier(self.prefix) != self.prefix:

@@ -21,6 +21,7 @@ from typing import Any
 
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import folder
+from symtdc.defaults import TIME
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
@@ -37,7 +38,7 @@ EPILOG = (
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
     from symtdc.cli.args import add_options
-    from symtdc.codegen.options import MATHS, REALS, TARGETS
+    from symtdc.codegen.options import TARGETS, ExportOptions
     from symtdc.controllers import CONTROLLER_NAMES
     from symtdc.experiment import Experiment
     from symtdc.models.urdf.robots import ROBOT_NAMES
@@ -75,20 +76,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "the export diverges, or Lemma 1 or Lemma 2 fails); the manifest records it as "
         "uncertified with the gate's findings; also takes a --gains file marked infeasible",
     )
-    p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
-    p.add_argument(
-        "--bake-gains",
-        action="store_true",
-        help="gains (from --gains and --set) as constants instead of run-time params",
-    )
-    p.add_argument(
-        "--math",
-        choices=MATHS,
-        default="portable",
-        help="float only: our portable exp/log/pow/sin/cos (same bits everywhere) or the "
-        "platform libm",
-    )
-    p.add_argument("--prefix", default=None, help="C prefix (default: the controller name)")
+    add_options(p, ExportOptions)
     p.add_argument(
         "--target", choices=TARGETS, default="host", help="build with host gcc or arm-none-eabi-gcc"
     )
@@ -102,7 +90,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--pil", action="store_true", help="run the closed loop on the emulated Cortex-M4F"
     )
-    p.add_argument("--pil-time", type=float, default=10.0, help="PIL horizon (s)")
+    p.add_argument("--pil-time", type=float, default=TIME, help="PIL horizon (s)")
     p.add_argument(
         "--samples", type=int, default=1000, help="steps of the recorded trajectory (--verify)"
     )
@@ -230,6 +218,7 @@ def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from symtdc.cli.declared import build
     from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
 
@@ -241,13 +230,9 @@ def _export(args: argparse.Namespace) -> int:
         raise ParameterError(f"--samples: expected a positive integer, got {args.samples}")
     if args.seed < 0:
         raise ParameterError(f"--seed: expected an integer >= 0, got {args.seed}")
-    if args.real == "double" and args.math != "portable":
-        raise ParameterError("--math: only float builds choose their math; double uses libm")
+    options = build(ExportOptions, args)
     experiment = _experiment(args)
     resolved = experiment.resolve()
-    options = ExportOptions(
-        real=args.real, bake_gains=args.bake_gains, math=args.math, prefix=args.prefix
-    )
     _check_out_dir("--out", args.out)
     if args.json is not None:
         from symtdc._outputs import check_output_path

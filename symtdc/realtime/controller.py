@@ -272,8 +272,6 @@ def _build_parts(
         )
     options = ExportOptions(**export)
     build.choose_backend(backend)
-    if options.real == "double" and options.math != "portable":
-        raise ParameterError("math: only float builds choose their math; double uses libm")
     controller, _model, _res = experiment.build()
     return controller, options
 
