@@ -3,22 +3,25 @@
 ``model check`` samples a :class:`symtdc.models.checks.Box`, ``tde check`` a
 :class:`symtdc.lemma2.Region`, ``lmi`` designs to a :class:`symtdc.lmi.design.DesignSpec`
 at a :class:`symtdc.lmi.sampling.Sampling`, ``codegen`` exports with
-:class:`symtdc.codegen.options.ExportOptions`, ``paper`` reproduces a
-:class:`symtdc.reproduction.paper.PaperOptions`: every field made with
+:class:`symtdc.codegen.options.ExportOptions`: every field made with
 :func:`symtdc.options.option` carries its flag, help, type and default, the parser gets
 the option from it (:func:`symtdc.cli.args.add_options`) and :func:`build` makes the
 dataclass from the parsed options. The dataclass validates itself; :func:`build` names
-the option in its message (``--samples: expected a positive integer, got 0``).
+the option in its message (``--samples: expected a positive integer, got 0``). An option
+that the command passes on as a plain argument takes the library's default
+(:func:`default`, e.g. ``tune --generations`` from :class:`symtdc.tuning.TuneSpec`), and
+the defaults of the paper's scenario come from :mod:`symtdc.defaults`.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from typing import Any, TypeVar
 
 from symtdc.cli.args import read_options
 from symtdc.errors import SymtdcInputError
-from symtdc.options import flag_of, options_of
+from symtdc.options import default_of, flag_of, options_of
 
 T = TypeVar("T")
 
@@ -36,4 +39,10 @@ def build(cls: type[T], args: argparse.Namespace, **given: Any) -> T:
         raise
 
 
-__all__ = ["build"]
+def default(cls: type, name: str) -> Any:
+    """The default of field ``name`` of dataclass ``cls``: an option whose value the
+    command hands to the library takes the library's default, not a copy of it."""
+    return default_of(next(f for f in dataclasses.fields(cls) if f.name == name))
+
+
+__all__ = ["build", "default"]

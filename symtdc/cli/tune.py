@@ -37,7 +37,8 @@ EPILOG = (
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tune`` on the top-level subparsers."""
     from symtdc.cli.args import add_experiment_arguments
-    from symtdc.tuning import BACKENDS
+    from symtdc.cli.declared import default
+    from symtdc.tuning import BACKENDS, Objective, TuneSpec
 
     p = sub.add_parser(
         "tune",
@@ -57,17 +58,22 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                    f"{', '.join(_tuned())}: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
-    p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
+    weights = ",".join(f"{k}={w:g}" for k, w in default(Objective, "weights").items())
+    p.add_argument("--objective", default=weights, help="weights, e.g. e_rms=1,chatter=1e-4")
     p.add_argument("--settle", type=float, default=None,
-                   help="e_max counts after this time (s); default 1 s")  # fmt: skip
+                   help=f"e_max counts after this time (s); default {_settle(None):g} s"
+                   )  # fmt: skip
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
     p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
     p.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
-    p.add_argument("--generations", type=int, default=20, help="generations (maxiter)")
-    p.add_argument("--popsize", type=int, default=8, help="population = POPSIZE x free gains")
-    p.add_argument("--search-seed", type=int, default=0, help="seed of the search")
+    p.add_argument("--generations", type=int, default=default(TuneSpec, "generations"),
+                   help="generations (maxiter)")  # fmt: skip
+    p.add_argument("--popsize", type=int, default=default(TuneSpec, "popsize"),
+                   help="population = POPSIZE x free gains")  # fmt: skip
+    p.add_argument("--search-seed", type=int, default=default(TuneSpec, "seed"),
+                   help="seed of the search")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/tune"), help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--backend", choices=BACKENDS, default="process", help="where batches run")
@@ -221,12 +227,12 @@ def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
                 spec, from_gate(checks.get("gate", {})))  # fmt: skip
 
 
-#: --settle when not given (s)
-DEFAULT_SETTLE = 1.0
-
-
 def _settle(given: float | None) -> float:
-    return DEFAULT_SETTLE if given is None else given
+    """--settle, or the objective's default settling time when not given."""
+    from symtdc.cli.declared import default
+    from symtdc.tuning import Objective
+
+    return float(default(Objective, "settle")) if given is None else given
 
 
 def _check_settle(given: float | None, objective: str, horizon: float) -> None:
