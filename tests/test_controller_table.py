@@ -94,3 +94,29 @@ def test_options_object_and_keywords_build_the_same_step():
     b = build_controller("age", n=3, delay_steps=2, adaptive="plestan")
     assert a.describe() == b.describe()
     assert a.options["adaptive"] == "plestan"
+
+
+def test_the_tuning_column_is_each_rows_search_space_and_docs_table():
+    """The search space of ``tune`` without --free is the row's ``tuning``: every bound
+    and start value names a gain of that controller, docs/tuning.md's table lists the
+    same controllers in the same order with the same bounds, and ``paper --tuned``
+    compares exactly those controllers."""
+    from symtdc.reproduction.tuned import TUNED
+    from symtdc.tuning import SearchSpace, parse_free
+
+    tuned = [name for name, row in CONTROLLERS.items() if row.tuning is not None]
+    assert tuned == list(TUNED) == ["tdc", "agsm", "velocity-free"]
+    docs = (Path(__file__).parents[1] / "docs" / "tuning.md").read_text()
+    table = docs.split("## Default search spaces", 1)[1].split("\n\n", 2)[1]
+    rows = [ln.split("|")[1:3] for ln in table.splitlines()[2:]]
+    assert [c.strip(" `") for c, _ in rows] == tuned
+    for (name, bounds), row in zip(rows, (CONTROLLERS[n] for n in tuned), strict=True):
+        res = Experiment(controller=name.strip(" `")).resolve()
+        names = res.gains.layout().names
+        free = parse_free(row.tuning.free, names)
+        SearchSpace(tuple(free), res.gains)  # every free name is a gain of the law
+        assert set(dict(row.tuning.start)) <= set(names)
+        for f in row.tuning.free:  # the docs' bounds, written 1–500 (10⁴ for 10000)
+            lo, hi = f.split("=")[1].split(":")
+            hi = "10⁴" if hi == "10000" else hi
+            assert f"{lo}–{hi}" in bounds, (name, f)

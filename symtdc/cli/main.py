@@ -435,8 +435,6 @@ def _save_gains(
 def _paper(args: argparse.Namespace) -> int:
     from symtdc.reproduction import reproduce
 
-    if args.quick and not args.tuned:
-        raise SymtdcInputError("--quick: applies to --tuned only")
     lemma1 = None
     if args.tuned:  # the core does not import symtdc.lmi: the command line hands it in
         from symtdc.lmi.run_check import lemma1_constraint as lemma1

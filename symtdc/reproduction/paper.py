@@ -104,6 +104,8 @@ def reproduce(
     One INFO line per run goes to this module's logger.
     """
     t_start = time.perf_counter()
+    if quick and not tuned:
+        raise ParameterError("--quick: applies to --tuned only")
     v.scalar("time", time_s, sign="positive")
     Experiment(time=time_s).resolve()  # horizon checks before any run
     if isinstance(out, str) and not out.strip():
