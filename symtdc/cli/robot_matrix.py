@@ -17,8 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ARMS: tuple[str, ...] = ("paper", "panda", "ur5", "ur10", "z1", "double_pendulum")
-MEASUREMENTS: tuple[str, ...] = ("ideal", "difference")
+from symtdc.controllers import MEASUREMENTS
+from symtdc.defaults import TIME
+from symtdc.lmi.report import Lemma1Report
+from symtdc.models.urdf.robots import ROBOT_NAMES
+
+#: the paper's arm, then every robot of the robot table
+ARMS: tuple[str, ...] = ("paper", *ROBOT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,7 @@ def run_cell(arm: str, controller: str, measurement: str, cache: str | None = No
     if arm != "paper":
         kw["robot"] = arm
     try:
-        res = Experiment(compiled=True, time=10.0, **kw).run(cache=cache)
+        res = Experiment(compiled=True, time=TIME, **kw).run(cache=cache)
         at = None
     except DivergenceError as exc:
         res, at = exc.result, exc.time
@@ -125,9 +130,10 @@ def certificates(robot: str) -> Certificates:
     )  # fmt: skip
 
 
-def _eta(report: object) -> float:
+def _eta(report: Lemma1Report) -> float:
     """Condition 3's margin η = k1 − R of a Lemma 1 report."""
-    cond = next(c for c in report.conditions if c.name == "3")  # type: ignore[attr-defined]
+    cond = next(c for c in report.conditions if c.name == "3")
+    assert cond.margin is not None  # condition 3 always has its margin
     return float(cond.margin)
 
 
