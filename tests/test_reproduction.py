@@ -163,7 +163,7 @@ def test_paper_out_must_be_a_writable_directory(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("")
     assert main(["paper", "--out", str(f), "--quiet"]) == 2
-    assert "not a directory" in capsys.readouterr().err
+    assert "is a file; expected a folder" in capsys.readouterr().err
 
 
 def test_observer_velocity_source_needs_no_velocity_sensor():

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
+from symtdc.cli.main import EXIT_INTERRUPTED
 from symtdc.errors import SymtdcInputError
 
 SWEEP_EPILOG = (
@@ -123,8 +124,6 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         if sys.stderr.isatty():
             print(file=sys.stderr)  # end the progress bar's line
         print(str(exc), file=sys.stderr)
-        from symtdc.cli.main import EXIT_INTERRUPTED
-
         return EXIT_INTERRUPTED
     print(
         f"{out.ran} cases run ({out.skipped} already done), {out.diverged} diverged, "

@@ -21,9 +21,9 @@ from typing import Any
 
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import folder
+from symtdc.cli.main import EXIT_FAILED, EXIT_INPUT, EXIT_OK, EXIT_VIOLATION
 from symtdc.defaults import TIME
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
 EPILOG = (
     "Exit codes: 0 ok, 1 a build or tool run failed, 2 bad input or missing tool, 3 a "

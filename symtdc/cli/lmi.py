@@ -15,11 +15,12 @@ from typing import Any
 
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import add_json_report, add_options, add_sets, floats
+from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
+from symtdc.cli.report import check_json, emit
 from symtdc.controllers import F_VARIANTS
 from symtdc.defaults import LINKS, REFERENCE, TIME, H
 from symtdc.models import MODEL_NAMES
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
 
 
@@ -388,25 +389,6 @@ def _box_text(args: argparse.Namespace, rep: Any) -> str:
             f"{args.time:g} s: {Q_MARGIN:g} max |q_d|, {DQ_MARGIN:g} max |dq_d|")  # fmt: skip
 
 
-def _out_json(target: str | None, data: dict[str, Any]) -> bool:
-    """Write JSON to stdout ('-') or a file; True when it went to stdout."""
-    if target is None:
-        return False
-    text = json.dumps(data, indent=2)
-    if target == "-":
-        print(text)
-        return True
-    write_atomic(target, text + "\n")
-    return False
-
-
-def _check_paths(args: argparse.Namespace) -> None:
-    from symtdc._outputs import check_output_path
-
-    if args.json not in (None, "-"):
-        check_output_path("--json", args.json)
-
-
 def _sampling(args: argparse.Namespace) -> Any:
     """The Sampling of --h and --substeps, or None with --continuous-only."""
     from symtdc.cli.declared import build
@@ -464,7 +446,7 @@ def _check(args: argparse.Namespace) -> int:
     g, _, _, gf = _start(args)
     _file_scenario(args, gf)
     solver = check_solver(args.solver)
-    _check_paths(args)
+    check_json(args.json)
     sampling = _sampling(args)
     C, lip, how = _cbar(args, g.n)
     report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
@@ -472,11 +454,7 @@ def _check(args: argparse.Namespace) -> int:
     data["lipschitz_source"] = how
     if lip is not None:
         data["lipschitz_report"] = lip.as_dict()
-    if not _out_json(args.json, data):
-        print(how)
-        print(report.format())
-        if args.json:
-            print(f"wrote {args.json}")
+    emit(args.json, data, f"{how}\n{report.format()}")
     return EXIT_OK if report.holds else EXIT_VIOLATION
 
 
@@ -491,12 +469,9 @@ def _lipschitz(args: argparse.Namespace) -> int:
             f"--model {args.model}: F = model is built on the planar arms; a URDF arm's "
             "observer runs F = paper or tde, whose Cbar is 0"
         )
-    _check_paths(args)
+    check_json(args.json)
     rep = _lipschitz_report(args, args.F, n)
-    if not _out_json(args.json, rep.as_dict()):
-        print(rep.format())
-        if args.json:
-            print(f"wrote {args.json}")
+    emit(args.json, rep.as_dict(), rep.format())
     return EXIT_OK
 
 

@@ -9,7 +9,6 @@ input, 3 a check that found violations (``model check --strict``, ``--require-lm
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import sys
@@ -18,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from symtdc import __version__
-from symtdc._atomic import write_atomic
 from symtdc._outputs import check_distinct, check_output_path, plot_formats
 from symtdc.cli.args import (
     GIVEN,
@@ -30,6 +28,7 @@ from symtdc.cli.args import (
     folder,
     given_dests,
 )
+from symtdc.cli.report import check_json, emit
 from symtdc.defaults import LINKS, TIME
 from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
 from symtdc.experiment import Experiment, Resolved
@@ -502,8 +501,7 @@ def _model_check(args: argparse.Namespace) -> int:
     box = build(Box, args)
     if "printed" in (spec, against) and args.links != LINKS:
         raise SymtdcInputError(f"--links: model 'printed' is a 2-link arm, got {args.links}")
-    if args.json not in (None, "-"):
-        check_output_path("--json", args.json)
+    check_json(args.json)
     sets = parse_sets(args.sets or [])
     planar = spec in MODEL_NAMES
     model = load_model(spec, args.links if planar else None)
@@ -515,38 +513,27 @@ def _model_check(args: argparse.Namespace) -> int:
         other = load_model(against, model.n if against in MODEL_NAMES else None)
         other_params = default_params(other)
     report = check_report(model, params, box, other, other_params)
-    data = report.as_dict()
-    if args.json == "-":
-        print(json.dumps(data, indent=2))
-    else:
-        _print_check(data)
-        if args.json:
-            write_atomic(args.json, json.dumps(data, indent=2) + "\n")
-            print(f"wrote {args.json}")
+    emit(args.json, report.as_dict(), _check_text(report.as_dict()))
     return EXIT_VIOLATION if (args.strict and not report.clean) else EXIT_OK
 
 
-def _print_check(report: dict[str, Any]) -> None:
+def _check_text(report: dict[str, Any]) -> str:
+    """``model check``'s report as text: each property per model, then the differences."""
+    lines = []
     for name, checks in report["checks"].items():
-        print(f"model '{name}':")
+        lines.append(f"model '{name}':")
         for c in checks:
             mark = "ok  " if c["passed"] else "FAIL"
-            print(
-                f"  {mark} {c['name']:<26} worst {c['worst']:.3e} (tol {c['tolerance']:.0e})"
-                f"  {c['detail']}"
-            )
+            lines.append(f"  {mark} {c['name']:<26} worst {c['worst']:.3e} "
+                         f"(tol {c['tolerance']:.0e})  {c['detail']}")  # fmt: skip
     if "differences" in report:
         diffs = report["differences"]
-        print(
-            f"entries of '{report['model']}' that differ from '{report['against']}': "
-            f"{', '.join(d['entry'] for d in diffs) or 'none'}"
-        )
-        for d in diffs:
-            print(
-                f"  {d['entry']:<5} max |diff| {d['max_abs_diff']:.4g}"
-                f"  relative {d['max_rel_diff']:.3g}  "
-                f"on {100 * d['fraction_of_samples']:.0f}% of samples"
-            )
+        lines.append(f"entries of '{report['model']}' that differ from '{report['against']}': "
+                     f"{', '.join(d['entry'] for d in diffs) or 'none'}")  # fmt: skip
+        lines += [f"  {d['entry']:<5} max |diff| {d['max_abs_diff']:.4g}  relative "
+                  f"{d['max_rel_diff']:.3g}  on {100 * d['fraction_of_samples']:.0f}% of samples"
+                  for d in diffs]  # fmt: skip
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

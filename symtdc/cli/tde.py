@@ -7,14 +7,13 @@ holds, 3 it fails somewhere, 2 bad input.
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 from typing import Any
 
 from symtdc.cli.args import add_json_report, add_options, add_sets
+from symtdc.cli.main import EXIT_OK, EXIT_VIOLATION
+from symtdc.cli.report import check_json, emit
 from symtdc.defaults import LINKS
 
-EXIT_OK, EXIT_VIOLATION = 0, 3
 #: the experiment's keys that tde check's options set (its --step and --seed sample the
 #: check, not the run); a gains file's loop fills the rest
 FILE_KEYS: frozenset[str] = frozenset(
@@ -96,6 +95,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
     the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
     """
+    from symtdc.cli.args import file_scenario
     from symtdc.cli.declared import build
     from symtdc.errors import ParameterError
     from symtdc.experiment import Experiment
@@ -111,7 +111,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
                               "time": args.time, "gains": getattr(args, "gains", None)}  # fmt: skip
     if args.reference is not None:
         exp_kw["reference"] = args.reference
-    exp = _with_file(Experiment(**exp_kw), args)
+    exp = file_scenario(Experiment(**exp_kw), args, check=True, only=FILE_KEYS)[0]
     probe = Experiment(**{**exp.as_dict(), "sets": {}}).resolve()
     names = probe.gains.layout().names
     if "Mbar" not in names:
@@ -126,20 +126,9 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     q_max = None if args.q_max is None else args.q_max * (n if len(args.q_max) == 1 else 1)
     region = build(Region, args, time=res.settings.time, q_max=q_max)
     _check_cost(args, n)
-    if args.json not in (None, "-"):
-        from symtdc._outputs import check_output_path
-
-        check_output_path("--json", Path(args.json))
+    check_json(args.json)
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region
-
-
-def _with_file(exp: Any, args: argparse.Namespace) -> Any:
-    """``exp`` with its gains file's loop for the options not given, as every command
-    takes a gains file (:func:`symtdc.cli.args.file_scenario`)."""
-    from symtdc.cli.args import file_scenario
-
-    return file_scenario(exp, args, check=True, only=FILE_KEYS)[0]
 
 
 def _check_cost(args: argparse.Namespace, n: int) -> None:
@@ -162,16 +151,7 @@ def run(args: argparse.Namespace) -> int:
 
     model, params, mbar, reference, region = resolve_check(args)
     report = check_lemma2(model, params, mbar, reference, region, optimise=not args.no_optimise)
-    data = report.as_dict()
-    if args.json == "-":
-        print(json.dumps(data, indent=2))
-    else:
-        print(render(report))
-        if args.json:
-            from symtdc._atomic import write_atomic
-
-            write_atomic(args.json, json.dumps(data, indent=2) + "\n")
-            print(f"wrote {args.json}")
+    emit(args.json, report.as_dict(), render(report))
     return EXIT_OK if report.holds else EXIT_VIOLATION
 
 

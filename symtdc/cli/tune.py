@@ -20,9 +20,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from symtdc.cli.main import EXIT_INTERRUPTED, EXIT_OK, EXIT_VIOLATION
+
 log = logging.getLogger(__name__)
-EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
-EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as sweep (128 + SIGINT)
 EPILOG = (
     "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
     "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "

@@ -20,6 +20,7 @@ import numpy as np
 from symtdc import __version__
 from symtdc import _validate as v
 from symtdc._atomic import write_atomic
+from symtdc._outputs import check_output_dir
 from symtdc.controllers import default_gains
 from symtdc.defaults import TIME
 from symtdc.errors import ParameterError
@@ -61,20 +62,6 @@ class Reproduction:
     seconds: float
 
 
-def _check_out(out: Path) -> Path:
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out: {out} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".symtdc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ParameterError(f"--out: cannot write to {out} ({exc.strerror})") from None
-    return out
-
-
 def reproduce(
     out: str | Path,
     *,
@@ -108,9 +95,7 @@ def reproduce(
         raise ParameterError("--quick: applies to --tuned only")
     v.scalar("time", time_s, sign="positive")
     Experiment(time=time_s).resolve()  # horizon checks before any run
-    if isinstance(out, str) and not out.strip():
-        raise ParameterError("--out: expected a folder, got an empty path")
-    outdir = _check_out(Path(out))
+    outdir = check_output_dir("--out", out)
     for study_name, wanted in (("sensitivity", sensitivity), ("noise", noise), ("tuned", tuned)):
         if not wanted:
             for name in OPTIONAL_FILES[study_name]:
