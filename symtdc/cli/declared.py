@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 from symtdc.cli.args import read_options
@@ -39,10 +41,13 @@ def build(cls: type[T], args: argparse.Namespace, **given: Any) -> T:
         raise
 
 
-def default(cls: type, name: str) -> Any:
-    """The default of field ``name`` of dataclass ``cls``: an option whose value the
-    command hands to the library takes the library's default, not a copy of it."""
-    return default_of(next(f for f in dataclasses.fields(cls) if f.name == name))
+def default(owner: Callable[..., Any], name: str) -> Any:
+    """The default of field ``name`` of a dataclass, or of keyword ``name`` of a function:
+    an option whose value the command hands to the library takes the library's default,
+    not a copy of it."""
+    if dataclasses.is_dataclass(owner):
+        return default_of(next(f for f in dataclasses.fields(owner) if f.name == name))
+    return inspect.signature(owner).parameters[name].default
 
 
 __all__ = ["build", "default"]

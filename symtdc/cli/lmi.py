@@ -15,10 +15,12 @@ from typing import Any
 
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import add_json_report, add_options, add_sets, floats
+from symtdc.cli.declared import default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
 from symtdc.cli.report import check_json, emit
 from symtdc.controllers import F_VARIANTS
 from symtdc.defaults import LINKS, REFERENCE, TIME, H
+from symtdc.lmi.lipschitz import lipschitz_bound
 from symtdc.models import MODEL_NAMES
 
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
@@ -107,15 +109,16 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
     p.add_argument(
         "--time", type=float, default=TIME, help="horizon over which --reference is sampled (s)"
     )
-    p.add_argument("--samples", type=int, default=20_000, help="random points sampled in the box")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed")
-    p.add_argument(
-        "--max-boxes", type=int, default=200_000, help="budget of the guaranteed bound (boxes)"
-    )
+    for flag, kw, text in (("--samples", "samples", "random points sampled in the box"),
+                           ("--seed", "seed", "sampling seed"),
+                           ("--max-boxes", "max_boxes", "budget of the guaranteed bound (boxes)")):
+        p.add_argument(flag, type=int, default=default(lipschitz_bound, kw), help=text)  # fmt: skip
 
 
 def _solver_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--solver", default="CLARABEL", help="SDP solver known to cvxpy")
+    from symtdc.lmi.solvers import DEFAULT_SOLVER
+
+    p.add_argument("--solver", default=DEFAULT_SOLVER, help="SDP solver known to cvxpy")
 
 
 def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
@@ -176,7 +179,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "--no-guaranteed", action="store_true", help="skip the interval-arithmetic bound"
     )
     lip.add_argument(
-        "--friction", choices=("sign", "tanh"), default="sign", help="friction inside F"
+        "--friction", choices=("sign", "tanh"), default=default(lipschitz_bound, "friction"),
+        help="friction inside F",
     )
     add_json_report(lip)
 
