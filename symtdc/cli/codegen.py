@@ -38,6 +38,7 @@ EPILOG = (
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
     from symtdc.cli.args import add_options
+    from symtdc.cli.declared import export_sensing_option
     from symtdc.codegen.options import TARGETS, ExportOptions
     from symtdc.controllers import CONTROLLER_NAMES
     from symtdc.experiment import Experiment
@@ -57,17 +58,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_options(p, Experiment)
-    p.set_defaults(controller=None, measurement=None)
-    for action in p._actions:  # the codegen defaults of two experiment options
-        if action.dest == "controller":
-            action.help = "controller to export (required, unless --gains names a file)"
-        if action.dest == "measurement":
-            action.help = (
-                "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) "
-                "or 'difference' (q only; differences of q and their history in the C "
-                "state); default: the --gains file's, else the controller's export "
-                f"sensing ({_export_sensing()})"
-            )
+    p.set_defaults(controller=None)  # the codegen defaults of two experiment options
+    next(a for a in p._actions if a.dest == "controller").help = (
+        "controller to export (required, unless --gains names a file)"
+    )
+    export_sensing_option(
+        p, "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) or "
+        "'difference' (q only; differences of q and their history in the C state); default: "
+        "the --gains file's, else the controller's export sensing",
+    )  # fmt: skip
     p.add_argument("--out", type=folder, help="folder for the generated files (created)")
     p.add_argument(
         "--allow-uncertified",
@@ -127,13 +126,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     rep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
-
-
-def _export_sensing() -> str:
-    """The export default of every controller, from the controller table, for --help."""
-    from symtdc.controllers import CONTROLLERS
-
-    return "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
 
 
 def run(args: argparse.Namespace) -> int:

@@ -50,4 +50,17 @@ def default(owner: Callable[..., Any], name: str) -> Any:
     return inspect.signature(owner).parameters[name].default
 
 
-__all__ = ["build", "default"]
+def export_sensing_option(p: argparse.ArgumentParser, help: str | None = None) -> None:
+    """``--measurement`` without a default (None: the controller's export sensing, the
+    ``measurement`` column of the controller table, filled in by the command), its help
+    (``help``, or the field's with what the default is) naming each controller's."""
+    from symtdc.controllers import CONTROLLERS
+
+    rows = "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
+    action = next(a for a in p._actions if a.dest == "measurement")
+    text = help or f"{action.help}; default: the controller's export sensing, what " \
+        "'symtdc codegen' exports"  # fmt: skip
+    action.help, action.default = f"{text} ({rows})", None
+
+
+__all__ = ["build", "default", "export_sensing_option"]

@@ -37,7 +37,7 @@ EPILOG = (
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tune`` on the top-level subparsers."""
     from symtdc.cli.args import add_experiment_arguments
-    from symtdc.cli.declared import default
+    from symtdc.cli.declared import default, export_sensing_option
     from symtdc.tuning import BACKENDS, Objective, TuneSpec
 
     p = sub.add_parser(
@@ -52,7 +52,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_experiment_arguments(p)
-    _default_to_export_sensing(p)
+    export_sensing_option(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
                    help="a gain to tune and its bounds; repeatable (default for "
                    f"{', '.join(_tuned())}: the search space of docs/tuning.md)")  # fmt: skip
@@ -88,22 +88,6 @@ def _tuned() -> list[str]:
     from symtdc.controllers import CONTROLLERS
 
     return [name for name, row in CONTROLLERS.items() if row.tuning is not None]
-
-
-def _default_to_export_sensing(p: argparse.ArgumentParser) -> None:
-    """``--measurement`` defaults to the controller's export sensing (filled in
-    :func:`export_sensing_args`), named in its help from the controller table."""
-    from symtdc.controllers import CONTROLLERS
-
-    p.set_defaults(measurement=None)
-    for action in p._actions:
-        if action.dest == "measurement":
-            action.help = (
-                f"{action.help}; default: the controller's export sensing, what "
-                "'symtdc codegen' exports ("
-                + "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
-                + ")"
-            )
 
 
 def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
