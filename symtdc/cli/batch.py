@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
 from symtdc.cli.main import EXIT_INTERRUPTED
 from symtdc.errors import SymtdcInputError
+from symtdc.experiment import Resolved
+
+if TYPE_CHECKING:
+    from symtdc.sweep.spec import Case
 
 SWEEP_EPILOG = (
     "Cases: --grid NAME=V1,V2,... (repeatable; every combination), --cases FILE.csv (one "
@@ -21,7 +26,7 @@ SWEEP_EPILOG = (
 )
 
 
-def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``sweep`` and ``bench`` on the top-level parser."""
     sw = sub.add_parser(
         "sweep",
@@ -40,8 +45,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     src.add_argument(
         "--monte-carlo", type=Path, metavar="FILE.json", help="Monte Carlo spec (JSON)"
     )
-    sw.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
-    sw.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
+    add_monte_carlo_counts(sw)
     sw.add_argument("--out", type=folder, default=Path("out/sweep"), help="output directory")
     sw.add_argument(
         "--backend",
@@ -78,33 +82,41 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-a
     b.add_argument("--cache-dir", default=None, help="cache of compiled code")
 
 
+def add_monte_carlo_counts(p: argparse.ArgumentParser) -> None:
+    """``--runs`` and ``--mc-seed`` beside ``--monte-carlo`` (sweep, tune)."""
+    p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
+    p.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
+
+
+def monte_carlo_of(args: argparse.Namespace, res: Resolved) -> list[Case] | None:
+    """The cases of ``--monte-carlo`` around the resolved experiment, with ``--runs`` and
+    ``--mc-seed``; None without it (then neither count may be given)."""
+    from symtdc.sweep.apply import nominal_values
+    from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
+
+    if not args.monte_carlo:
+        if args.runs is not None or args.mc_seed is not None:
+            raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
+        return None
+    return monte_carlo_cases(
+        load_monte_carlo(args.monte_carlo), nominal_values(res.params, res.gains),
+        res.gains.layout().names, res.params.n, args.runs, args.mc_seed, params_obj=res.params,
+    )  # fmt: skip
+
+
 def run_sweep_command(args: argparse.Namespace) -> int:
     """``symtdc sweep``."""
     from symtdc.sweep import SweepInterrupted, run_sweep
-    from symtdc.sweep.apply import nominal_values
-    from symtdc.sweep.spec import (
-        csv_cases,
-        grid_cases,
-        load_monte_carlo,
-        monte_carlo_cases,
-        parse_grid,
-    )
+    from symtdc.sweep.spec import csv_cases, grid_cases, parse_grid
 
     exp = experiment_from_args(args)
     res = exp.resolve()
     n, names = res.params.n, res.gains.layout().names
-    if args.grid:
+    cases = monte_carlo_of(args, res)
+    if cases is None and args.grid:
         cases = grid_cases(parse_grid(args.grid), names, n, res.params)
-    elif args.cases:
+    elif cases is None:
         cases = csv_cases(args.cases, names, n, res.params)
-    else:
-        spec = load_monte_carlo(args.monte_carlo)
-        nominal = nominal_values(res.params, res.gains)
-        cases = monte_carlo_cases(
-            spec, nominal, names, n, args.runs, args.mc_seed, params_obj=res.params
-        )
-    if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
-        raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
     backend = "dask" if args.scheduler else args.backend
     try:
         out = run_sweep(

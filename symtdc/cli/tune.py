@@ -37,6 +37,7 @@ EPILOG = (
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tune`` on the top-level subparsers."""
     from symtdc.cli.args import add_experiment_arguments
+    from symtdc.cli.batch import add_monte_carlo_counts
     from symtdc.cli.declared import default, export_sensing_option
     from symtdc.tuning import BACKENDS, Objective, TuneSpec
 
@@ -66,8 +67,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
-    p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
-    p.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
+    add_monte_carlo_counts(p)
     p.add_argument("--generations", type=int, default=default(TuneSpec, "generations"),
                    help="generations (maxiter)")  # fmt: skip
     p.add_argument("--popsize", type=int, default=default(TuneSpec, "popsize"),
@@ -125,25 +125,16 @@ def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
     from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
-    from symtdc.errors import SymtdcInputError
+    from symtdc.cli.batch import monte_carlo_of
     from symtdc.lmi.run_check import lemma1_constraint
     from symtdc.overrides import parse_sets
-    from symtdc.sweep.apply import nominal_values
-    from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
     exp = experiment_from_args(export_sensing_args(args))
     _check_settle(args.settle, args.objective, exp.time)
     res = exp.resolve()
-    if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
-        raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
     scenarios: list[dict[str, Any]] = [{}]
-    if args.monte_carlo:
-        mc = monte_carlo_cases(
-            load_monte_carlo(args.monte_carlo), nominal_values(res.params, res.gains),
-            res.gains.layout().names, res.params.n, args.runs, args.mc_seed,
-        )  # fmt: skip
-        scenarios += [dict(c.changes) for c in mc]
+    scenarios += [dict(c.changes) for c in monte_carlo_of(args, res) or []]
     from symtdc.controllers import controller_spec
 
     free_texts, start, space = args.free, {}, controller_spec(exp.controller).tuning
