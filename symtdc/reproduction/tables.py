@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from symtdc._atomic import write_atomic
+from symtdc._atomic import atomic_open, write_atomic
 from symtdc.reproduction.paper_values import TABLE1, TITLES
 from symtdc.reproduction.runs import Outcome
 from symtdc.simulation.result import finite_or_null
@@ -27,8 +27,8 @@ def _cell(x: object) -> str:
 
 
 def write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[object]]) -> Path:
-    """Write a CSV with a header row."""
-    with open(path, "w", newline="") as fh:
+    """Write a CSV with a header row (atomically: a failed write leaves the old file)."""
+    with atomic_open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         w.writerows(rows)

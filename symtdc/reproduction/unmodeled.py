@@ -11,7 +11,6 @@ perturbed to nominal) and ``unmodeled.png``.
 
 from __future__ import annotations
 
-import csv
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from symtdc._atomic import atomic_open, write_atomic
 from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
+from symtdc.reproduction.tables import markdown, write_csv
 from symtdc.simulation.plant_options import PlantOptions
 
 log = logging.getLogger(__name__)
@@ -76,36 +76,31 @@ def study_unmodeled(
 
 
 def _csv(outdir: Path, rows: list[StudyRow]) -> Path:
-    path = outdir / "unmodeled.csv"
-    n = len(rows[0].e_abs_max)
-    with atomic_open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["controller", "plant", "status", *(f"e_abs_max_{i + 1}" for i in range(n))])
-        for r in rows:
-            w.writerow([r.controller, r.plant, r.status, *(repr(x) for x in r.e_abs_max)])
-    return path
+    head = ["controller", "plant", "status", *(f"e_abs_max_{i + 1}" for i in _joints(rows))]
+    cells = [[r.controller, r.plant, r.status, *map(repr, r.e_abs_max)] for r in rows]
+    return write_csv(outdir / "unmodeled.csv", head, cells)
+
+
+def _joints(rows: list[StudyRow]) -> range:
+    return range(len(rows[0].e_abs_max))
 
 
 def _markdown(outdir: Path, rows: list[StudyRow]) -> Path:
-    n = len(rows[0].e_abs_max)
-    head = "| controller | plant | " + " | ".join(f"e_max {i + 1}" for i in range(n)) + " |"
-    lines = [head, "|" + "---|" * (n + 2)]
     nominal = {r.controller: r for r in rows if r.plant == "nominal"}
+    cells = []
     for r in rows:
-        cells = [f"{x:.3g}" for x in r.e_abs_max]
         label = r.plant if r.status == "ok" else f"{r.plant} ({r.status})"
-        lines.append(f"| {r.controller} | {label} | " + " | ".join(cells) + " |")
+        cells.append([r.controller, label, *(f"{x:.3g}" for x in r.e_abs_max)])
         if r.plant == "perturbed" and r.controller in nominal:
-            ratio = [
-                f"{p / q:.3g}x" if q > 0 else "-"
-                for p, q in zip(r.e_abs_max, nominal[r.controller].e_abs_max, strict=True)
-            ]
-            lines.append(f"| {r.controller} | ratio | " + " | ".join(ratio) + " |")
+            ratio = [f"{p / q:.3g}x" if q > 0 else "-"
+                     for p, q in zip(r.e_abs_max, nominal[r.controller].e_abs_max, strict=True)]
+            cells.append([r.controller, "ratio", *ratio])  # fmt: skip
+    table = markdown(["controller", "plant", *(f"e_max {i + 1}" for i in _joints(rows))], cells)
     perturbed = ", ".join(f"{k} {v[0]:g}" for k, v in PERTURBED.items())
     text = (
         f"e_max = max_k |e_i(t_k)| (rad) per joint of the MuJoCo {ROBOT}; perturbed plant: "
         f"{perturbed} (damping N m s/rad, armature kg m^2, frictionloss N m per joint, "
-        "payload kg at the payload frame)\n\n" + "\n".join(lines) + "\n"
+        "payload kg at the payload frame)\n\n" + table
     )
     return write_atomic(outdir / "unmodeled.md", text)
 
