@@ -101,11 +101,11 @@ def test_the_tuning_column_is_each_rows_search_space_and_docs_table():
     and start value names a gain of that controller, docs/tuning.md's table lists the
     same controllers in the same order with the same bounds, and ``paper --tuned``
     compares exactly those controllers."""
-    from symtdc.reproduction.tuned import TUNED
+    from symtdc.controllers.table import TUNABLE
     from symtdc.tuning import SearchSpace, parse_free
 
     tuned = [name for name, row in CONTROLLERS.items() if row.tuning is not None]
-    assert tuned == list(TUNED) == ["tdc", "agsm", "velocity-free"]
+    assert tuned == list(TUNABLE) == ["tdc", "agsm", "velocity-free"]
     docs = (Path(__file__).parents[1] / "docs" / "tuning.md").read_text()
     table = docs.split("## Default search spaces", 1)[1].split("\n\n", 2)[1]
     rows = [ln.split("|")[1:3] for ln in table.splitlines()[2:]]

@@ -39,6 +39,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     from symtdc.cli.args import add_experiment_arguments
     from symtdc.cli.batch import add_monte_carlo_counts
     from symtdc.cli.declared import default, export_sensing_option
+    from symtdc.controllers.table import TUNABLE
     from symtdc.tuning import BACKENDS, Objective, TuneSpec
 
     p = sub.add_parser(
@@ -56,7 +57,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     export_sensing_option(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
                    help="a gain to tune and its bounds; repeatable (default for "
-                   f"{', '.join(_tuned())}: the search space of docs/tuning.md)")  # fmt: skip
+                   f"{', '.join(TUNABLE)}: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
     weights = ",".join(f"{k}={w:g}" for k, w in default(Objective, "weights").items())
@@ -81,13 +82,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
-
-
-def _tuned() -> list[str]:
-    """The controllers with a default search space (the controller table's column)."""
-    from symtdc.controllers import CONTROLLERS
-
-    return [name for name, row in CONTROLLERS.items() if row.tuning is not None]
 
 
 def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:

@@ -205,6 +205,9 @@ _ROWS = (
 #: the controller table, by name
 CONTROLLERS: dict[str, ControllerSpec] = {row.name: row for row in _ROWS}
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
+#: the controllers with a search space (:attr:`ControllerSpec.tuning`): ``tune``'s
+#: default, and the comparison of ``paper --tuned``
+TUNABLE: tuple[str, ...] = tuple(name for name, row in CONTROLLERS.items() if row.tuning)
 
 
 def controller_spec(name: str) -> ControllerSpec:
@@ -269,6 +272,7 @@ def build_controller(
 __all__ = [
     "CONTROLLERS",
     "CONTROLLER_NAMES",
+    "TUNABLE",
     "BuildOptions",
     "Builder",
     "ControllerSpec",

@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt
 
 from symtdc._atomic import write_atomic
 from symtdc.controllers import CONTROLLERS, Gains, default_gains
+from symtdc.controllers.table import TUNABLE
 from symtdc.defaults import TIME
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
@@ -50,10 +51,8 @@ OBJECTIVE = Objective({"e_rms": 1.0, "chatter": 1e-4})
 POPULATION = 36
 GENERATIONS = 12
 
-#: the controllers tuned: those with a search space in the controller table
-#: (:attr:`symtdc.controllers.ControllerSpec.tuning`); each senses differenced encoder
-#: positions (the observer's F reads them too)
-TUNED: tuple[str, ...] = tuple(name for name, row in CONTROLLERS.items() if row.tuning)
+#: what every tuned controller (:data:`symtdc.controllers.table.TUNABLE`) senses:
+#: differenced encoder positions (the observer's F reads them too)
 MEASUREMENT = "difference"
 #: what the quick (CI) budget changes
 QUICK = {"population": 10, "generations": 2, "time": 2.0, "noise": (0.0, 1e-3)}
@@ -116,9 +115,9 @@ def run_tuned(
     improvements: dict[str, float] = {}
     seconds: dict[str, float] = {}
     checks: dict[str, Any] = {}
-    for name in TUNED:
+    for name in TUNABLE:
         space = CONTROLLERS[name].tuning
-        assert space is not None  # TUNED holds the rows with a search space
+        assert space is not None  # TUNABLE holds the rows with a search space
         free, start = space.free, dict(space.start)
         exp = experiment(name, horizon)  # type: ignore[arg-type]
         res = exp.resolve()
