@@ -452,12 +452,6 @@ def _study(args: argparse.Namespace) -> int:
     from symtdc.simulation.plant_options import require_mujoco
 
     require_mujoco()
-    if not args.time > 0:
-        raise SymtdcInputError(f"--time: expected a number > 0, got {args.time}")
-    from symtdc._outputs import check_output_dir
-
-    check_output_dir("study --out", args.out)
-    Experiment(time=args.time)  # a horizon that is not a whole number of samples: exit 2 now
     from symtdc.reproduction.unmodeled import study_unmodeled
 
     files = study_unmodeled(args.out, time=args.time)

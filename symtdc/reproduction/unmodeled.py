@@ -15,7 +15,9 @@ import logging
 from dataclasses import dataclass
 from pathlib import Path
 
+from symtdc import _validate as v
 from symtdc._atomic import atomic_open, write_atomic
+from symtdc._outputs import check_output_dir
 from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
@@ -52,11 +54,12 @@ def study_unmodeled(
     controllers: tuple[str, ...] | None = None,
 ) -> list[Path]:
     """Run the study and write its files into ``out``; returns their paths (one INFO
-    line per run)."""
+    line per run). The horizon and the folder are checked before any run."""
     from symtdc.controllers import CONTROLLER_NAMES
 
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    v.scalar("time", time, sign="positive")
+    Experiment(time=time)  # a horizon that is not a whole number of samples
+    outdir = check_output_dir("study --out", out)
     rows: list[StudyRow] = []
     for name in controllers or CONTROLLER_NAMES:
         for plant, unmodeled in (("nominal", {}), ("perturbed", PERTURBED)):
