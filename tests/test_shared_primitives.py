@@ -82,4 +82,7 @@ def test_cli_log_lines_are_stamped_and_quiet_keeps_warnings(capsys, restore_symt
     log.info("hidden")
     log.warning("shown")
     assert capsys.readouterr().err.strip().endswith("shown")
-    assert len(logging.getLogger("symtdc").handlers) == 1  # configure twice: one handler
+    # configure twice: one handler of ours (pytest adds its capture handlers to every
+    # logger that does not propagate, as symtdc's does once configured)
+    ours = [h for h in logging.getLogger("symtdc").handlers if type(h).__module__ == logs.__name__]
+    assert len(ours) == 1
