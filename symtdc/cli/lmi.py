@@ -18,10 +18,11 @@ from symtdc.cli.args import add_json_report, add_options, add_sets, floats
 from symtdc.cli.declared import default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
 from symtdc.cli.report import check_json, emit
-from symtdc.controllers import F_VARIANTS
+from symtdc.controllers import CONTROLLER_NAMES, F_VARIANTS
 from symtdc.defaults import LINKS, REFERENCE, TIME, H
 from symtdc.lmi.lipschitz import lipschitz_bound
 from symtdc.models import MODEL_NAMES
+from symtdc.models.urdf.robots import ROBOT_NAMES
 
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
 
@@ -33,7 +34,7 @@ def _gains_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--robot",
-        choices=_robot_names(),
+        choices=ROBOT_NAMES,
         default=None,
         help="a robot of example-robot-data: n, the observer gains and M̄ of its default "
         "scenario, and the box of its reference (docs/robots.md)",
@@ -218,7 +219,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     des.add_argument(
         "--controller",
-        choices=_controllers(),
+        choices=CONTROLLER_NAMES,
         default=None,
         help="controller of --save-gains: its law's gains come from --gains, or its preset "
         "(default: the --gains file's controller, else velocity-free)",
@@ -232,12 +233,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "from, as a gains file for --gains of simulate, sweep, lmi check and codegen",
     )
     return lmi
-
-
-def _robot_names() -> tuple[str, ...]:
-    from symtdc.models.urdf.robots import ROBOT_NAMES
-
-    return ROBOT_NAMES
 
 
 def _model_name(text: str) -> str:
@@ -278,12 +273,6 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
     return scen
 
 
-def _controllers() -> tuple[str, ...]:
-    from symtdc.controllers import CONTROLLER_NAMES
-
-    return CONTROLLER_NAMES
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc lmi ...``; returns the exit code."""
     from symtdc.lmi.errors import SolverError
@@ -309,14 +298,15 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     from symtdc.overrides import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
-    wanted = getattr(args, "controller", None)
     path = args.gains_file
     scen = _plant_scenario(args)
+    got = None if path is None else open_gains(path)
+    gf = got if isinstance(got, GainsFile) else None
+    controller = getattr(args, "controller", None) or (gf.controller if gf else "velocity-free")
     if scen is not None and path is None:
         n_arm = len(scen.q0)
         if n is not None and n != n_arm:
             raise DimensionError(f"--links {n}: the arm has {n_arm} joints")
-        controller = wanted or "velocity-free"
         full = gains_class(controller, "observer").default(n_arm)
         full = full.replace(**scen.gains_for(full.layout().names))
         # check: the scenario's observer gains; design: from the preset, as the scenario's
@@ -326,19 +316,11 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
             start = preset_gains(args.preset, n_arm)
         obs = apply_overrides(parse_sets(args.sets or []), gains=start).gains
         return obs, full.replace(**obs.values()), controller, None
-    path = args.gains_file
-    got = None if path is None else open_gains(path)
-    gf = got if isinstance(got, GainsFile) else None
     if gf is not None:
-        controller = wanted or gf.controller
         full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
         obs = full.observer
     else:
-        controller = wanted or "velocity-free"
-        if got is not None:
-            obs = got
-        else:
-            obs = preset_gains(args.preset, 2 if n is None else n)
+        obs = got if got is not None else preset_gains(args.preset, LINKS if n is None else n)
         full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
     if n is not None and obs.n != n:
         raise DimensionError(f"--gains: {path} has gains for {obs.n} joints, --links is {n}")
