@@ -32,6 +32,7 @@ from symtdc.controllers import (
     gains_class,
 )
 from symtdc.controllers.observer import Estimate, FVariant
+from symtdc.defaults import LINKS, REFERENCE
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.gains_io import GainsFile, open_gains
 from symtdc.models.base import Friction, RobotModel
@@ -62,7 +63,7 @@ if TYPE_CHECKING:
 FrictionChoice = Literal["auto", "sign", "tanh"]
 FRICTIONS: tuple[str, ...] = get_args(FrictionChoice)
 #: q_d(t) of the planar arms when ``reference`` is not given
-DEFAULT_REFERENCE = "sin(2*pi*t)"
+DEFAULT_REFERENCE = REFERENCE
 #: keywords of :class:`SimSettings` that :meth:`Experiment.from_fields` takes beside the
 #: experiment's own (``time=2``)
 SETTINGS_NAMES: frozenset[str] = frozenset(
@@ -239,7 +240,7 @@ class Experiment:
         "(pip install 'symtdc[robots]'; docs/robots.md)",
     )
     links: int = option(
-        2,
+        LINKS,
         type=int,
         help="number of links (lagrange); n != 2 uses Mbar = 0.05, KD = 80, KP = 200 per joint",
     )

@@ -1,9 +1,10 @@
 """``symtdc tune``: certified gain tuning; and the certificates the tuner is handed.
 
-The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module builds
-its Lemma 1 check from ``lmi.check_lemma1`` and re-checks the result with the release
-gate of ``symtdc codegen`` (:func:`symtdc.codegen.gate.release_gate`: the host closed
-loop, Lemma 1's five conditions, Lemma 2). The loop tuned is the loop that ships: without
+The core tuner (:mod:`symtdc.tuning`) never imports :mod:`symtdc.lmi`; this module hands
+it the Lemma 1 constraint (:func:`symtdc.lmi.run_check.lemma1_constraint`) and re-checks
+the result with the release gate of ``symtdc codegen``
+(:func:`symtdc.codegen.gate.release_gate`: the host closed loop, Lemma 1's five
+conditions, Lemma 2). The loop tuned is the loop that ships: without
 ``--measurement`` it is the controller's export sensing (the ``measurement`` column of
 the controller table, :class:`symtdc.controllers.ControllerSpec`), as ``codegen``
 exports it. Exit codes: 0 tuned gains that pass every constraint and the gate, 3 no
@@ -14,12 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 from typing import Any
 
-EXIT_OK, EXIT_INPUT, EXIT_VIOLATION = 0, 2, 3
-EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM, as sweep (128 + SIGINT)
+from symtdc.cli.main import EXIT_INTERRUPTED, EXIT_OK, EXIT_VIOLATION
+
+log = logging.getLogger(__name__)
 EPILOG = (
     "Free gains: --free NAME=LO:HI (repeatable), by symbol (beta, KS, Mbar, T, L1, k1, ...; "
     "KS_2 for joint 2 alone); LO > 0 searches on log10. Objective terms: e_rms, e_max (after "
@@ -34,7 +37,10 @@ EPILOG = (
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tune`` on the top-level subparsers."""
     from symtdc.cli.args import add_experiment_arguments
-    from symtdc.tuning import BACKENDS
+    from symtdc.cli.batch import add_monte_carlo_counts
+    from symtdc.cli.declared import default, export_sensing_option
+    from symtdc.controllers.table import TUNABLE
+    from symtdc.tuning import BACKENDS, Objective, TuneSpec
 
     p = sub.add_parser(
         "tune",
@@ -48,23 +54,27 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_experiment_arguments(p)
-    _default_to_export_sensing(p)
+    export_sensing_option(p)
     p.add_argument("--free", action="append", default=None, metavar="NAME=LO:HI",
-                   help="a gain to tune and its bounds; repeatable (default for tdc, agsm, "
-                   "velocity-free: the search space of docs/tuning.md)")  # fmt: skip
+                   help="a gain to tune and its bounds; repeatable (default for "
+                   f"{', '.join(TUNABLE)}: the search space of docs/tuning.md)")  # fmt: skip
     p.add_argument("--start", action="append", default=None, metavar="NAME=VALUES",
                    help="start member's value of a gain (default the experiment's)")  # fmt: skip
-    p.add_argument("--objective", default="e_rms=1", help="weights, e.g. e_rms=1,chatter=1e-4")
+    weights = ",".join(f"{k}={w:g}" for k, w in default(Objective, "weights").items())
+    p.add_argument("--objective", default=weights, help="weights, e.g. e_rms=1,chatter=1e-4")
     p.add_argument("--settle", type=float, default=None,
-                   help="e_max counts after this time (s); default 1 s")  # fmt: skip
+                   help=f"e_max counts after this time (s); default {_settle(None):g} s"
+                   )  # fmt: skip
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
-    p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (overrides spec)")
-    p.add_argument("--mc-seed", type=int, default=None, help="Monte Carlo seed (overrides spec)")
-    p.add_argument("--generations", type=int, default=20, help="generations (maxiter)")
-    p.add_argument("--popsize", type=int, default=8, help="population = POPSIZE x free gains")
-    p.add_argument("--search-seed", type=int, default=0, help="seed of the search")
+    add_monte_carlo_counts(p)
+    p.add_argument("--generations", type=int, default=default(TuneSpec, "generations"),
+                   help="generations (maxiter)")  # fmt: skip
+    p.add_argument("--popsize", type=int, default=default(TuneSpec, "popsize"),
+                   help="population = POPSIZE x free gains")  # fmt: skip
+    p.add_argument("--search-seed", type=int, default=default(TuneSpec, "seed"),
+                   help="seed of the search")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("out/tune"), help="output directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--backend", choices=BACKENDS, default="process", help="where batches run")
@@ -72,22 +82,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (backend dask)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
-
-
-def _default_to_export_sensing(p: argparse.ArgumentParser) -> None:
-    """``--measurement`` defaults to the controller's export sensing (filled in
-    :func:`export_sensing_args`), named in its help from the controller table."""
-    from symtdc.controllers import CONTROLLERS
-
-    p.set_defaults(measurement=None)
-    for action in p._actions:
-        if action.dest == "measurement":
-            action.help = (
-                f"{action.help}; default: the controller's export sensing, what "
-                "'symtdc codegen' exports ("
-                + "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
-                + ")"
-            )
 
 
 def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
@@ -99,39 +93,6 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
     if getattr(args, "measurement", None) is None:
         args.measurement = controller_spec(args.controller).measurement
     return args
-
-
-def lemma1_check(resolved: Any) -> Any:
-    """The tuner's Lemma 1 check for the run's observer, or None without an observer.
-
-    The check ``simulate --require-lmi`` performs (:func:`symtdc.lmi.run_check.run_lemma1`):
-    the four conditions of Lemma 1 and the sampled-data condition 5 at the run's h and
-    observer substeps, C̄ over the run's reference box. Violation: per failing condition,
-    1e-6 + |margin| / (1 + |margin|) (1 without a margin); 1 when the solver cannot decide.
-    """
-    if resolved.observer is None:
-        return None
-    from symtdc.lmi import SolverError
-    from symtdc.lmi.run_check import run_lemma1
-
-    report_of = run_lemma1(resolved)
-
-    def check(gains: Any) -> tuple[float, str]:
-        try:
-            rep = report_of(gains)
-        except (SolverError, ValueError) as exc:
-            return 1.0, f"Lemma 1 not decided ({exc})"
-        if rep.holds:
-            return 0.0, rep.summary()
-        v = sum(
-            1e-6 + (abs(c.margin) / (1 + abs(c.margin)) if c.margin is not None else 1.0)
-            for c in rep.conditions
-            if not c.holds
-        )
-        return float(v), rep.summary()
-
-    check.rule = report_of.rule  # type: ignore[attr-defined]
-    return check
 
 
 def final_check(
@@ -158,30 +119,21 @@ def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
     from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
-    from symtdc.errors import SymtdcInputError
+    from symtdc.cli.batch import monte_carlo_of
+    from symtdc.lmi.run_check import lemma1_constraint
     from symtdc.overrides import parse_sets
-    from symtdc.sweep.apply import nominal_values
-    from symtdc.sweep.spec import load_monte_carlo, monte_carlo_cases
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
     exp = experiment_from_args(export_sensing_args(args))
     _check_settle(args.settle, args.objective, exp.settings.time)
     res = exp.resolve()
-    if (args.runs is not None or args.mc_seed is not None) and not args.monte_carlo:
-        raise SymtdcInputError("--runs and --mc-seed apply to --monte-carlo only")
     scenarios: list[dict[str, Any]] = [{}]
-    if args.monte_carlo:
-        mc = monte_carlo_cases(
-            load_monte_carlo(args.monte_carlo), nominal_values(res.params, res.gains),
-            res.gains.layout().names, res.params.n, args.runs, args.mc_seed,
-        )  # fmt: skip
-        scenarios += [dict(c.changes) for c in mc]
-    from symtdc.tuning.presets import DEFAULT_SPACES
+    scenarios += [dict(c.changes) for c in monte_carlo_of(args, res) or []]
+    from symtdc.controllers import controller_spec
 
-    free_texts, start = args.free, {}
-    if not free_texts and exp.controller in DEFAULT_SPACES:
-        free_texts, start = DEFAULT_SPACES[exp.controller]
-        start = dict(start)
+    free_texts, start, space = args.free, {}, controller_spec(exp.controller).tuning
+    if not free_texts and space is not None:
+        free_texts, start = space.free, dict(space.start)
     start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
     spec = TuneSpec(
         exp,
@@ -198,7 +150,6 @@ def run(args: argparse.Namespace) -> int:
     SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
     _check_cost(spec, res, args.workers)
     check_output_dir("--out", args.out)  # before the search: its files must land
-    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
 
@@ -216,9 +167,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         with Interrupts():  # SIGTERM as Ctrl-C: stop the workers, keep the history
             result = tune(
-                spec, args.out, lemma1=lemma1_check(res), backend=backend,
+                spec, args.out, lemma1=lemma1_constraint(res), backend=backend,
                 workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                progress=say, finish=write_checks,
+                progress=log.info, finish=write_checks,
             )  # fmt: skip
     except KeyboardInterrupt:
         print(
@@ -245,12 +196,12 @@ def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
                 spec, from_gate(checks.get("gate", {})))  # fmt: skip
 
 
-#: --settle when not given (s)
-DEFAULT_SETTLE = 1.0
-
-
 def _settle(given: float | None) -> float:
-    return DEFAULT_SETTLE if given is None else given
+    """--settle, or the objective's default settling time when not given."""
+    from symtdc.cli.declared import default
+    from symtdc.tuning import Objective
+
+    return float(default(Objective, "settle")) if given is None else given
 
 
 def _check_settle(given: float | None, objective: str, horizon: float) -> None:

@@ -7,6 +7,7 @@ late in the run keeps what was written before it.
 
 from __future__ import annotations
 
+import logging
 import platform
 import time
 from collections.abc import Callable
@@ -19,7 +20,9 @@ import numpy as np
 from symtdc import __version__
 from symtdc import _validate as v
 from symtdc._atomic import write_atomic
+from symtdc._outputs import check_output_dir
 from symtdc.controllers import default_gains
+from symtdc.defaults import TIME
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import Region, check_lemma2
@@ -31,6 +34,8 @@ from symtdc.reproduction.paper_values import TABLE1
 from symtdc.reproduction.report import ReportParts, render
 from symtdc.reproduction.runs import Case, Outcome, run_case, run_study
 from symtdc.reproduction.tables import write_csv, write_json, write_rows, write_table1
+
+log = logging.getLogger(__name__)
 
 #: the three controllers of Table 1, with the paper's presets
 MAIN: tuple[str, ...] = tuple(TABLE1)
@@ -57,30 +62,15 @@ class Reproduction:
     seconds: float
 
 
-def _check_out(out: Path) -> Path:
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ParameterError(f"--out: {out} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".symtdc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ParameterError(f"--out: cannot write to {out} ({exc.strerror})") from None
-    return out
-
-
 def reproduce(
     out: str | Path,
     *,
-    time_s: float = 10.0,
+    time_s: float = TIME,
     sensitivity: bool = False,
     noise: bool = False,
     tuned: bool = False,
     quick: bool = False,
     lemma1: Callable[[object], object] | None = None,
-    progress: Callable[[str], None] | None = None,
 ) -> Reproduction:
     """Run the paper's scenario and write the reproduction into ``out``.
 
@@ -95,21 +85,21 @@ def reproduce(
     tuned, quick, lemma1
         Add the like-for-like tuned comparison (:mod:`symtdc.reproduction.tuned`), with
         the quick (CI) budget, and the Lemma 1 check factory for the observer (the command
-        line passes one built on :mod:`symtdc.lmi`; without it Lemma 1 is not checked).
-    progress
-        Called with one line per run.
+        line passes :func:`symtdc.lmi.run_check.lemma1_constraint`; without it Lemma 1
+        is not checked).
+
+    One INFO line per run goes to this module's logger.
     """
     t_start = time.perf_counter()
+    if quick and not tuned:
+        raise ParameterError("--quick: applies to --tuned only")
     v.scalar("time", time_s, sign="positive")
     Experiment.from_fields(time=time_s).resolve()  # horizon checks before any run
-    if isinstance(out, str) and not out.strip():
-        raise ParameterError("--out: expected a folder, got an empty path")
-    outdir = _check_out(Path(out))
+    outdir = check_output_dir("--out", out)
     for study_name, wanted in (("sensitivity", sensitivity), ("noise", noise), ("tuned", tuned)):
         if not wanted:
             for name in OPTIONAL_FILES[study_name]:
                 (outdir / name).unlink(missing_ok=True)  # stale, from an earlier run
-    say = progress or (lambda _m: None)
     files: list[Path] = []
     plan = (
         len(MAIN)
@@ -122,7 +112,7 @@ def reproduce(
 
     def report(o: Outcome) -> Outcome:
         done[0] += 1
-        say(f"[{done[0]:2d}/{plan}] {o.label}: {o.status} ({o.seconds:.1f} s)")
+        log.info("[%2d/%d] %s: %s (%.1f s)", done[0], plan, o.label, o.status, o.seconds)
         return o
 
     def run(case: Case) -> Outcome:
@@ -184,7 +174,7 @@ def reproduce(
         from symtdc.reproduction.tuned import run_tuned, section
 
         t_tuned = time.perf_counter()
-        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1, progress=say)
+        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1)
         files += study_t.files
         parts.tuned = section(study_t)
         parts.notes.append(f"tuned comparison: {time.perf_counter() - t_tuned:.1f} s")
