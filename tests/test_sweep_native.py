@@ -45,3 +45,51 @@ def test_native_rows_equal_the_single_runs(gcc, tmp_path, threads):
         for k, v in ref.metrics.items():
             np.testing.assert_allclose(row.metrics[k], v, rtol=1e-12, err_msg=k)
     assert rows[4].status == "diverged"
+
+
+TRACED = [
+    Case(0, {"m": 0.6, "KP": (150.0, 120.0)}),
+    Case(1, {"payload": 0.1, "q0_2": 0.2, "seed": 3, "noise_std": 1e-4}),
+    Case(2, {"reference": "0.5*sin(2*pi*t); 0.2*cos(t)", "dq0": 0.5}),
+    Case(3, {"Mbar_2": 3.0}),  # breaks Lemma 2: diverges
+]
+
+
+@pytest.mark.parametrize(
+    "how",
+    [
+        pytest.param({"compiled": True}, marks=pytest.mark.toolchain, id="compiled"),
+        pytest.param({}, id="interpreted"),
+        pytest.param({"jit": True}, marks=pytest.mark.toolchain, id="jit"),
+        pytest.param({"integrator": "cvodes", "time": 0.05}, id="variable-step"),
+    ],
+)
+@pytest.mark.parametrize("failing", [False, True], ids=["", "a-failing-case"])
+def test_kept_traces_and_metrics_equal_the_single_runs(request, tmp_path, how, failing):
+    """Both ways of the one batch runner (the C loop; the mapped fold, fixed or variable
+    step) keep each case's trajectory up to its first bad sample, and their metrics and
+    divergence times are those of the single run of the case: its samples bit for bit
+    (the same step), its metrics to 1e-13 (the single interpreted run sums them with
+    numpy's pairwise sums, the batch in sample order: 1.6e-15 apart on these cases). A
+    case that diverges (and makes the variable-step solver fail, so that every case of
+    the batch runs alone to locate it) changes no other case's row."""
+    if how.get("compiled") or how.get("jit"):
+        request.getfixturevalue("gcc")
+    how = {"controller": "tdc", "time": 0.3, **how}
+    cache = str(tmp_path)
+    cases = TRACED if failing else TRACED[:3]
+    rows = run_batch(Experiment(**how), cases, cache=cache, threads=2, traces=True)
+    for row, kw in zip(rows, SINGLES[:3] + SINGLES[4:], strict=False):
+        try:
+            ref, t_bad = Experiment(**{**how, **kw}).run(cache=cache), None
+        except DivergenceError as exc:
+            ref, t_bad = exc.result, exc.time
+        assert row.status == ("ok" if t_bad is None else "diverged")
+        assert row.diverged_at == t_bad
+        assert row.trace is not None
+        np.testing.assert_array_equal(row.trace["t"], ref.t)
+        for k in ("q", "dq", "tau", "qd", "e"):
+            np.testing.assert_array_equal(row.trace[k], ref[k], err_msg=k)
+        for k, v in ref.metrics.items():
+            np.testing.assert_allclose(row.metrics[k], v, rtol=1e-13, err_msg=k)
+    assert [r.status for r in rows] == ["ok"] * 3 + ["diverged"] * failing

@@ -36,7 +36,7 @@ from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
 from symtdc.sweep.local import Interrupts, run_local
 from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.progress import Progress
-from symtdc.sweep.runner import Row, prepare
+from symtdc.sweep.runner import Row, _loop, compile_loop, prepare
 from symtdc.sweep.spec import Case
 from symtdc.sweep.table import (
     HEAD,
@@ -330,9 +330,7 @@ def _run(
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     todo = [c for c in cases if c.id not in table.rows]
     prepare(base, todo[:1])  # builds the loop here, so a bad experiment fails fast
-    from symtdc.sweep.runner import _loop, experiment_key
-
-    loop, res = _loop(experiment_key(base), base)
+    loop, res = _loop(base)
     fp["step"] = step_hash(loop.step)
     theirs = stored["fingerprint"].get("step") if stored is not None else None
     if theirs is not None and theirs != fp["step"]:
@@ -343,10 +341,7 @@ def _run(
         with irq.critical():
             repair(path, table)
     _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
-    if base.compiled and res.settings.integrator.name == "rk":
-        from symtdc.simulation.run import native_loop
-
-        native_loop(loop, cache)  # compile once, here; every worker then hits the cache
+    compile_loop(base, cache)  # once, here; every worker then finds it in the cache
     writer = TableWriter(path, table)
     bar = Progress(len(todo), progress)
     counts = {"diverged": 0, "invalid": 0}

@@ -16,32 +16,29 @@ from typing import Any
 
 from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.experiment import Experiment
-from symtdc.simulation.metrics import finalise, initial
+from symtdc.memo import Memo
 from symtdc.simulation.mujoco_experiment import check_mujoco, plant_source, runner_for
 from symtdc.simulation.mujoco_run import plant_for, simulate_mujoco
 from symtdc.sweep.apply import apply_case
-from symtdc.sweep.runner import Row
+from symtdc.sweep.runner import Row, experiment_key, invalid_row
 from symtdc.sweep.spec import Case
 
-#: experiment key -> (controller, model, resolved, the compiled controller)
-_BUILT: dict[str, tuple[Any, Any, Any, Any]] = {}
+#: (thread, experiment key) -> (controller, model, resolved, the compiled controller)
+_BUILT: Memo[tuple[Any, Any, Any, Any]] = Memo("MuJoCo sweep experiments", 8)
 
 
 def _built(base: Experiment, cache: str | None) -> tuple[Any, Any, Any, Any]:
     """The base experiment built once per process and thread, with one compiled
     controller whose gains and state each case sets."""
-    from symtdc.sweep.runner import experiment_key
 
-    # per thread: a Dask worker may run two batches at once, each needs its own state
-    key = f"{threading.get_ident()}:{experiment_key(base)}"
-    if key not in _BUILT:
-        if len(_BUILT) > 8:
-            _BUILT.clear()
+    def build() -> tuple[Any, Any, Any, Any]:
         res = base.resolve()
         check_mujoco(base, res)
         ctrl, model, res = base.build(res)
-        _BUILT[key] = (ctrl, model, res, runner_for(base, ctrl, cache)[0])
-    return _BUILT[key]
+        return ctrl, model, res, runner_for(base, ctrl, cache)[0]
+
+    # per thread: a Dask worker may run two batches at once, each needs its own state
+    return _BUILT.get((threading.get_ident(), experiment_key(base)), build)
 
 
 def run_mujoco_batch(
@@ -81,9 +78,7 @@ def run_mujoco_batch(
                 plants[key] = plant_for(source, ci.params.values, options, settings)
             plant = plants[key]
         except SymtdcInputError as exc:
-            rows.append(
-                Row(case.id, f"invalid: {exc}", None, finalise(initial(n), n), dict(case.changes))
-            )
+            rows.append(invalid_row(case, str(exc), n))
             continue
         runner.p = ci.gains.pack()  # simulate_mujoco resets the state
         reference = ci.reference or res.reference

@@ -1,17 +1,23 @@
-"""Run a batch of cases of one experiment: one chunk Function, mapped over the cases.
+"""Run a batch of cases of one experiment: the one batch runner of sweeps and tuning.
 
 :func:`run_batch` is a pure function of (experiment, cases): the local runner, the
-process pool and Dask workers all call it, so a case gives the same row wherever it
-runs. Within a batch the cases are the columns of one ``Function.map`` call per chunk
-(serial, or CasADi's thread pool), each with its own parameters, gains, initial state,
-reference and noise.
+process pool, threads and Dask workers all call it, so a case gives the same row
+wherever it runs. Each case runs one of two ways, as the experiment's settings say:
+
+- compiled: in the C loop of single runs, a call per chunk of samples, on a thread pool
+  (the GIL released);
+- otherwise: as a column of one ``Function.map`` call per chunk (serial, or CasADi's
+  thread pool) of :func:`metrics_step`, fixed-step or variable-step, interpreted or JIT.
+
+Both accumulate the metrics as the samples run and stop a case at its first bad sample;
+kept traces (``traces=True``) are an option of both, not another path.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import threading
-from collections.abc import Sequence
+import hashlib
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,17 +28,11 @@ import numpy as np
 from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.layout import Field, Layout
+from symtdc.memo import Memo
 from symtdc.reference import check_range
 from symtdc.simulation.loop import ClosedLoop, build_closed_loop
-from symtdc.simulation.metrics import (
-    MetricAccumulator,
-    accumulate,
-    finalise,
-    initial,
-    metric_layout,
-)
+from symtdc.simulation.metrics import accumulate, finalise, initial, metric_layout
 from symtdc.simulation.observed import sample_is_good
-from symtdc.simulation.run import _first_bad
 from symtdc.sweep.apply import CaseInputs, apply_case
 from symtdc.sweep.spec import Case
 
@@ -67,17 +67,18 @@ class Row:
         return out
 
 
-_LOOPS: dict[str, tuple[ClosedLoop, Any]] = {}
+#: the closed loop of each experiment (by :func:`experiment_key`), built once per process
+_LOOPS: Memo[tuple[ClosedLoop, Any]] = Memo("sweep closed loops", 8)
 
 
-def _loop(base_key: str, base: Experiment) -> tuple[ClosedLoop, Any]:
-    """The closed loop of ``base``, built once per process."""
-    if base_key not in _LOOPS:
-        if len(_LOOPS) > 8:
-            _LOOPS.clear()
+def _loop(base: Experiment) -> tuple[ClosedLoop, Any]:
+    """The closed loop of ``base`` and its resolved experiment, built once per process."""
+
+    def build() -> tuple[ClosedLoop, Any]:
         ctrl, model, res = base.build()
-        _LOOPS[base_key] = (build_closed_loop(ctrl, model, res.reference, res.settings), res)
-    return _LOOPS[base_key]
+        return build_closed_loop(ctrl, model, res.reference, res.settings), res
+
+    return _LOOPS.get(experiment_key(base), build)
 
 
 def experiment_key(base: Experiment) -> str:
@@ -87,7 +88,7 @@ def experiment_key(base: Experiment) -> str:
 
 def prepare(base: Experiment, cases: Sequence[Case]) -> list[tuple[Case, CaseInputs | str]]:
     """Apply every case to the base experiment: inputs, or the reason it is invalid."""
-    loop, res = _loop(experiment_key(base), base)
+    loop, res = _loop(base)
     n = loop.controller.n
     out: list[tuple[Case, CaseInputs | str]] = []
     applied: list[tuple[int, CaseInputs]] = []
@@ -127,128 +128,137 @@ def run_batch(
     Parameters
     ----------
     base
-        The experiment every case changes; its settings (compiled or not, chunk) apply.
+        The experiment every case changes; its settings (compiled or not, JIT, chunk,
+        integrator) apply.
     cases
         The cases.
     cache
         Directory of compiled code when ``base.compiled``.
     threads
         Threads running the cases at once: with ``compiled``, each case is one call of
-        the C loop (:func:`symtdc.simulation.run.native_loop`), which releases the GIL;
-        otherwise CasADi's thread pool for the mapped call. 1: serial.
+        the C loop of single runs, which releases the GIL; otherwise CasADi's thread
+        pool for the mapped call. 1: serial.
     traces
-        Keep every case's trajectory (``q, dq, tau, qd, e``) in ``Row.trace``.
+        Keep every case's trajectory (``t, q, dq, tau, qd, e``) in ``Row.trace``.
     """
     if base.plant.mujoco:
         from symtdc.sweep.mujoco_batch import run_mujoco_batch
 
         return run_mujoco_batch(base, cases, cache=cache, traces=traces)
-    loop, res = _loop(experiment_key(base), base)
-    settings = res.settings
-    n = loop.controller.n
-    prepared = prepare(base, cases)
+    loop, res = _loop(base)
     rows: dict[int, Row] = {}
     valid: list[tuple[Case, CaseInputs]] = []
-    for case, ci in prepared:
+    for case, ci in prepare(base, cases):
         if isinstance(ci, str):
-            rows[case.id] = Row(
-                case.id, f"invalid: {ci}", None, _nan_metrics(n), dict(case.changes)
-            )
+            rows[case.id] = invalid_row(case, ci, loop.controller.n)
         else:
             valid.append((case, ci))
     if valid:
-        if traces or settings.integrator.name != "rk":
-            done = _run(loop, settings, valid, cache, threads, traces)
-        elif settings.compiled:
-            done = _run_native(loop, settings, valid, cache, threads)
-        else:
-            try:
-                done = _run_metrics(loop, settings, valid, cache, threads)
-            except RuntimeError:
-                done = [_alone(loop, settings, c, ci, cache, traces) for c, ci in valid]
-        for row in done:
+        run = _run_compiled if res.settings.compiled else _run_mapped
+        for row in run(loop, res.settings, valid, cache, threads, traces):
             rows[row.case] = row
     return [rows[c.id] for c in cases]
 
 
-_POOLS: dict[int, ThreadPoolExecutor] = {}
+def invalid_row(case: Case, why: str, n: int) -> Row:
+    """The row of a case that cannot run: NaN metrics, the reason in its status."""
+    return Row(case.id, f"invalid: {why}", None, finalise(initial(n), n), dict(case.changes))
 
 
-def _pool(threads: int) -> ThreadPoolExecutor:
-    """A thread pool of ``threads`` workers, made once per size in a process."""
-    if threads not in _POOLS:
-        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="symtdc-case")
-    return _POOLS[threads]
-
-
-def _run_native(
-    loop: ClosedLoop,
-    settings: Any,
-    valid: list[tuple[Case, CaseInputs]],
-    cache: str | None,
-    threads: int,
-) -> list[Row]:
-    """Compiled metrics-only batch: each case runs in the C loop of single runs, which
-    accumulates its metrics and stops at its first bad sample; no trajectory is kept.
-    Cases with the same noise-free inputs share one input array per chunk."""
+def _native(loop: ClosedLoop, cache: str | None) -> tuple[Any, int]:
+    """The loop's step compiled in the C loop of single runs, and the fewest samples per
+    call of it: the batch's one way into :mod:`symtdc.simulation.run`."""
     from symtdc.simulation.run import NATIVE_CHUNK, native_loop
 
-    native = native_loop(loop, cache)
+    return native_loop(loop, cache), NATIVE_CHUNK
+
+
+def compile_loop(base: Experiment, cache: str | None) -> None:
+    """Compile the closed loop of a compiled ``base`` now, so every worker finds it cached."""
+    if base.compiled:
+        _native(_loop(base)[0], cache)
+
+
+#: the valid cases of a batch, with their inputs
+Cases = list[tuple[Case, CaseInputs]]
+#: thread pools by size, made once per process
+_POOLS: Memo[ThreadPoolExecutor] = Memo("sweep thread pools", 4)
+
+
+def _in_pool(threads: int, one: Callable[[Case, CaseInputs], Row], valid: Cases) -> list[Row]:
+    """``one`` of every case, on ``threads`` threads when there are several."""
+    if threads > 1 and len(valid) > 1:
+        pool = _POOLS.get(threads, lambda: ThreadPoolExecutor(threads, "symtdc-case"))
+        return list(pool.map(lambda cv: one(*cv), valid))
+    return [one(case, ci) for case, ci in valid]
+
+
+def _run_compiled(
+    loop: ClosedLoop, settings: Any, valid: Cases, cache: str | None, threads: int, traces: bool
+) -> list[Row]:
+    """Each case in the C loop of single runs, which accumulates its metrics, stops at
+    its first bad sample and, with ``traces``, keeps its trajectory. Cases with the same
+    noise-free inputs share one input array per chunk, and the same gains one packed
+    vector."""
+    native, fewest = _native(loop, cache)
     n, N = loop.controller.n, settings.samples
-    K = min(max(settings.chunk, NATIVE_CHUNK), N)
+    K = min(max(settings.chunk, fewest), N)
     limit = np.array([settings.divergence_limit])
-    shared: dict[tuple[Any, ...], np.ndarray] = {}
-    lock = threading.Lock()
+    shared: Memo[np.ndarray] = Memo("inputs of a batch", 8)  # long horizons: many chunks
 
     def inputs(ci: CaseInputs, k: int, m: int) -> np.ndarray:
         std = settings.noise_std if ci.noise_std is None else ci.noise_std
         if std > 0:  # noise of its own: made for this case only
-            return np.asfortranarray(_inputs(loop, ci, k, m, m))
-        key = (id(ci.reference or loop.reference), ci.encoder_counts, k, m)
-        with lock:
-            if key not in shared:
-                if len(shared) >= 8:  # bounded: long horizons have many chunks
-                    del shared[next(iter(shared))]
-                shared[key] = np.asfortranarray(_inputs(loop, ci, k, m, m))
-            return shared[key]
-
-    packed: dict[int, tuple[Any, np.ndarray]] = {}  # gains shared by cases: packed once
-
-    def gains_vector(gains: Any) -> np.ndarray:
-        hit = packed.get(id(gains))
-        if hit is None:
-            hit = packed[id(gains)] = (gains, np.ascontiguousarray(gains.pack(), dtype=float))
-        return hit[1]
-
-    for _, ci in valid:
-        gains_vector(ci.gains)
+            return np.asfortranarray(_inputs(loop, ci, k, m))
+        key = (_reference_key(ci), ci.encoder_counts, k, m)
+        return shared.get(key, lambda: np.asfortranarray(_inputs(loop, ci, k, m)))
 
     def one(case: Case, ci: CaseInputs) -> Row:
         s = np.array(ci.s0, dtype=float)
         acc = initial(n)
-        p = gains_vector(ci.gains)
+        p = np.ascontiguousarray(ci.gains.pack(), dtype=float)
         th = np.ascontiguousarray(ci.params.pack(), dtype=float)
+        Y = np.empty((native.ny, N)) if traces else None
         k, k_bad = 0, None
         while k < N:
             m = min(K, N - k)
-            done = native.run(s, inputs(ci, k, m), p, th, limit, acc)
+            U = inputs(ci, k, m)
+            done = native.run(s, U, p, th, limit, acc, None if Y is None else Y[:, k:])
             k += done
             if done < m:
                 k_bad = k
                 break
         if k_bad is None and not np.all(np.isfinite(loop.plant_state(s))):
             k_bad = N  # the state after the last sample is bad: the last interval failed
-        t_bad = None if k_bad is None else k_bad * settings.h
-        status = "ok" if t_bad is None else "diverged"
-        return Row(case.id, status, t_bad, finalise(acc, n), dict(case.changes))
+        return _row(loop, case, k_bad, finalise(acc, n), None if Y is None else Y[:, :k])
 
-    if threads > 1 and len(valid) > 1:
-        return list(_pool(threads).map(lambda cv: one(*cv), valid))
-    return [one(case, ci) for case, ci in valid]
+    return _in_pool(threads, one, valid)
 
 
-def _nan_metrics(n: int) -> dict[str, list[float]]:
-    return finalise(initial(n), n)
+def _reference_key(ci: CaseInputs) -> str | None:
+    """The case's own reference by its text (``None``: the experiment's)."""
+    return None if ci.reference is None else ci.reference.text
+
+
+def _row(
+    loop: ClosedLoop,
+    case: Case,
+    k_bad: int | None,
+    metrics: dict[str, list[float]],
+    Y: np.ndarray | None,
+) -> Row:
+    """The row of a case that ran: diverged at sample ``k_bad`` (None: ok); ``Y``, the
+    trace columns of the samples that counted, when kept."""
+    h = loop.settings.h
+    trace = None
+    if Y is not None:
+        parts = loop.trace.unpack(Y)
+        trace = {key: parts[key] for key in ("q", "dq", "tau", "qd")}
+        trace["e"] = trace["qd"] - trace["q"]
+        trace["t"] = np.arange(Y.shape[1]) * h
+    t_bad = None if k_bad is None else k_bad * h
+    status = "ok" if t_bad is None else "diverged"
+    return Row(case.id, status, t_bad, metrics, dict(case.changes), trace)
 
 
 def fold_layout(loop: ClosedLoop) -> Layout:
@@ -276,27 +286,30 @@ def fold_initial(loop: ClosedLoop, S0: np.ndarray) -> np.ndarray:
     return out
 
 
-def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
-    """The closed-loop step with the metrics accumulated in its state, and no trace.
+def metrics_step(loop: ClosedLoop, limit: float, trace: bool = False) -> ca.Function:
+    """The closed-loop step with the metrics accumulated in its state.
 
     State :func:`fold_layout`: while ``alive``, each sample updates the metrics' running
     state (:func:`symtdc.simulation.metrics.accumulate`); the first sample whose state
     is non-finite or beyond ``limit``, or whose torque is not finite, clears ``alive``
-    and records its index. ``fold`` of it returns only the final state, so a sweep moves
-    n-sized metrics, not trajectories, out of CasADi.
+    and records its index. ``fold`` of it returns only the final state, so a batch moves
+    n-sized metrics, not trajectories, out of CasADi; with ``trace`` the sample's trace
+    column is a second output. An SX step gives an SX function, any other (a
+    variable-step integrator, a split plant) an MX one.
     """
     st = loop.step
     lay = fold_layout(loop)
-    sa = ca.SX.sym("sa", lay.size)
-    u = ca.SX.sym("u", st.sparsity_in(1).numel())
-    p = ca.SX.sym("p", st.sparsity_in(2).numel())
-    th = ca.SX.sym("theta", st.sparsity_in(3).numel())
+    sym = ca.SX.sym if st.is_a("SXFunction") else ca.MX.sym
+    sa = sym("sa", lay.size)
+    u = sym("u", st.sparsity_in(1).numel())
+    p = sym("p", st.sparsity_in(2).numel())
+    th = sym("theta", st.sparsity_in(3).numel())
     acc, alive, k_bad = (sa[lay.slice(k)] for k in ("metrics", "alive", "k_bad"))
-    s_next, trace = st(sa[lay.slice("s")], u, p, th)
+    s_next, y = st(sa[lay.slice("s")], u, p, th)
     tr = loop.trace
-    good = sample_is_good(loop, trace, limit)
+    good = sample_is_good(loop, y, limit)
     ok = ca.logic_and(alive > 0.5, good)
-    acc_next = accumulate(acc, trace[tr.slice("qd")] - trace[tr.slice("q")], trace[tr.slice("tau")])
+    acc_next = accumulate(acc, y[tr.slice("qd")] - y[tr.slice("q")], y[tr.slice("tau")])
     became_bad = ca.logic_and(alive > 0.5, ca.logic_not(good))
     sa_next = ca.vertcat(
         s_next,
@@ -304,20 +317,8 @@ def metrics_step(loop: ClosedLoop, limit: float) -> ca.Function:
         ca.if_else(ok, 1, 0),
         ca.if_else(became_bad, u[0] / loop.settings.h, k_bad),
     )
-    return ca.Function(
-        "metrics_step", [sa, u, p, th], [sa_next], ["sa", "u", "p", "theta"], ["sa_next"]
-    )
-
-
-def _fold_result(loop: ClosedLoop, sa: np.ndarray) -> tuple[dict[str, list[float]], int | None]:
-    """Metrics and first bad sample (None if none) of one final fold state."""
-    parts = fold_layout(loop).unpack(sa)
-    alive, k_bad = parts["alive"][0], parts["k_bad"][0]
-    metrics = finalise(parts["metrics"], loop.controller.n)
-    return metrics, (None if alive > 0.5 else round(float(k_bad)))
-
-
-_CHUNKS: dict[tuple[str, str, int, str | None], ca.Function] = {}
+    outs, names = ([sa_next, y], ["sa_next", "trace"]) if trace else ([sa_next], ["sa_next"])
+    return ca.Function("metrics_step", [sa, u, p, th], outs, ["sa", "u", "p", "theta"], names)
 
 
 def per_case(iterated: ca.Function, K: int, name: str) -> ca.Function:
@@ -336,151 +337,68 @@ def per_case(iterated: ca.Function, K: int, name: str) -> ca.Function:
     return ca.Function(name, [s, u, p, th], outs)
 
 
-def _native(fn: ca.Function, settings: Any, cache: str | None) -> ca.Function:
-    """Compiled and cached, JIT-compiled, or as it is, as the settings ask."""
-    if settings.compiled:
-        from symtdc.simulation.compiled import compile_function
+#: per-case chunks by (step, samples, traces, limit, JIT)
+_CHUNKS: Memo[ca.Function] = Memo("sweep chunk functions", 8)
 
-        return compile_function(fn, cache).function
-    if settings.jit:
+
+def _chunk(loop: ClosedLoop, settings: Any, K: int, traces: bool) -> ca.Function:
+    """K samples of :func:`metrics_step` for one case, JIT-compiled if the settings ask."""
+
+    def build() -> ca.Function:
+        fn = per_case(metrics_step(loop, settings.divergence_limit, traces).fold(K), K, "case")
+        if not settings.jit:
+            return fn
         from symtdc.simulation.loop import JIT_OPTIONS
 
         ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
         return ca.Function(f"{fn.name()}_jit", ins, fn.call(ins), JIT_OPTIONS)
-    return fn
+
+    step = hashlib.sha256(loop.step.serialize().encode()).hexdigest()
+    return _CHUNKS.get((step, K, traces, settings.divergence_limit, settings.jit), build)
 
 
-def _case_chunk(
-    loop: ClosedLoop, settings: Any, K: int, cache: str | None, kind: str
-) -> ca.Function:
-    """The per-case chunk: ``metrics`` (a fold of :func:`metrics_step`) or ``trace``."""
-    key = (loop.step.serialize(), kind, K, cache)
-    if key not in _CHUNKS:
-        if kind == "metrics":
-            it = metrics_step(loop, settings.divergence_limit).fold(K)
-        else:
-            it = loop.step.mapaccum("chunk", K)
-        if len(_CHUNKS) > 8:
-            _CHUNKS.clear()
-        _CHUNKS[key] = _native(per_case(it, K, f"case_{kind}_{K}"), settings, cache)
-    return _CHUNKS[key]
-
-
-def _metrics_chunk(loop: ClosedLoop, settings: Any, K: int, cache: str | None) -> ca.Function:
-    return _case_chunk(loop, settings, K, cache, "metrics")
-
-
-def _run_metrics(
-    loop: ClosedLoop,
-    settings: Any,
-    valid: list[tuple[Case, CaseInputs]],
-    cache: str | None,
-    threads: int,
+def _run_mapped(
+    loop: ClosedLoop, settings: Any, valid: Cases, cache: str | None, threads: int, traces: bool
 ) -> list[Row]:
-    """Metrics-only batch: a fold per chunk, mapped over the cases."""
-    N = settings.samples
-    K = min(settings.chunk, N)
-    B = len(valid)
-    F = _mapped(_metrics_chunk(loop, settings, K, cache), B, threads)
-    S0, P, TH = _stacked(valid)
+    """Every case a column of one mapped call per chunk of samples (:func:`_chunk`);
+    a variable-step solver that fails in some case sends every case through
+    :func:`_alone`, which locates the failure."""
+    n, N = loop.controller.n, settings.samples
+    K, B = min(settings.chunk, N), len(valid)
     lay = fold_layout(loop)
-    SA = fold_initial(loop, S0)
+    SA = fold_initial(loop, np.column_stack([ci.s0 for _, ci in valid]))
+    P = np.column_stack([ci.gains.pack() for _, ci in valid])
+    TH = np.column_stack([ci.params.pack() for _, ci in valid])
+    kept: list[np.ndarray] = []
     k = 0
     while k < N:
         m = min(K, N - k)
-        if m < K:  # the last, shorter chunk
-            F = _mapped(_metrics_chunk(loop, settings, m, cache), B, threads)
-        memo: dict[tuple[int, int, int], np.ndarray] = {}
-        U = np.hstack([_inputs(loop, ci, k, m, m, memo) for _, ci in valid])
-        SA = np.asarray(F(SA, U, P, TH))
+        fn = _chunk(loop, settings, m, traces)
+        F = fn.map(B, "thread", threads) if threads > 1 and B > 1 else fn.map(B)
+        refs: dict[Any, np.ndarray] = {}  # cases that share a reference share its samples
+        U = np.hstack([_inputs(loop, ci, k, m, refs) for _, ci in valid])
+        try:
+            out = F(SA, U, P, TH)
+        except RuntimeError:  # a variable-step solver failed in some case: run them alone
+            return [_alone(loop, settings, case, ci, cache, traces) for case, ci in valid]
+        SA = np.asarray(out[0] if traces else out)
+        if traces:
+            kept.append(np.asarray(out[1]))
         k += m
         if not np.any(SA[lay.slice("alive")] > 0.5):
             break  # every case diverged
     rows = []
     for j, (case, _) in enumerate(valid):
-        metrics, k_bad = _fold_result(loop, SA[:, j])
-        x_end = loop.plant_state(SA[lay.slice("s"), j])
-        if k_bad is None and not np.all(np.isfinite(x_end)) and k >= N:
-            k_bad = N
-        t_bad = None if k_bad is None else k_bad * settings.h
-        status = "ok" if t_bad is None else "diverged"
-        rows.append(Row(case.id, status, t_bad, metrics, dict(case.changes)))
+        parts = lay.unpack(SA[:, j])
+        k_bad = None if parts["alive"][0] > 0.5 else round(float(parts["k_bad"][0]))
+        if k_bad is None and not np.all(np.isfinite(loop.plant_state(parts["s"]))) and k >= N:
+            k_bad = N  # the state after the last sample is bad: the last interval failed
+        Y = None
+        if traces:  # the columns of case j in each chunk, up to its first bad sample
+            Y = np.hstack([c.reshape(c.shape[0], B, -1)[:, j] for c in kept])
+            Y = Y[:, : k if k_bad is None else k_bad]
+        rows.append(_row(loop, case, k_bad, finalise(parts["metrics"], n), Y))
     return rows
-
-
-def _run(
-    loop: ClosedLoop,
-    settings: Any,
-    valid: list[tuple[Case, CaseInputs]],
-    cache: str | None,
-    threads: int,
-    traces: bool,
-) -> list[Row]:
-    n = loop.controller.n
-    N = settings.samples
-    K = min(settings.chunk, N)
-    B = len(valid)
-    F = _mapped(_case_chunk(loop, settings, K, cache, "trace"), B, threads)
-    S, P, TH = _stacked(valid)
-    tr = loop.trace
-    accs = [MetricAccumulator(n) for _ in valid]
-    keep: list[list[np.ndarray]] = [[] for _ in valid]
-    done: list[float | None] = [None] * B  # divergence time per case
-    alive = np.ones(B, dtype=bool)
-    lim = settings.divergence_limit
-    k = 0
-    while k < N and alive.any():
-        m = min(K, N - k)
-        memo = {}
-        U = np.hstack([_inputs(loop, ci, k, m, K, memo) for _, ci in valid])
-        try:
-            Sn, Y = (np.asarray(a) for a in F(S, U, P, TH))
-        except RuntimeError:  # a variable-step solver failed in some case: run them alone
-            return [_alone(loop, settings, case, ci, cache, traces) for case, ci in valid]
-        for j in range(B):
-            if not alive[j]:
-                continue
-            Yj = Y[:, j * K : j * K + m]
-            bad = _first_bad(loop, Yj, lim)
-            part = Yj[:, : (m if bad is None else bad)]
-            accs[j].add(part[tr.slice("qd")].T - part[tr.slice("q")].T, part[tr.slice("tau")].T)
-            if traces:
-                keep[j].append(part)
-            if bad is not None:
-                alive[j] = False
-                done[j] = (k + bad) * settings.h
-        S = Sn[:, K - 1 :: K] if m == K else Sn[:, m - 1 :: K]
-        k += m
-    for j in range(B):  # the state after the last sample
-        if alive[j] and not np.all(np.isfinite(loop.plant_state(S[:, j]))):
-            done[j] = N * settings.h
-    rows = []
-    for j, (case, _) in enumerate(valid):
-        trace = None
-        if traces:
-            Yj = np.hstack(keep[j]) if keep[j] else np.zeros((tr.size, 0))
-            parts = tr.unpack(Yj)
-            trace = {key: parts[key] for key in ("q", "dq", "tau", "qd")}
-            trace["e"] = trace["qd"] - trace["q"]
-            trace["t"] = np.arange(Yj.shape[1]) * settings.h
-        status = "ok" if done[j] is None else "diverged"
-        rows.append(Row(case.id, status, done[j], accs[j].metrics(), dict(case.changes), trace))
-    return rows
-
-
-def _mapped(chunk: ca.Function, B: int, threads: int) -> ca.Function:
-    """``chunk`` mapped over B cases, on CasADi's thread pool when asked."""
-    return chunk.map(B, "thread", threads) if threads > 1 and B > 1 else chunk.map(B)
-
-
-def _stacked(
-    valid: list[tuple[Case, CaseInputs]],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Initial states (from :func:`prepare`), gains and parameters, a column per case."""
-    S = np.column_stack([ci.s0 for _, ci in valid])
-    P = np.column_stack([ci.gains.pack() for _, ci in valid])
-    TH = np.column_stack([ci.params.pack() for _, ci in valid])
-    return S, P, TH
 
 
 def _alone(
@@ -490,16 +408,9 @@ def _alone(
     from symtdc.errors import DivergenceError
     from symtdc.simulation import simulate
 
-    s = dataclasses.replace(
-        settings,
-        q0=ci.q0 if ci.q0 is not None else settings.q0,
-        dq0=ci.dq0 if ci.dq0 is not None else settings.dq0,
-        seed=ci.seed if ci.seed is not None else settings.seed,
-        noise_std=ci.noise_std if ci.noise_std is not None else settings.noise_std,
-        encoder_counts=ci.encoder_counts
-        if ci.encoder_counts is not None
-        else settings.encoder_counts,
-    )
+    given = {"q0": ci.q0, "dq0": ci.dq0, "seed": ci.seed, "noise_std": ci.noise_std,
+             "encoder_counts": ci.encoder_counts}  # fmt: skip
+    s = dataclasses.replace(settings, **{k: v for k, v in given.items() if v is not None})
     ref = ci.reference or loop.reference
     try:
         r = simulate(loop.controller, loop.model, ci.params, s, ref, p=ci.gains.pack(), cache=cache)
@@ -514,23 +425,20 @@ def _alone(
 
 
 def _inputs(
-    loop: ClosedLoop,
-    ci: CaseInputs,
-    k: int,
-    m: int,
-    K: int,
-    memo: dict[tuple[int, int, int], np.ndarray] | None = None,
+    loop: ClosedLoop, ci: CaseInputs, k: int, m: int, refs: dict[Any, np.ndarray] | None = None
 ) -> np.ndarray:
+    """Inputs of samples k .. k+m-1 of a case; ``refs`` holds reference samples by
+    reference, for the cases of one chunk that share them."""
     from symtdc.simulation.loop import reference_samples
 
-    ref = ci.reference or loop.reference
-    key = (id(ref), k, m)
     values = None
-    if memo is not None:  # cases that share a reference share its samples
-        if key not in memo:
-            memo[key] = reference_samples(ref, np.arange(k, k + m) * loop.settings.h)
-        values = memo[key]
-    U = loop.inputs(
+    if refs is not None:
+        key = _reference_key(ci)
+        if key not in refs:
+            t = np.arange(k, k + m) * loop.settings.h
+            refs[key] = reference_samples(ci.reference or loop.reference, t)
+        values = refs[key]
+    return loop.inputs(
         slice(k, k + m),
         reference=ci.reference,
         seed=ci.seed,
@@ -538,6 +446,3 @@ def _inputs(
         encoder_counts=ci.encoder_counts,
         reference_values=values,
     )
-    if m < K:  # pad; the padded samples are dropped
-        U = np.hstack([U, np.repeat(U[:, -1:], K - m, axis=1)])
-    return U
