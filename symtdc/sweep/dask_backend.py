@@ -1,39 +1,16 @@
-"""Run sweep batches on an existing Dask distributed cluster.
+"""Connect to an existing Dask distributed cluster, where sweeps and tuning run batches.
 
-One task per batch, each calling :func:`symtdc.sweep.runner.run_batch` on a worker. The
-workers need symtdc installed; with ``compiled`` they compile (or find in their cache)
-the same library the client would, since the cache key depends only on the Function and
-the compiler.
+:class:`symtdc.sweep.local.Workers` submits one task per batch, each calling
+:func:`symtdc.sweep.runner.run_batch` on a worker. The workers need symtdc installed;
+with ``compiled`` they compile (or find in their cache) the same library the client
+would, since the cache key depends only on the Function and the compiler.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from typing import Any
 
 from symtdc.errors import ParameterError
-from symtdc.experiment import Experiment
-from symtdc.sweep.runner import Row, run_batch
-from symtdc.sweep.spec import Case
-
-
-def run_on_dask(
-    scheduler: str,
-    base: Experiment,
-    batches: Sequence[list[Case]],
-    cache: str | None,
-    finished: Callable[[list[Row]], None],
-) -> None:
-    """Submit every batch to the cluster at ``scheduler`` and hand back rows as they come."""
-    client = connect(scheduler)  # a one-line error without distributed or a scheduler
-    from distributed import as_completed
-
-    try:
-        futures = [client.submit(run_batch, base, b, cache=cache, pure=False) for b in batches]
-        for fut in as_completed(futures):
-            finished(fut.result())
-    finally:
-        client.close()
 
 
 def connect(scheduler: str) -> Any:

@@ -19,6 +19,7 @@ An interrupt (Ctrl-C, SIGTERM) at any point stops the workers and raises
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import re
@@ -33,10 +34,10 @@ from symtdc._outputs import check_output_dir
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
-from symtdc.sweep.local import Interrupts, run_local
+from symtdc.sweep.local import Interrupts, Workers
 from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.progress import Progress
-from symtdc.sweep.runner import Row, _loop, compile_loop, prepare
+from symtdc.sweep.runner import Row, _loop, compile_loop, prepare, run_batch
 from symtdc.sweep.spec import Case
 from symtdc.sweep.table import (
     HEAD,
@@ -355,13 +356,9 @@ def _run(
         if on_batch:
             on_batch(rows)
 
-    batches = _batches(todo, batch)
-    if backend == "dask":
-        from symtdc.sweep.dask_backend import run_on_dask
-
-        run_on_dask(scheduler, base, batches, cache, finished)  # type: ignore[arg-type]
-    else:
-        run_local(backend, base, batches, cache, workers, finished)
+    run = functools.partial(run_batch, cache=cache, threads=workers if backend == "thread" else 1)
+    with Workers(backend, workers, scheduler) as pool:
+        pool.run(run, [(base, b) for b in _batches(todo, batch)], finished)
     with irq.critical():
         writer.finish()
     files = [path]

@@ -1,11 +1,11 @@
-"""Run batches on this machine, and stop cleanly when interrupted.
+"""Run batches here or on Dask (:class:`Workers`), and stop cleanly when interrupted.
 
 ``serial`` and ``thread`` run each batch in this process; ``process`` runs batches on a
-pool of worker processes. Workers ignore SIGINT (the terminal sends Ctrl-C to the whole
-process group; the main process decides) and, on Linux, die with the main process even
-when it is killed with SIGKILL. On an interrupt the main process cancels the batches not
-yet started and kills the workers at once: a batch in flight is lost, every finished
-batch is already on disk.
+pool of worker processes; ``dask`` on a cluster. Workers ignore SIGINT (the terminal
+sends Ctrl-C to the whole process group; the main process decides) and, on Linux, die
+with the main process even when it is killed with SIGKILL. On an interrupt the main
+process cancels the batches not yet started and kills the workers at once: a batch in
+flight is lost, every finished batch is already on disk.
 """
 
 from __future__ import annotations
@@ -18,13 +18,9 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
-from symtdc.experiment import Experiment
-from symtdc.sweep.runner import Row, run_batch
-from symtdc.sweep.spec import Case
-
-Finished = Callable[[list[Row]], None]
+T = TypeVar("T")
 
 
 class Interrupts:
@@ -102,28 +98,73 @@ def _stop(pool: ProcessPoolExecutor, futures: Sequence[Future]) -> None:  # type
             p.join(5)
 
 
-def run_local(
-    backend: str,
-    base: Experiment,
-    batches: Sequence[list[Case]],
-    cache: str | None,
-    workers: int,
-    finished: Finished,
-) -> None:
-    """Run ``batches`` on ``backend`` (``serial``, ``thread``, ``process``), handing each
-    batch's rows to ``finished`` as it completes."""
-    if backend in ("thread", "serial"):
-        threads = workers if backend == "thread" else 1
-        for b in batches:
-            finished(run_batch(base, b, cache=cache, threads=threads))
-        return
-    pool = ProcessPoolExecutor(workers, initializer=_worker_init, initargs=(os.getpid(),))
-    futures: list[Future] = []  # type: ignore[type-arg]
-    try:
-        futures = [pool.submit(run_batch, base, b, cache=cache) for b in batches]
-        for f in as_completed(futures):
-            finished(f.result())
-    except BaseException:
-        _stop(pool, futures)
-        raise
-    pool.shutdown()
+class Workers:
+    """Where batches run, for sweeps and tuning alike: ``serial`` or ``thread`` (in this
+    process), ``process`` (a pool of worker processes, kept open until :meth:`close`) or
+    ``dask`` (a client of the cluster at ``scheduler``).
+
+    ``workers`` is the pool's size; with Dask, the cluster's count of workers.
+    """
+
+    def __init__(self, backend: str, workers: int, scheduler: str | None = None) -> None:
+        self.backend, self.workers = backend, workers
+        self._pool: ProcessPoolExecutor | None = None
+        self._client: Any = None
+        if backend == "dask":
+            from symtdc.sweep.dask_backend import connect
+
+            self._client = connect(scheduler)  # type: ignore[arg-type]
+            self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+
+    def run(
+        self,
+        fn: Callable[..., T],
+        calls: Sequence[tuple[Any, ...]],
+        finished: Callable[[T], None] | None = None,
+    ) -> list[T]:
+        """``fn(*args)`` of every ``args`` in ``calls``, in their order; ``finished`` is
+        handed each result as it completes. An interrupt or a failed call stops the
+        process pool's workers at once (none outlives it) and the calls not started."""
+        done = finished or (lambda _r: None)
+        if self.backend in ("serial", "thread"):
+            out = []
+            for args in calls:
+                out.append(fn(*args))
+                done(out[-1])
+            return out
+        if self.backend == "dask":
+            import distributed
+
+            futures = [self._client.submit(fn, *args, pure=False) for args in calls]
+            for fut in distributed.as_completed(futures):
+                done(fut.result())
+            return [f.result() for f in futures]
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                self.workers, initializer=_worker_init, initargs=(os.getpid(),)
+            )
+        jobs: list[Future[T]] = []
+        try:
+            jobs = [self._pool.submit(fn, *args) for args in calls]
+            for f in as_completed(jobs):
+                done(f.result())
+        except BaseException:
+            _stop(self._pool, jobs)
+            self._pool = None
+            raise
+        return [f.result() for f in jobs]
+
+    def close(self) -> None:
+        """Shut the process pool down, or close the Dask client."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def __enter__(self) -> Workers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

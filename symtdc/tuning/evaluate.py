@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
+from symtdc.sweep.local import Workers
 from symtdc.sweep.runner import run_batch
 from symtdc.sweep.spec import Case
 
@@ -56,7 +55,8 @@ def score_batch(base: Experiment, cases: Sequence[Case], settle: float | None) -
 
 
 class Evaluator:
-    """Runs lists of cases on ``process`` (a pool kept open), ``serial`` or ``dask``."""
+    """Runs lists of cases on ``process`` (a pool kept open), ``serial`` or ``dask``
+    (:class:`symtdc.sweep.local.Workers`, as sweeps do)."""
 
     def __init__(
         self,
@@ -72,50 +72,20 @@ class Evaluator:
             )
         if backend == "dask" and not scheduler:
             raise ParameterError("tune: backend 'dask' needs a scheduler address (--scheduler)")
-        self.base, self.backend, self.settle = base, backend, settle
-        self.workers = max(1, workers or os.cpu_count() or 1)
-        self._pool: Any = None
-        self._client: Any = None
-        if backend == "dask":
-            from symtdc.sweep.dask_backend import connect
-
-            self._client = connect(scheduler)  # type: ignore[arg-type]
-            self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
+        self.base, self.settle = base, settle
+        count = max(1, workers or os.cpu_count() or 1)
+        if backend == "process" and count == 1:
+            backend = "serial"
+        self.pool = Workers(backend, count, scheduler)
 
     def run(self, cases: Sequence[Case]) -> list[Score]:
         """Every case once; the result in the order of ``cases``."""
         if not cases:
             return []
-        if self.backend == "serial" or (self.backend == "process" and self.workers == 1):
-            return score_batch(self.base, cases, self.settle)
-        size = -(-len(cases) // self.workers)
-        chunks = [list(cases[i : i + size]) for i in range(0, len(cases), size)]
-        if self.backend == "process":
-            from symtdc.sweep.local import _stop, _worker_init
-
-            if self._pool is None:  # workers ignore Ctrl-C and die with this process
-                self._pool = ProcessPoolExecutor(
-                    self.workers, initializer=_worker_init, initargs=(os.getpid(),)
-                )
-            futures = [self._pool.submit(score_batch, self.base, c, self.settle) for c in chunks]
-            try:
-                results = [f.result() for f in futures]
-            except BaseException:  # an interrupt or a failed batch: no worker outlives it
-                _stop(self._pool, futures)
-                self._pool = None
-                raise
-        else:
-            futures = [
-                self._client.submit(score_batch, self.base, c, self.settle, pure=False)
-                for c in chunks
-            ]
-            results = self._client.gather(futures)
-        return [s for part in results for s in part]
+        size = -(-len(cases) // (1 if self.pool.backend == "serial" else self.pool.workers))
+        calls = [(self.base, list(cases[i : i + size]), self.settle)
+                 for i in range(0, len(cases), size)]  # fmt: skip
+        return [s for part in self.pool.run(score_batch, calls) for s in part]
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
-        if self._client is not None:
-            self._client.close()
-            self._client = None
+        self.pool.close()
