@@ -198,7 +198,6 @@ def run(args: argparse.Namespace) -> int:
     SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
     _check_cost(spec, res, args.workers)
     check_output_dir("--out", args.out)  # before the search: its files must land
-    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
 
@@ -218,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
             result = tune(
                 spec, args.out, lemma1=lemma1_check(res), backend=backend,
                 workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                progress=say, finish=write_checks,
+                finish=write_checks,
             )  # fmt: skip
     except KeyboardInterrupt:
         print(

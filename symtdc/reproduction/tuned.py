@@ -128,7 +128,7 @@ def run_tuned(
         say(f"tuning {name}: {len(free)} free gains, {gens} generations")
         folder = out / (f"tune_{name}" + ("_quick" if quick else ""))
         r = tune(spec, folder, lemma1=check, backend=backend, workers=workers,
-                 resume=resume, progress=say)  # fmt: skip
+                 resume=resume)  # fmt: skip
         tuned[name] = r.gains if r.feasible else res.gains
         improvements[name] = r.improvement if r.feasible else math.nan
         seconds[name] = r.seconds

@@ -22,9 +22,9 @@ import csv
 import dataclasses
 import io
 import json
+import logging
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -54,6 +54,8 @@ from symtdc.tuning.space import FreeGain, SearchSpace
 Lemma1Check = Callable[[Gains], tuple[float, str]]
 #: constraint components, in the order of the history columns
 CONSTRAINTS: tuple[str, ...] = ("lemma1", "lemma2", "diverged", "tau_excess")
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -168,9 +170,8 @@ class _Search:
         evaluator: Evaluator,
         lemma1: Lemma1Check | None,
         history: Path,
-        say: Callable[[str], None],
     ) -> None:
-        self.spec, self.evaluator, self.lemma1, self.say = spec, evaluator, lemma1, say
+        self.spec, self.evaluator, self.lemma1 = spec, evaluator, lemma1
         res = spec.base.resolve()
         self.res = res
         self.n = res.params.n
@@ -288,7 +289,6 @@ def tune(
     workers: int | None = None,
     scheduler: str | None = None,
     resume: bool = False,
-    progress: Callable[[str], None] | None = None,
     finish: Callable[[TuneResult], list[Path]] | None = None,
 ) -> TuneResult:
     """Tune the free gains of ``spec`` and write the results into ``out``.
@@ -305,7 +305,6 @@ def tune(
     holds its lock (:func:`symtdc.sweep.lock.folder_lock`).
     """
     t0 = time.perf_counter()
-    say = progress or (lambda _m: None)
     outdir = Path(out)
     spec_file, history = outdir / "tune.json", outdir / "history.csv"
     # the Lemma 1 rule is part of what a resume must match: a history screened under
@@ -317,11 +316,11 @@ def tune(
     settle = spec.objective.settle if spec.objective.needs_traces else None
     evaluator = Evaluator(spec.base, backend, workers, scheduler, settle)
     try:
-        search = _Search(spec, evaluator, lemma1, history, say)  # validates the base
+        search = _Search(spec, evaluator, lemma1, history)  # validates the base
         outdir.mkdir(parents=True, exist_ok=True)
         with folder_lock(outdir, "tune"):  # one writer; again, now that it is ours
             _check_folder(spec_file, history, spec_d, resume)
-            res = _search_and_write(search, spec_d, spec_file, resume, t0, say)
+            res = _search_and_write(search, spec_d, spec_file, resume, t0)
             if finish is not None:  # written under the lock, as every other file of the run
                 res = dataclasses.replace(res, files=[*res.files, *finish(res)])
     finally:
@@ -347,7 +346,6 @@ def _search_and_write(
     spec_file: Path,
     resume: bool,
     t0: float,
-    say: Callable[[str], None],
 ) -> TuneResult:
     """Run the search in its locked folder and write its files."""
     spec, history, outdir = search.spec, search.history, spec_file.parent
@@ -356,7 +354,7 @@ def _search_and_write(
         for rec in read_history(history, search.space.names):
             search.cache[rec.x] = rec
     x0 = search.space.start(spec.start)
-    result = _run_de(search, x0, say)
+    result = _run_de(search, x0)
     best = search.cache[tuple(float(v) for v in result.x)]
     start = _start_record(search)
     gains = search.space.gains(best.x)
@@ -373,7 +371,7 @@ def _search_and_write(
     return res
 
 
-def _run_de(search: _Search, x0: np.ndarray, say: Callable[[str], None]) -> Any:
+def _run_de(search: _Search, x0: np.ndarray) -> Any:
     spec = search.spec
     G = spec.generations
 
@@ -388,10 +386,10 @@ def _run_de(search: _Search, x0: np.ndarray, say: Callable[[str], None]) -> Any:
         gen = search.generation - 1  # 0: the initial population, then generations 1..G
         frac = min(1.0, (gen + 1) / (G + 1))
         bar = "#" * int(20 * frac) + "." * (20 - int(20 * frac))
-        say(
-            f"[{bar}] {generation_label(gen, G)}: {len(feas)}/{len(recs)} feasible, best J = "
-            f"{best:.6g}, {el:.0f} s, eta {el / frac - el:.0f} s"
-        )
+        log.info(
+            "[%s] %s: %d/%d feasible, best J = %.6g, %.0f s, eta %.0f s",
+            bar, generation_label(gen, G), len(feas), len(recs), best, el, el / frac - el,
+        )  # fmt: skip
         return np.array([[r.violation[c] for r in recs] for c in CONSTRAINTS])
 
     def objective(X: np.ndarray) -> np.ndarray:
@@ -514,8 +512,3 @@ def read_history(path: Path, names: Sequence[str]) -> list[Record]:
                 continue
             out.append(rec)
     return out
-
-
-def print_line(msg: str) -> None:
-    """Progress to stderr."""
-    print(msg, file=sys.stderr, flush=True)
