@@ -249,28 +249,16 @@ def run_sweep(
         except OSError as exc:  # a full disk: the table is whole up to its last row
             if exc.filename is None:
                 exc.filename = str(path)
-            ours = "step" in fp  # else the stored fingerprint (if any) stays as it was
-            with irq.critical(), contextlib.suppress(OSError):  # the disk may refuse this too
-                if ours:
-                    write_atomic(
-                        meta_path,
-                        json.dumps(
-                            {"fingerprint": fp, "state": "failed", "cases": len(cases),
-                             "error": f"cannot write {exc.filename}: {exc.strerror or exc}"},
-                            indent=2,
-                        ) + "\n",
-                    )  # fmt: skip
+            why = f"cannot write {exc.filename}: {exc.strerror or exc}"
+            with contextlib.suppress(OSError):  # the disk may refuse this too
+                _write_meta(meta_path, fp, irq, state="failed", cases=len(cases), error=why)
             raise
         except KeyboardInterrupt:
             with irq.critical():
                 saved = len(read_table(path).rows) if path.exists() else 0
                 if saved:
                     sort_table(path)
-                if "step" in fp:  # else the stored fingerprint (if any) stays as it was
-                    write_atomic(
-                        meta_path,
-                        json.dumps({"fingerprint": fp, "state": "interrupted"}, indent=2) + "\n",
-                    )
+                _write_meta(meta_path, fp, irq, state="interrupted")
             raise SweepInterrupted(saved, len(cases), path) from None
 
 
@@ -304,9 +292,12 @@ def _check_resume(
     return stored, table
 
 
-def _write_meta(path: Path, meta: Mapping[str, Any], irq: Interrupts) -> None:
-    with irq.critical():
-        write_atomic(path, json.dumps(meta, indent=2) + "\n")
+def _write_meta(path: Path, fp: Mapping[str, Any], irq: Interrupts, **meta: Any) -> None:
+    """Write ``sweep.json``: the fingerprint and ``meta``; only once the fingerprint is
+    this sweep's whole one (with its step hash), else a stored one stays as it was."""
+    if "step" in fp:
+        with irq.critical():
+            write_atomic(path, json.dumps({"fingerprint": fp, **meta}, indent=2) + "\n")
 
 
 def _run(
@@ -341,7 +332,7 @@ def _run(
     if table.dropped or (path.exists() and not table.rows and not table.header):
         with irq.critical():
             repair(path, table)
-    _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
+    _write_meta(meta_path, fp, irq, state="running", cases=len(cases))
     compile_loop(base, cache)  # once, here; every worker then finds it in the cache
     writer = TableWriter(path, table)
     bar = Progress(len(todo), progress)
@@ -365,21 +356,11 @@ def _run(
     if plots and path.exists():
         files += summary_plots(path, outdir, res.params.n)
     secs = time.perf_counter() - t0
-    meta = {
-        "fingerprint": fp,
-        "state": "complete",
-        "experiment": base.as_dict(),
-        "cases": len(cases),
-        "ran": len(todo),
-        "skipped_as_finished": len(table.rows),
-        "diverged": counts["diverged"],
-        "invalid": counts["invalid"],
-        "backend": backend,
-        "workers": workers,
-        "batch": batch,
-        "seconds": secs,
-    }
-    _write_meta(meta_path, meta, irq)
+    _write_meta(
+        meta_path, fp, irq, state="complete", experiment=base.as_dict(), cases=len(cases),
+        ran=len(todo), skipped_as_finished=len(table.rows), diverged=counts["diverged"],
+        invalid=counts["invalid"], backend=backend, workers=workers, batch=batch, seconds=secs,
+    )  # fmt: skip
     files.append(meta_path)
     return SweepResult(
         path,

@@ -12,15 +12,16 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
-from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.memo import Memo
 from symtdc.simulation.mujoco_experiment import check_mujoco, plant_source, runner_for
 from symtdc.simulation.mujoco_run import plant_for, simulate_mujoco
 from symtdc.sweep.apply import apply_case
-from symtdc.sweep.runner import Row, experiment_key, invalid_row
+from symtdc.sweep.runner import Row, case_settings, experiment_key, invalid_row, single_row
 from symtdc.sweep.spec import Case
 
 #: (thread, experiment key) -> (controller, model, resolved, the compiled controller)
@@ -63,16 +64,7 @@ def run_mujoco_batch(
                         del um[old]  # a case's payload replaces payload@BODY as well
                     um[term] = vals
                 options = dataclasses.replace(options, unmodeled=um)
-            given = {
-                "q0": ci.q0,
-                "dq0": ci.dq0,
-                "seed": ci.seed,
-                "noise_std": ci.noise_std,
-                "encoder_counts": ci.encoder_counts,
-            }
-            settings = dataclasses.replace(
-                res.settings, **{k: v for k, v in given.items() if v is not None}
-            )
+            settings = case_settings(res.settings, ci)
             key = (repr(ci.params.as_dict()), repr(sorted(options.unmodeled.items())))
             if key not in plants:
                 plants[key] = plant_for(source, ci.params.values, options, settings)
@@ -83,13 +75,6 @@ def run_mujoco_batch(
         runner.p = ci.gains.pack()  # simulate_mujoco resets the state
         reference = ci.reference or res.reference
         meta = {"model": {"name": model.name}}
-        try:
-            result = simulate_mujoco(ctrl, runner, plant, settings, reference, meta)
-            status, t_bad = "ok", None
-        except DivergenceError as exc:
-            result, status, t_bad = exc.result, "diverged", exc.time
-        trace = None
-        if traces:
-            trace = {k: result.signals[k] for k in ("q", "dq", "tau", "qd", "e")}
-        rows.append(Row(case.id, status, t_bad, result.metrics, dict(case.changes), trace))
+        run = partial(simulate_mujoco, ctrl, runner, plant, settings, reference, meta)
+        rows.append(single_row(case, run, traces))
     return rows

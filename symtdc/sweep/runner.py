@@ -25,7 +25,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from symtdc.errors import SymtdcInputError
+from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.layout import Field, Layout
 from symtdc.memo import Memo
@@ -405,21 +405,30 @@ def _alone(
     loop: ClosedLoop, settings: Any, case: Case, ci: CaseInputs, cache: str | None, traces: bool
 ) -> Row:
     """One case through :func:`symtdc.simulation.simulate`, which locates solver failures."""
-    from symtdc.errors import DivergenceError
     from symtdc.simulation import simulate
 
+    s, ref, p = case_settings(settings, ci), ci.reference or loop.reference, ci.gains.pack()
+    return single_row(case, lambda: simulate(loop.controller, loop.model, ci.params, s, ref, p=p,
+                                             cache=cache), traces)  # fmt: skip
+
+
+def case_settings(settings: Any, ci: CaseInputs) -> Any:
+    """``settings`` with the initial state, noise and encoder a case sets."""
     given = {"q0": ci.q0, "dq0": ci.dq0, "seed": ci.seed, "noise_std": ci.noise_std,
              "encoder_counts": ci.encoder_counts}  # fmt: skip
-    s = dataclasses.replace(settings, **{k: v for k, v in given.items() if v is not None})
-    ref = ci.reference or loop.reference
+    return dataclasses.replace(settings, **{k: v for k, v in given.items() if v is not None})
+
+
+def single_row(case: Case, run: Callable[[], Any], traces: bool) -> Row:
+    """The row of a case run as one single run (``run()``: its result, or a
+    :class:`~symtdc.errors.DivergenceError` with the partial one)."""
     try:
-        r = simulate(loop.controller, loop.model, ci.params, s, ref, p=ci.gains.pack(), cache=cache)
-        status, t_bad = "ok", None
+        r, status, t_bad = run(), "ok", None
     except DivergenceError as exc:
         r, status, t_bad = exc.result, "diverged", exc.time
     trace = None
     if traces:
-        trace = {k: r[k] for k in ("q", "dq", "tau", "qd", "e")}
+        trace = {k: r.signals[k] for k in ("q", "dq", "tau", "qd", "e")}
         trace["t"] = r.t
     return Row(case.id, status, t_bad, r.metrics, dict(case.changes), trace)
 

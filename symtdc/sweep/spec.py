@@ -224,23 +224,14 @@ def csv_cases(
 
 
 def _draw(rng: np.random.Generator, name: str, d: Mapping[str, Any], size: int) -> np.ndarray:
-    kind = d.get("dist", d.get("scale"))
-    if kind == "uniform":
-        low, high = _number(f"{name}.low", d.get("low")), _number(f"{name}.high", d.get("high"))
-        if high < low:
-            raise ParameterError(f"monte carlo {name}: high {high} < low {low}")
-        return rng.uniform(low, high, size)
-    if kind == "normal":
-        mean, std = (
-            _number(f"{name}.mean", d.get("mean", 0.0)),
-            _number(f"{name}.std", d.get("std")),
-        )
-        if std < 0:
-            raise ParameterError(f"monte carlo {name}: std must be >= 0, got {std}")
+    """``size`` draws of one distribution, whose keys the schema has checked."""
+    if d.get("dist", d.get("scale")) == "normal":
+        mean, std = _number(f"{name}.mean", d.get("mean", 0.0)), _number(f"{name}.std", d["std"])
         return rng.normal(mean, std, size)
-    raise ParameterError(
-        f"monte carlo {name}: expected \"dist\" or \"scale\" of 'uniform' or 'normal', got {kind!r}"
-    )
+    low, high = _number(f"{name}.low", d["low"]), _number(f"{name}.high", d["high"])
+    if high < low:
+        raise ParameterError(f"monte carlo {name}: high {high} < low {low}")
+    return rng.uniform(low, high, size)
 
 
 def monte_carlo_cases(
@@ -276,8 +267,6 @@ def monte_carlo_cases(
         base, index = check_name(name, gain_names, n, params_obj)
         if base == "reference":
             raise ParameterError("monte carlo: 'reference' cannot be drawn; use --cases")
-        if not isinstance(d, Mapping):
-            raise ParameterError(f"monte carlo {name}: expected a distribution object, got {d!r}")
         sizes = param_sizes(params_obj, n)
         if index is not None or base in SCALAR_NAMES or (base in sizes and sizes[base] is None):
             count = 1

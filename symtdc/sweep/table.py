@@ -131,11 +131,6 @@ def repair(path: Path, table: Table) -> None:
         path.unlink(missing_ok=True)
 
 
-def finished_cases(path: Path) -> set[int]:
-    """Ids of the cases whose rows in the table are whole (for ``--resume``)."""
-    return set(read_table(path).rows)
-
-
 def _text(header: Sequence[str], rows: Iterable[Mapping[str, Any]], with_header: bool) -> str:
     buf = io.StringIO(newline="")
     w = csv.DictWriter(buf, header, restval="", extrasaction="raise")

@@ -459,13 +459,7 @@ def result_dict(res: TuneResult, space: SearchSpace) -> dict[str, Any]:
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    write_atomic(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return list(v) if isinstance(v, (tuple, set)) else str(v)
+    write_atomic(path, json.dumps(data, indent=2, default=str) + "\n")
 
 
 HISTORY_HEAD = ["generation", "feasible", "objective", *CONSTRAINTS, *TERMS, "note"]
