@@ -37,7 +37,7 @@ from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
 from symtdc.sweep.local import Interrupts, Workers
 from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.progress import Progress
-from symtdc.sweep.runner import Row, _loop, compile_loop, prepare, run_batch
+from symtdc.sweep.runner import Row, _loop, compile_loop, run_batch
 from symtdc.sweep.spec import Case
 from symtdc.sweep.table import (
     HEAD,
@@ -321,8 +321,7 @@ def _run(
 ) -> SweepResult:
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     todo = [c for c in cases if c.id not in table.rows]
-    prepare(base, todo[:1])  # builds the loop here, so a bad experiment fails fast
-    loop, res = _loop(base)
+    loop, res = _loop(base)  # built here, so a bad experiment fails fast
     fp["step"] = step_hash(loop.step)
     theirs = stored["fingerprint"].get("step") if stored is not None else None
     if theirs is not None and theirs != fp["step"]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -67,6 +68,8 @@ class Row:
         return out
 
 
+#: the valid cases of a batch, with their inputs
+Cases = list[tuple[Case, CaseInputs]]
 #: the closed loop of each experiment (by :func:`experiment_key`), built once per process
 _LOOPS: Memo[tuple[ClosedLoop, Any]] = Memo("sweep closed loops", 8)
 
@@ -86,33 +89,33 @@ def experiment_key(base: Experiment) -> str:
     return repr(sorted((k, repr(v)) for k, v in vars(base).items()))
 
 
-def prepare(base: Experiment, cases: Sequence[Case]) -> list[tuple[Case, CaseInputs | str]]:
-    """Apply every case to the base experiment: inputs, or the reason it is invalid."""
+def prepare(base: Experiment, cases: Sequence[Case]) -> tuple[Cases, dict[int, Row]]:
+    """Apply every case to the base experiment: the valid cases with their inputs
+    (initial state included), and the rows of the invalid ones by case id."""
     loop, res = _loop(base)
-    n = loop.controller.n
-    out: list[tuple[Case, CaseInputs | str]] = []
-    applied: list[tuple[int, CaseInputs]] = []
+    st, n = res.settings, loop.controller.n
+    applied: Cases = []
+    invalid: dict[int, Row] = {}
     for case in cases:
         try:
-            ci = apply_case(
-                case, res.params, res.gains, n, res.settings.q0, res.settings.dq0, res.reference
-            )
+            ci = apply_case(case, res.params, res.gains, n, st.q0, st.dq0, res.reference)
             if ci.reference is not None:  # as a single run of it would refuse it
-                st = res.settings
                 try:
                     check_range(ci.reference, st.h, st.samples, st.divergence_limit)
                 except SymtdcInputError as exc:
                     raise type(exc)(f"case {case.id}: {exc}") from None
-            applied.append((len(out), ci))
-            out.append((case, ci))
+            applied.append((case, ci))
         except SymtdcInputError as exc:
-            out.append((case, str(exc)))
+            invalid[case.id] = invalid_row(case, str(exc), n)
     # every initial state in one call of M and of the forward dynamics
     states = loop.initial_states([(ci.params, ci.q0, ci.dq0, ci.reference) for _, ci in applied])
-    for (j, ci), s0 in zip(applied, states, strict=True):
-        case = out[j][0]
-        out[j] = (case, str(s0) if isinstance(s0, Exception) else dataclasses.replace(ci, s0=s0))
-    return out
+    valid: Cases = []
+    for (case, ci), s0 in zip(applied, states, strict=True):
+        if isinstance(s0, Exception):
+            invalid[case.id] = invalid_row(case, str(s0), n)
+        else:
+            valid.append((case, dataclasses.replace(ci, s0=s0)))
+    return valid, invalid
 
 
 def run_batch(
@@ -146,13 +149,7 @@ def run_batch(
 
         return run_mujoco_batch(base, cases, cache=cache, traces=traces)
     loop, res = _loop(base)
-    rows: dict[int, Row] = {}
-    valid: list[tuple[Case, CaseInputs]] = []
-    for case, ci in prepare(base, cases):
-        if isinstance(ci, str):
-            rows[case.id] = invalid_row(case, ci, loop.controller.n)
-        else:
-            valid.append((case, ci))
+    valid, rows = prepare(base, cases)
     if valid:
         run = _run_compiled if res.settings.compiled else _run_mapped
         for row in run(loop, res.settings, valid, cache, threads, traces):
@@ -179,8 +176,6 @@ def compile_loop(base: Experiment, cache: str | None) -> None:
         _native(_loop(base)[0], cache)
 
 
-#: the valid cases of a batch, with their inputs
-Cases = list[tuple[Case, CaseInputs]]
 #: thread pools by size, made once per process
 _POOLS: Memo[ThreadPoolExecutor] = Memo("sweep thread pools", 4)
 
@@ -204,14 +199,20 @@ def _run_compiled(
     n, N = loop.controller.n, settings.samples
     K = min(max(settings.chunk, fewest), N)
     limit = np.array([settings.divergence_limit])
-    shared: Memo[np.ndarray] = Memo("inputs of a batch", 8)  # long horizons: many chunks
+    shared: dict[tuple[Any, ...], np.ndarray] = {}  # this batch's noise-free inputs
+    lock = threading.Lock()
 
     def inputs(ci: CaseInputs, k: int, m: int) -> np.ndarray:
         std = settings.noise_std if ci.noise_std is None else ci.noise_std
         if std > 0:  # noise of its own: made for this case only
             return np.asfortranarray(_inputs(loop, ci, k, m))
         key = (_reference_key(ci), ci.encoder_counts, k, m)
-        return shared.get(key, lambda: np.asfortranarray(_inputs(loop, ci, k, m)))
+        with lock:
+            if key not in shared:
+                if len(shared) >= 8:  # bounded: long horizons have many chunks
+                    del shared[next(iter(shared))]
+                shared[key] = np.asfortranarray(_inputs(loop, ci, k, m))
+            return shared[key]
 
     def one(case: Case, ci: CaseInputs) -> Row:
         s = np.array(ci.s0, dtype=float)
