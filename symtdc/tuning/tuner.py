@@ -39,6 +39,7 @@ from symtdc.controllers import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.lemma2 import MARGIN_TOL, Region, inverse_inertia, worst_norm
+from symtdc.memo import Memo
 from symtdc.models import build_model
 from symtdc.sweep.apply import apply_case
 from symtdc.sweep.lock import folder_lock
@@ -181,7 +182,8 @@ class _Search:
         self.generation = 0
         self.simulated = 0
         self.t0 = time.perf_counter()
-        self._lemma1_memo: dict[tuple[float, ...], tuple[float, str]] = {}
+        #: Lemma 1 by the observer's gains (the law's gains do not enter it)
+        self._lemma1: Memo[tuple[float, str]] = Memo("tuning Lemma 1", 4096)
         model = res.model if res.model is not None else build_model(res.model_spec, self.n)
         region = Region(time=spec.base.time, step=max(spec.base.h, 5e-3), samples=500)
         arms = {}
@@ -200,11 +202,10 @@ class _Search:
         """Lemma 1 and Lemma 2 violations of ``gains``, and a note."""
         notes = []
         v1 = 0.0
-        if self.lemma1 is not None and hasattr(gains, "observer"):
+        check = self.lemma1
+        if check is not None and hasattr(gains, "observer"):
             key = tuple(np.asarray(gains.observer.pack(), dtype=float).tolist())  # type: ignore[attr-defined]
-            if key not in self._lemma1_memo:
-                self._lemma1_memo[key] = self.lemma1(gains)
-            v1, text = self._lemma1_memo[key]
+            v1, text = self._lemma1.get(key, lambda: check(gains))
             if v1 > 0:
                 notes.append(text)
         worst = worst_norm(self.minv, gains.values()["Mbar"])  # type: ignore[arg-type]
