@@ -349,3 +349,37 @@ def test_codegen_takes_the_tuned_gains_file(tmp_path) -> None:  # type: ignore[n
     assert cg.returncode == 0, cg.stdout + cg.stderr
     manifest = json.loads((tmp_path / "cg" / "tdc.json").read_text())
     assert manifest["gains"]["sha256"] == hashlib.sha256(g.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("compiled", [pytest.param(True, marks=pytest.mark.toolchain), False])
+def test_the_objective_of_a_scored_batch_is_that_of_the_single_runs(request, tmp_path, compiled):
+    """Tuning's evaluation (the sweep's batch runner, with kept traces for e_max after the
+    settling time) gives the terms and the objective of the scenarios' single runs,
+    computed here from their results: e_max after settling bit for bit (the same samples),
+    the summed metrics to 1e-13 (a single run sums them with numpy's pairwise sums, the
+    batch in sample order)."""
+    from symtdc.sweep.spec import Case
+    from symtdc.tuning.evaluate import score_batch
+
+    if compiled:
+        request.getfixturevalue("gcc")
+    kw = {"controller": "tdc", "time": 0.4, "compiled": compiled, "noise_std": 1e-4}
+    objective = Objective({"e_rms": 1.0, "e_max": 2.0, "chatter": 1e-4, "tau_peak": 1e-3}, 0.1)
+    cases = [Case(0, {}), Case(1, {"KP": 150.0, "seed": 4})]
+    singles = [{}, {"sets": {"KP": (150.0, 150.0)}, "seed": 4}]
+    scores = score_batch(Experiment(**kw), cases, objective.settle)
+    runs = [Experiment(**kw, **single).run(cache=str(tmp_path)) for single in singles]
+    for score, r in zip(scores, runs, strict=True):
+        assert score.status == "ok"
+        np.testing.assert_array_equal(score.metrics["e_max"], np.abs(r["e"][r.t >= 0.1]).max(0))
+    expected = {
+        "e_rms": np.mean([np.sum(r.metrics["e_rms"]) for r in runs]),
+        "e_max": np.mean([np.sum(np.abs(r["e"][r.t >= 0.1]).max(0)) for r in runs]),
+        "chatter": np.mean([np.sum(r.metrics["tau_chatter"]) for r in runs]),
+        "tau_peak": np.mean([np.sum(np.abs(r["tau"]).max(0)) for r in runs]),
+    }
+    terms = objective.terms([s.metrics for s in scores])
+    for name, value in expected.items():
+        assert terms[name] == pytest.approx(value, rel=1e-13), name
+    value = sum(w * expected[k] for k, w in objective.weights.items())
+    assert objective.value(terms) == pytest.approx(value, rel=1e-13)
