@@ -342,8 +342,9 @@ def per_case(iterated: ca.Function, K: int, name: str) -> ca.Function:
 _CHUNKS: Memo[ca.Function] = Memo("sweep chunk functions", 8)
 
 
-def _chunk(loop: ClosedLoop, settings: Any, K: int, traces: bool) -> ca.Function:
-    """K samples of :func:`metrics_step` for one case, JIT-compiled if the settings ask."""
+def _chunk(loop: ClosedLoop, settings: Any, K: int, traces: bool, step: str) -> ca.Function:
+    """K samples of :func:`metrics_step` for one case, JIT-compiled if the settings ask;
+    ``step``: the SHA-256 of the serialized step."""
 
     def build() -> ca.Function:
         fn = per_case(metrics_step(loop, settings.divergence_limit, traces).fold(K), K, "case")
@@ -354,7 +355,6 @@ def _chunk(loop: ClosedLoop, settings: Any, K: int, traces: bool) -> ca.Function
         ins = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
         return ca.Function(f"{fn.name()}_jit", ins, fn.call(ins), JIT_OPTIONS)
 
-    step = hashlib.sha256(loop.step.serialize().encode()).hexdigest()
     return _CHUNKS.get((step, K, traces, settings.divergence_limit, settings.jit), build)
 
 
@@ -370,12 +370,16 @@ def _run_mapped(
     SA = fold_initial(loop, np.column_stack([ci.s0 for _, ci in valid]))
     P = np.column_stack([ci.gains.pack() for _, ci in valid])
     TH = np.column_stack([ci.params.pack() for _, ci in valid])
+    step = hashlib.sha256(loop.step.serialize().encode()).hexdigest()
+    mapped: dict[int, ca.Function] = {}  # by chunk length: K, and the last one's
     kept: list[np.ndarray] = []
     k = 0
     while k < N:
         m = min(K, N - k)
-        fn = _chunk(loop, settings, m, traces)
-        F = fn.map(B, "thread", threads) if threads > 1 and B > 1 else fn.map(B)
+        if m not in mapped:
+            fn = _chunk(loop, settings, m, traces, step)
+            mapped[m] = fn.map(B, "thread", threads) if threads > 1 and B > 1 else fn.map(B)
+        F = mapped[m]
         refs: dict[Any, np.ndarray] = {}  # cases that share a reference share its samples
         U = np.hstack([_inputs(loop, ci, k, m, refs) for _, ci in valid])
         try:
