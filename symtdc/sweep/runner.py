@@ -229,9 +229,7 @@ def _run_compiled(
             if done < m:
                 k_bad = k
                 break
-        if k_bad is None and not np.all(np.isfinite(loop.plant_state(s))):
-            k_bad = N  # the state after the last sample is bad: the last interval failed
-        return _row(loop, case, k_bad, finalise(acc, n), None if Y is None else Y[:, :k])
+        return _row(loop, case, k_bad, s, finalise(acc, n), None if Y is None else Y[:, :k])
 
     return _in_pool(threads, one, valid)
 
@@ -245,12 +243,15 @@ def _row(
     loop: ClosedLoop,
     case: Case,
     k_bad: int | None,
+    s: np.ndarray,
     metrics: dict[str, list[float]],
     Y: np.ndarray | None,
 ) -> Row:
-    """The row of a case that ran: diverged at sample ``k_bad`` (None: ok); ``Y``, the
-    trace columns of the samples that counted, when kept."""
+    """The row of a case that ran: diverged at sample ``k_bad`` (None: not before its
+    last state ``s``); ``Y``, the trace columns of the samples that counted, when kept."""
     h = loop.settings.h
+    if k_bad is None and not np.all(np.isfinite(loop.plant_state(s))):
+        k_bad = loop.settings.samples  # the state after the last sample is bad
     trace = None
     if Y is not None:
         parts = loop.trace.unpack(Y)
@@ -274,17 +275,6 @@ def fold_layout(loop: ClosedLoop) -> Layout:
             Field("k_bad", 1, description="index of the first bad sample, -1 while alive"),
         )
     )
-
-
-def fold_initial(loop: ClosedLoop, S0: np.ndarray) -> np.ndarray:
-    """Initial fold states, a column per case, from the initial closed-loop states S0."""
-    lay = fold_layout(loop)
-    out = np.zeros((lay.size, S0.shape[1]))
-    out[lay.slice("s")] = S0
-    out[lay.slice("metrics")] = initial(loop.controller.n)[:, None]
-    out[lay.slice("alive")] = 1.0
-    out[lay.slice("k_bad")] = -1.0
-    return out
 
 
 def metrics_step(loop: ClosedLoop, limit: float, trace: bool = False) -> ca.Function:
@@ -367,7 +357,10 @@ def _run_mapped(
     n, N = loop.controller.n, settings.samples
     K, B = min(settings.chunk, N), len(valid)
     lay = fold_layout(loop)
-    SA = fold_initial(loop, np.column_stack([ci.s0 for _, ci in valid]))
+    SA = np.zeros((lay.size, B))  # the fold states, a column per case
+    SA[lay.slice("s")] = np.column_stack([ci.s0 for _, ci in valid])
+    SA[lay.slice("metrics")] = initial(n)[:, None]
+    SA[lay.slice("alive")], SA[lay.slice("k_bad")] = 1.0, -1.0
     P = np.column_stack([ci.gains.pack() for _, ci in valid])
     TH = np.column_stack([ci.params.pack() for _, ci in valid])
     step = hashlib.sha256(loop.step.serialize().encode()).hexdigest()
@@ -396,13 +389,11 @@ def _run_mapped(
     for j, (case, _) in enumerate(valid):
         parts = lay.unpack(SA[:, j])
         k_bad = None if parts["alive"][0] > 0.5 else round(float(parts["k_bad"][0]))
-        if k_bad is None and not np.all(np.isfinite(loop.plant_state(parts["s"]))) and k >= N:
-            k_bad = N  # the state after the last sample is bad: the last interval failed
         Y = None
         if traces:  # the columns of case j in each chunk, up to its first bad sample
             Y = np.hstack([c.reshape(c.shape[0], B, -1)[:, j] for c in kept])
             Y = Y[:, : k if k_bad is None else k_bad]
-        rows.append(_row(loop, case, k_bad, finalise(parts["metrics"], n), Y))
+        rows.append(_row(loop, case, k_bad, parts["s"], finalise(parts["metrics"], n), Y))
     return rows
 
 
