@@ -141,16 +141,11 @@ def _apply(
             extra[base] = _vector(start, value, index, n, name)
         elif base == "reference":
             extra["reference"] = Reference.parse(str(value), n)
-        elif base == "seed":
-            seed = float(value)
-            if seed < 0 or seed != int(seed):
-                raise ParameterError(f"sweep seed: expected an integer >= 0, got {value}")
-            extra["seed"] = int(seed)
-        elif base == "encoder_counts":
-            counts = float(value)
-            if counts < 0 or counts != int(counts):
-                raise ParameterError(f"sweep encoder_counts: expected an integer >= 0, got {value}")
-            extra["encoder_counts"] = int(counts)
+        elif base in ("seed", "encoder_counts"):
+            count = float(value)
+            if count < 0 or count != int(count):
+                raise ParameterError(f"sweep {base}: expected an integer >= 0, got {value}")
+            extra[base] = int(count)
         elif base == "noise_std":
             if float(value) < 0:
                 raise ParameterError(f"sweep noise_std: must be >= 0, got {value}")

@@ -149,21 +149,13 @@ def load_spec_text(text: str, source: str) -> Any:
     def constant(name: str) -> float:
         raise ParameterError(f"--monte-carlo: {source} holds {name}; numbers must be finite")
 
+    def number(digits: str) -> float:  # JSON spells 1e400, a float holds it as infinity
+        x = float(digits)
+        return x if math.isfinite(x) else constant(str(x))
+
     try:
-        data = json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
+        return json.loads(
+            text, object_pairs_hook=pairs, parse_constant=constant, parse_float=number
+        )
     except json.JSONDecodeError as exc:
         raise ParameterError(f"--monte-carlo: {source} is not valid JSON ({exc})") from None
-    _finite(data, source)
-    return data
-
-
-def _finite(value: Any, source: str) -> None:
-    """Refuse numbers JSON can spell but not hold (``1e400`` reads as infinity)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        raise ParameterError(f"--monte-carlo: {source} holds {value}; numbers must be finite")
-    if isinstance(value, dict):
-        for v in value.values():
-            _finite(v, source)
-    elif isinstance(value, list):
-        for v in value:
-            _finite(v, source)
