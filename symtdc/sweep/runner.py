@@ -193,8 +193,7 @@ def _run_compiled(
 ) -> list[Row]:
     """Each case in the C loop of single runs, which accumulates its metrics, stops at
     its first bad sample and, with ``traces``, keeps its trajectory. Cases with the same
-    noise-free inputs share one input array per chunk, and the same gains one packed
-    vector."""
+    noise-free inputs share one input array per chunk."""
     native, fewest = _native(loop, cache)
     n, N = loop.controller.n, settings.samples
     K = min(max(settings.chunk, fewest), N)
