@@ -34,7 +34,7 @@ from symtdc._outputs import check_output_dir
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
-from symtdc.sweep.local import Interrupts, Workers
+from symtdc.sweep.local import Interrupts, Workers, check_backend
 from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.progress import Progress
 from symtdc.sweep.runner import Row, _loop, compile_loop, run_batch
@@ -87,12 +87,7 @@ def check_options(
     backend: str, workers: int | None, batch: int, scheduler: str | None, cases: Sequence[Case]
 ) -> None:
     """The sweep's own options and its cases (cheap; before any work)."""
-    if backend not in BACKENDS:
-        raise ParameterError(
-            f"sweep backend: unknown {backend!r}; expected one of {list(BACKENDS)}"
-        )
-    if backend == "dask" and not scheduler:
-        raise ParameterError("sweep: backend 'dask' needs a scheduler address (--scheduler)")
+    check_backend("sweep", backend, BACKENDS, scheduler)
     if scheduler is not None and not _ADDRESS.match(str(scheduler)):
         raise ParameterError(
             f"--scheduler: {scheduler!r} is not a Dask scheduler address; expected "
@@ -109,10 +104,6 @@ def check_options(
     ids = [c.id for c in cases]
     if len(set(ids)) != len(ids):
         raise ParameterError("sweep: case ids repeat")
-
-
-def _batches(cases: Sequence[Case], size: int) -> list[list[Case]]:
-    return [list(cases[i : i + size]) for i in range(0, len(cases), size)]
 
 
 def _same_cell(cell: str, value: Any) -> bool:
@@ -348,7 +339,7 @@ def _run(
 
     run = functools.partial(run_batch, cache=cache, threads=workers if backend == "thread" else 1)
     with Workers(backend, workers, scheduler) as pool:
-        pool.run(run, [(base, b) for b in _batches(todo, batch)], finished)
+        pool.run(run, [(base, todo[i : i + batch]) for i in range(0, len(todo), batch)], finished)
     with irq.critical():
         writer.finish()
     files = [path]

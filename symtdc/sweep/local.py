@@ -20,6 +20,8 @@ from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from types import FrameType
 from typing import Any, TypeVar
 
+from symtdc.errors import ParameterError
+
 T = TypeVar("T")
 
 
@@ -96,6 +98,14 @@ def _stop(pool: ProcessPoolExecutor, futures: Sequence[Future]) -> None:  # type
     for p in procs:
         with contextlib.suppress(OSError, AttributeError, AssertionError):
             p.join(5)
+
+
+def check_backend(label: str, backend: str, known: Sequence[str], scheduler: str | None) -> None:
+    """Refuse an unknown backend, and ``dask`` without a scheduler (one-line errors)."""
+    if backend not in known:
+        raise ParameterError(f"{label} backend: unknown {backend!r}; expected one of {list(known)}")
+    if backend == "dask" and not scheduler:
+        raise ParameterError(f"{label}: backend 'dask' needs a scheduler address (--scheduler)")
 
 
 class Workers:

@@ -15,9 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
-from symtdc.sweep.local import Workers
+from symtdc.sweep.local import Workers, check_backend
 from symtdc.sweep.runner import run_batch
 from symtdc.sweep.spec import Case
 
@@ -66,12 +65,7 @@ class Evaluator:
         scheduler: str | None = None,
         settle: float | None = None,
     ) -> None:
-        if backend not in BACKENDS:
-            raise ParameterError(
-                f"tune backend: unknown {backend!r}; expected one of {list(BACKENDS)}"
-            )
-        if backend == "dask" and not scheduler:
-            raise ParameterError("tune: backend 'dask' needs a scheduler address (--scheduler)")
+        check_backend("tune", backend, BACKENDS, scheduler)
         self.base, self.settle = base, settle
         count = max(1, workers or os.cpu_count() or 1)
         if backend == "process" and count == 1:
