@@ -16,7 +16,6 @@ kept traces (``traces=True``) are an option of both, not another path.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -35,6 +34,7 @@ from symtdc.simulation.loop import ClosedLoop, build_closed_loop
 from symtdc.simulation.metrics import accumulate, finalise, initial, metric_layout
 from symtdc.simulation.observed import sample_is_good
 from symtdc.sweep.apply import CaseInputs, apply_case
+from symtdc.sweep.fingerprint import step_hash
 from symtdc.sweep.spec import Case
 
 
@@ -333,7 +333,7 @@ _CHUNKS: Memo[ca.Function] = Memo("sweep chunk functions", 8)
 
 def _chunk(loop: ClosedLoop, settings: Any, K: int, traces: bool, step: str) -> ca.Function:
     """K samples of :func:`metrics_step` for one case, JIT-compiled if the settings ask;
-    ``step``: the SHA-256 of the serialized step."""
+    ``step``: the step's hash (:func:`~symtdc.sweep.fingerprint.step_hash`)."""
 
     def build() -> ca.Function:
         fn = per_case(metrics_step(loop, settings.divergence_limit, traces).fold(K), K, "case")
@@ -362,7 +362,7 @@ def _run_mapped(
     SA[lay.slice("alive")], SA[lay.slice("k_bad")] = 1.0, -1.0
     P = np.column_stack([ci.gains.pack() for _, ci in valid])
     TH = np.column_stack([ci.params.pack() for _, ci in valid])
-    step = hashlib.sha256(loop.step.serialize().encode()).hexdigest()
+    step = step_hash(loop.step)
     mapped: dict[int, ca.Function] = {}  # by chunk length: K, and the last one's
     kept: list[np.ndarray] = []
     k = 0
