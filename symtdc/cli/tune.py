@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             result = tune(
                 spec, args.out, lemma1=lemma1_constraint(res), backend=backend,
                 workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                progress=log.info, finish=write_checks,
+                finish=write_checks,
             )  # fmt: skip
     except KeyboardInterrupt:
         print(

@@ -19,6 +19,7 @@ An interrupt (Ctrl-C, SIGTERM) at any point stops the workers and raises
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import re
@@ -33,10 +34,10 @@ from symtdc._outputs import check_output_dir
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
-from symtdc.sweep.local import Interrupts, run_local
+from symtdc.sweep.local import Interrupts, Workers, check_backend
 from symtdc.sweep.lock import folder_lock
 from symtdc.sweep.progress import Progress
-from symtdc.sweep.runner import Row, prepare
+from symtdc.sweep.runner import Row, _loop, compile_loop, run_batch
 from symtdc.sweep.spec import Case
 from symtdc.sweep.table import (
     HEAD,
@@ -86,12 +87,7 @@ def check_options(
     backend: str, workers: int | None, batch: int, scheduler: str | None, cases: Sequence[Case]
 ) -> None:
     """The sweep's own options and its cases (cheap; before any work)."""
-    if backend not in BACKENDS:
-        raise ParameterError(
-            f"sweep backend: unknown {backend!r}; expected one of {list(BACKENDS)}"
-        )
-    if backend == "dask" and not scheduler:
-        raise ParameterError("sweep: backend 'dask' needs a scheduler address (--scheduler)")
+    check_backend("sweep", backend, BACKENDS, scheduler)
     if scheduler is not None and not _ADDRESS.match(str(scheduler)):
         raise ParameterError(
             f"--scheduler: {scheduler!r} is not a Dask scheduler address; expected "
@@ -108,10 +104,6 @@ def check_options(
     ids = [c.id for c in cases]
     if len(set(ids)) != len(ids):
         raise ParameterError("sweep: case ids repeat")
-
-
-def _batches(cases: Sequence[Case], size: int) -> list[list[Case]]:
-    return [list(cases[i : i + size]) for i in range(0, len(cases), size)]
 
 
 def _same_cell(cell: str, value: Any) -> bool:
@@ -252,28 +244,16 @@ def run_sweep(
         except OSError as exc:  # a full disk: the table is whole up to its last row
             if exc.filename is None:
                 exc.filename = str(path)
-            ours = "step" in fp  # else the stored fingerprint (if any) stays as it was
-            with irq.critical(), contextlib.suppress(OSError):  # the disk may refuse this too
-                if ours:
-                    write_atomic(
-                        meta_path,
-                        json.dumps(
-                            {"fingerprint": fp, "state": "failed", "cases": len(cases),
-                             "error": f"cannot write {exc.filename}: {exc.strerror or exc}"},
-                            indent=2,
-                        ) + "\n",
-                    )  # fmt: skip
+            why = f"cannot write {exc.filename}: {exc.strerror or exc}"
+            with contextlib.suppress(OSError):  # the disk may refuse this too
+                _write_meta(meta_path, fp, irq, state="failed", cases=len(cases), error=why)
             raise
         except KeyboardInterrupt:
             with irq.critical():
                 saved = len(read_table(path).rows) if path.exists() else 0
                 if saved:
                     sort_table(path)
-                if "step" in fp:  # else the stored fingerprint (if any) stays as it was
-                    write_atomic(
-                        meta_path,
-                        json.dumps({"fingerprint": fp, "state": "interrupted"}, indent=2) + "\n",
-                    )
+                _write_meta(meta_path, fp, irq, state="interrupted")
             raise SweepInterrupted(saved, len(cases), path) from None
 
 
@@ -307,9 +287,12 @@ def _check_resume(
     return stored, table
 
 
-def _write_meta(path: Path, meta: Mapping[str, Any], irq: Interrupts) -> None:
-    with irq.critical():
-        write_atomic(path, json.dumps(meta, indent=2) + "\n")
+def _write_meta(path: Path, fp: Mapping[str, Any], irq: Interrupts, **meta: Any) -> None:
+    """Write ``sweep.json``: the fingerprint and ``meta``; only once the fingerprint is
+    this sweep's whole one (with its step hash), else a stored one stays as it was."""
+    if "step" in fp:
+        with irq.critical():
+            write_atomic(path, json.dumps({"fingerprint": fp, **meta}, indent=2) + "\n")
 
 
 def _run(
@@ -333,10 +316,7 @@ def _run(
 ) -> SweepResult:
     path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
     todo = [c for c in cases if c.id not in table.rows]
-    prepare(base, todo[:1])  # builds the loop here, so a bad experiment fails fast
-    from symtdc.sweep.runner import _loop, experiment_key
-
-    loop, res = _loop(experiment_key(base), base)
+    loop, res = _loop(base)  # built here, so a bad experiment fails fast
     fp["step"] = step_hash(loop.step)
     theirs = stored["fingerprint"].get("step") if stored is not None else None
     if theirs is not None and theirs != fp["step"]:
@@ -346,11 +326,8 @@ def _run(
     if table.dropped or (path.exists() and not table.rows and not table.header):
         with irq.critical():
             repair(path, table)
-    _write_meta(meta_path, {"fingerprint": fp, "state": "running", "cases": len(cases)}, irq)
-    if base.settings.compiled and res.settings.integrator.name == "rk":
-        from symtdc.simulation.run import native_loop
-
-        native_loop(loop, cache)  # compile once, here; every worker then hits the cache
+    _write_meta(meta_path, fp, irq, state="running", cases=len(cases))
+    compile_loop(base, cache)  # once, here; every worker then finds it in the cache
     writer = TableWriter(path, table)
     bar = Progress(len(todo), progress)
     counts = {"diverged": 0, "invalid": 0}
@@ -364,34 +341,20 @@ def _run(
         if on_batch:
             on_batch(rows)
 
-    batches = _batches(todo, batch)
-    if backend == "dask":
-        from symtdc.sweep.dask_backend import run_on_dask
-
-        run_on_dask(scheduler, base, batches, cache, finished)  # type: ignore[arg-type]
-    else:
-        run_local(backend, base, batches, cache, workers, finished)
+    run = functools.partial(run_batch, cache=cache, threads=workers if backend == "thread" else 1)
+    with Workers(backend, workers, scheduler) as pool:
+        pool.run(run, [(base, todo[i : i + batch]) for i in range(0, len(todo), batch)], finished)
     with irq.critical():
         writer.finish()
     files = [path]
     if plots and path.exists():
         files += summary_plots(path, outdir, res.params.n)
     secs = time.perf_counter() - t0
-    meta = {
-        "fingerprint": fp,
-        "state": "complete",
-        "experiment": base.as_dict(),
-        "cases": len(cases),
-        "ran": len(todo),
-        "skipped_as_finished": len(table.rows),
-        "diverged": counts["diverged"],
-        "invalid": counts["invalid"],
-        "backend": backend,
-        "workers": workers,
-        "batch": batch,
-        "seconds": secs,
-    }
-    _write_meta(meta_path, meta, irq)
+    _write_meta(
+        meta_path, fp, irq, state="complete", experiment=base.as_dict(), cases=len(cases),
+        ran=len(todo), skipped_as_finished=len(table.rows), diverged=counts["diverged"],
+        invalid=counts["invalid"], backend=backend, workers=workers, batch=batch, seconds=secs,
+    )  # fmt: skip
     files.append(meta_path)
     return SweepResult(
         path,
