@@ -78,10 +78,10 @@ def test_kept_traces_and_metrics_equal_the_single_runs(request, tmp_path, how, f
     how = {"controller": "tdc", "time": 0.3, **how}
     cache = str(tmp_path)
     cases = TRACED if failing else TRACED[:3]
-    rows = run_batch(Experiment(**how), cases, cache=cache, threads=2, traces=True)
+    rows = run_batch(Experiment.from_fields(**how), cases, cache=cache, threads=2, traces=True)
     for row, kw in zip(rows, SINGLES[:3] + SINGLES[4:], strict=False):
         try:
-            ref, t_bad = Experiment(**{**how, **kw}).run(cache=cache), None
+            ref, t_bad = Experiment.from_fields(**{**how, **kw}).run(cache=cache), None
         except DivergenceError as exc:
             ref, t_bad = exc.result, exc.time
         assert row.status == ("ok" if t_bad is None else "diverged")

@@ -367,8 +367,8 @@ def test_the_objective_of_a_scored_batch_is_that_of_the_single_runs(request, tmp
     objective = Objective({"e_rms": 1.0, "e_max": 2.0, "chatter": 1e-4, "tau_peak": 1e-3}, 0.1)
     cases = [Case(0, {}), Case(1, {"KP": 150.0, "seed": 4})]
     singles = [{}, {"sets": {"KP": (150.0, 150.0)}, "seed": 4}]
-    scores = score_batch(Experiment(**kw), cases, objective.settle)
-    runs = [Experiment(**kw, **single).run(cache=str(tmp_path)) for single in singles]
+    scores = score_batch(Experiment.from_fields(**kw), cases, objective.settle)
+    runs = [Experiment.from_fields(**kw, **single).run(cache=str(tmp_path)) for single in singles]
     for score, r in zip(scores, runs, strict=True):
         assert score.status == "ok"
         np.testing.assert_array_equal(score.metrics["e_max"], np.abs(r["e"][r.t >= 0.1]).max(0))
