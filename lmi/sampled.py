@@ -113,21 +113,6 @@ class SampledVerification:
                 for k in self.__dataclass_fields__}  # fmt: skip
 
 
-def m_matrix(data: LemmaData, P: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """M of the module docstring, formed densely (2n × 2n when C̄ = 0, else 3n × 3n)."""
-    n = data.n
-    Phi = step_matrix(data.A(), dt)
-    X = Phi.T @ P @ Phi - P
-    if data.C == 0:
-        return X
-    B = b_matrix(n)
-    E2 = np.diag(np.r_[np.zeros(n), np.ones(n)])
-    X = X + tau * data.C**2 * E2
-    Y = dt * Phi.T @ P @ B
-    Z = dt**2 * B.T @ P @ B - tau * np.eye(n)
-    return np.block([[X, Y], [Y.T, Z]])
-
-
 def h_max_of(data: LemmaData, P: np.ndarray, sigma: float, substeps: int) -> float:
     """Largest h for which (P, σ' = sigma) satisfies M < 0 (0 if M1 + σ' N is not < 0)."""
     n, A = data.n, data.A()

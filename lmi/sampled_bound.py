@@ -17,9 +17,7 @@ V(e⁺) = V(u) + 2 dt uᵀ P (v̄ + r) + dt² ‖v̄ + r‖²_P gives, per subst
 
 So V falls whenever ‖e‖ > R_d = dt (b + √(b² + λ_d β'²)) / λ_d (as dt → 0, R_d → 2 N2 / Λ,
 at most R of eq. (29)); {V <= p_max R_d²} is invariant and attracting, so eventually
-‖e‖ <= band = R_d √(p_max / p_min). Before that, V_k <= v_k with
-v_{k+1} = v_k + g(√(v_k / p_max)) (the map is increasing since λ_d <= p_min), which gives
-the number of substeps until ‖e‖ <= a target. Not covered: δ itself (the lemma has no
+‖e‖ <= band = R_d √(p_max / p_min). Not covered: δ itself (the lemma has no
 bound on it; the default δ = 0 states the prediction for the lemma's model), and
 convergence to zero (the paper's finite-time phases): with sign switching at a finite
 step the error chatters in a band of order dt k1.
@@ -35,9 +33,6 @@ import numpy as np
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.sampled import SampledVerification
 from symtdc.lmi.sampling import Sampling
-
-#: the recursion stops after this many substeps (no prediction beyond)
-MAX_STEPS = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -62,28 +57,6 @@ class SwitchingBound:
     def band(self) -> float:
         """Eventual bound on ‖e‖: R_d √(p_max / p_min)."""
         return self.R_d * math.sqrt(self.p_max / self.p_min)
-
-    def g(self, r: float) -> float:
-        """Upper bound of V(e⁺) − V(e) for ‖e‖ = r."""
-        return -self.lambda_d * r * r + 2 * self.dt * self.b * r + (self.dt * self.beta) ** 2
-
-    def steps_to(self, V0: float, target: float) -> int | None:
-        """Substeps after which ‖e‖ <= target is guaranteed from V(e0) = V0 (None: never)."""
-        if target <= self.band:
-            return None
-        v, k = float(V0), 0
-        while math.sqrt(v / self.p_min) > target:
-            if k >= MAX_STEPS:
-                return None
-            v = v + self.g(math.sqrt(v / self.p_max))
-            k += 1
-        return k
-
-    def time_to(self, e0: np.ndarray, P: np.ndarray, fraction: float) -> float:
-        """Time (s) after which ‖e‖ <= fraction ‖e0‖ is guaranteed (inf: no guarantee)."""
-        e0 = np.asarray(e0, dtype=float)
-        k = self.steps_to(float(e0 @ P @ e0), fraction * float(np.linalg.norm(e0)))
-        return math.inf if k is None else k * self.dt
 
     def as_dict(self) -> dict[str, float]:
         """Plain-JSON view."""

@@ -53,12 +53,6 @@ class Reference:
         """Number of joints."""
         return int(self.fn.size1_out(0))
 
-    def first_nonfinite(self, h: float, samples: int, block: int = 100_000) -> float | None:
-        """The first sample time t = k h (k < ``samples``) where q_d, its velocity or its
-        acceleration is not finite, or None when all are finite over the horizon."""
-        bad = self.first_out_of_range(h, samples, math.inf, block)
-        return None if bad is None else bad[0]
-
     def first_out_of_range(
         self, h: float, samples: int, limit: float = math.inf, block: int = 100_000
     ) -> tuple[float, str] | None:
@@ -92,8 +86,8 @@ class Reference:
         """(3 n, N) array of q_d, q̇_d, q̈_d at the times t (shape (N,)).
 
         The expression is evaluated by numpy, one array operation per instruction of
-        ``fn`` over all the times at once (:func:`evaluate_on_arrays`); that is 20 to 100
-        times faster than a ``Function.map`` over a 1000-sample chunk.
+        ``fn`` over all the times at once (:meth:`symtdc.instructions.Program.evaluate`):
+        20 to 100 times faster than a ``Function.map`` over a 1000-sample chunk.
         """
         t = np.asarray(t, dtype=float).ravel()
         if self._program is None:  # an operation numpy does not mirror: CasADi's own map
@@ -218,20 +212,11 @@ def check_range(reference: Reference, h: float, samples: int, limit: float) -> N
     )
 
 
-def evaluate_on_arrays(fn: ca.Function, t: np.ndarray) -> list[np.ndarray] | None:
-    """Outputs of a scalar-input SX Function at every entry of ``t``, by numpy.
-
-    Walks ``fn``'s instruction list once (:meth:`symtdc.instructions.Program.evaluate`),
-    applying each operation to whole arrays, so the result is the same arithmetic as
-    CasADi's virtual machine (numpy's and the C library's elementary functions may differ
-    in the last bit). Returns None when ``fn`` is not an SX Function of one scalar input
-    or uses an operation numpy does not mirror.
-    """
-    code = _numpy_program(fn)
-    return None if code is None else code.evaluate([np.reshape(t, (1, -1))])
-
-
 def _numpy_program(fn: ca.Function) -> Program | None:
+    """``fn``'s instruction list checked for numpy (:meth:`symtdc.instructions.Program.evaluate`
+    applies each operation to whole arrays: CasADi's arithmetic, but numpy's and the C
+    library's elementary functions may differ in the last bit); None when ``fn`` is not an
+    SX Function of one scalar input or uses an operation numpy does not mirror."""
     if fn.n_in() != 1 or fn.nnz_in(0) != 1:
         return None
     try:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lmi_support import m_matrix
 
 from symtdc.cli.main import main
 from symtdc.controllers.observer import ObserverGains
@@ -96,7 +97,7 @@ def test_normalised_m_is_the_congruence_of_m():
     data = LemmaData.from_gains(preset_gains("paper", 2), 0.004)
     dt, p, sigma = 1e-3, np.array([0.8, 0.9, 165.0, 13.0]), 3.3e4
     tau = dt * sigma
-    M = sampled.m_matrix(data, np.diag(p), tau, dt)
+    M = m_matrix(data, np.diag(p), tau, dt)
     D = np.diag(np.r_[1 / np.sqrt(p), np.full(2, 1 / math.sqrt(tau))])
     Mt, scale, St = sampled.normalised_m(data, p, tau, dt)
     np.testing.assert_allclose(Mt, D @ (0.5 * (M + M.T)) @ D, rtol=1e-9, atol=1e-12)

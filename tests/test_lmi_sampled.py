@@ -6,12 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from lmi_support import m_matrix
 
 from symtdc.cli.main import main
 from symtdc.controllers import ObserverGains
 from symtdc.lmi import Sampling, check_lemma1
 from symtdc.lmi._data import LemmaData
-from symtdc.lmi.sampled import m_matrix, verify_sampled
+from symtdc.lmi.sampled import verify_sampled
 from symtdc.lmi.sampled_bound import switching_bound
 
 EXAMPLE = ObserverGains(T=(10, 10), L1=(2500, 2500), L2=(1000, 1000), chi=(1e-4, 1e-4), k1=0.3)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from symtdc.reference import Reference, evaluate_on_arrays
+from symtdc.reference import Reference
 
 
 def _casadi(ref: Reference, t: np.ndarray) -> np.ndarray:
@@ -43,5 +43,5 @@ def test_sampling_falls_back_to_casadi_for_other_functions():
     fn = ca.Function("r", [t], [ca.sin(t), ca.cos(t), -ca.sin(t)], ["t"], ["qd", "dqd", "ddqd"])
     ref = Reference(fn, "mx")
     ts = np.linspace(0, 1, 7)
-    assert evaluate_on_arrays(fn, ts) is None
+    assert ref._program is None  # no instruction list for numpy
     assert_allclose(ref.sample(ts), np.vstack([np.sin(ts), np.cos(ts), -np.sin(ts)]), atol=1e-15)

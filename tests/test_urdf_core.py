@@ -99,7 +99,11 @@ def test_payload_agrees_with_pinocchio_inertia_on_the_frame(arm4_pin):
     model = load_urdf(ARM4, payload_frame="flange_link")
     mass, com = 1.3, np.array([0.02, -0.01, 0.05])
     I6 = np.array([0.003, 0.004, 0.002, 0.0005, -0.0002, 0.0001])
-    th = UrdfParams.from_theta(4, frictionless(model)).with_payload(mass, tuple(com), I6).pack()
+    th = (
+        UrdfParams.from_theta(4, frictionless(model))
+        .replace(payload_m=mass, payload_c=com, payload_I=I6)
+        .pack()
+    )
     pm = arm4_pin.copy()
     fid = pm.getFrameId("flange_link")
     fr = pm.frames[fid]
@@ -118,7 +122,11 @@ def test_payload_agrees_with_pinocchio_inertia_on_the_frame(arm4_pin):
 def test_default_payload_frame_is_the_last_link():
     a = load_urdf(ARM4)
     b = load_urdf(ARM4, payload_frame="link4")
-    th = UrdfParams.from_theta(4, a.theta_default).with_payload(2.0, (0.0, 0.1, 0.0)).pack()
+    th = (
+        UrdfParams.from_theta(4, a.theta_default)
+        .replace(payload_m=2.0, payload_c=(0.0, 0.1, 0.0), payload_I=(0.0,) * 6)
+        .pack()
+    )
     q = np.array([0.3, -0.4, 0.05, 1.0])
     np.testing.assert_array_equal(np.asarray(a.M(q, th)), np.asarray(b.M(q, th)))
 
@@ -168,7 +176,9 @@ def test_paper_2link_urdf_reproduces_lagrange():
 def test_model_checks_pass_on_urdf(arm4):
     from symtdc.models.checks import Box, check_properties
 
-    params = UrdfParams.from_theta(4, arm4.theta_default).with_payload(0.5, (0.0, 0.0, 0.05))
+    params = UrdfParams.from_theta(4, arm4.theta_default).replace(
+        payload_m=0.5, payload_c=(0.0, 0.0, 0.05), payload_I=(0.0,) * 6
+    )
     res = check_properties(arm4, params, Box(samples=64))
     assert all(c.passed for c in res), [(c.name, c.worst) for c in res]
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from symtdc.models.urdf.robots import ROBOTS, load_robot, robot_scenario
+from symtdc.models.source import model_scenario
+from symtdc.models.urdf.robots import ROBOTS, load_robot
 from symtdc.models.urdf.scenario import (
     CHECK_SAMPLES,
     DESIGN_SAMPLES,
@@ -31,7 +32,7 @@ pytest.importorskip("pinocchio")
 def robot(request):
     name = request.param
     model = load_robot(name)
-    return name, model, robot_scenario(name, model)
+    return name, model, model_scenario(f"robot:{name}", model)
 
 
 @pytest.mark.slow
@@ -117,7 +118,7 @@ def test_observer_table_passes_lemma1(n):
 
 def test_lemma2_holds_on_the_reference(robot):
     _, _, sc = robot
-    assert sc.lemma2_holds and 0 < sc.lemma2[0] <= sc.lemma2[1] < 1
+    assert 0 < sc.lemma2[0] <= sc.lemma2[1] < 1
 
 
 def test_reference_inside_limits_and_starts_at_rest(robot):

@@ -121,11 +121,6 @@ def build_lagrange(
     def cos_ab(a: int, b: int) -> ca.SX:
         return ca.SX(1) if a == b else c[max(a, b), min(a, b)]
 
-    def sin_ab(a: int, b: int) -> ca.SX:  # sin(phi_a - phi_b)
-        if a == b:
-            return ca.SX(0)
-        return s[a, b] if a > b else -s[b, a]
-
     Mphi = [[W[a][b] * cos_ab(a, b) + (inertia[a] if a == b else 0) for b in range(n)]
             for a in range(n)]  # fmt: skip
     # M_ij = sum_{a >= i, b >= j} Mphi_ab: suffix sums over a, then over b

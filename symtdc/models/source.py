@@ -20,11 +20,6 @@ URDF_PREFIX = "urdf:"
 ROBOT_PREFIX = "robot:"
 
 
-def is_planar(spec: str) -> bool:
-    """True for the planar models (``printed``, ``lagrange``)."""
-    return spec in PLANAR_NAMES
-
-
 def check_spec(spec: str) -> str:
     """Validate a model name without loading anything; returns it unchanged."""
     if spec in PLANAR_NAMES:

@@ -127,12 +127,6 @@ class UrdfParams:
         vals.update({k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in changes.items()})
         return UrdfParams(self.n, vals)
 
-    def with_payload(
-        self, mass: float, com: tuple[float, float, float] = (0.0, 0.0, 0.0), I=None
-    ) -> UrdfParams:
-        """A copy with a payload (mass, centre of mass, inertia about it; default a point)."""
-        return self.replace(payload_m=mass, payload_c=com, payload_I=(0.0,) * 6 if I is None else I)
-
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
         return {k: list(v) for k, v in self.values.items()}

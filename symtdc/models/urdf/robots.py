@@ -9,13 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from symtdc.errors import UnknownNameError
 from symtdc.models.base import Friction, RobotModel
-
-if TYPE_CHECKING:
-    from symtdc.models.urdf.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -170,11 +167,3 @@ def load_robot(
         friction_velocity=friction_velocity,
         name=name,
     )
-
-
-def robot_scenario(name: str, model: RobotModel | None = None) -> Scenario:
-    """The default scenario of robot ``name`` (reference, q0, gains, Lemma 2 check)."""
-    from symtdc.models.urdf.scenario import scenario
-
-    r = robot(name)
-    return scenario(model if model is not None else load_robot(name), r.Mbar, r.observer, r.KS)

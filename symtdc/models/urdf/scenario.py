@@ -177,11 +177,6 @@ class Scenario:
             }
         return obs
 
-    @property
-    def lemma2_holds(self) -> bool:
-        """True when the worst norm on the reference is below 1."""
-        return self.lemma2[1] < 1.0
-
 
 def band(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """Lower end q_lo and width A of each joint's band (module docstring)."""

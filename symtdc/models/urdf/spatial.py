@@ -126,11 +126,6 @@ class Transform:
     def rot_t(self, x: Vec) -> Vec:
         return x if self.R is None else ca.mtimes(self.R.T, x)
 
-    def act_motion(self, v: Vec, w: Vec) -> tuple[Vec, Vec]:
-        """Motion from child to parent coordinates."""
-        rv, rw = self.rot(v), self.rot(w)
-        return (rv if self.p is None else rv + ca.cross(self.p, rw)), rw
-
     def inv_motion(self, v: Vec, w: Vec) -> tuple[Vec, Vec]:
         """Motion from parent to child coordinates."""
         lin = v if self.p is None else v - ca.cross(self.p, w)
