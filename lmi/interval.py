@@ -17,7 +17,8 @@ from collections.abc import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from symtdc.instructions import UnsupportedOperationError, program, stack
+from symtdc.errors import UnsupportedOperationError
+from symtdc.instructions import program, stack
 
 Interval = tuple[np.ndarray, np.ndarray]
 

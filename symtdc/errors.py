@@ -36,6 +36,11 @@ class ToolchainNotFoundError(FileNotFoundError):
     """
 
 
+class UnsupportedOperationError(NotImplementedError):
+    """A CasADi Function that a rule table cannot replay (:mod:`symtdc.instructions`): not
+    SX, or an operation without a rule."""
+
+
 class DivergenceError(RuntimeError):
     """A closed-loop run went non-finite or exploded.
 

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 import casadi as ca
 import numpy as np
 
+from symtdc.errors import UnsupportedOperationError
 from symtdc.memo import Memo
 
 V = TypeVar("V")
@@ -31,10 +32,6 @@ Rules = Mapping[int, Callable[..., Any]]
 OP_NAMES: dict[int, str] = {getattr(ca, a): a for a in dir(ca) if a.startswith("OP_")}
 #: the codes that move data rather than compute: the walker's own
 DATA_OPS = frozenset((ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST))
-
-
-class UnsupportedOperationError(NotImplementedError):
-    """A Function that a semantics cannot replay: not SX, or an operation without a rule."""
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from symtdc.errors import DimensionError, ParameterError
-from symtdc.instructions import NUMPY, Program, UnsupportedOperationError, program
+from symtdc.errors import DimensionError, ParameterError, UnsupportedOperationError
+from symtdc.instructions import NUMPY, Program, program
 
 #: Names allowed in a reference written as text (``--reference``).
 _TEXT_NAMESPACE: dict[str, object] = {

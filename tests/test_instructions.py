@@ -15,7 +15,8 @@ from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.kernel import kernel_function, op_count
 from symtdc.codegen.rounding import float_error_bound
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
-from symtdc.instructions import NUMPY, OP_NAMES, UnsupportedOperationError, program, stack
+from symtdc.errors import UnsupportedOperationError
+from symtdc.instructions import NUMPY, OP_NAMES, program, stack
 from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
 
 N = 200  # points per controller
