@@ -55,26 +55,4 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_EXPORTS])
 
 
-__all__ = [
-    "DEFAULT_SOLVER",
-    "SDP_SOLVERS",
-    "TOLERANCES",
-    "Certificate",
-    "Condition",
-    "DesignResult",
-    "DesignSpec",
-    "Lemma1Report",
-    "Lemma2Report",
-    "LipschitzReport",
-    "SampledReport",
-    "Sampling",
-    "SolverError",
-    "Verification",
-    "available_solvers",
-    "check_lemma1",
-    "check_lemma2",
-    "design_gains",
-    "lipschitz_bound",
-    "load_observer_gains",
-    "verify_certificate",
-]
+__all__ = sorted(_EXPORTS)

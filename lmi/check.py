@@ -182,8 +182,21 @@ def _undecided(
     else:
         cond4 = Condition("4", "undecided", None, CONDITIONS["4"][0], "solver failure", und)
     solves = tuple(failed_info(e, "min R") for e in failures)
+    notes = [f"conditions 1-4: every solver failed ({why})"]
+    return _no_certificate(data, obs, (cond1, cond2, cond3, cond4), r_an, solves, notes)
+
+
+def _no_certificate(
+    data: LemmaData,
+    obs: object,
+    conditions: tuple[Condition, ...],
+    r_an: float | None,
+    solves: tuple[SolveInfo, ...],
+    notes: list[str],
+) -> Lemma1Report:
+    """The report when condition 1 has no certificate: R's bound is the analytic one."""
     return Lemma1Report(
-        conditions=(cond1, cond2, cond3, cond4),
+        conditions=conditions,
         gains=obs.as_dict(),  # type: ignore[attr-defined]
         lipschitz=data.C,
         certificate=None,
@@ -191,7 +204,7 @@ def _undecided(
         R_lower=r_an,
         R_lower_evidence="analytic bound" if r_an is not None else "",
         solves=solves,
-        notes=(f"conditions 1-4: every solver failed ({why})",),
+        notes=tuple(notes),
     )
 
 
@@ -306,10 +319,7 @@ def _with_certificate(
 
 def _best_lower(r_an: float | None, r_dual: float | None) -> tuple[float | None, str]:
     cands = [(v, k) for v, k in ((r_an, "analytic bound"), (r_dual, "dual bound")) if v is not None]
-    if not cands:
-        return None, ""
-    v, k = max(cands)
-    return v, k
+    return max(cands) if cands else (None, "")
 
 
 def _without_certificate(
@@ -372,14 +382,4 @@ def _without_certificate(
             f"Cbar^2 >= 2 p2 (Cbar - t) >= 0 for every p2, sigma (AM-GM)",
         )  # fmt: skip
     notes.append(f"condition 1 infeasible; best margin from {mm.info.solver} ({mm.info.status})")
-    return Lemma1Report(
-        conditions=(cond1, cond2, cond3, cond4),
-        gains=obs.as_dict(),  # type: ignore[attr-defined]
-        lipschitz=data.C,
-        certificate=None,
-        verification=None,
-        R_lower=r_an,
-        R_lower_evidence="analytic bound" if r_an is not None else "",
-        solves=solves,
-        notes=tuple(notes),
-    )
+    return _no_certificate(data, obs, (cond1, cond2, cond3, cond4), r_an, solves, notes)

@@ -402,12 +402,6 @@ def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | Non
     return 0.0, s_hi
 
 
-def best_diagonal(Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40) -> np.ndarray:
-    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂ (a convex program);
-    :func:`best_diagonal_solve` without its status."""
-    return best_diagonal_solve(Minv, solver, start)[0]
-
-
 def best_diagonal_solve(
     Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40
 ) -> tuple[np.ndarray, str]:
@@ -476,7 +470,6 @@ __all__ = [
     "Lemma2Report",
     "Region",
     "Worst",
-    "best_diagonal",
     "best_diagonal_solve",
     "box_samples",
     "check_lemma2",
