@@ -138,38 +138,11 @@ def _spec(source: PlantSource, options: PlantOptions) -> Any:
         raise ParameterError(f"URDF {source.urdf!r}: MuJoCo cannot read it: {exc}") from None
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def _quat_of(R: np.ndarray) -> np.ndarray:
-    """The unit quaternion (w, x, y, z) of a rotation matrix."""
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return np.array([w, x, y, z])
-
-
-def _quat_rot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    R = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    return R @ v
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """v rotated by the (not necessarily unit) quaternion ``quat`` (w, x, y, z)."""
+    out = np.empty(3)
+    require_mujoco().mju_rotVecQuat(out, v, quat / np.linalg.norm(quat))
+    return out
 
 
 def _lock(spec: Any, joint: Any, value: float) -> None:
@@ -180,12 +153,14 @@ def _lock(spec: Any, joint: Any, value: float) -> None:
     axis = axis / np.linalg.norm(axis)
     pos, quat = np.asarray(body.pos, dtype=float), np.asarray(body.quat, dtype=float)
     if joint.type == mujoco.mjtJoint.mjJNT_SLIDE:  # type: ignore[attr-defined]
-        body.pos = pos + _quat_rot(quat, axis * value)
+        body.pos = pos + _rotate(quat, axis * value)
     elif joint.type == mujoco.mjtJoint.mjJNT_HINGE:  # type: ignore[attr-defined]
         anchor = np.asarray(joint.pos, dtype=float)
         rot = np.concatenate([[np.cos(value / 2)], np.sin(value / 2) * axis])
-        body.pos = pos + _quat_rot(quat, anchor - _quat_rot(rot, anchor))
-        body.quat = _quat_mul(quat, rot)
+        body.pos = pos + _rotate(quat, anchor - _rotate(rot, anchor))
+        product = np.empty(4)
+        mujoco.mju_mulQuat(product, quat, rot)
+        body.quat = product
     else:
         raise ParameterError(f"locked joint {joint.name!r}: only hinge and slide joints lock")
     spec.delete(joint)
@@ -210,7 +185,9 @@ def _payload(spec: Any, body_name: str, mass: float, com: Any, I6: Any, label: s
     if np.linalg.det(V) < 0:
         V[:, 0] = -V[:, 0]
     child.inertia = np.maximum(w, 0.0)
-    child.iquat = _quat_of(V)
+    iquat = np.empty(4)
+    require_mujoco().mju_mat2Quat(iquat, V.ravel())
+    child.iquat = iquat
 
 
 def build_mujoco_model(
