@@ -50,7 +50,7 @@ import numpy as np
 
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
-from symtdc.lmi.report import Condition
+from symtdc.lmi.report import Condition, _fmt
 from symtdc.lmi.sampling import (
     Sampling,
     b_matrix,
@@ -457,10 +457,6 @@ class SampledReport:
                 f" holds for h < {v.h_max:.4g} s"
             )
         return line
-
-
-def _fmt(x: tuple[float, ...]) -> str:
-    return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
 def condition5_name(sampling: Sampling) -> str:

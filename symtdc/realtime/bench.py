@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import tempfile
 import time
 from collections.abc import Callable
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from symtdc.benchmark.common import wall_and_cpu
 from symtdc.codegen.options import default_measurement
 from symtdc.experiment import Experiment
 from symtdc.realtime.controller import RealtimeController
@@ -41,31 +41,18 @@ CASADI_FRACTION = 1.0 / 20.0
 CHUNK = 1000
 
 
-def _per_call(loop: Callable[[], int], repeats: int) -> tuple[float, float]:
-    """Medians over ``repeats`` rounds of (wall, CPU) seconds per call; ``loop`` returns
-    the number of calls it made."""
-    walls, cpus = [], []
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        calls = loop()
-        walls.append((time.perf_counter() - t0) / calls)
-        cpus.append((time.process_time() - c0) / calls)
-    return statistics.median(walls), statistics.median(cpus)
-
-
-def _step_loop(ctrl: RealtimeController, chunks: int) -> Callable[[], int]:
+def _step_loop(ctrl: RealtimeController, chunks: int) -> Callable[[], None]:
     """``chunks`` x :data:`CHUNK` steps from a Python loop, reset between chunks."""
     rng = np.random.default_rng(0)
     y = rng.uniform(-0.1, 0.1, ctrl.y_layout.size)
     r = rng.uniform(-0.1, 0.1, ctrl.r_layout.size)
     step, reset = ctrl.step, ctrl.reset
 
-    def loop() -> int:
+    def loop() -> None:
         for _ in range(chunks):
             reset()
             for _ in range(CHUNK):
                 step(y, r)
-        return chunks * CHUNK
 
     return loop
 
@@ -79,7 +66,7 @@ def measure(
     ctypes_too: bool = True,
 ) -> dict[str, Any]:
     """Time one controller's ``step`` (and with ``ctypes_too`` the ctypes backend's) and
-    its CasADi Function."""
+    its CasADi Function: medians over ``repeats`` rounds, per call."""
     measurement = default_measurement(controller)
     exp = Experiment(controller=controller, measurement=measurement, robot=robot)
     t0 = time.perf_counter()
@@ -93,21 +80,23 @@ def measure(
     f, z, p = ctrl.controller.step, ctrl.z0.astype(float), ctrl.controller.p
     casadi_calls = 200 if quick else 1000
 
-    def casadi_loop() -> int:
+    def casadi_loop() -> None:
         for _ in range(casadi_calls):
             f(z, y, r, p)
-        return casadi_calls
 
     rt_loop()  # warm: caches, branch predictors, the first page faults
     casadi_loop()
-    rt_wall, rt_cpu = _per_call(rt_loop, repeats)
-    ca_wall, ca_cpu = _per_call(casadi_loop, repeats)
+    calls = chunks * CHUNK
+    rt_wall, rt_cpu = (x / calls for x in wall_and_cpu(rt_loop, repeats))
+    ca_wall, ca_cpu = (x / casadi_calls for x in wall_and_cpu(casadi_loop, repeats))
     extra: dict[str, Any] = {}
     if ctypes_too and ctrl.backend != "ctypes":
         ct = RealtimeController(ctrl.controller, ctrl.options, backend="ctypes", cache=cache)
         ct_loop = _step_loop(ct, chunks)
         ct_loop()
-        extra["ctypes_step_s"], extra["ctypes_step_cpu_s"] = _per_call(ct_loop, repeats)
+        extra["ctypes_step_s"], extra["ctypes_step_cpu_s"] = (
+            x / calls for x in wall_and_cpu(ct_loop, repeats)
+        )
     return {
         "robot": robot or "paper arm",
         "controller": controller,
@@ -121,7 +110,7 @@ def measure(
         "casadi_s": ca_wall,
         "casadi_cpu_s": ca_cpu,
         "to_casadi_cpu": rt_cpu / ca_cpu,
-        "calls": chunks * CHUNK,
+        "calls": calls,
         "casadi_calls": casadi_calls,
         **extra,
     }
