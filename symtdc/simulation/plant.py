@@ -121,24 +121,15 @@ def plant_step(
         split = splits(model, opts)
     if opts.name == "rk" and split and not inline and model.fd_call is None:
         return _split_rk(model, h, opts, dae)
-    if opts.name == "rk":
-        integ = ca.integrator(
-            "plant_rk",
-            "rk",
-            dae,
-            0.0,
-            h,
-            {"number_of_finite_elements": opts.substeps, "simplify": True},
-        ).expand()
-    else:
-        integ = ca.integrator(
-            f"plant_{opts.name}",
-            opts.name,
-            dae,
-            0.0,
-            h,
-            {"abstol": opts.abstol, "reltol": opts.reltol},
-        )
+    rk = opts.name == "rk"
+    settings = (
+        {"number_of_finite_elements": opts.substeps, "simplify": True}
+        if rk
+        else {"abstol": opts.abstol, "reltol": opts.reltol}
+    )
+    integ = ca.integrator(f"plant_{opts.name}", opts.name, dae, 0.0, h, settings)
+    if rk:
+        integ = integ.expand()
     X = ca.MX.sym("x", 2 * n)
     T = ca.MX.sym("tau", n)
     TH = ca.MX.sym("theta", model.theta_layout.size)
@@ -147,7 +138,7 @@ def plant_step(
     fn = ca.Function(
         "plant_step", [X, T, TH], [xf, a_end], ["x", "tau", "theta"], ["x_next", "ddq_end"]
     )
-    return fn.expand() if opts.name == "rk" else fn
+    return fn.expand() if rk else fn
 
 
 def _split_rk(model: RobotModel, h: float, opts: IntegratorOptions, dae: dict) -> ca.Function:
