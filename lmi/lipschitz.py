@@ -328,10 +328,7 @@ def _box_bounds(IJ: IntervalFunction, lo: np.ndarray, hi: np.ndarray, n: int) ->
     """Upper bounds of ‖J‖₂ over boxes (rows of lo, hi: (m, 2n))."""
     ((jl, jh),) = IJ([(lo[:, :n].T, hi[:, :n].T), (lo[:, n:].T, hi[:, n:].T)])
     mag = np.maximum(np.abs(jl), np.abs(jh))  # (n*n, m), column-major entries of J
-    if not np.all(np.isfinite(mag)):
-        bad = ~np.all(np.isfinite(mag), axis=0)
-    else:
-        bad = np.zeros(mag.shape[1], dtype=bool)
+    bad = ~np.all(np.isfinite(mag), axis=0)
     mag = np.where(np.isfinite(mag), mag, 0.0)
     mats = mag.T.reshape(-1, n, n).transpose(0, 2, 1)
     ub = np.linalg.norm(mats, ord=2, axis=(1, 2))

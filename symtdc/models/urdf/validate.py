@@ -66,6 +66,13 @@ def _attr(el: ET.Element, key: str, what: str, default: str | None = None) -> fl
     return _numbers(text, 1, f"{what} {key}")[0]
 
 
+def _check_origin(el: ET.Element, what: str) -> None:
+    origin = el.find("origin")
+    if origin is not None:
+        for key in ("xyz", "rpy"):
+            _numbers(origin.get(key, "0 0 0"), 3, f"{what} {key}")
+
+
 def _check_inertial(link: ET.Element, where: str) -> None:
     inertial = link.find("inertial")
     if inertial is None:
@@ -74,10 +81,7 @@ def _check_inertial(link: ET.Element, where: str) -> None:
     mass = 0.0 if mass_el is None else _attr(mass_el, "value", f"{where} <mass>")
     if mass < 0:
         raise UrdfError(f"{where}: mass must be >= 0, got {mass:g}")
-    origin = inertial.find("origin")
-    if origin is not None:
-        _numbers(origin.get("xyz", "0 0 0"), 3, f"{where} <inertial><origin> xyz")
-        _numbers(origin.get("rpy", "0 0 0"), 3, f"{where} <inertial><origin> rpy")
+    _check_origin(inertial, f"{where} <inertial><origin>")
     inertia = inertial.find("inertia")
     if inertia is None:
         return
@@ -125,10 +129,7 @@ def _check_joint(joint: ET.Element, links: set[str], locked: set[str]) -> str:
             raise UrdfError(f"{where}: no <{tag} link=...>")
         if link not in links:
             raise UrdfError(f"{where}: {tag} link {link!r} is not a <link> of the file")
-    origin = joint.find("origin")
-    if origin is not None:
-        _numbers(origin.get("xyz", "0 0 0"), 3, f"{where} <origin> xyz")
-        _numbers(origin.get("rpy", "0 0 0"), 3, f"{where} <origin> rpy")
+    _check_origin(joint, f"{where} <origin>")
     if kind == "fixed":
         return kind
     axis_el = joint.find("axis")
