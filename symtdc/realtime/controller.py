@@ -181,6 +181,15 @@ def _core(sources: build.Sources, loaded: build.Loaded, K: int, nan_on_error: bo
     return _CtypesCore(loaded.library, sources, K, nan_on_error)
 
 
+def _layout(key: str, doc: str) -> property:
+    """The property of one of the C's layouts (``y``, ``r``, ``z``, ``p``)."""
+
+    def get(self: _Base) -> Layout:
+        return self.sources.spec.layouts[key]
+
+    return property(get, doc=doc)
+
+
 class _Base:
     """What a single controller and a batch share: the C, the layouts, the gains."""
 
@@ -209,25 +218,10 @@ class _Base:
         """``"extension"`` or ``"ctypes"`` (:mod:`symtdc.realtime.build`)."""
         return self.loaded.plan.backend
 
-    @property
-    def y_layout(self) -> Layout:
-        """What ``y`` holds, by name (``q``, ``dq``, ``ddq_prev``, as the C reads it)."""
-        return self.sources.spec.layouts["y"]
-
-    @property
-    def r_layout(self) -> Layout:
-        """What ``r`` holds: q_d, q̇_d, q̈_d."""
-        return self.sources.spec.layouts["r"]
-
-    @property
-    def z_layout(self) -> Layout:
-        """What the state holds."""
-        return self.sources.spec.layouts["z"]
-
-    @property
-    def p_layout(self) -> Layout:
-        """What the gain vector holds."""
-        return self.sources.spec.layouts["p"]
+    y_layout = _layout("y", "What ``y`` holds by name (``q``, ``dq``, ``ddq_prev``) as C reads it.")
+    r_layout = _layout("r", "What ``r`` holds: q_d, q̇_d, q̈_d.")
+    z_layout = _layout("z", "What the state holds.")
+    p_layout = _layout("p", "What the gain vector holds.")
 
     @property
     def n(self) -> int:
