@@ -524,9 +524,7 @@ def _design_one(
         if mm.value <= 0:
             return _fail(spec, f"no L1, L2 within the bounds give Q + {spec.decay_min:g} P < 0 "
                          f"(best margin {mm.value:.3e})")  # fmt: skip
-        assert mm.y1 is not None and mm.y2 is not None
-        l1 = np.clip(mm.y1 / mm.p1, t + spec.l1_margin, spec.l1_max)
-        l2 = np.clip(mm.y2 / mm.p2, spec.l2_min, spec.l2_max)
+        l1, l2 = _gains_of(dprog, mm, t, spec)
         prog = LemmaProgram(t, C, l1=l1, l2=l2, decay=spec.decay_min)
         notes.append(f"L1, L2 maximise Lambda / lambda_max(P) (= {mm.value:.4g} with P <= I)")
     else:
