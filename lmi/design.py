@@ -105,10 +105,8 @@ class DesignSpec:
             object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
         if self.substeps is not None:
             object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps))
-        object.__setattr__(self, "sampled_decay_min",
-                           v.scalar("sampled_decay_min", self.sampled_decay_min,
-                                    sign="nonnegative"))  # fmt: skip
         for name, sign in (
+            ("sampled_decay_min", "nonnegative"),
             ("eta_min", "positive"), ("decay_min", "nonnegative"), ("l1_margin", "nonnegative"),
             ("l1_max", "positive"), ("l2_min", "positive"), ("l2_max", "positive"),
             ("k1_max", "positive"),
@@ -118,14 +116,11 @@ class DesignSpec:
             raise ParameterError(
                 f"l2_min: must be <= l2_max, got l2_min = {self.l2_min}, l2_max = {self.l2_max}"
             )
-        if self.objective not in OBJECTIVES:
-            raise UnknownNameError(
-                f"objective: unknown {self.objective!r}; expected one of {list(OBJECTIVES)}"
-            )
-        if self.solve_for not in SOLVE_FOR:
-            raise UnknownNameError(
-                f"solve_for: unknown {self.solve_for!r}; expected one of {list(SOLVE_FOR)}"
-            )
+        for name, allowed in (("objective", OBJECTIVES), ("solve_for", SOLVE_FOR)):
+            if getattr(self, name) not in allowed:
+                raise UnknownNameError(
+                    f"{name}: unknown {getattr(self, name)!r}; expected one of {list(allowed)}"
+                )
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view."""
