@@ -26,7 +26,6 @@ from symtdc.models.urdf.spatial import (
     force_cross,
     joint_transform,
     motion_cross,
-    skew,
     sym_congruence,
     symmetrise_upper,
 )
@@ -56,7 +55,7 @@ def body_act(X: Transform, b: Body) -> Body:
     Io = b.Io if X.R is None else sym_congruence(X.R, b.Io)
     if X.p is None:
         return Body(b.m, h, Io)
-    P, H = skew(X.p), skew(h)
+    P, H = ca.skew(X.p), ca.skew(h)
     K = -ca.mtimes(H, P) - 0.5 * b.m * ca.mtimes(P, P)
     return Body(b.m, h + b.m * X.p, symmetrise_upper(Io + K + K.T))
 

@@ -16,7 +16,7 @@ from symtdc.models.base import Friction, JointLimits, RobotModel, friction_expr
 from symtdc.models.lagrange import christoffel_coriolis
 from symtdc.models.urdf.algorithms import Body, aba, base_acceleration, body_act, crba, links, rnea
 from symtdc.models.urdf.params import UrdfParams, urdf_layout
-from symtdc.models.urdf.spatial import Transform, skew
+from symtdc.models.urdf.spatial import Transform
 from symtdc.models.urdf.tree import Frame, KinematicTree
 
 
@@ -32,7 +32,7 @@ def _bodies(tree: KinematicTree, theta: dict[str, ca.SX], frame: Frame) -> list[
         ca.horzcat(I6[3], I6[1], I6[5]),
         ca.horzcat(I6[4], I6[5], I6[2]),
     )
-    C = skew(cp)
+    C = ca.skew(cp)
     pay = Body(mp, mp * cp, Ic - mp * ca.mtimes(C, C))
     pay = body_act(Transform.constant(frame.R, frame.p), pay)
     b = bodies[frame.joint]

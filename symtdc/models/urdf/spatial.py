@@ -28,13 +28,6 @@ Vec = ca.SX  # 3x1
 Mat = ca.SX  # 3x3
 
 
-def skew(p: Vec) -> Mat:
-    """[p]x, the cross-product matrix."""
-    return ca.vertcat(
-        ca.horzcat(0, -p[2], p[1]), ca.horzcat(p[2], 0, -p[0]), ca.horzcat(-p[1], p[0], 0)
-    )
-
-
 def sym_congruence(R: Mat, S: Mat) -> Mat:
     """R S R^T for symmetric S, computing the upper triangle only."""
     T = ca.mtimes(R, S)
@@ -69,7 +62,7 @@ class Inertia:
     @classmethod
     def rigid(cls, m: ca.SX, h: Vec, Io: Mat) -> Inertia:
         """The inertia of a rigid body from mass, first moment and I about the origin."""
-        return cls(m * ca.SX.eye(3), -skew(h), Io)
+        return cls(m * ca.SX.eye(3), -ca.skew(h), Io)
 
     def __add__(self, other: Inertia) -> Inertia:
         return Inertia(self.A + other.A, self.B + other.B, self.C + other.C)
@@ -145,7 +138,7 @@ class Transform:
             C = sym_congruence(self.R, C)
         if self.p is None:
             return Inertia(A, B, C)
-        P = skew(self.p)
+        P = ca.skew(self.p)
         AP = ca.mtimes(A, P)
         B2 = B - AP
         # C - [p] A [p] + [p] B - B^T [p], symmetric: build it from one product
