@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.errors import ParameterError
+from symtdc.models.urdf.params import payload_inertia_matrix
 
 #: joint types the symbolic model supports (fixed joints are merged into their parent)
 SUPPORTED_JOINTS: tuple[str, ...] = ("revolute", "continuous", "prismatic", "fixed")
@@ -86,8 +87,8 @@ def _check_inertial(link: ET.Element, where: str) -> None:
     if inertia is None:
         return
     keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
-    xx, yy, zz, xy, xz, yz = (_attr(inertia, k, f"{where} <inertia>", "0") for k in keys)
-    eig = np.linalg.eigvalsh(np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]))
+    I6 = np.array([_attr(inertia, k, f"{where} <inertia>", "0") for k in keys])
+    eig = np.linalg.eigvalsh(payload_inertia_matrix(I6))
     tol = INERTIA_RTOL * max(float(np.abs(eig).max()), 1e-300)
     if eig[0] < -tol:
         raise UrdfError(
