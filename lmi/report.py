@@ -184,14 +184,10 @@ class Lemma1Report:
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (no infinities or NaNs)."""
         cert = None
-        if self.certificate is not None:
-            ver = self.verification
-            cert = {
-                **self.certificate.as_dict(),
-                "Lambda": ver.Lambda if ver else None,
-                "R": ver.R if ver else None,
-                "eta": ver.eta if ver else None,
-                "decay_rate": ver.decay_rate if ver else None,
+        if self.certificate is not None:  # with what numpy finds (None without it)
+            found = ("Lambda", "R", "eta", "decay_rate")
+            cert = self.certificate.as_dict() | {
+                k: getattr(self.verification, k, None) for k in found
             }
         return _finite(
             {
