@@ -209,15 +209,12 @@ def compare_models(
     for sym in ("M", "C", "G", "f"):
         fa, fb = getattr(a, sym), getattr(b, sym)
         state = {"M": (qs,), "G": (qs,), "C": (qs, dqs), "f": (dqs,)}[sym]
-        va = np.asarray(fa.map(box.samples)(*state, th_a))
-        vb = np.asarray(fb.map(box.samples)(*state, th_b))
-        rows = fa.size1_out(0)
-        cols = fa.size2_out(0)
-        va = va.reshape(rows, box.samples, cols)
-        vb = vb.reshape(rows, box.samples, cols)
+        va = _stack(fa.map(box.samples)(*state, th_a), box.samples)
+        vb = _stack(fb.map(box.samples)(*state, th_b), box.samples)
+        rows, cols = fa.size1_out(0), fa.size2_out(0)
         for i in range(rows):
             for j in range(cols):
-                x, y = va[i, :, j], vb[i, :, j]
+                x, y = va[:, i, j], vb[:, i, j]
                 scale = max(np.abs(x).max(), np.abs(y).max()) + 1e-300
                 d = np.abs(x - y)
                 bad = d > rtol * scale
