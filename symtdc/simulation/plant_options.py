@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Literal
 
 from symtdc.errors import ParameterError, UnknownNameError
@@ -229,7 +229,14 @@ class PlantOptions:
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
-        return {**asdict(self), "unmodeled": {k: list(v) for k, v in self.unmodeled.items()}}
+        return {
+            "name": self.name,
+            "mjcf": self.mjcf,
+            "mujoco_integrator": self.mujoco_integrator,
+            "mujoco_timestep": self.mujoco_timestep,
+            "contacts": self.contacts,
+            "unmodeled": {k: list(v) for k, v in self.unmodeled.items()},
+        }
 
 
 def require_mujoco() -> object:
