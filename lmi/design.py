@@ -23,7 +23,7 @@ k1 − R >= η_min. Optionally a grid of scales of T is searched.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -36,8 +36,8 @@ from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.check import SIGMA_REL, check_lemma1
 from symtdc.lmi.errors import SolverError
 from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
-from symtdc.lmi.report import Lemma1Report
-from symtdc.lmi.sampling import Sampling
+from symtdc.lmi.report import Lemma1Report, _finite
+from symtdc.lmi.sampling import Sampling, sample_matrix, spectral_radius
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
 
 Objective = Literal["R", "decay"]
@@ -176,8 +176,6 @@ class DesignResult:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view; ``"gains"`` is ``ObserverGains.as_dict()``."""
-        from symtdc.lmi.report import _finite
-
         return _finite(
             {
                 "ok": self.ok,
@@ -411,8 +409,6 @@ def _two_step(
     """Fallback when one P for conditions 1-5 cannot be found: design for conditions 1-4
     with l1 <= t + TWO_STEP_DL / dt (explicit Euler needs dt (l1 - t) < 2), then accept the
     gains only if the check proves condition 5 too (with a P of its own if need be)."""
-    from dataclasses import replace
-
     l1_max = min(spec.l1_max, float(np.min(t)) + TWO_STEP_DL / sampling.dt)
     if l1_max <= float(np.max(t)) + spec.l1_margin:
         return None
@@ -468,10 +464,6 @@ def _sampled_rules_out(
     count: _Counter,
 ) -> str:
     """When only the sampled-data condition rules gains out, say so with numbers."""
-    from dataclasses import replace
-
-    from symtdc.lmi.sampling import sample_matrix, spectral_radius
-
     best, rows = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
     if spec.h is None:
         return ""

@@ -34,7 +34,7 @@ import numpy as np
 
 from symtdc import _validate as v
 from symtdc.controllers.observer import F_VARIANTS
-from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.errors import DimensionError, ParameterError, UnknownNameError
 from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
 from symtdc.models import MODEL_NAMES, build_model
 from symtdc.params import ArmParams
@@ -153,8 +153,6 @@ def _per_joint(name: str, value: float | Sequence[float], n: int) -> tuple[float
     if arr.size == 1:
         arr = np.full(n, arr[0])
     if arr.size != n:
-        from symtdc.errors import DimensionError
-
         raise DimensionError(f"{name}: expected 1 or {n} values, got {arr.size}")
     if np.any(arr <= 0):
         raise ParameterError(f"{name}: must be > 0, got {arr.tolist()}")
@@ -257,8 +255,6 @@ def lipschitz_bound(
         raise UnknownNameError(f"friction: unknown {friction!r}; expected 'sign' or 'tanh'")
     params = params or ArmParams.default(n)
     if params.n != n:
-        from symtdc.errors import DimensionError
-
         raise DimensionError(f"params: for {params.n} joints, expected {n}")
     J = jacobian_function(model, n, params, friction, friction_velocity)
     lo0 = -np.r_[qm, dqm]

@@ -27,7 +27,9 @@ from typing import Any, Literal
 import cvxpy as cp
 import numpy as np
 
-from symtdc.lmi.solvers import SolveInfo, solve
+from symtdc.lmi._data import a_matrix
+from symtdc.lmi.errors import SolverError
+from symtdc.lmi.solvers import SolveInfo, fallback_solvers, solve
 
 Form = Literal["joint", "full"]
 FORMS: tuple[str, ...] = ("joint", "full")
@@ -196,8 +198,6 @@ class LemmaProgram:
         return out
 
     def _full_lmi(self, r: float | cp.Expression, decay: float) -> cp.Constraint:
-        from symtdc.lmi._data import a_matrix
-
         n, C = self.n, self.C
         A = a_matrix(self.t, self.l1, self.l2)  # type: ignore[arg-type]
         P = cp.diag(cp.hstack([self.p1, self.p2]))
@@ -284,9 +284,6 @@ class MinR:
         SolverError
             When every attempt (class docstring) failed; the first attempt's error.
         """
-        from symtdc.lmi.errors import SolverError
-        from symtdc.lmi.solvers import fallback_solvers
-
         scale = float(w) + float(np.max(self.chi, initial=0.0))
         attempts = [(solver, 1.0)]
         if scale > 1.0:
@@ -324,8 +321,6 @@ class MaxMargin:
 
     def solve(self, solver: str) -> Solution:
         """Solve; the problem is always feasible, so anything else is a solver failure."""
-        from symtdc.lmi.errors import SolverError
-
         info = solve(self.problem, solver, "max margin")
         if info.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             raise SolverError(

@@ -50,6 +50,7 @@ import numpy as np
 
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
+from symtdc.lmi.errors import SolverError
 from symtdc.lmi.report import Condition, _fmt
 from symtdc.lmi.sampling import (
     Sampling,
@@ -60,7 +61,7 @@ from symtdc.lmi.sampling import (
     spectral_radius,
     step_matrix,
 )
-from symtdc.lmi.solvers import SolveInfo, solve
+from symtdc.lmi.solvers import SolveInfo, failed_info, fallback_solvers, solve
 
 
 @dataclass(frozen=True)
@@ -383,9 +384,6 @@ def own_certificate(
     :func:`~symtdc.lmi.solvers.fallback_solvers` until one verifies in numpy or an
     accurate per-second optimum proves λ <= 0 (module docstring); ``retry=False``: with
     ``solver`` alone."""
-    from symtdc.lmi.errors import SolverError
-    from symtdc.lmi.solvers import failed_info, fallback_solvers
-
     solves: list[SolveInfo] = []
     tried: list[str] = []
     for name in fallback_solvers(solver) if retry else (solver,):
