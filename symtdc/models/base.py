@@ -16,7 +16,7 @@ import numpy as np
 
 from symtdc.errors import ParameterError
 from symtdc.layout import Layout
-from symtdc.params import arm_layout
+from symtdc.params import ArmParams, arm_layout
 
 Friction = Literal["sign", "tanh"]
 
@@ -110,8 +110,6 @@ class RobotModel:
         (``ArmParams.paper()`` for ``printed``, ``ArmParams.default(n)`` otherwise)."""
         if self.nominal is not None:
             return np.array(self.nominal, dtype=float)
-        from symtdc.params import ArmParams
-
         return (ArmParams.paper() if self.name == "printed" else ArmParams.default(self.n)).pack()
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from symtdc.errors import ParameterError
+from symtdc.errors import ParameterError, ToolchainNotFoundError
 from symtdc.simulation.mujoco_plant import PlantSource
 from symtdc.simulation.mujoco_run import CasadiController, plant_for, simulate_mujoco
 from symtdc.simulation.plant_options import check_unmodeled, require_mujoco
@@ -84,8 +84,6 @@ def runner_for(exp: Any, ctrl: Any, cache: str | None, p: Any = None) -> tuple[A
     """The controller of the loop, with gain vector ``p`` (default the controller's), and
     its kind: the compiled controller of :mod:`symtdc.realtime` where it can be built,
     else the CasADi step."""
-    from symtdc.errors import ToolchainNotFoundError
-
     try:
         from symtdc.realtime import RealtimeController
 
