@@ -339,9 +339,8 @@ def _refine_box(model, params, mbar, Qb, nb, lo, hi) -> Worst:  # type: ignore[n
     res = optimize.minimize(
         neg, q0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))
     )
-    if res.success or np.isfinite(res.fun):
-        if -res.fun > best:
-            q0, best = np.clip(res.x, lo, hi), float(-res.fun)
+    if (res.success or np.isfinite(res.fun)) and -res.fun > best:
+        q0, best = np.clip(res.x, lo, hi), float(-res.fun)
     return Worst(best, tuple(float(x) for x in q0), None)
 
 

@@ -226,14 +226,11 @@ def _stable(loops: list[Any], lam: float) -> bool:
 def one_joint_loops(name: str, gains: Gains, **build: Any) -> list[Any]:
     """Controller ``name`` built for one joint with each joint's gains (``build``: the
     options of :func:`symtdc.controllers.table.build_controller`, ``n`` excepted)."""
-    from symtdc.controllers.table import build_controller
+    from symtdc.controllers.table import build_controller, gains_class
 
     out = []
     seen: list[dict[str, Any]] = []
-    velocity = build.get("velocity")
-    from symtdc.controllers.table import gains_class
-
-    cls = gains_class(name, velocity)
+    cls = gains_class(name, build.get("velocity"))
     for j in range(gains.n):
         vals = joint_gains(gains, j)
         if vals in seen:

@@ -156,14 +156,13 @@ def observed(law_cls: type[Gains]) -> type[ObservedGains]:
         return cls(law_cls.default(n), ObserverGains.default(n))
 
     name = f"Observed{law_cls.__name__}"
-    sub = dataclasses.dataclass(frozen=True)(
+    return dataclasses.dataclass(frozen=True)(
         type(
             name,
             (ObservedGains,),
             {"default": classmethod(default), "__doc__": f"{law_cls.__name__} plus ObserverGains."},
         )
     )
-    return sub
 
 
 def pole_placement(p: Blocks) -> tuple[SX, SX]:
