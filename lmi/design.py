@@ -36,7 +36,7 @@ from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.check import SIGMA_REL, check_lemma1
 from symtdc.lmi.errors import SolverError
 from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
-from symtdc.lmi.report import Lemma1Report, _finite
+from symtdc.lmi.report import Lemma1Report
 from symtdc.lmi.sampling import Sampling, sample_matrix, spectral_radius
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
 
@@ -176,6 +176,8 @@ class DesignResult:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view; ``"gains"`` is ``ObserverGains.as_dict()``."""
+        from symtdc.lmi.report import _finite
+
         return _finite(
             {
                 "ok": self.ok,
