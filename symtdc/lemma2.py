@@ -339,9 +339,8 @@ def _refine_box(model, params, mbar, Qb, nb, lo, hi) -> Worst:  # type: ignore[n
     res = optimize.minimize(
         neg, q0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))
     )
-    if res.success or np.isfinite(res.fun):
-        if -res.fun > best:
-            q0, best = np.clip(res.x, lo, hi), float(-res.fun)
+    if (res.success or np.isfinite(res.fun)) and -res.fun > best:
+        q0, best = np.clip(res.x, lo, hi), float(-res.fun)
     return Worst(best, tuple(float(x) for x in q0), None)
 
 
@@ -400,12 +399,6 @@ def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | Non
         b *= 2.0
     s_hi = float(optimize.brentq(lambda s: f(s) - 1.0, s_star, b, xtol=1e-12 * s_cap))
     return 0.0, s_hi
-
-
-def best_diagonal(Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40) -> np.ndarray:
-    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂ (a convex program);
-    :func:`best_diagonal_solve` without its status."""
-    return best_diagonal_solve(Minv, solver, start)[0]
 
 
 def best_diagonal_solve(
@@ -476,7 +469,6 @@ __all__ = [
     "Lemma2Report",
     "Region",
     "Worst",
-    "best_diagonal",
     "best_diagonal_solve",
     "box_samples",
     "check_lemma2",
