@@ -23,12 +23,13 @@ k1 − R >= η_min. Optionally a grid of scales of T is searched.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc._outputs import plain, record
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import ParameterError, UnknownNameError
@@ -38,8 +39,9 @@ from symtdc.lmi.check import SIGMA_REL, check_lemma1
 from symtdc.lmi.errors import SolverError
 from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
 from symtdc.lmi.report import Lemma1Report
-from symtdc.lmi.sampling import Sampling
+from symtdc.lmi.sampling import Sampling, sample_matrix, spectral_radius
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
+from symtdc.options import option
 
 Objective = Literal["R", "decay"]
 OBJECTIVES: tuple[str, ...] = ("R", "decay")
@@ -87,18 +89,21 @@ class DesignSpec:
     """
 
     lipschitz: float = 0.0
-    eta_min: float = 1e-3
-    decay_min: float = 0.0
-    l1_margin: float = 0.0
-    l1_max: float = 1e4
-    l2_min: float = 1e-3
-    l2_max: float = 1e4
-    objective: Objective = "R"
-    solve_for: SolveFor = "k1"
-    k1_max: float = 1e6
-    h: float | None = 1e-3
+    eta_min: float = option(1e-3, type=float, help="k1 - R >= ETA_MIN (rad/s)")
+    decay_min: float = option(0.0, type=float, help="Q + DECAY_MIN P <= 0 (1/s)")
+    l1_margin: float = option(0.0, type=float, help="l1_i >= t_i + L1_MARGIN")
+    l1_max: float = option(1e4, type=float, help="l1_i <= L1_MAX")
+    l2_min: float = option(1e-3, type=float, help="l2_i >= L2_MIN")
+    l2_max: float = option(1e4, type=float, help="l2_i <= L2_MAX")
+    objective: Objective = option("R", choices=OBJECTIVES, help="minimise R or maximise the decay")
+    solve_for: SolveFor = option("k1", choices=SOLVE_FOR, help="the smallest k1 or the largest chi")
+    k1_max: float = option(1e6, type=float, help="largest acceptable k1")
+    h: float | None = defaults.H
     substeps: int | None = None
-    sampled_decay_min: float = 0.1
+    sampled_decay_min: float = option(
+        0.1, type=float, help="condition 5 with V(e+) <= (1 - dt rate) V(e) per substep, "
+        "rate = min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
+    )  # fmt: skip
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lipschitz", check_lipschitz(self.lipschitz))
@@ -106,10 +111,8 @@ class DesignSpec:
             object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
         if self.substeps is not None:
             object.__setattr__(self, "substeps", v.positive_int("substeps", self.substeps))
-        object.__setattr__(self, "sampled_decay_min",
-                           v.scalar("sampled_decay_min", self.sampled_decay_min,
-                                    sign="nonnegative"))  # fmt: skip
         for name, sign in (
+            ("sampled_decay_min", "nonnegative"),
             ("eta_min", "positive"), ("decay_min", "nonnegative"), ("l1_margin", "nonnegative"),
             ("l1_max", "positive"), ("l2_min", "positive"), ("l2_max", "positive"),
             ("k1_max", "positive"),
@@ -119,14 +122,11 @@ class DesignSpec:
             raise ParameterError(
                 f"l2_min: must be <= l2_max, got l2_min = {self.l2_min}, l2_max = {self.l2_max}"
             )
-        if self.objective not in OBJECTIVES:
-            raise UnknownNameError(
-                f"objective: unknown {self.objective!r}; expected one of {list(OBJECTIVES)}"
-            )
-        if self.solve_for not in SOLVE_FOR:
-            raise UnknownNameError(
-                f"solve_for: unknown {self.solve_for!r}; expected one of {list(SOLVE_FOR)}"
-            )
+        for name, allowed in (("objective", OBJECTIVES), ("solve_for", SOLVE_FOR)):
+            if getattr(self, name) not in allowed:
+                raise UnknownNameError(
+                    f"{name}: unknown {getattr(self, name)!r}; expected one of {list(allowed)}"
+                )
 
     #: Plain-JSON view
     as_dict = record
@@ -415,8 +415,6 @@ def _two_step(
     """Fallback when one P for conditions 1-5 cannot be found: design for conditions 1-4
     with l1 <= t + TWO_STEP_DL / dt (explicit Euler needs dt (l1 - t) < 2), then accept the
     gains only if the check proves condition 5 too (with a P of its own if need be)."""
-    from dataclasses import replace
-
     l1_max = min(spec.l1_max, float(np.min(t)) + TWO_STEP_DL / sampling.dt)
     if l1_max <= float(np.max(t)) + spec.l1_margin:
         return None
@@ -472,10 +470,6 @@ def _sampled_rules_out(
     count: _Counter,
 ) -> str:
     """When only the sampled-data condition rules gains out, say so with numbers."""
-    from dataclasses import replace
-
-    from symtdc.lmi.sampling import sample_matrix, spectral_radius
-
     best, rows = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
     if spec.h is None:
         return ""
@@ -523,9 +517,7 @@ def _design_one(
         if mm.value <= 0:
             return _fail(spec, f"no L1, L2 within the bounds give Q + {spec.decay_min:g} P < 0 "
                          f"(best margin {mm.value:.3e})")  # fmt: skip
-        assert mm.y1 is not None and mm.y2 is not None
-        l1 = np.clip(mm.y1 / mm.p1, t + spec.l1_margin, spec.l1_max)
-        l2 = np.clip(mm.y2 / mm.p2, spec.l2_min, spec.l2_max)
+        l1, l2 = _gains_of(dprog, mm, t, spec)
         prog = LemmaProgram(t, C, l1=l1, l2=l2, decay=spec.decay_min)
         notes.append(f"L1, L2 maximise Lambda / lambda_max(P) (= {mm.value:.4g} with P <= I)")
     else:

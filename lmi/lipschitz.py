@@ -34,7 +34,7 @@ import numpy as np
 
 from symtdc import _validate as v
 from symtdc.controllers.observer import F_VARIANTS
-from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.errors import DimensionError, ParameterError, UnknownNameError
 from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
 from symtdc.models import MODEL_NAMES, build_model
 from symtdc.params import ArmParams
@@ -153,8 +153,6 @@ def _per_joint(name: str, value: float | Sequence[float], n: int) -> tuple[float
     if arr.size == 1:
         arr = np.full(n, arr[0])
     if arr.size != n:
-        from symtdc.errors import DimensionError
-
         raise DimensionError(f"{name}: expected 1 or {n} values, got {arr.size}")
     if np.any(arr <= 0):
         raise ParameterError(f"{name}: must be > 0, got {arr.tolist()}")
@@ -257,8 +255,6 @@ def lipschitz_bound(
         raise UnknownNameError(f"friction: unknown {friction!r}; expected 'sign' or 'tanh'")
     params = params or ArmParams.default(n)
     if params.n != n:
-        from symtdc.errors import DimensionError
-
         raise DimensionError(f"params: for {params.n} joints, expected {n}")
     J = jacobian_function(model, n, params, friction, friction_velocity)
     lo0 = -np.r_[qm, dqm]
@@ -328,10 +324,7 @@ def _box_bounds(IJ: IntervalFunction, lo: np.ndarray, hi: np.ndarray, n: int) ->
     """Upper bounds of ‖J‖₂ over boxes (rows of lo, hi: (m, 2n))."""
     ((jl, jh),) = IJ([(lo[:, :n].T, hi[:, :n].T), (lo[:, n:].T, hi[:, n:].T)])
     mag = np.maximum(np.abs(jl), np.abs(jh))  # (n*n, m), column-major entries of J
-    if not np.all(np.isfinite(mag)):
-        bad = ~np.all(np.isfinite(mag), axis=0)
-    else:
-        bad = np.zeros(mag.shape[1], dtype=bool)
+    bad = ~np.all(np.isfinite(mag), axis=0)
     mag = np.where(np.isfinite(mag), mag, 0.0)
     mats = mag.T.reshape(-1, n, n).transpose(0, 2, 1)
     ub = np.linalg.norm(mats, ord=2, axis=(1, 2))

@@ -51,7 +51,8 @@ import numpy as np
 from symtdc._outputs import json_name, plain, record
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
-from symtdc.lmi.report import Condition
+from symtdc.lmi.errors import SolverError
+from symtdc.lmi.report import Condition, _fmt
 from symtdc.lmi.sampling import (
     Sampling,
     b_matrix,
@@ -61,7 +62,7 @@ from symtdc.lmi.sampling import (
     spectral_radius,
     step_matrix,
 )
-from symtdc.lmi.solvers import SolveInfo, solve
+from symtdc.lmi.solvers import SolveInfo, failed_info, fallback_solvers, solve
 
 
 @dataclass(frozen=True)
@@ -109,21 +110,6 @@ class SampledVerification:
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (NaN and infinities as None)."""
         return plain(record(self), finite=True)
-
-
-def m_matrix(data: LemmaData, P: np.ndarray, tau: float, dt: float) -> np.ndarray:
-    """M of the module docstring, formed densely (2n × 2n when C̄ = 0, else 3n × 3n)."""
-    n = data.n
-    Phi = step_matrix(data.A(), dt)
-    X = Phi.T @ P @ Phi - P
-    if data.C == 0:
-        return X
-    B = b_matrix(n)
-    E2 = np.diag(np.r_[np.zeros(n), np.ones(n)])
-    X = X + tau * data.C**2 * E2
-    Y = dt * Phi.T @ P @ B
-    Z = dt**2 * B.T @ P @ B - tau * np.eye(n)
-    return np.block([[X, Y], [Y.T, Z]])
 
 
 def h_max_of(data: LemmaData, P: np.ndarray, sigma: float, substeps: int) -> float:
@@ -396,9 +382,6 @@ def own_certificate(
     :func:`~symtdc.lmi.solvers.fallback_solvers` until one verifies in numpy or an
     accurate per-second optimum proves λ <= 0 (module docstring); ``retry=False``: with
     ``solver`` alone."""
-    from symtdc.lmi.errors import SolverError
-    from symtdc.lmi.solvers import failed_info, fallback_solvers
-
     solves: list[SolveInfo] = []
     tried: list[str] = []
     for name in fallback_solvers(solver) if retry else (solver,):
@@ -470,10 +453,6 @@ class SampledReport:
                 f" holds for h < {v.h_max:.4g} s"
             )
         return line
-
-
-def _fmt(x: tuple[float, ...]) -> str:
-    return "[" + ", ".join(f"{v:.4g}" for v in x) + "]"
 
 
 def condition5_name(sampling: Sampling) -> str:

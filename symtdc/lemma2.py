@@ -25,9 +25,11 @@ import numpy as np
 from scipy import optimize
 
 from symtdc import _validate as v
+from symtdc import defaults
 from symtdc._outputs import plain, record
 from symtdc.errors import ParameterError
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 
@@ -55,11 +57,14 @@ class Region:
         Seed of the box samples.
     """
 
-    time: float = 10.0
-    step: float = 1e-3
-    q_max: Sequence[float] | None = None
-    samples: int = 2000
-    seed: int = 0
+    time: float = option(defaults.TIME, type=float, help="horizon of the trajectory (s)")
+    step: float = option(defaults.H, type=float, help="trajectory sampling step (s)")
+    q_max: Sequence[float] | None = option(
+        None, kind="floats",
+        help="box |q_i| <= Q_MAX (rad), one value or one per joint; default the trajectory's",
+    )  # fmt: skip
+    samples: int = option(2000, type=int, help="random points in the box")
+    seed: int = option(0, type=int, help="sampling seed")
 
     def __post_init__(self) -> None:
         v.scalar("time", self.time, sign="positive")
@@ -334,9 +339,8 @@ def _refine_box(model, params, mbar, Qb, nb, lo, hi) -> Worst:  # type: ignore[n
     res = optimize.minimize(
         neg, q0, method="L-BFGS-B", bounds=list(zip(lo, hi, strict=True))
     )
-    if res.success or np.isfinite(res.fun):
-        if -res.fun > best:
-            q0, best = np.clip(res.x, lo, hi), float(-res.fun)
+    if (res.success or np.isfinite(res.fun)) and -res.fun > best:
+        q0, best = np.clip(res.x, lo, hi), float(-res.fun)
     return Worst(best, tuple(float(x) for x in q0), None)
 
 
@@ -395,12 +399,6 @@ def scale_range(Minv: np.ndarray, Mbar: np.ndarray) -> tuple[float, float] | Non
         b *= 2.0
     s_hi = float(optimize.brentq(lambda s: f(s) - 1.0, s_star, b, xtol=1e-12 * s_cap))
     return 0.0, s_hi
-
-
-def best_diagonal(Minv: np.ndarray, solver: str = "CLARABEL", start: int = 40) -> np.ndarray:
-    """The positive diagonal M̄ minimising max_k ‖I − M_k⁻¹ M̄‖₂ (a convex program);
-    :func:`best_diagonal_solve` without its status."""
-    return best_diagonal_solve(Minv, solver, start)[0]
 
 
 def best_diagonal_solve(
@@ -471,7 +469,6 @@ __all__ = [
     "Lemma2Report",
     "Region",
     "Worst",
-    "best_diagonal",
     "best_diagonal_solve",
     "box_samples",
     "check_lemma2",

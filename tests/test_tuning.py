@@ -269,14 +269,13 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     """The tuner's Lemma 1 constraint is simulate --require-lmi's: issue 16's example passes
     the four printed conditions but its sampled linear part I + hA has spectral radius 1.49
     (computed here in numpy), so both refuse it; a certified set passes both."""
-    from symtdc.cli.main import _require_lmi
-    from symtdc.cli.tune import lemma1_check
+    from symtdc.lmi.run_check import lemma1_constraint, run_lemma1
     from symtdc.overrides import apply_overrides
 
     exp = Experiment.from_fields(controller="velocity-free", time=2.0, measurement="difference",
                      encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip
     res = exp.resolve()
-    check = lemma1_check(res)
+    check = lemma1_constraint(res)
     assert "conditions 1-5" in check.rule and "h = 0.001 s" in check.rule
     bad = {"T": [10.0], "L1": [2500.0], "L2": [1000.0], "k1": [0.3]}
     good = {"T": [90.8], "L1": [210.0], "L2": [62.7], "k1": [1.17]}
@@ -286,7 +285,8 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     for changes, holds in ((bad, False), (good, True)):
         gains = apply_overrides(changes, gains=res.gains, broadcast=True).gains
         v, text = check(gains)
-        refused = _require_lmi(dataclasses.replace(res, gains=gains))
+        rep = run_lemma1(dataclasses.replace(res, gains=gains))(gains)  # --require-lmi's
+        refused = None if rep.holds else rep.summary()
         assert (v == 0) is holds and (refused is None) is holds, text
         if not holds:
             assert "sampled-data" in text and "sampled-data" in refused
@@ -349,3 +349,37 @@ def test_codegen_takes_the_tuned_gains_file(tmp_path) -> None:  # type: ignore[n
     assert cg.returncode == 0, cg.stdout + cg.stderr
     manifest = json.loads((tmp_path / "cg" / "tdc.json").read_text())
     assert manifest["gains"]["sha256"] == hashlib.sha256(g.read_bytes()).hexdigest()
+
+
+@pytest.mark.parametrize("compiled", [pytest.param(True, marks=pytest.mark.toolchain), False])
+def test_the_objective_of_a_scored_batch_is_that_of_the_single_runs(request, tmp_path, compiled):
+    """Tuning's evaluation (the sweep's batch runner, with kept traces for e_max after the
+    settling time) gives the terms and the objective of the scenarios' single runs,
+    computed here from their results: e_max after settling bit for bit (the same samples),
+    the summed metrics to 1e-13 (a single run sums them with numpy's pairwise sums, the
+    batch in sample order)."""
+    from symtdc.sweep.spec import Case
+    from symtdc.tuning.evaluate import score_batch
+
+    if compiled:
+        request.getfixturevalue("gcc")
+    kw = {"controller": "tdc", "time": 0.4, "compiled": compiled, "noise_std": 1e-4}
+    objective = Objective({"e_rms": 1.0, "e_max": 2.0, "chatter": 1e-4, "tau_peak": 1e-3}, 0.1)
+    cases = [Case(0, {}), Case(1, {"KP": 150.0, "seed": 4})]
+    singles = [{}, {"sets": {"KP": (150.0, 150.0)}, "seed": 4}]
+    scores = score_batch(Experiment.from_fields(**kw), cases, objective.settle)
+    runs = [Experiment.from_fields(**kw, **single).run(cache=str(tmp_path)) for single in singles]
+    for score, r in zip(scores, runs, strict=True):
+        assert score.status == "ok"
+        np.testing.assert_array_equal(score.metrics["e_max"], np.abs(r["e"][r.t >= 0.1]).max(0))
+    expected = {
+        "e_rms": np.mean([np.sum(r.metrics["e_rms"]) for r in runs]),
+        "e_max": np.mean([np.sum(np.abs(r["e"][r.t >= 0.1]).max(0)) for r in runs]),
+        "chatter": np.mean([np.sum(r.metrics["tau_chatter"]) for r in runs]),
+        "tau_peak": np.mean([np.sum(np.abs(r["tau"]).max(0)) for r in runs]),
+    }
+    terms = objective.terms([s.metrics for s in scores])
+    for name, value in expected.items():
+        assert terms[name] == pytest.approx(value, rel=1e-13), name
+    value = sum(w * expected[k] for k, w in objective.weights.items())
+    assert objective.value(terms) == pytest.approx(value, rel=1e-13)

@@ -21,8 +21,9 @@ from typing import Any
 
 from symtdc._atomic import write_atomic
 from symtdc.cli.args import folder
+from symtdc.cli.main import EXIT_FAILED, EXIT_INPUT, EXIT_OK, EXIT_VIOLATION
+from symtdc.defaults import TIME
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
 EPILOG = (
     "Exit codes: 0 ok, 1 a build or tool run failed, 2 bad input or missing tool, 3 a "
@@ -37,7 +38,8 @@ EPILOG = (
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
     from symtdc.cli.args import add_options
-    from symtdc.codegen.options import MATHS, REALS, TARGETS
+    from symtdc.cli.declared import export_sensing_option
+    from symtdc.codegen.options import TARGETS, ExportOptions
     from symtdc.controllers import CONTROLLER_NAMES
     from symtdc.experiment import Experiment
     from symtdc.models.urdf.robots import ROBOT_NAMES
@@ -56,17 +58,15 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_options(p, Experiment)
-    p.set_defaults(controller=None, measurement=None)
-    for action in p._actions:  # the codegen defaults of two experiment options
-        if action.dest == "controller":
-            action.help = "controller to export (required, unless --gains names a file)"
-        if action.dest == "measurement":
-            action.help = (
-                "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) "
-                "or 'difference' (q only; differences of q and their history in the C "
-                "state); default: the --gains file's, else the controller's export "
-                f"sensing ({_export_sensing()})"
-            )
+    p.set_defaults(controller=None)  # the codegen defaults of two experiment options
+    next(a for a in p._actions if a.dest == "controller").help = (
+        "controller to export (required, unless --gains names a file)"
+    )
+    export_sensing_option(
+        p, "what the C reads: 'ideal' (q, and dq / ddq_prev where the law needs them) or "
+        "'difference' (q only; differences of q and their history in the C state); default: "
+        "the --gains file's, else the controller's export sensing",
+    )  # fmt: skip
     p.add_argument("--out", type=folder, help="folder for the generated files (created)")
     p.add_argument(
         "--allow-uncertified",
@@ -75,20 +75,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "the export diverges, or Lemma 1 or Lemma 2 fails); the manifest records it as "
         "uncertified with the gate's findings; also takes a --gains file marked infeasible",
     )
-    p.add_argument("--real", choices=REALS, default="double", help="floating-point type")
-    p.add_argument(
-        "--bake-gains",
-        action="store_true",
-        help="gains (from --gains and --set) as constants instead of run-time params",
-    )
-    p.add_argument(
-        "--math",
-        choices=MATHS,
-        default="portable",
-        help="float only: our portable exp/log/pow/sin/cos (same bits everywhere) or the "
-        "platform libm",
-    )
-    p.add_argument("--prefix", default=None, help="C prefix (default: the controller name)")
+    add_options(p, ExportOptions)
     p.add_argument(
         "--target", choices=TARGETS, default="host", help="build with host gcc or arm-none-eabi-gcc"
     )
@@ -102,7 +89,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--pil", action="store_true", help="run the closed loop on the emulated Cortex-M4F"
     )
-    p.add_argument("--pil-time", type=float, default=10.0, help="PIL horizon (s)")
+    p.add_argument("--pil-time", type=float, default=TIME, help="PIL horizon (s)")
     p.add_argument(
         "--samples", type=int, default=1000, help="steps of the recorded trajectory (--verify)"
     )
@@ -139,13 +126,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     rep.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
-
-
-def _export_sensing() -> str:
-    """The export default of every controller, from the controller table, for --help."""
-    from symtdc.controllers import CONTROLLERS
-
-    return "; ".join(f"{name}: {row.measurement}" for name, row in CONTROLLERS.items())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -232,6 +212,7 @@ def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from symtdc.cli.declared import build
     from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
 
@@ -243,13 +224,9 @@ def _export(args: argparse.Namespace) -> int:
         raise ParameterError(f"--samples: expected a positive integer, got {args.samples}")
     if args.seed < 0:
         raise ParameterError(f"--seed: expected an integer >= 0, got {args.seed}")
-    if args.real == "double" and args.math != "portable":
-        raise ParameterError("--math: only float builds choose their math; double uses libm")
+    options = build(ExportOptions, args)
     experiment = _experiment(args)
     resolved = experiment.resolve()
-    options = ExportOptions(
-        real=args.real, bake_gains=args.bake_gains, math=args.math, prefix=args.prefix
-    )
     _check_out_dir("--out", args.out)
     if args.json is not None:
         from symtdc._outputs import check_output_path
@@ -467,12 +444,7 @@ def _report(args: argparse.Namespace) -> int:
         if path is not None:
             check_output_path(label, path)
     opt = (f"-{args.opt}",)
-
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(msg, file=sys.stderr)
-
-    rows = footprint_report(names, args.report_samples, opt, progress=say, robot=args.report_robot)
+    rows = footprint_report(names, args.report_samples, opt, robot=args.report_robot)
     write_report(rows, args.report_markdown, args.report_json, opt)
     print(to_markdown(rows, opt), end="")
     for label, path in (("markdown", args.report_markdown), ("JSON", args.report_json)):

@@ -14,21 +14,27 @@ from pathlib import Path
 from typing import Any
 
 from symtdc._atomic import write_atomic
-from symtdc.cli.args import add_json_report, add_sets, floats
-from symtdc.controllers import F_VARIANTS
+from symtdc.cli.args import add_json_report, add_options, add_sets, floats
+from symtdc.cli.declared import default
+from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
+from symtdc.cli.report import check_json, emit
+from symtdc.controllers import CONTROLLER_NAMES, F_VARIANTS
+from symtdc.defaults import LINKS, REFERENCE, TIME, H
+from symtdc.lmi.lipschitz import lipschitz_bound
 from symtdc.models import MODEL_NAMES
+from symtdc.models.urdf.robots import ROBOT_NAMES
 
-EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
 
 
 def _gains_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--links", type=int, default=None, help="number of joints n (default 2, or the file's)"
+        "--links", type=int, default=None,
+        help=f"number of joints n (default {LINKS}, or the file's)",
     )
     p.add_argument(
         "--robot",
-        choices=_robot_names(),
+        choices=ROBOT_NAMES,
         default=None,
         help="a robot of example-robot-data: n, the observer gains and M̄ of its default "
         "scenario, and the box of its reference (docs/robots.md)",
@@ -98,34 +104,30 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
     )
     p.add_argument(
         "--reference",
-        default="sin(2*pi*t)",
+        default=REFERENCE,
         help="q_d(t) of the run, as 'symtdc simulate --reference' takes it: the default box",
     )
     p.add_argument(
-        "--time", type=float, default=10.0, help="horizon over which --reference is sampled (s)"
+        "--time", type=float, default=TIME, help="horizon over which --reference is sampled (s)"
     )
-    p.add_argument("--samples", type=int, default=20_000, help="random points sampled in the box")
-    p.add_argument("--seed", type=int, default=0, help="sampling seed")
-    p.add_argument(
-        "--max-boxes", type=int, default=200_000, help="budget of the guaranteed bound (boxes)"
-    )
+    for flag, kw, text in (("--samples", "samples", "random points sampled in the box"),
+                           ("--seed", "seed", "sampling seed"),
+                           ("--max-boxes", "max_boxes", "budget of the guaranteed bound (boxes)")):
+        p.add_argument(flag, type=int, default=default(lipschitz_bound, kw), help=text)  # fmt: skip
 
 
 def _solver_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--solver", default="CLARABEL", help="SDP solver known to cvxpy")
+    from symtdc.lmi.solvers import DEFAULT_SOLVER
+
+    p.add_argument("--solver", default=DEFAULT_SOLVER, help="SDP solver known to cvxpy")
 
 
 def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
-    p.add_argument(
-        "--h", type=float, default=1e-3, help="sample time of the observer that runs (s)"
-    )
-    p.add_argument(
-        "--substeps",
-        type=int,
-        default=None if design else 1,
-        help="explicit Euler substeps per sample (the run's --observer-substeps)"
-        + ("; default: the fewest of 1, 2, 4, 8, 16 that admit gains" if design else ""),
-    )
+    from symtdc.lmi.sampling import Sampling
+
+    add_options(p, Sampling)
+    if design:
+        p.set_defaults(substeps=None)
     p.add_argument(
         "--continuous-only",
         action="store_true",
@@ -172,13 +174,14 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         formatter_class=fmt,
     )
     lip.add_argument("--F", dest="F", choices=F_VARIANTS, default="model")
-    lip.add_argument("--links", type=int, default=2, help="number of joints n")
+    lip.add_argument("--links", type=int, default=LINKS, help="number of joints n")
     _box_args(lip, with_f=False)
     lip.add_argument(
         "--no-guaranteed", action="store_true", help="skip the interval-arithmetic bound"
     )
     lip.add_argument(
-        "--friction", choices=("sign", "tanh"), default="sign", help="friction inside F"
+        "--friction", choices=("sign", "tanh"), default=default(lipschitz_bound, "friction"),
+        help="friction inside F",
     )
     add_json_report(lip)
 
@@ -210,26 +213,13 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     des.add_argument(
         "--T-grid", type=floats, default=None, metavar="S1,S2,...", help="search T = s T"
     )
-    des.add_argument("--eta-min", type=float, default=1e-3, help="k1 - R >= ETA_MIN (rad/s)")
-    des.add_argument("--decay-min", type=float, default=0.0, help="Q + DECAY_MIN P <= 0 (1/s)")
-    des.add_argument("--l1-margin", type=float, default=0.0, help="l1_i >= t_i + L1_MARGIN")
-    des.add_argument("--l1-max", type=float, default=1e4, help="l1_i <= L1_MAX")
-    des.add_argument("--l2-min", type=float, default=1e-3, help="l2_i >= L2_MIN")
-    des.add_argument("--l2-max", type=float, default=1e4, help="l2_i <= L2_MAX")
-    des.add_argument("--objective", choices=("R", "decay"), default="R")
-    des.add_argument("--solve-for", choices=("k1", "chi"), default="k1")
-    des.add_argument("--k1-max", type=float, default=1e6, help="largest acceptable k1")
-    des.add_argument(
-        "--sampled-decay-min",
-        type=float,
-        default=0.1,
-        help="condition 5 with V(e+) <= (1 - dt rate) V(e) per substep, rate = "
-        "min(SAMPLED_DECAY_MIN, (min t - Cbar)/2) (1/s)",
-    )
+    from symtdc.lmi.design import DesignSpec
+
+    add_options(des, DesignSpec)
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     des.add_argument(
         "--controller",
-        choices=_controllers(),
+        choices=CONTROLLER_NAMES,
         default=None,
         help="controller of --save-gains: its law's gains come from --gains, or its preset "
         "(default: the --gains file's controller, else velocity-free)",
@@ -243,12 +233,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "from, as a gains file for --gains of simulate, sweep, lmi check and codegen",
     )
     return lmi
-
-
-def _robot_names() -> tuple[str, ...]:
-    from symtdc.models.urdf.robots import ROBOT_NAMES
-
-    return ROBOT_NAMES
 
 
 def _model_name(text: str) -> str:
@@ -281,7 +265,7 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
     spec = check_spec(ROBOT_PREFIX + robot if robot is not None else model)
     plant = load_model(spec, None)
     scen = model_scenario(spec, plant)
-    if args.reference == "sin(2*pi*t)":
+    if args.reference == REFERENCE:
         args.reference, args.time = scen.reference, scen.time
         args.reference_from_arm = True
     args.arm_flag = f"--robot {robot}" if robot is not None else f"--model {model}"
@@ -289,15 +273,8 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
     return scen
 
 
-def _controllers() -> tuple[str, ...]:
-    from symtdc.controllers import CONTROLLER_NAMES
-
-    return CONTROLLER_NAMES
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc lmi ...``; returns the exit code."""
-    from symtdc.errors import SymtdcInputError
     from symtdc.lmi.errors import SolverError
 
     try:
@@ -306,17 +283,9 @@ def run(args: argparse.Namespace) -> int:
         if args.lmi_command == "lipschitz":
             return _lipschitz(args)
         return _design(args)
-    except SymtdcInputError as exc:
-        print(f"symtdc: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
     except SolverError as exc:
         print(f"symtdc: solver failure: {exc}", file=sys.stderr)
         return EXIT_FAILED
-
-
-def _gains(args: argparse.Namespace) -> Any:
-    """The observer gains to check or to start the design from."""
-    return _start(args)[0]
 
 
 def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
@@ -329,14 +298,15 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     from symtdc.overrides import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
-    wanted = getattr(args, "controller", None)
     path = args.gains_file
     scen = _plant_scenario(args)
+    got = None if path is None else open_gains(path)
+    gf = got if isinstance(got, GainsFile) else None
+    controller = getattr(args, "controller", None) or (gf.controller if gf else "velocity-free")
     if scen is not None and path is None:
         n_arm = len(scen.q0)
         if n is not None and n != n_arm:
             raise DimensionError(f"--links {n}: the arm has {n_arm} joints")
-        controller = wanted or "velocity-free"
         full = gains_class(controller, "observer").default(n_arm)
         full = full.replace(**scen.gains_for(full.layout().names))
         # check: the scenario's observer gains; design: from the preset, as the scenario's
@@ -346,19 +316,11 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
             start = preset_gains(args.preset, n_arm)
         obs = apply_overrides(parse_sets(args.sets or []), gains=start).gains
         return obs, full.replace(**obs.values()), controller, None
-    path = args.gains_file
-    got = None if path is None else open_gains(path)
-    gf = got if isinstance(got, GainsFile) else None
     if gf is not None:
-        controller = wanted or gf.controller
         full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
         obs = full.observer
     else:
-        controller = wanted or "velocity-free"
-        if got is not None:
-            obs = got
-        else:
-            obs = preset_gains(args.preset, 2 if n is None else n)
+        obs = got if got is not None else preset_gains(args.preset, LINKS if n is None else n)
         full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
     if n is not None and obs.n != n:
         raise DimensionError(f"--gains: {path} has gains for {obs.n} joints, --links is {n}")
@@ -374,7 +336,7 @@ def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
     if q_max is None or dq_max is None:
         from symtdc.lmi.box import reference_box
 
-        rq, rdq = reference_box(args.reference, n, time=args.time, h=getattr(args, "h", 1e-3))
+        rq, rdq = reference_box(args.reference, n, time=args.time, h=getattr(args, "h", H))
         q_max = rq if q_max is None else q_max
         dq_max = rdq if dq_max is None else dq_max
     return lipschitz_bound(
@@ -413,32 +375,12 @@ def _box_text(args: argparse.Namespace, rep: Any) -> str:
             f"{args.time:g} s: {Q_MARGIN:g} max |q_d|, {DQ_MARGIN:g} max |dq_d|")  # fmt: skip
 
 
-def _out_json(target: str | None, data: dict[str, Any]) -> bool:
-    """Write JSON to stdout ('-') or a file; True when it went to stdout."""
-    if target is None:
-        return False
-    text = json.dumps(data, indent=2)
-    if target == "-":
-        print(text)
-        return True
-    write_atomic(target, text + "\n")
-    return False
-
-
-def _check_paths(args: argparse.Namespace) -> None:
-    from symtdc._outputs import check_output_path
-
-    if args.json not in (None, "-"):
-        check_output_path("--json", args.json)
-
-
-def _sampling(args: argparse.Namespace, substeps: int | None = None) -> Any:
+def _sampling(args: argparse.Namespace) -> Any:
     """The Sampling of --h and --substeps, or None with --continuous-only."""
+    from symtdc.cli.declared import build
     from symtdc.lmi.sampling import Sampling
 
-    if args.continuous_only:
-        return None
-    return Sampling(args.h, args.substeps if substeps is None else substeps)
+    return None if args.continuous_only else build(Sampling, args)
 
 
 #: lmi check's options that a gains file's scenario fills: dest -> scenario key
@@ -490,7 +432,7 @@ def _check(args: argparse.Namespace) -> int:
     g, _, _, gf = _start(args)
     _file_scenario(args, gf)
     solver = check_solver(args.solver)
-    _check_paths(args)
+    check_json(args.json)
     sampling = _sampling(args)
     C, lip, how = _cbar(args, g.n)
     report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
@@ -498,11 +440,7 @@ def _check(args: argparse.Namespace) -> int:
     data["lipschitz_source"] = how
     if lip is not None:
         data["lipschitz_report"] = lip.as_dict()
-    if not _out_json(args.json, data):
-        print(how)
-        print(report.format())
-        if args.json:
-            print(f"wrote {args.json}")
+    emit(args.json, data, f"{how}\n{report.format()}")
     return EXIT_OK if report.holds else EXIT_VIOLATION
 
 
@@ -517,12 +455,9 @@ def _lipschitz(args: argparse.Namespace) -> int:
             f"--model {args.model}: F = model is built on the planar arms; a URDF arm's "
             "observer runs F = paper or tde, whose Cbar is 0"
         )
-    _check_paths(args)
+    check_json(args.json)
     rep = _lipschitz_report(args, args.F, n)
-    if not _out_json(args.json, rep.as_dict()):
-        print(rep.format())
-        if args.json:
-            print(f"wrote {args.json}")
+    emit(args.json, rep.as_dict(), rep.format())
     return EXIT_OK
 
 
@@ -535,6 +470,7 @@ def _t_given(args: argparse.Namespace) -> bool:
 
 def _design(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_path
+    from symtdc.cli.declared import build
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
 
@@ -544,13 +480,8 @@ def _design(args: argparse.Namespace) -> int:
         if path is not None:
             check_output_path(label, path)
     C, lip, how = _cbar(args, g.n)
-    spec = DesignSpec(
-        lipschitz=C, eta_min=args.eta_min, decay_min=args.decay_min, l1_margin=args.l1_margin,
-        l1_max=args.l1_max, l2_min=args.l2_min, l2_max=args.l2_max, objective=args.objective,
-        solve_for=args.solve_for, k1_max=args.k1_max,
-        h=None if args.continuous_only else args.h, substeps=args.substeps,
-        sampled_decay_min=args.sampled_decay_min,
-    )  # fmt: skip
+    h = None if args.continuous_only else args.h
+    spec = build(DesignSpec, args, lipschitz=C, h=h, substeps=args.substeps)
     search = args.T is None and args.T_grid is None and not _t_given(args)
     res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
     print(how)
@@ -582,12 +513,12 @@ def _next_step(args: argparse.Namespace, res: Any, controller: str = "velocity-f
     if res.sampling is not None:
         if res.sampling.substeps > 1:
             cmd.append(f"--observer-substeps {res.sampling.substeps}")
-        if res.sampling.h != 1e-3:
+        if res.sampling.h != H:
             cmd.append(f"--step {res.sampling.h:g}")
     if not getattr(args, "reference_from_arm", False):
-        if args.reference != "sin(2*pi*t)":
+        if args.reference != REFERENCE:
             cmd.append(f"--reference '{args.reference}'")
-        if args.time != 10.0:
+        if args.time != TIME:
             cmd.append(f"--time {args.time:g}")
     if args.save_gains is not None:
         cmd.append(f"--gains {args.save_gains}")

@@ -20,6 +20,7 @@ from symtdc import _validate as v
 from symtdc._outputs import record
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.models.base import RobotModel
+from symtdc.options import option
 from symtdc.params import ArmParams
 
 #: Relative tolerance of every identity. The expressions are evaluated in double
@@ -31,11 +32,11 @@ RTOL = 1e-9
 class Box:
     """Sampling box: |q_i| <= q_max (rad), |dq_i| <= dq_max (rad/s), |tau_i| <= tau_max (N m)."""
 
-    q_max: float = np.pi
-    dq_max: float = 10.0
-    tau_max: float = 20.0
-    samples: int = 256
-    seed: int = 0
+    q_max: float = option(np.pi, type=float, help="box: |q_i| <= Q_MAX (rad)")
+    dq_max: float = option(10.0, type=float, help="box: |dq_i| <= DQ_MAX (rad/s)")
+    tau_max: float = option(20.0, type=float, help="box: |tau_i| <= TAU_MAX (N m)")
+    samples: int = option(256, type=int, help="states sampled in the box")
+    seed: int = option(0, type=int, help="sampling seed")
 
     def __post_init__(self) -> None:
         for name in ("q_max", "dq_max", "tau_max"):
@@ -208,15 +209,12 @@ def compare_models(
     for sym in ("M", "C", "G", "f"):
         fa, fb = getattr(a, sym), getattr(b, sym)
         state = {"M": (qs,), "G": (qs,), "C": (qs, dqs), "f": (dqs,)}[sym]
-        va = np.asarray(fa.map(box.samples)(*state, th_a))
-        vb = np.asarray(fb.map(box.samples)(*state, th_b))
-        rows = fa.size1_out(0)
-        cols = fa.size2_out(0)
-        va = va.reshape(rows, box.samples, cols)
-        vb = vb.reshape(rows, box.samples, cols)
+        va = _stack(fa.map(box.samples)(*state, th_a), box.samples)
+        vb = _stack(fb.map(box.samples)(*state, th_b), box.samples)
+        rows, cols = fa.size1_out(0), fa.size2_out(0)
         for i in range(rows):
             for j in range(cols):
-                x, y = va[i, :, j], vb[i, :, j]
+                x, y = va[:, i, j], vb[:, i, j]
                 scale = max(np.abs(x).max(), np.abs(y).max()) + 1e-300
                 d = np.abs(x - y)
                 bad = d > rtol * scale

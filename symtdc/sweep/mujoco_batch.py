@@ -12,36 +12,34 @@ from __future__ import annotations
 import dataclasses
 import threading
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
-from symtdc.errors import DivergenceError, SymtdcInputError
+from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
-from symtdc.simulation.metrics import finalise, initial
+from symtdc.memo import Memo
 from symtdc.simulation.mujoco_experiment import check_mujoco, plant_source, runner_for
 from symtdc.simulation.mujoco_run import plant_for, simulate_mujoco
 from symtdc.sweep.apply import apply_case
-from symtdc.sweep.runner import Row
+from symtdc.sweep.runner import Row, case_settings, experiment_key, invalid_row, single_row
 from symtdc.sweep.spec import Case
 
-#: experiment key -> (controller, model, resolved, the compiled controller)
-_BUILT: dict[str, tuple[Any, Any, Any, Any]] = {}
+#: (thread, experiment key) -> (controller, model, resolved, the compiled controller)
+_BUILT: Memo[tuple[Any, Any, Any, Any]] = Memo("MuJoCo sweep experiments", 8)
 
 
 def _built(base: Experiment, cache: str | None) -> tuple[Any, Any, Any, Any]:
     """The base experiment built once per process and thread, with one compiled
     controller whose gains and state each case sets."""
-    from symtdc.sweep.runner import experiment_key
 
-    # per thread: a Dask worker may run two batches at once, each needs its own state
-    key = f"{threading.get_ident()}:{experiment_key(base)}"
-    if key not in _BUILT:
-        if len(_BUILT) > 8:
-            _BUILT.clear()
+    def build() -> tuple[Any, Any, Any, Any]:
         res = base.resolve()
         check_mujoco(base, res)
         ctrl, model, res = base.build(res)
-        _BUILT[key] = (ctrl, model, res, runner_for(base, ctrl, cache)[0])
-    return _BUILT[key]
+        return ctrl, model, res, runner_for(base, ctrl, cache)[0]
+
+    # per thread: a Dask worker may run two batches at once, each needs its own state
+    return _BUILT.get((threading.get_ident(), experiment_key(base)), build)
 
 
 def run_mujoco_batch(
@@ -66,35 +64,17 @@ def run_mujoco_batch(
                         del um[old]  # a case's payload replaces payload@BODY as well
                     um[term] = vals
                 options = dataclasses.replace(options, unmodeled=um)
-            given = {
-                "q0": ci.q0,
-                "dq0": ci.dq0,
-                "seed": ci.seed,
-                "noise_std": ci.noise_std,
-                "encoder_counts": ci.encoder_counts,
-            }
-            settings = dataclasses.replace(
-                res.settings, **{k: v for k, v in given.items() if v is not None}
-            )
+            settings = case_settings(res.settings, ci)
             key = (repr(ci.params.as_dict()), repr(sorted(options.unmodeled.items())))
             if key not in plants:
                 plants[key] = plant_for(source, ci.params.values, options, settings)
             plant = plants[key]
         except SymtdcInputError as exc:
-            rows.append(
-                Row(case.id, f"invalid: {exc}", None, finalise(initial(n), n), dict(case.changes))
-            )
+            rows.append(invalid_row(case, str(exc), n))
             continue
         runner.p = ci.gains.pack()  # simulate_mujoco resets the state
         reference = ci.reference or res.reference
         meta = {"model": {"name": model.name}}
-        try:
-            result = simulate_mujoco(ctrl, runner, plant, settings, reference, meta)
-            status, t_bad = "ok", None
-        except DivergenceError as exc:
-            result, status, t_bad = exc.result, "diverged", exc.time
-        trace = None
-        if traces:
-            trace = {k: result.signals[k] for k in ("q", "dq", "tau", "qd", "e")}
-        rows.append(Row(case.id, status, t_bad, result.metrics, dict(case.changes), trace))
+        run = partial(simulate_mujoco, ctrl, runner, plant, settings, reference, meta)
+        rows.append(single_row(case, run, traces))
     return rows
