@@ -548,7 +548,6 @@ class Experiment:
         experiment in another process starts from it without building
         (:class:`~symtdc.simulation.run.CompiledLoop`).
         """
-        import logging
 
         from symtdc.simulation.run import CompiledLoop, run_key
 
@@ -557,7 +556,7 @@ class Experiment:
         if self.plant.mujoco:
             from symtdc.simulation.mujoco_experiment import run_on_mujoco
 
-            return run_on_mujoco(self, res, logging.getLogger(CompiledLoop.__module__).debug, cache)
+            return run_on_mujoco(self, res, cache)
         material = self.plan_material(res)
         key = None if material is None else run_key(material)
         if key is not None and (loop := CompiledLoop.load(cache, key, res.settings)):

@@ -8,12 +8,11 @@ MuJoCo model is made from the controller's URDF (or ``--mjcf``) by
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 from symtdc.errors import ParameterError, ToolchainNotFoundError
 from symtdc.simulation.mujoco_plant import PlantSource
-from symtdc.simulation.mujoco_run import CasadiController, plant_for, simulate_mujoco
+from symtdc.simulation.mujoco_run import STATUS, CasadiController, plant_for, simulate_mujoco
 from symtdc.simulation.plant_options import check_unmodeled, require_mujoco
 from symtdc.simulation.result import SimulationResult
 
@@ -98,16 +97,14 @@ def runner_for(exp: Any, ctrl: Any, cache: str | None, p: Any = None) -> tuple[A
 def run_on_mujoco(
     exp: Any,
     resolved: Any,
-    progress: Callable[[str], None] | None = None,
     cache: str | None = None,
 ) -> SimulationResult:
     """Build and run ``exp`` on the MuJoCo plant; raises DivergenceError with the
     partial result like :meth:`Experiment.run`."""
-    say = progress or (lambda _msg: None)
     check_mujoco(exp, resolved)
     ctrl, model, res = exp.build(resolved)
-    say("building the MuJoCo plant")
+    STATUS.debug("building the MuJoCo plant")
     plant = plant_for(plant_source(res, exp.plant.mjcf), res.params.values, exp.plant, res.settings)
     runner, backend = runner_for(exp, ctrl, cache)
     meta = meta_of(exp, ctrl, model, res, backend)
-    return simulate_mujoco(ctrl, runner, plant, res.settings, res.reference, meta, say)
+    return simulate_mujoco(ctrl, runner, plant, res.settings, res.reference, meta)

@@ -14,8 +14,9 @@ result are those of :mod:`symtdc.simulation.run`.
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -29,6 +30,10 @@ from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
 from symtdc.simulation.plant_options import PlantOptions, require_mujoco
 from symtdc.simulation.result import SimulationResult
 from symtdc.simulation.run import RunShape, _finish, _finite_within, _first_bad
+
+#: a run's status lines go where :func:`~symtdc.simulation.simulate`'s go (at DEBUG: the
+#: command line shows them, a library caller sees them on request)
+STATUS = logging.getLogger("symtdc.simulation.run")
 
 
 class MujocoPlant:
@@ -119,7 +124,6 @@ def simulate_mujoco(
     settings: SimSettings,
     reference: Reference,
     meta: dict[str, Any],
-    progress: Callable[[str], None] | None = None,
 ) -> SimulationResult:
     """Run ``runner`` (a :class:`~symtdc.realtime.RealtimeController` or
     :class:`CasadiController` of ``controller``) on ``plant``.
@@ -130,7 +134,7 @@ def simulate_mujoco(
         As :func:`symtdc.simulation.simulate`: the state non-finite or beyond
         ``settings.divergence_limit``, with the partial result.
     """
-    say = progress or (lambda _msg: None)
+    say = STATUS.debug
     n, N = controller.n, settings.samples
     trace = trace_layout(controller)
     shape = RunShape(
