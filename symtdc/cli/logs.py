@@ -7,6 +7,13 @@ INFO for status ("building ...", "running"), WARNING for what a user should act 
 line each on stderr, stamped with the seconds since the command started, and nothing
 below WARNING under ``--quiet``. Used as a library, symtdc is silent at INFO unless the
 caller configures logging (``logging.basicConfig(level=logging.INFO)``).
+
+Warnings are the other way the library's messages reach stderr. The toolkit prevents the
+warnings it knows of where they arise (an overflowing metric is ``inf``, a solver's
+inaccurate status goes into the report); :func:`as_tool_notes` is the net under them for
+the ``symtdc`` command: any warning left, from numpy, cvxpy, matplotlib or ours, is
+printed as ``symtdc: note: <message>``, without the source path and line that Python's
+default shows, and each message once.
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ from __future__ import annotations
 import logging
 import sys
 import time
+import warnings
+from typing import Any, TextIO
 
 ROOT = "symtdc"
 
@@ -68,4 +77,30 @@ def configure(quiet: bool = False, stamped: bool = True) -> logging.Logger:
     return logger
 
 
-__all__ = ["ROOT", "configure"]
+def as_tool_notes() -> None:
+    """Show every later warning as ``symtdc: note: <first line of its message>``."""
+    seen: set[str] = set()
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        text = str(message).strip().splitlines()
+        note = text[0] if text else category.__name__
+        if note in seen:
+            return
+        seen.add(note)
+        stream: Any = file if file is not None else sys.stderr
+        try:
+            print(f"symtdc: note: {note}", file=stream)
+        except (OSError, ValueError):  # stderr closed: nothing to tell
+            pass
+
+    warnings.showwarning = show
+
+
+__all__ = ["ROOT", "as_tool_notes", "configure"]

@@ -234,7 +234,7 @@ def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
-    from symtdc._warnings import as_tool_notes
+    from symtdc.cli.logs import as_tool_notes
 
     as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
