@@ -1,13 +1,23 @@
-"""Checks on output paths, made before a run so a finished run is never lost to them; and
-the one JSON-plain helper (:func:`plain`, :func:`record`)."""
+"""How the tool's output files are written: their paths checked before a run, so a finished
+run is never lost to them; each file whole or not at all; JSON from plain values.
+
+- :func:`check_output_path`, :func:`check_output_dir`, :func:`check_distinct`: the checks.
+- :func:`atomic_open`, :func:`write_atomic`: a reader (or a run killed half way) sees the
+  old file or the new one, never a mix: the data goes to a temporary file in the target's
+  folder, is flushed to disk, and replaces the target with :func:`os.replace`, which is
+  atomic within one file system.
+- :func:`plain`, :func:`record`: the one JSON-plain helper.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from collections.abc import Mapping
+import os
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from symtdc.errors import ParameterError
 
@@ -100,6 +110,77 @@ def check_distinct(paths: dict[str, Path | str | None]) -> None:
                 f"{seen[key]} and {label} both name {str(path)!r}; give each output its own file"
             )
         seen[key] = label
+
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | Path, mode: str = "w", **kw: object) -> Iterator[IO]:  # type: ignore[type-arg]
+    """Open a temporary file that replaces ``path`` when the block ends without error.
+
+    On an error (a full disk, an interrupt) the temporary file is removed and ``path``
+    is left as it was. ``mode`` is ``"w"`` or ``"wb"``; ``kw`` goes to :func:`open`.
+    A ``path`` that exists and is not a regular file (``/dev/stdout``, a pipe,
+    ``/dev/full``) is written in place: it cannot be replaced, only written to.
+    """
+    path = Path(path)
+    try:
+        if path.exists() and not path.is_file():
+            with open(path, mode, **kw) as fh:  # type: ignore[call-overload]
+                yield fh
+            return
+        with _replacing(path, mode, **kw) as fh:
+            yield fh
+    except OSError as exc:
+        if exc.filename is None:  # a failed write names no file: name the target
+            exc.filename = str(path)
+        raise
+
+
+@contextlib.contextmanager
+def _replacing(path: Path, mode: str, **kw: object) -> Iterator[IO]:  # type: ignore[type-arg]
+    import tempfile  # imported when a file is written, not by every command at start-up
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would
+        with open(fd, mode, **kw) as fh:  # type: ignore[call-overload]
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    fsync_dir(path.parent)
+
+
+def write_atomic(path: str | Path, data: str | bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_open`); returns ``path``."""
+    if isinstance(data, bytes):
+        with atomic_open(path, "wb") as fh:
+            fh.write(data)
+    else:
+        with atomic_open(path, "w", newline="") as fh:
+            fh.write(data)
+    return Path(path)
+
+
+def fsync_dir(folder: str | Path) -> None:
+    """Flush a folder's entries (a rename) to disk, where the platform allows it."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def plain(v: Any, finite: bool = False) -> Any:

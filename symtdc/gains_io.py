@@ -383,7 +383,7 @@ def write_gains(
     """Write a gains file atomically (folders created) and return its path; ``v2`` are
     the keywords ``scenario``, ``certificates``, ``infeasible`` of :func:`gains_document`.
     The document is validated against the schema before it is written."""
-    from symtdc._atomic import write_atomic
+    from symtdc._outputs import write_atomic
     from symtdc.gains_schema import validate
 
     p = Path(path)

@@ -48,7 +48,7 @@ def test_a_full_disk_is_one_line_and_exit_1(capsys, args):
 def test_a_failed_write_leaves_no_half_file_under_the_final_name(
     capsys, tmp_path, monkeypatch, flag
 ):
-    import symtdc._atomic as atomic
+    import symtdc._outputs as atomic
 
     def full(fd):
         raise OSError(28, "No space left on device")

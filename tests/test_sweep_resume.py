@@ -129,7 +129,7 @@ def test_foreign_and_duplicate_rows_are_redone(tmp_path, reference):
 
 
 def test_table_rewrites_are_atomic(tmp_path, monkeypatch):
-    import symtdc._atomic as atomic
+    import symtdc._outputs as atomic
 
     _sweep(tmp_path, CASES[:4], batch=1)
     path = tmp_path / "sweep.csv"

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from symtdc._atomic import write_atomic
+from symtdc._outputs import write_atomic
 from symtdc.cli.args import folder
 from symtdc.cli.main import EXIT_FAILED, EXIT_INPUT, EXIT_OK, EXIT_VIOLATION
 from symtdc.defaults import TIME

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc._atomic import write_atomic
+from symtdc._outputs import write_atomic
 from symtdc.cli.args import add_json_report, add_options, add_sets, floats
 from symtdc.cli.declared import default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION

@@ -7,8 +7,7 @@ import json
 from collections.abc import Mapping
 from typing import Any
 
-from symtdc._atomic import write_atomic
-from symtdc._outputs import check_output_path
+from symtdc._outputs import check_output_path, write_atomic
 
 
 def check_json(target: str | None) -> None:

@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
     checks: dict[str, Any] = {}
 
     def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
-        from symtdc._atomic import write_atomic
+        from symtdc._outputs import write_atomic
 
         checks.update(final_check(exp, res, result.gains, args.cache_dir))
         path = result.out / "final_check.json"

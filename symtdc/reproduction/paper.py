@@ -19,8 +19,7 @@ import numpy as np
 
 from symtdc import __version__
 from symtdc import _validate as v
-from symtdc._atomic import write_atomic
-from symtdc._outputs import check_output_dir
+from symtdc._outputs import check_output_dir, write_atomic
 from symtdc.controllers import default_gains
 from symtdc.defaults import TIME
 from symtdc.errors import ParameterError

@@ -7,7 +7,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from symtdc._atomic import atomic_open, write_atomic
+from symtdc._outputs import atomic_open, write_atomic
 from symtdc.reproduction.paper_values import TABLE1, TITLES
 from symtdc.reproduction.runs import Outcome
 from symtdc.simulation.result import finite_or_null

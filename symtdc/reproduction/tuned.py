@@ -24,7 +24,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from symtdc._atomic import write_atomic
+from symtdc._outputs import write_atomic
 from symtdc.controllers import CONTROLLERS, Gains, default_gains
 from symtdc.controllers.table import TUNABLE
 from symtdc.defaults import TIME

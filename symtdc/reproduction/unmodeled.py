@@ -16,8 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from symtdc import _validate as v
-from symtdc._atomic import atomic_open, write_atomic
-from symtdc._outputs import check_output_dir
+from symtdc._outputs import atomic_open, check_output_dir, write_atomic
 from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment

@@ -263,7 +263,7 @@ def add_extra(entry: Path, key: str, name: str, text: str) -> bool:
     written whole, then renamed into place); False when the entry is not that of ``key``
     or not writable. Two processes adding at once may lose one file's listing: an unlisted
     file is never read, so the worst is building it again."""
-    from symtdc._atomic import write_atomic
+    from symtdc._outputs import write_atomic
 
     manifest = _manifest(entry)
     if manifest is None or manifest["key"] != key or not _plain_name(name):

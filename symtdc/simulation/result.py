@@ -10,8 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from symtdc._atomic import atomic_open, write_atomic
-from symtdc._outputs import plain
+from symtdc._outputs import atomic_open, plain, write_atomic
 from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 
 __all__ = ["METRIC_DOCS", "MetricAccumulator", "SimulationResult", "compute_metrics"]

@@ -29,8 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from symtdc._atomic import write_atomic
-from symtdc._outputs import check_output_dir
+from symtdc._outputs import check_output_dir, write_atomic
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment
 from symtdc.sweep.fingerprint import differences, fingerprint, step_hash

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from filelock import FileLock, Timeout
 
-from symtdc._atomic import write_atomic
+from symtdc._outputs import write_atomic
 from symtdc.errors import ParameterError
 
 LOCK_NAME = ".sweep.lock"

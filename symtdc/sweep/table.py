@@ -4,7 +4,7 @@ Promises (docs/sweeps.md):
 
 * a batch is appended in one write and flushed to disk (fsync) before the next starts;
 * every rewrite (sorting, dropping a torn row, widening the header) goes to a temporary
-  file that replaces the table only when complete (:mod:`symtdc._atomic`);
+  file that replaces the table only when complete (:mod:`symtdc._outputs`);
 * reading back keeps only whole rows of this table: a last line without its line end
   (a write cut by a kill), a row with the wrong number of fields, or a row whose case id,
   status or metrics do not parse is *torn*, dropped, and its case runs again.
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from symtdc._atomic import atomic_open
+from symtdc._outputs import atomic_open
 from symtdc.errors import ParameterError
 from symtdc.simulation.result import METRIC_DOCS
 from symtdc.sweep.runner import Row

@@ -25,7 +25,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from symtdc._atomic import write_atomic
+from symtdc._outputs import write_atomic
 from symtdc.controllers import Gains
 from symtdc.gains_io import write_gains as write_gains_file
 

@@ -34,8 +34,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import NonlinearConstraint, differential_evolution
 
-from symtdc._atomic import write_atomic
-from symtdc._outputs import plain
+from symtdc._outputs import plain, write_atomic
 from symtdc.controllers import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
 from symtdc.experiment import Experiment
