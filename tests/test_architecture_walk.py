@@ -32,26 +32,27 @@ SCRIPT = """
 import json, sys
 from symtdc.cli.main import main
 
-seen = set()
+seen, calls = set(), set()
 
 def profile(frame, event, arg):
     if event == "call" and frame.f_code.co_name != "<module>":
         name = frame.f_globals.get("__name__", "")
         if name == "symtdc" or name.startswith("symtdc."):
             seen.add(name)
+            calls.add(name + "." + frame.f_code.co_name)
 
 sys.setprofile(profile)
 try:
     code = main(json.loads(sys.argv[1]))
 finally:
     sys.setprofile(None)
-print(json.dumps({"code": code, "modules": sorted(seen)}))
+print(json.dumps({"code": code, "modules": sorted(seen), "calls": sorted(calls)}))
 """
 
 
-def _walked(args: list[str], cwd: Path) -> set[str]:
+def _walked(args: list[str], cwd: Path) -> tuple[set[str], set[str]]:
     """First-party modules whose functions run while ``symtdc ARGS`` runs, in a new
-    process (module-level import code left out)."""
+    process (module-level import code left out), and those functions (``module.name``)."""
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT, json.dumps(args)], capture_output=True, text=True,
         cwd=cwd, check=False,
@@ -59,7 +60,7 @@ def _walked(args: list[str], cwd: Path) -> set[str]:
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.splitlines()[-1])
     assert out["code"] == 0, proc.stderr[-3000:]
-    return set(out["modules"])
+    return set(out["modules"]), set(out["calls"])
 
 
 @pytest.mark.toolchain
@@ -75,13 +76,15 @@ def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path):
 
     args = ["simulate", "--controller", "velocity-free", "--compiled", "--time", "0.5",
             "--cache-dir", str(tmp_path / "cache"), "--json", str(tmp_path / "r.json")]  # fmt: skip
-    cold = _walked(args, tmp_path)  # the first run: an empty cache
+    cold, cold_calls = _walked(args, tmp_path)  # the first run: an empty cache
     assert cold == set(listed), (sorted(cold - set(listed)), sorted(set(listed) - cold))
     assert len(cold) == modules
     assert ("not met yet" in section) == (modules > MAX_MODULES)
 
     warm = re.search(r"crosses (\d+) modules", section)
     assert warm, "the section states the warm run's module count"
-    again = _walked(args, tmp_path)  # the run record and the library from the cache
+    again, again_calls = _walked(args, tmp_path)  # the run record and the library from the cache
     assert again < cold and len(again) == int(warm[1]), sorted(again)
-    assert not {"symtdc.controllers.velocity_free", "symtdc.simulation.observed"} & again
+    assert "symtdc.controllers.velocity_free" not in again  # no controller built
+    built = "symtdc.simulation.observed.observed_step"  # nor the observed step
+    assert built in cold_calls and built not in again_calls

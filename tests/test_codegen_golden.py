@@ -25,14 +25,8 @@ from symtdc.controllers import CONTROLLER_NAMES
 ROOT = Path(__file__).resolve().parent.parent
 #: C preprocessor text that must live in templates, not in Python source
 C_TEXT = re.compile(r"#include|#define")
-#: folders whose every .py is checked, and the files not yet converted (the lead empties
-#: this list when the last of them, symtdc/simulation/native.py, is merged)
+#: folders whose every .py is checked
 CHECKED_FOLDERS = ("symtdc", "lmi", "codegen")
-NOT_YET: frozenset[str] = frozenset(
-    {
-        "symtdc/simulation/native.py",
-    }
-)
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +71,7 @@ def python_sources() -> list[str]:
     )
 
 
-@pytest.mark.parametrize("path", [p for p in python_sources() if p not in NOT_YET])
+@pytest.mark.parametrize("path", python_sources())
 def test_no_python_source_holds_c_preprocessor_text(path):
     text = (ROOT / path).read_text()
     found = [m.group(0) for m in C_TEXT.finditer(text)]

@@ -261,7 +261,7 @@ def test_the_run_driver_template_renders_the_c_the_python_text_gave():
 
     import casadi as ca
 
-    from symtdc.simulation.native import run_driver
+    from symtdc.simulation.observed import run_driver
 
     sizes = (("s", 7), ("u", 12), ("p", 5), ("theta", 9), ("acc", 11), ("limit", 1))
     ins = [ca.SX.sym(name, k) for name, k in sizes]

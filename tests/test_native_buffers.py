@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from symtdc.experiment import Experiment
 from symtdc.simulation.loop import build_closed_loop
 from symtdc.simulation.metrics import initial
-from symtdc.simulation.native import load_native_loop
+from symtdc.simulation.observed import load_native_loop
 from symtdc.simulation.run import CompiledLoop
 
 pytestmark = pytest.mark.toolchain

@@ -135,8 +135,7 @@ def panda_loop(cache: str) -> dict[str, float]:
     from symtdc.experiment import Experiment
     from symtdc.simulation.loop import build_closed_loop
     from symtdc.simulation.metrics import initial
-    from symtdc.simulation.native import compile_loop
-    from symtdc.simulation.observed import observed_step
+    from symtdc.simulation.observed import compile_loop, observed_step
 
     exp = Experiment.from_fields(controller="velocity-free", robot="panda", time=10.0)
     t0 = time.perf_counter()

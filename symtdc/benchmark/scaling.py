@@ -151,8 +151,7 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
     from symtdc.experiment import Experiment
     from symtdc.simulation import simulate
     from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.native import compile_loop
-    from symtdc.simulation.observed import observed_step
+    from symtdc.simulation.observed import compile_loop, observed_step
 
     def experiment(model: str, n: int) -> Any:
         sets = {k: (v,) * n for k, v in LINK_GAINS.items()}

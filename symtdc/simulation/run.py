@@ -4,7 +4,7 @@ post-process.
 :func:`simulate` is the one way to run a closed loop. Interpreted or JIT-compiled
 (``settings.jit``), the horizon is cut into chunks of ``settings.chunk`` samples, each a
 ``mapaccum`` of the closed-loop step. Compiled (``settings.compiled``), it is a
-:class:`CompiledLoop`: the observed step in its C driver (:mod:`symtdc.simulation.native`),
+:class:`CompiledLoop`: the observed step in its C driver (:class:`NativeLoop`),
 which keeps the metrics, the divergence test and the trace itself, and where the run
 starts. One chunk Function serves the whole run, so build time does not grow with the
 horizon; the run stops at the first chunk that diverges; and with ``settings.log_every``
@@ -36,7 +36,7 @@ import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -59,12 +59,16 @@ from symtdc.simulation.loop import (
     value_key,
 )
 from symtdc.simulation.metrics import finalise, initial, metric_layout
-from symtdc.simulation.observed import CasadiLoop, StepFailedError
+from symtdc.simulation.observed import (
+    CasadiLoop,
+    NativeLoop,
+    StepFailedError,
+    compile_loop,
+    load_native_loop,
+    observed_step,
+)
 from symtdc.simulation.result import SimulationResult
 from symtdc.toolchain import find_tool
-
-if TYPE_CHECKING:
-    from symtdc.simulation.native import NativeLoop
 
 #: the status lines of one run ("building ...", "running", "t = ..."), at DEBUG: a batch
 #: runs thousands; ``symtdc simulate`` shows them (it sets this logger's level)
@@ -263,7 +267,7 @@ _LIBRARIES: Memo[tuple[NativeLoop, str, Path]] = Memo("compiled loops", 16)
 
 
 def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
-    """The observed step of ``loop`` in its C driver (:mod:`symtdc.simulation.native`),
+    """The observed step of ``loop`` in its C driver (:class:`NativeLoop`),
     compiled on a cold cache, loaded once per structure and cache folder in a process:
     what a batch runs case after case."""
     return _library(loop, cache)[0]
@@ -271,9 +275,6 @@ def native_loop(loop: ClosedLoop, cache: str | None = None) -> NativeLoop:
 
 def _library(loop: ClosedLoop, cache: str | None) -> tuple[NativeLoop, str, Path]:
     def build() -> tuple[NativeLoop, str, Path]:
-        from symtdc.simulation.native import compile_loop
-        from symtdc.simulation.observed import observed_step
-
         native, compiled = compile_loop(observed_step(loop), cache)
         return native, compiled.key, compiled.path
 
@@ -286,7 +287,7 @@ class CompiledLoop:
 
     The loop is the observed step (:mod:`symtdc.simulation.observed`: the step with the
     metrics and the divergence test) in the C driver, compiled and cached
-    (:class:`~symtdc.simulation.native.NativeLoop`, ``settings.compiled``; ``key`` and
+    (:class:`~symtdc.simulation.observed.NativeLoop`, ``settings.compiled``; ``key`` and
     ``entry`` name its cache entry, :mod:`symtdc.simulation.compiled`), or in CasADi,
     interpreted or JIT-compiled (:class:`~symtdc.simulation.observed.CasadiLoop`); both
     take the same arguments and keep the same trace, metrics and divergence test. Beside
@@ -394,8 +395,6 @@ class CompiledLoop:
     def _from_record(
         cls, doc: dict[str, Any], name: str, entry: Path, settings: SimSettings
     ) -> CompiledLoop | None:
-        from symtdc.simulation.native import load_native_loop
-
         key, sizes = str(doc["library_key"]), [int(x) for x in doc["sizes"]]
         if doc["name"] != name or key != entry.name or len(sizes) != len(_SIZES):
             return None
