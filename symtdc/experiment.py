@@ -54,7 +54,7 @@ from symtdc.simulation import (
     SimulationResult,
     simulate,
 )
-from symtdc.simulation.plant_options import PlantOptions
+from symtdc.simulation.plant import PlantOptions
 
 if TYPE_CHECKING:
     from symtdc.models.urdf.params import UrdfParams
@@ -168,7 +168,7 @@ class Experiment:
         (:class:`symtdc.simulation.SimSettings`).
     plant
         The plant: symtdc's own, or MuJoCo with unmodeled dynamics
-        (:class:`symtdc.simulation.plant_options.PlantOptions`; for :meth:`from_fields`
+        (:class:`symtdc.simulation.plant.PlantOptions`; for :meth:`from_fields`
         a plant name is short for ``PlantOptions(name=...)``, a mapping for
         ``PlantOptions(**mapping)``).
     """
@@ -375,7 +375,7 @@ class Experiment:
                 f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
             )
         if self.plant.mujoco:  # the missing extra before anything is loaded
-            from symtdc.simulation.plant_options import require_mujoco
+            from symtdc.simulation.plant import require_mujoco
 
             require_mujoco()
         return check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)

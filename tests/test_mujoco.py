@@ -24,7 +24,7 @@ from symtdc.errors import DivergenceError, ParameterError, UnknownNameError  # n
 from symtdc.experiment import Experiment  # noqa: E402
 from symtdc.simulation.mujoco_experiment import plant_source  # noqa: E402
 from symtdc.simulation.mujoco_run import plant_for  # noqa: E402
-from symtdc.simulation.plant_options import PlantOptions  # noqa: E402
+from symtdc.simulation.plant import PlantOptions  # noqa: E402
 
 pytest.importorskip("pinocchio")
 

@@ -19,7 +19,7 @@ from symtdc.options import default_of, flag_of, options_of
 from symtdc.overrides import ARM_NAMES, apply_overrides
 from symtdc.params import ArmParams
 from symtdc.simulation import IntegratorOptions, SimSettings
-from symtdc.simulation.plant_options import PlantOptions
+from symtdc.simulation.plant import PlantOptions
 
 CLASSES = (Experiment, SimSettings, IntegratorOptions)
 

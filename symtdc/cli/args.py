@@ -16,7 +16,7 @@ from symtdc.experiment import Experiment
 from symtdc.options import default_of, flag_of, options_of
 from symtdc.overrides import parse_sets
 from symtdc.simulation import IntegratorOptions, SimSettings
-from symtdc.simulation.plant_options import PlantOptions
+from symtdc.simulation.plant import PlantOptions
 
 
 def floats(text: str) -> list[float]:

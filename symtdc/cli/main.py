@@ -36,7 +36,7 @@ from symtdc.gains_io import GainsFile
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
-from symtdc.simulation.plant_options import MUJOCO_INSTALL_HINT as MUJOCO_HINT
+from symtdc.simulation.plant import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
@@ -455,7 +455,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from symtdc.simulation.plant_options import require_mujoco
+    from symtdc.simulation.plant import require_mujoco
 
     require_mujoco()
     from symtdc.reproduction.unmodeled import study_unmodeled

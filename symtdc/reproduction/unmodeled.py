@@ -21,7 +21,7 @@ from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
 from symtdc.reproduction.tables import markdown, write_csv
-from symtdc.simulation.plant_options import PlantOptions
+from symtdc.simulation.plant import PlantOptions
 
 log = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ from typing import Any
 from symtdc.errors import ParameterError
 from symtdc.simulation.mujoco_plant import PlantSource
 from symtdc.simulation.mujoco_run import CasadiController, plant_for, simulate_mujoco
-from symtdc.simulation.plant_options import check_unmodeled, require_mujoco
+from symtdc.simulation.plant import check_unmodeled, require_mujoco
 from symtdc.simulation.result import SimulationResult
 
 

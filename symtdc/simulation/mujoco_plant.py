@@ -19,7 +19,7 @@ describes, with every convention in which MuJoCo's URDF import differs matched
   MuJoCo's automatic reset of a diverged state is off (the run's divergence check sees
   the state as it is).
 
-Then the unmodeled dynamics of :data:`~symtdc.simulation.plant_options.UNMODELED` are
+Then the unmodeled dynamics of :data:`~symtdc.simulation.plant.UNMODELED` are
 added. The MuJoCo joints are matched to the controller's by name.
 """
 
@@ -35,7 +35,7 @@ import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.models.urdf.params import payload_inertia_matrix
-from symtdc.simulation.plant_options import (
+from symtdc.simulation.plant import (
     MUJOCO_INTEGRATORS,
     PlantOptions,
     require_mujoco,

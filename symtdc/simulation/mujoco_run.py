@@ -26,7 +26,7 @@ from symtdc.signals import read_sensors, state_layout, trace_layout
 from symtdc.simulation.loop import SimSettings, sample_inputs
 from symtdc.simulation.metrics import MetricAccumulator
 from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
-from symtdc.simulation.plant_options import PlantOptions, require_mujoco
+from symtdc.simulation.plant import PlantOptions, require_mujoco
 from symtdc.simulation.result import SimulationResult
 from symtdc.simulation.run import RunShape, _finish, _finite_within, _first_bad
 

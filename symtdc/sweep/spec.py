@@ -47,7 +47,7 @@ import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.overrides import ARM_NAMES, ARM_SCALARS
-from symtdc.simulation.plant_options import UNMODELED
+from symtdc.simulation.plant import UNMODELED
 from symtdc.sweep.mc_schema import check_override, load_spec_text, validate_spec
 
 #: the MuJoCo plant's unmodeled dynamics (``--unmodeled``) as sweep names
