@@ -1,7 +1,8 @@
 """docs/architecture.md, "One compiled run, stage by stage", is the walk the code runs:
 ``symtdc simulate --controller velocity-free --compiled``, run under ``sys.setprofile``
 in a new process, calls functions of exactly the first-party modules the page lists,
-as many as it states, in no more stages than the issue's budget."""
+as many as it states, in no more stages than the issue's budget. Code run while a module
+is imported (its top level, class bodies and comprehensions there) is not a call of it."""
 
 from __future__ import annotations
 
@@ -34,10 +35,18 @@ from symtdc.cli.main import main
 
 seen, calls = set(), set()
 
+def importing(frame):
+    # a module's top level (its class bodies, comprehensions, calls) on the stack: import
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") != "__main__":
+            return True
+        frame = frame.f_back
+    return False
+
 def profile(frame, event, arg):
     if event == "call" and frame.f_code.co_name != "<module>":
         name = frame.f_globals.get("__name__", "")
-        if name == "symtdc" or name.startswith("symtdc."):
+        if (name == "symtdc" or name.startswith("symtdc.")) and not importing(frame):
             seen.add(name)
             calls.add(name + "." + frame.f_code.co_name)
 
