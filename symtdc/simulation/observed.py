@@ -36,7 +36,6 @@ import numpy as np
 from symtdc.simulation.compiled import CompiledFunction, CompilerOptions, _cached
 from symtdc.simulation.loop import ClosedLoop
 from symtdc.simulation.metrics import accumulate, metric_layout
-from symtdc.templates import render
 
 
 def sample_is_good(loop: ClosedLoop, trace: Any, limit: Any) -> Any:
@@ -78,6 +77,8 @@ def run_driver(observed: ca.Function) -> str:
     """The C run driver (``templates/run_driver.c.j2``) for ``observed``: its
     ``SYMTDC_*`` defines are the work sizes (at least the 6 argument and 4 result
     pointers it passes), the array sizes and the step's name."""
+    from symtdc.templates import render  # importlib.resources, tempfile: not at start-up
+
     sizes = {
         "SZ_ARG": max(observed.sz_arg(), 6),
         "SZ_RES": max(observed.sz_res(), 4),
