@@ -36,7 +36,7 @@ from symtdc.gains_io import GainsFile
 from symtdc.models import MODEL_NAMES
 from symtdc.overrides import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
-from symtdc.simulation.plant_options import MUJOCO_INSTALL_HINT as MUJOCO_HINT
+from symtdc.simulation.plant import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
 log = logging.getLogger(__name__)
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_VIOLATION = 0, 1, 2, 3
@@ -234,7 +234,7 @@ def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
-    from symtdc._warnings import as_tool_notes
+    from symtdc.cli.logs import as_tool_notes
 
     as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
@@ -455,7 +455,7 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
-    from symtdc.simulation.plant_options import require_mujoco
+    from symtdc.simulation.plant import require_mujoco
 
     require_mujoco()
     from symtdc.reproduction.unmodeled import study_unmodeled

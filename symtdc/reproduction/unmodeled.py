@@ -16,13 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from symtdc import _validate as v
-from symtdc._atomic import atomic_open, write_atomic
-from symtdc._outputs import check_output_dir
+from symtdc._outputs import atomic_open, check_output_dir, write_atomic
 from symtdc.defaults import TIME
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
 from symtdc.reproduction.tables import markdown, write_csv
-from symtdc.simulation.plant_options import PlantOptions
+from symtdc.simulation.plant import PlantOptions
 
 log = logging.getLogger(__name__)
 
