@@ -301,3 +301,20 @@ def _short(expression: str) -> str:
     """The head of a condition's expression: ``sampled-data`` for condition 5,
     ``k1 - R = eta > 0`` for condition 3."""
     return re.split(r"[:,(]", expression)[0].strip()
+
+
+def final_check(
+    experiment: Any, resolved: Any, gains: Any, cache: str | None = None
+) -> dict[str, Any]:
+    """The release gate on the gains ``symtdc tune`` found (:func:`release_gate`: the
+    host closed loop, Lemma 1's five conditions with an observer, Lemma 2 with M̄) as
+    plain JSON, final_check.json: ``gate`` (verdict, failures, scenario, time) and one
+    entry per check (``closed_loop``, ``lmi_check``, ``tde_check``)."""
+    gate = release_gate(experiment, resolved, gains=gains, cache=cache)
+    out: dict[str, Any] = {"gate": gate.as_dict() | {"lines": gate.lines()}}
+    for key, name in (("closed_loop", "closed loop"), ("lmi_check", "Lemma 1"),
+                      ("tde_check", "Lemma 2")):  # fmt: skip
+        check = gate.check(name)
+        if check is not None:
+            out[key] = check.as_dict()
+    return out

@@ -197,7 +197,7 @@ def test_tune_defaults_to_the_sensing_codegen_exports(name):  # type: ignore[no-
 
 
 def test_tune_final_check_is_the_release_gate(gcc):  # type: ignore[no-untyped-def]
-    from symtdc.cli.tune import final_check
+    from symtdc.codegen.gate import final_check
 
     exp = _vf(time=0.2)
     res = exp.resolve()

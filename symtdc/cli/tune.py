@@ -63,8 +63,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     weights = ",".join(f"{k}={w:g}" for k, w in default(Objective, "weights").items())
     p.add_argument("--objective", default=weights, help="weights, e.g. e_rms=1,chatter=1e-4")
     p.add_argument("--settle", type=float, default=None,
-                   help=f"e_max counts after this time (s); default {_settle(None):g} s"
-                   )  # fmt: skip
+                   help=f"e_max counts after this time (s); default "
+                   f"{default(Objective, 'settle'):g} s")  # fmt: skip
     p.add_argument("--tau-limit", type=float, default=None, help="peak |tau| limit (N m)")
     p.add_argument("--monte-carlo", type=Path, default=None, metavar="FILE.json",
                    help="scenarios beside the nominal run, a sweep Monte Carlo spec")  # fmt: skip
@@ -95,37 +95,18 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
     return args
 
 
-def final_check(
-    experiment: Any, resolved: Any, gains: Any, cache: str | None = None
-) -> dict[str, Any]:
-    """The release gate of ``symtdc codegen`` on the tuned gains
-    (:func:`symtdc.codegen.gate.release_gate`): the host closed loop of the tuned
-    experiment, Lemma 1's five conditions (with an observer) and Lemma 2 (with M̄), as
-    plain JSON: ``gate`` (verdict, failures, scenario, time) and one entry per check
-    (``closed_loop``, ``lmi_check``, ``tde_check``)."""
-    from symtdc.codegen.gate import release_gate
-
-    gate = release_gate(experiment, resolved, gains=gains, cache=cache)
-    out: dict[str, Any] = {"gate": gate.as_dict() | {"lines": gate.lines()}}
-    for key, name in (("closed_loop", "closed loop"), ("lmi_check", "Lemma 1"),
-                      ("tde_check", "Lemma 2")):  # fmt: skip
-        check = gate.check(name)
-        if check is not None:
-            out[key] = check.as_dict()
-    return out
-
-
 def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
     from symtdc._outputs import check_output_dir
     from symtdc.cli.args import experiment_from_args
     from symtdc.cli.batch import monte_carlo_of
+    from symtdc.cli.declared import default
+    from symtdc.codegen.gate import final_check
     from symtdc.lmi.run_check import lemma1_constraint
     from symtdc.overrides import parse_sets
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
     exp = experiment_from_args(export_sensing_args(args))
-    _check_settle(args.settle, args.objective, exp.settings.time)
     res = exp.resolve()
     scenarios: list[dict[str, Any]] = [{}]
     scenarios += [dict(c.changes) for c in monte_carlo_of(args, res) or []]
@@ -135,10 +116,11 @@ def run(args: argparse.Namespace) -> int:
     if not free_texts and space is not None:
         free_texts, start = space.free, dict(space.start)
     start.update({k: (v[0] if len(v) == 1 else v) for k, v in parse_sets(args.start or []).items()})
+    settle = default(Objective, "settle") if args.settle is None else args.settle
     spec = TuneSpec(
         exp,
         tuple(parse_free(free_texts or [], res.gains.layout().names)),
-        Objective(parse_weights(args.objective), _settle(args.settle), args.tau_limit),
+        Objective(parse_weights(args.objective), settle, args.tau_limit),
         tuple(scenarios),
         args.generations,
         args.popsize,
@@ -148,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
     from symtdc.tuning.space import SearchSpace
 
     SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
-    _check_cost(spec, res, args.workers)
+    spec.check(res, args.workers, settle_given=args.settle is not None)
     check_output_dir("--out", args.out)  # before the search: its files must land
     backend = "dask" if args.scheduler else args.backend
     checks: dict[str, Any] = {}
@@ -194,44 +176,6 @@ def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
 
     write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
                 spec, from_gate(checks.get("gate", {})))  # fmt: skip
-
-
-def _settle(given: float | None) -> float:
-    """--settle, or the objective's default settling time when not given."""
-    from symtdc.cli.declared import default
-    from symtdc.tuning import Objective
-
-    return float(default(Objective, "settle")) if given is None else given
-
-
-def _check_settle(given: float | None, objective: str, horizon: float) -> None:
-    """Refuse a settling time at or past the horizon when it counts: given explicitly, or
-    with e_max among the objective's terms (its value would not be "after settling")."""
-    from symtdc.errors import ParameterError
-
-    settle = _settle(given)
-    if settle < horizon or not (given is not None or "e_max" in objective):
-        return
-    raise ParameterError(
-        f"--settle: e_max counts after {settle:g} s{'' if given is not None else ' (default)'}, "
-        f"at or past the horizon --time {horizon:g} s: no sample would count; give "
-        "--settle below --time"
-    )
-
-
-def _check_cost(spec: Any, res: Any, workers: int | None) -> None:
-    """Refuse a tune that would run too long (:func:`symtdc.limits.check_tune`): every
-    generation and the initial population run popsize x free gains candidates on every
-    scenario."""
-    import os
-
-    from symtdc import limits
-
-    s = res.settings
-    m = s.integrator.substeps if s.integrator.name == "rk" else 4
-    runs = spec.popsize * len(spec.free) * (spec.generations + 1) * len(spec.scenarios)
-    one = limits.run_seconds(s.samples, m, res.params.n, s.compiled)
-    limits.check_tune(runs, one, workers or os.cpu_count() or 1)
 
 
 def compare_to_start(improvement: float) -> str:

@@ -104,6 +104,28 @@ class TuneSpec:
         if not self.scenarios:
             raise ParameterError("tune: no scenarios")
 
+    def check(self, resolved: Any, workers: int | None, settle_given: bool = True) -> None:
+        """Refuse a tune that cannot count or would run too long, before any folder is
+        made: a settling time at or past the horizon when it counts (given explicitly,
+        or with ``e_max`` among the terms: no sample would be "after settling"), and
+        the runs' time (:func:`symtdc.limits.check_tune`: popsize x free gains
+        candidates on every scenario, for the initial population and each generation).
+        """
+        from symtdc import limits
+
+        settle, horizon = self.objective.settle, self.base.settings.time
+        if settle >= horizon and (settle_given or "e_max" in self.objective.weights):
+            raise ParameterError(
+                f"--settle: e_max counts after {settle:g} s{'' if settle_given else ' (default)'}"
+                f", at or past the horizon --time {horizon:g} s: no sample would count; give "
+                "--settle below --time"
+            )
+        s = resolved.settings
+        m = s.integrator.substeps if s.integrator.name == "rk" else 4
+        runs = self.popsize * len(self.free) * (self.generations + 1) * len(self.scenarios)
+        one = limits.run_seconds(s.samples, m, resolved.params.n, s.compiled)
+        limits.check_tune(runs, one, workers or os.cpu_count() or 1)
+
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (written to tune.json and compared on resume)."""
         return plain(
