@@ -189,8 +189,13 @@ def tde_check_seconds(configurations: int, n: int) -> float:
     return TDE_EVALS * configurations * (7.0 + 0.33 * n * n) * 1e-6
 
 
-def check_tde(configurations: int, n: int) -> None:
-    """Refuse a ``tde check`` whose samples would take too long to evaluate."""
+def check_tde(time: float, step: float, samples: int, n: int) -> None:
+    """Refuse a ``tde check`` whose samples would take too long to evaluate: the
+    trajectory's at ``step`` over ``time``, ``samples`` in the box and its corners (those
+    of boxes up to 10 joints). Bad numbers are left to :class:`symtdc.lemma2.Region`."""
+    if not (math.isfinite(time) and math.isfinite(step) and min(time, step) > 0 and samples >= 0):
+        return
+    configurations = round(time / step) + 1 + samples + 1 + (2**n if n <= 10 else 0)
     limit = LIMITS["check"]
     est = tde_check_seconds(configurations, n)
     if est > limit.value():

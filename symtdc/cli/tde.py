@@ -95,6 +95,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
     the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
     """
+    from symtdc import limits
     from symtdc.cli.args import file_scenario
     from symtdc.cli.declared import build
     from symtdc.errors import ParameterError
@@ -104,7 +105,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     from symtdc.overrides import parse_sets
 
     if args.robot is None and args.model in ("printed", "lagrange") and args.links >= 1:
-        _check_cost(args, args.links)  # before any model is built
+        limits.check_tde(args.time, args.step, args.samples, args.links)  # before the model
     sets = parse_sets(args.sets or [])
     exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
                               "links": args.links, "robot": args.robot, "sets": sets,
@@ -125,24 +126,10 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
     q_max = None if args.q_max is None else args.q_max * (n if len(args.q_max) == 1 else 1)
     region = build(Region, args, time=res.settings.time, q_max=q_max)
-    _check_cost(args, n)
+    limits.check_tde(args.time, args.step, args.samples, n)
     check_json(args.json)
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region
-
-
-def _check_cost(args: argparse.Namespace, n: int) -> None:
-    """Refuse a check that would take too long (:func:`symtdc.limits.check_tde`); bad
-    numbers are left to :class:`symtdc.lemma2.Region`'s own checks."""
-    import math
-
-    from symtdc import limits
-
-    t, h, k = args.time, args.step, args.samples
-    if not (math.isfinite(t) and math.isfinite(h) and t > 0 and h > 0 and k >= 0):
-        return
-    corners = 2**n if n <= 10 else 0  # box_samples adds the corners of small boxes
-    limits.check_tde(round(t / h) + 1 + k + 1 + corners, n)
 
 
 def run(args: argparse.Namespace) -> int:
