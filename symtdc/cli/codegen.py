@@ -131,13 +131,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc codegen`` (or ``codegen report``) and return the exit code."""
     from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
-    from symtdc.errors import SymtdcInputError
 
-    try:
+    try:  # bad input: one line, exit 2, by symtdc.cli.main
         if getattr(args, "codegen_command", None) == "report":
             return _report(args)
         return _export(args)
-    except (SymtdcInputError, ToolchainNotFoundError) as exc:
+    except ToolchainNotFoundError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except (BuildError, TargetRunError) as exc:

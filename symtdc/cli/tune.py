@@ -127,9 +127,6 @@ def run(args: argparse.Namespace) -> int:
         args.search_seed,
         start or None,
     )
-    from symtdc.tuning.space import SearchSpace
-
-    SearchSpace(spec.free, res.gains)  # the free gains' names, before any folder is made
     spec.check(res, args.workers, settle_given=args.settle is not None)
     check_output_dir("--out", args.out)  # before the search: its files must land
     backend = "dask" if args.scheduler else args.backend

@@ -106,13 +106,15 @@ class TuneSpec:
 
     def check(self, resolved: Any, workers: int | None, settle_given: bool = True) -> None:
         """Refuse a tune that cannot count or would run too long, before any folder is
-        made: a settling time at or past the horizon when it counts (given explicitly,
+        made: free gains the resolved gains do not have (:class:`SearchSpace`), a
+        settling time at or past the horizon when it counts (given explicitly,
         or with ``e_max`` among the terms: no sample would be "after settling"), and
         the runs' time (:func:`symtdc.limits.check_tune`: popsize x free gains
         candidates on every scenario, for the initial population and each generation).
         """
         from symtdc import limits
 
+        SearchSpace(self.free, resolved.gains)
         settle, horizon = self.objective.settle, self.base.settings.time
         if settle >= horizon and (settle_given or "e_max" in self.objective.weights):
             raise ParameterError(
