@@ -303,25 +303,23 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     got = None if path is None else open_gains(path)
     gf = got if isinstance(got, GainsFile) else None
     controller = getattr(args, "controller", None) or (gf.controller if gf else "velocity-free")
+    preset = gains_class(controller, "observer").default
     if scen is not None and path is None:
         n_arm = len(scen.q0)
         if n is not None and n != n_arm:
             raise DimensionError(f"--links {n}: the arm has {n_arm} joints")
-        full = gains_class(controller, "observer").default(n_arm)
+        full = preset(n_arm)
         full = full.replace(**scen.gains_for(full.layout().names))
         # check: the scenario's observer gains; design: from the preset, as the scenario's
         # own gains were designed (docs/robots.md), with the scenario's law gains
-        start = full.observer if args.lmi_command == "check" else None
-        if start is None:
-            start = preset_gains(args.preset, n_arm)
-        obs = apply_overrides(parse_sets(args.sets or []), gains=start).gains
-        return obs, full.replace(**obs.values()), controller, None
-    if gf is not None:
-        full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
+        obs = full.observer if args.lmi_command == "check" else None
+        obs = preset_gains(args.preset, n_arm) if obs is None else obs
+    elif gf is not None:
+        full = gf.apply(preset(gf.joints), controller)
         obs = full.observer
     else:
         obs = got if got is not None else preset_gains(args.preset, LINKS if n is None else n)
-        full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
+        full = preset(obs.n)
     if n is not None and obs.n != n:
         raise DimensionError(f"--gains: {path} has gains for {obs.n} joints, --links is {n}")
     obs = apply_overrides(parse_sets(args.sets or []), gains=obs).gains
