@@ -26,7 +26,7 @@ SWEEP_EPILOG = (
 )
 
 
-def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register ``sweep`` and ``bench`` on the top-level parser."""
     sw = sub.add_parser(
         "sweep",

@@ -9,6 +9,7 @@ input, 3 a check that found violations (``model check --strict``, ``--require-lm
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import os
 import sys
@@ -53,6 +54,15 @@ EPILOG = (
 #: commands whose options need only the core; any other first word (lmi, codegen, --help,
 #: a typo) builds the whole parser, so help and errors list every command
 CORE_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "sweep", "bench"})
+#: the commands that live in their own module: command -> (module, function(args) -> exit)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "lmi": ("symtdc.cli.lmi", "run"),
+    "codegen": ("symtdc.cli.codegen", "run"),
+    "sweep": ("symtdc.cli.batch", "run_sweep_command"),
+    "tune": ("symtdc.cli.tune", "run"),
+    "tde": ("symtdc.cli.tde", "run"),
+    "bench": ("symtdc.cli.batch", "run_bench_command"),
+}
 
 
 def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
@@ -192,24 +202,10 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             action="store_true",
             help="exit 3 when a property fails or the models differ",
         )
+    for module in ("lmi", "codegen", "tde", "batch", "tune"):  # imported on use: cvxpy, ...
+        if only is None or (module == "batch" and only in ("sweep", "bench")):
+            importlib.import_module(f"symtdc.cli.{module}").add_parser(sub)
     if only is None:
-        from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy only for 'lmi'
-
-        add_lmi_parser(sub)
-        from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: codegen on use
-
-        add_codegen_parser(sub)
-        from symtdc.cli.tde import add_parser as add_tde_parser
-
-        add_tde_parser(sub)
-    if only in (None, "sweep", "bench"):
-        from symtdc.cli.batch import add_parsers as add_batch_parsers
-
-        add_batch_parsers(sub)
-    if only is None:
-        from symtdc.cli.tune import add_parser as add_tune_parser
-
-        add_tune_parser(sub)
         _add_study_parser(sub)
     return top
 
@@ -244,37 +240,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
         setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "paper":
-            return _paper(args)
-        if args.command == "lmi":
-            from symtdc.cli.lmi import run as run_lmi
-
-            return run_lmi(args)
-        if args.command == "codegen":
-            from symtdc.cli.codegen import run as run_codegen
-
-            return run_codegen(args)
-        if args.command == "sweep":
-            from symtdc.cli.batch import run_sweep_command
-
-            return run_sweep_command(args)
-        if args.command == "tune":
-            from symtdc.cli.tune import run as run_tune
-
-            return run_tune(args)
-        if args.command == "tde":
-            from symtdc.cli.tde import run as run_tde
-
-            return run_tde(args)
-        if args.command == "study":
-            return _study(args)
-        if args.command == "bench":
-            from symtdc.cli.batch import run_bench_command
-
-            return run_bench_command(args)
-        return _model_check(args)
+        if args.command in COMMANDS:  # imported on use: cvxpy, codegen, dask, ...
+            module, name = COMMANDS[args.command]
+            return getattr(importlib.import_module(module), name)(args)
+        own = {"simulate": _simulate, "paper": _paper, "study": _study}
+        return own.get(args.command, _model_check)(args)
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
