@@ -211,6 +211,7 @@ def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from symtdc import _validate as v
     from symtdc.cli.declared import build
     from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
@@ -219,8 +220,7 @@ def _export(args: argparse.Namespace) -> int:
         raise ParameterError(
             "codegen: --controller (or --gains) and --out are required (or use 'report')"
         )
-    if args.samples < 1:
-        raise ParameterError(f"--samples: expected a positive integer, got {args.samples}")
+    v.positive_int("--samples", args.samples)
     if args.seed < 0:
         raise ParameterError(f"--seed: expected an integer >= 0, got {args.seed}")
     options = build(ExportOptions, args)
@@ -249,9 +249,7 @@ def _export(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {"gate": gate.as_dict()}
     if not gate.passed and not args.allow_uncertified:
         summary["failures"] = gate.failures
-        if args.json is not None:
-            write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
-            print(f"wrote {args.json}")
+        _write_summary(args.json, summary)
         for msg in gate.failures:
             print(f"symtdc: codegen refused: {msg}", file=sys.stderr)
         print(
@@ -285,12 +283,17 @@ def _export(args: argparse.Namespace) -> int:
     if args.pil:
         failures += _pil(export, args, summary, loop)
     summary["failures"] = failures
-    if args.json is not None:
-        write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
-        print(f"wrote {args.json}")
+    _write_summary(args.json, summary)
     for msg in failures:
         print(f"symtdc: codegen failed: {msg}", file=sys.stderr)
     return EXIT_VIOLATION if failures else EXIT_OK
+
+
+def _write_summary(path: Path | None, summary: dict[str, Any]) -> None:
+    """``--json``: the summary of the export, written and named (nothing without a path)."""
+    if path is not None:
+        write_atomic(path, json.dumps(summary, indent=2, default=str) + "\n")
+        print(f"wrote {path}")
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
@@ -424,9 +427,10 @@ def _same_bytes(result: Any) -> str:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from symtdc import _validate as v
     from symtdc.codegen.footprint import footprint_report, to_markdown, write_report
     from symtdc.controllers import CONTROLLER_NAMES
-    from symtdc.errors import ParameterError, UnknownNameError
+    from symtdc.errors import UnknownNameError
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLER_NAMES]
@@ -435,8 +439,7 @@ def _report(args: argparse.Namespace) -> int:
             f"--controllers: unknown {unknown or names}; expected names from "
             f"{list(CONTROLLER_NAMES)}"
         )
-    if args.report_samples < 1:
-        raise ParameterError(f"--samples: expected a positive integer, got {args.report_samples}")
+    v.positive_int("--samples", args.report_samples)
     from symtdc._outputs import check_output_path
 
     for label, path in (("--markdown", args.report_markdown), ("--json", args.report_json)):
