@@ -8,12 +8,10 @@ hold (or the design passes its check), 3 a condition fails (or no gains meet the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc._atomic import write_atomic
 from symtdc.cli.args import add_json_report, add_options, add_sets, floats
 from symtdc.cli.declared import default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
@@ -357,6 +355,14 @@ def _cbar(args: argparse.Namespace, n: int) -> tuple[float, Any, str]:
     return rep.used, rep, f"Cbar = {rep.used:.6g} for F = {F} ({why})"
 
 
+def _with_cbar(data: dict[str, Any], how: str, lip: Any) -> dict[str, Any]:
+    """A report's JSON with where C̄ came from and, when estimated, its report."""
+    data["lipschitz_source"] = how
+    if lip is not None:
+        data["lipschitz_report"] = lip.as_dict()
+    return data
+
+
 def _box_text(args: argparse.Namespace, rep: Any) -> str:
     """The box of ``rep`` and where it comes from."""
 
@@ -434,11 +440,7 @@ def _check(args: argparse.Namespace) -> int:
     sampling = _sampling(args)
     C, lip, how = _cbar(args, g.n)
     report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
-    data = report.as_dict()
-    data["lipschitz_source"] = how
-    if lip is not None:
-        data["lipschitz_report"] = lip.as_dict()
-    emit(args.json, data, f"{how}\n{report.format()}")
+    emit(args.json, _with_cbar(report.as_dict(), how, lip), f"{how}\n{report.format()}")
     return EXIT_OK if report.holds else EXIT_VIOLATION
 
 
@@ -482,15 +484,7 @@ def _design(args: argparse.Namespace) -> int:
     spec = build(DesignSpec, args, lipschitz=C, h=h, substeps=args.substeps)
     search = args.T is None and args.T_grid is None and not _t_given(args)
     res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
-    print(how)
-    print(res.format())
-    if args.json is not None:
-        data = res.as_dict()
-        data["lipschitz_source"] = how
-        if lip is not None:
-            data["lipschitz_report"] = lip.as_dict()
-        write_atomic(args.json, json.dumps(data, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    emit(args.json, _with_cbar(res.as_dict(), how, lip), f"{how}\n{res.format()}")
     if args.save_gains is not None:
         if res.ok and res.gains is not None:
             _save_design(args, res, start.replace(**res.gains.values()), controller, gf, how)
