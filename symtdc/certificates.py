@@ -139,3 +139,37 @@ def describe(gf: GainsFile) -> str:
             how = "stable" if rec["stable"] else "diverged"
             parts.append(f"closed loop {how} for {rec['stable_for']:g} s")
     return "; ".join(parts) or "no certificates"
+
+
+def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
+    """Lemma 1 (five conditions, for a run on the observer) and the sampled TDE loop
+    condition (:mod:`symtdc.sampled_tde`) of the run's controller, gains and sensing,
+    over the range of M̄⁻¹ M(q) on 400 steps of the reference: the lines ``simulate``
+    prints for a URDF arm beside Lemma 2's (docs/robots.md)."""
+    from symtdc.lemma2 import trajectory_samples
+    from symtdc.models.urdf.scenario import inertia_samples
+    from symtdc.sampled_tde import check_loop, eig_range, one_joint_loops
+
+    s, gains, velocity, observer = (
+        resolved.settings, resolved.gains, resolved.velocity, resolved.observer,
+    )  # fmt: skip
+    _, Qt = trajectory_samples(resolved.reference, float(s.time), float(s.time) / 400)
+    Ms = inertia_samples(resolved.model, Qt.T, resolved.params.pack())
+    lam = eig_range(Ms, gains.values()["Mbar"])
+    lines, sensing = [], experiment.measurement
+    build: dict[str, Any] = {"velocity": velocity, "measurement": sensing, "h": s.h}
+    build["delay_steps"] = experiment.delay_steps
+    if velocity == "observer":
+        from symtdc.lmi import check_lemma1
+        from symtdc.lmi.sampling import Sampling
+
+        rep = check_lemma1(gains.observer, 0.0, sampling=Sampling(s.h, observer.substeps))
+        verdict = "holds" if rep.holds else f"FAILS (conditions {list(rep.failing)})"
+        lines.append(
+            f"Lemma 1 for the observer (5 conditions, Cbar = 0 for F = {observer.F}, "
+            f"h = {s.h:g} s, {observer.substeps} substep(s)): {verdict}"
+        )
+        build["observer"] = observer
+    loops = one_joint_loops(experiment.controller, gains, **build)
+    lines.append(check_loop(loops, lam, f"{velocity}/{sensing}").line())
+    return lines

@@ -338,8 +338,9 @@ def _simulate(args: argparse.Namespace) -> int:
             resolved.gains.values()["Mbar"],
             resolved.params.pack(),
         )
-        print(lemma2_line(bounds))
-        _print_certificates(exp, resolved)
+        from symtdc.certificates import certificate_lines  # Lemma 1, the sampled TDE loop
+
+        print("\n".join([lemma2_line(bounds), *certificate_lines(exp, resolved)]))
     # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet
     run_log = logging.getLogger("symtdc.simulation.run")
     level = run_log.level
@@ -360,24 +361,6 @@ def _simulate(args: argparse.Namespace) -> int:
         _save_gains(args.save_gains, exp, resolved, gf, changes, certs, result)
     _print_metrics(result)
     return status
-
-
-def _print_certificates(exp: Experiment, resolved: Resolved) -> None:
-    """Lemma 1 and the sampled TDE loop beside Lemma 2 (URDF models; docs/robots.md)."""
-    from symtdc.cli.certificates import certificate_lines
-    from symtdc.lemma2 import trajectory_samples
-    from symtdc.models.urdf.scenario import inertia_samples
-    from symtdc.sampled_tde import eig_range
-
-    s = resolved.settings
-    _, Qt = trajectory_samples(resolved.reference, float(s.time), float(s.time) / 400)
-    Ms = inertia_samples(resolved.model, Qt.T, resolved.params.pack())
-    lam = eig_range(Ms, resolved.gains.values()["Mbar"])
-    for line in certificate_lines(
-        exp.controller, resolved.gains, resolved.velocity, exp.measurement,
-        resolved.observer, s.h, exp.delay_steps, lam,
-    ):  # fmt: skip
-        print(line)
 
 
 def _save_gains(

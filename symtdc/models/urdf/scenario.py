@@ -37,7 +37,8 @@ The rule (docs/robots.md, docs/choices.md):
   without M̄ whose K_P, K_D are torques per error (``pd-gravity``): the same ω on the
   diagonal of M(q_d(0)), K_P = ω² M_ii, K_D = 2ω M_ii.
 * **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported;
-  ``simulate`` adds Lemma 1 and the sampled TDE loop (:mod:`symtdc.cli.certificates`).
+  ``simulate`` adds Lemma 1 and the sampled TDE loop
+  (:func:`symtdc.certificates.certificate_lines`).
 """
 
 from __future__ import annotations
