@@ -393,12 +393,8 @@ def _save_gains(
 def _paper(args: argparse.Namespace) -> int:
     from symtdc.reproduction import reproduce
 
-    lemma1 = None
-    if args.tuned:  # the core does not import symtdc.lmi: the command line hands it in
-        from symtdc.lmi.run_check import lemma1_constraint as lemma1
-
     rep = reproduce(args.out, time_s=args.time, sensitivity=args.sensitivity, noise=args.noise,
-                    tuned=args.tuned, quick=args.quick, lemma1=lemma1)  # fmt: skip
+                    tuned=args.tuned, quick=args.quick)  # fmt: skip
     print((rep.out / "table1.md").read_text())
     for name, o in rep.main.items():
         if o.diverged_at is not None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import logging
 import platform
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -70,7 +69,6 @@ def reproduce(
     noise: bool = False,
     tuned: bool = False,
     quick: bool = False,
-    lemma1: Callable[[object], object] | None = None,
 ) -> Reproduction:
     """Run the paper's scenario and write the reproduction into ``out``.
 
@@ -82,11 +80,9 @@ def reproduce(
         Horizon (s) of every run; the paper's figures suggest 10 s.
     sensitivity, noise
         Add Remark 4's study and the sensor study.
-    tuned, quick, lemma1
-        Add the like-for-like tuned comparison (:mod:`symtdc.reproduction.tuned`), with
-        the quick (CI) budget, and the Lemma 1 check factory for the observer (the command
-        line passes :func:`symtdc.lmi.run_check.lemma1_constraint`; without it Lemma 1
-        is not checked).
+    tuned, quick
+        Add the like-for-like tuned comparison under Lemma 1
+        (:mod:`symtdc.reproduction.tuned`), with the quick (CI) budget.
 
     One INFO line per run goes to this module's logger.
     """
@@ -174,7 +170,7 @@ def reproduce(
         from symtdc.reproduction.tuned import run_tuned, section
 
         t_tuned = time.perf_counter()
-        study_t = run_tuned(outdir, time_s, quick=quick, lemma1=lemma1)
+        study_t = run_tuned(outdir, time_s, quick=quick)
         files += study_t.files
         parts.tuned = section(study_t)
         parts.notes.append(f"tuned comparison: {time.perf_counter() - t_tuned:.1f} s")

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,10 +56,6 @@ MEASUREMENT = "difference"
 #: what the quick (CI) budget changes
 QUICK = {"population": 10, "generations": 2, "time": 2.0, "noise": (0.0, 1e-3)}
 
-#: Lemma 1 check factory (:func:`symtdc.lmi.run_check.lemma1_constraint`, handed in by
-#: the command line: the core does not import symtdc.lmi): resolved experiment -> check
-Lemma1Factory = Callable[[Any], Any]
-
 
 @dataclass(frozen=True)
 class TunedRow:
@@ -101,12 +96,14 @@ def run_tuned(
     time_s: float = TIME,
     *,
     quick: bool = False,
-    lemma1: Lemma1Factory | None = None,
     backend: str = "process",
     workers: int | None = None,
     resume: bool = True,
 ) -> TunedStudy:
-    """Tune the three controllers and compare them; write tuned.csv/.md and pareto.png."""
+    """Tune the three controllers and compare them, each under Lemma 1 for its observer
+    (:func:`symtdc.lmi.run_check.lemma1_constraint`); write tuned.csv/.md and pareto.png."""
+    from symtdc.lmi.run_check import lemma1_constraint
+
     pop = QUICK["population"] if quick else POPULATION
     gens = QUICK["generations"] if quick else GENERATIONS
     horizon = min(time_s, QUICK["time"]) if quick else time_s  # type: ignore[type-var]
@@ -121,7 +118,7 @@ def run_tuned(
         free, start = space.free, dict(space.start)
         exp = experiment(name, horizon)  # type: ignore[arg-type]
         res = exp.resolve()
-        check = lemma1(res) if lemma1 is not None else None
+        check = lemma1_constraint(res)
         checks[name] = check
         spec = TuneSpec(exp, tuple(parse_free(free)), OBJECTIVE, ({},), gens,
                         max(2, round(pop / len(free))), 0, start or None)  # fmt: skip
