@@ -141,11 +141,11 @@ def describe(gf: GainsFile) -> str:
     return "; ".join(parts) or "no certificates"
 
 
-def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
-    """Lemma 1 (five conditions, for a run on the observer) and the sampled TDE loop
-    condition (:mod:`symtdc.sampled_tde`) of the run's controller, gains and sensing,
-    over the range of M̄⁻¹ M(q) on 400 steps of the reference: the lines ``simulate``
-    prints for a URDF arm beside Lemma 2's (docs/robots.md)."""
+def run_certificates(experiment: Any, resolved: Any) -> tuple[Any, Any, Any]:
+    """M(q) on 400 steps of the reference (a URDF run), Lemma 1's report (five
+    conditions, C̄ = 0; None on measured velocity) and the sampled TDE loop's
+    (:mod:`symtdc.sampled_tde`) over the range of M(q)⁻¹M̄, for the run's own
+    controller, gains and sensing."""
     from symtdc.lemma2 import trajectory_samples
     from symtdc.models.urdf.scenario import inertia_samples
     from symtdc.sampled_tde import check_loop, eig_range, one_joint_loops
@@ -155,21 +155,30 @@ def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
     )  # fmt: skip
     _, Qt = trajectory_samples(resolved.reference, float(s.time), float(s.time) / 400)
     Ms = inertia_samples(resolved.model, Qt.T, resolved.params.pack())
-    lam = eig_range(Ms, gains.values()["Mbar"])
-    lines, sensing = [], experiment.measurement
-    build: dict[str, Any] = {"velocity": velocity, "measurement": sensing, "h": s.h}
-    build["delay_steps"] = experiment.delay_steps
+    build: dict[str, Any] = {"velocity": velocity, "measurement": experiment.measurement}
+    build.update(h=s.h, delay_steps=experiment.delay_steps)
+    rep = None
     if velocity == "observer":
         from symtdc.lmi import check_lemma1
         from symtdc.lmi.sampling import Sampling
 
         rep = check_lemma1(gains.observer, 0.0, sampling=Sampling(s.h, observer.substeps))
+        build["observer"] = observer
+    loops = one_joint_loops(experiment.controller, gains, **build)
+    lam = eig_range(Ms, gains.values()["Mbar"])
+    return Ms, rep, check_loop(loops, lam, f"{velocity}/{experiment.measurement}")
+
+
+def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
+    """The lines ``simulate`` prints for a URDF arm beside Lemma 2's (docs/robots.md):
+    :func:`run_certificates`' Lemma 1 (for a run on the observer) and sampled TDE loop."""
+    _, rep, loop = run_certificates(experiment, resolved)
+    lines = []
+    if rep is not None:
+        s, observer = resolved.settings, resolved.observer
         verdict = "holds" if rep.holds else f"FAILS (conditions {list(rep.failing)})"
         lines.append(
             f"Lemma 1 for the observer (5 conditions, Cbar = 0 for F = {observer.F}, "
             f"h = {s.h:g} s, {observer.substeps} substep(s)): {verdict}"
         )
-        build["observer"] = observer
-    loops = one_joint_loops(experiment.controller, gains, **build)
-    lines.append(check_loop(loops, lam, f"{velocity}/{sensing}").line())
-    return lines
+    return [*lines, loop.line()]

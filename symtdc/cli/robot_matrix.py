@@ -102,30 +102,18 @@ class Certificates:
 def certificates(robot: str) -> Certificates:
     """The certificates ``simulate --robot ROBOT --controller velocity-free --measurement
     difference`` reports, as numbers."""
+    from symtdc.certificates import run_certificates
     from symtdc.experiment import Experiment
-    from symtdc.lemma2 import trajectory_samples
-    from symtdc.lmi import check_lemma1
-    from symtdc.lmi.sampling import Sampling
     from symtdc.models.urdf.robots import ROBOTS
-    from symtdc.models.urdf.scenario import inertia_samples, lemma2_range
-    from symtdc.sampled_tde import check_loop, eig_range, one_joint_loops
+    from symtdc.models.urdf.scenario import lemma2_range
 
-    exp = Experiment(robot=robot, controller="velocity-free", measurement="difference")
+    exp = Experiment.from_fields(robot=robot, controller="velocity-free", measurement="difference")
     res = exp.resolve()
-    s = res.settings
-    _, Qt = trajectory_samples(res.reference, float(s.time), float(s.time) / 400)
-    Ms = inertia_samples(res.model, Qt.T, res.params.pack())
+    Ms, rep, loop = run_certificates(exp, res)
     Mbar = np.asarray(res.gains.values()["Mbar"], dtype=float)
-    lam = eig_range(Ms, Mbar)
-    rep = check_lemma1(res.gains.observer, 0.0, sampling=Sampling(s.h, res.observer.substeps))
-    loops = one_joint_loops(
-        "velocity-free", res.gains, velocity="observer", measurement="difference", h=s.h,
-        observer=res.observer,
-    )  # fmt: skip
-    loop = check_loop(loops, lam, "observer/difference")
-    assert loop.lam_lower is not None and loop.lam_limit is not None
+    assert rep is not None and loop.lam_lower is not None and loop.lam_limit is not None
     return Certificates(
-        robot, ROBOTS[robot].KS, lemma2_range(Ms, Mbar), rep.holds, _eta(rep), lam,
+        robot, ROBOTS[robot].KS, lemma2_range(Ms, Mbar), rep.holds, _eta(rep), loop.lam_range,
         (loop.lam_lower, loop.lam_limit), loop.radius,
     )  # fmt: skip
 
