@@ -148,10 +148,10 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 
 def run_bench_command(args: argparse.Namespace) -> int:
     """``symtdc bench``."""
+    from symtdc import _validate as v
     from symtdc.benchmark import run_suite
 
-    if args.repeats < 1:
-        raise SymtdcInputError(f"--repeats: expected a positive integer, got {args.repeats}")
+    v.positive_int("--repeats", args.repeats)
     from symtdc.realtime.bench import realtime_bench
 
     report = run_suite(
