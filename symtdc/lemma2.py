@@ -155,6 +155,38 @@ class Lemma2Report:
             f"on model {self.model!r}: worst ‖I − M⁻¹M̄‖₂ = {w.norm:.4f} at q = ({q}) {where}"
         )
 
+    def format(self) -> str:
+        """The text report of ``symtdc tde check``: :meth:`summary`, the worst points on
+        the trajectory and in the box, the box, the margin, the passing scales and the
+        optimal diagonal M̄."""
+
+        def vec(x: Sequence[float]) -> str:
+            return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
+
+        lines = [self.summary()]
+        for label, w in (("trajectory", self.trajectory), ("box", self.box)):
+            where = f"t = {w.t:.4g} s, " if w.t is not None else ""
+            lines.append(f"  {label:<10} worst {w.norm:.4f} at {where}q = {vec(w.q)}")
+        pairs = zip(self.box_lo, self.box_hi, strict=True)
+        box = " x ".join(f"[{a:.4g}, {b:.4g}]" for a, b in pairs)
+        lines.append(f"  box        q in {box} rad, {self.samples} samples")
+        lines.append(f"  best norm  {self.best_norm:.4f}; margin 1 - worst = {self.margin:.4f}")
+        if self.scale is None:
+            lines.append("  scale      no factor s makes s*Mbar pass")
+        else:
+            lines.append(f"  scale      s*Mbar passes for 0 < s < {self.scale[1]:.4g}")
+        if self.optimal_Mbar is not None:
+            lines.append(
+                f"  optimal    Mbar = diag{vec(self.optimal_Mbar)} gives worst "
+                f"{self.optimal_norm:.4f}"
+            )
+            if self.optimal_status != "optimal":
+                lines.append(
+                    f"             (solver status {self.optimal_status}: this Mbar may be short "
+                    "of the optimum; its worst norm above is evaluated exactly)"
+                )
+        return "\n".join(lines)
+
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
         box = {"q_max": self.box_q_max, "lo": self.box_lo, "hi": self.box_hi}

@@ -138,36 +138,5 @@ def run(args: argparse.Namespace) -> int:
 
     model, params, mbar, reference, region = resolve_check(args)
     report = check_lemma2(model, params, mbar, reference, region, optimise=not args.no_optimise)
-    emit(args.json, report.as_dict(), render(report))
+    emit(args.json, report.as_dict(), report.format())
     return EXIT_OK if report.holds else EXIT_VIOLATION
-
-
-def _vec(x: Any) -> str:
-    return "(" + ", ".join(f"{v:.4g}" for v in x) + ")"
-
-
-def render(report: Any) -> str:
-    """The text report of :func:`symtdc.lemma2.check_lemma2`."""
-    lines = [report.summary()]
-    for label, w in (("trajectory", report.trajectory), ("box", report.box)):
-        where = f"t = {w.t:.4g} s, " if w.t is not None else ""
-        lines.append(f"  {label:<10} worst {w.norm:.4f} at {where}q = {_vec(w.q)}")
-    pairs = zip(report.box_lo, report.box_hi, strict=True)
-    box = " x ".join(f"[{a:.4g}, {b:.4g}]" for a, b in pairs)
-    lines.append(f"  box        q in {box} rad, {report.samples} samples")
-    lines.append(f"  best norm  {report.best_norm:.4f}; margin 1 - worst = {report.margin:.4f}")
-    if report.scale is None:
-        lines.append("  scale      no factor s makes s*Mbar pass")
-    else:
-        lines.append(f"  scale      s*Mbar passes for 0 < s < {report.scale[1]:.4g}")
-    if report.optimal_Mbar is not None:
-        lines.append(
-            f"  optimal    Mbar = diag{_vec(report.optimal_Mbar)} gives worst "
-            f"{report.optimal_norm:.4f}"
-        )
-        if report.optimal_status != "optimal":
-            lines.append(
-                f"             (solver status {report.optimal_status}: this Mbar may be short "
-                "of the optimum; its worst norm above is evaluated exactly)"
-            )
-    return "\n".join(lines)
