@@ -170,12 +170,17 @@ def run_certificates(experiment: Any, resolved: Any) -> tuple[Any, Any, Any]:
 
 
 def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
-    """The lines ``simulate`` prints for a URDF arm beside Lemma 2's (docs/robots.md):
+    """The lines ``simulate`` prints for a URDF arm with M̄ (docs/robots.md): Lemma 2 on
+    the reference (:func:`symtdc.models.urdf.scenario.lemma2_on`), then
     :func:`run_certificates`' Lemma 1 (for a run on the observer) and sampled TDE loop."""
+    from symtdc.models.urdf.scenario import lemma2_line, lemma2_on
+
+    s, Mbar = resolved.settings, resolved.gains.values()["Mbar"]
+    bounds = lemma2_on(resolved.model, resolved.reference, s.time, Mbar, resolved.params.pack())
+    lines = [lemma2_line(bounds)]
     _, rep, loop = run_certificates(experiment, resolved)
-    lines = []
     if rep is not None:
-        s, observer = resolved.settings, resolved.observer
+        observer = resolved.observer
         verdict = "holds" if rep.holds else f"FAILS (conditions {list(rep.failing)})"
         lines.append(
             f"Lemma 1 for the observer (5 conditions, Cbar = 0 for F = {observer.F}, "

@@ -329,18 +329,9 @@ def _simulate(args: argparse.Namespace) -> int:
     )  # fmt: skip
     status = EXIT_OK
     if resolved.model is not None and "Mbar" in resolved.gains.layout().names:
-        from symtdc.models.urdf.scenario import lemma2_line, lemma2_on
+        from symtdc.certificates import certificate_lines  # Lemma 2, 1, the sampled TDE loop
 
-        bounds = lemma2_on(
-            resolved.model,
-            resolved.reference,
-            resolved.settings.time,
-            resolved.gains.values()["Mbar"],
-            resolved.params.pack(),
-        )
-        from symtdc.certificates import certificate_lines  # Lemma 1, the sampled TDE loop
-
-        print("\n".join([lemma2_line(bounds), *certificate_lines(exp, resolved)]))
+        print("\n".join(certificate_lines(exp, resolved)))
     # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet
     run_log = logging.getLogger("symtdc.simulation.run")
     level = run_log.level
