@@ -379,14 +379,6 @@ def _box_text(args: argparse.Namespace, rep: Any) -> str:
             f"{args.time:g} s: {Q_MARGIN:g} max |q_d|, {DQ_MARGIN:g} max |dq_d|")  # fmt: skip
 
 
-def _sampling(args: argparse.Namespace) -> Any:
-    """The Sampling of --h and --substeps, or None with --continuous-only."""
-    from symtdc.cli.declared import build
-    from symtdc.lmi.sampling import Sampling
-
-    return None if args.continuous_only else build(Sampling, args)
-
-
 #: lmi check's options that a gains file's scenario fills: dest -> scenario key
 FILE_OPTIONS: dict[str, str] = {
     "h": "h",
@@ -430,14 +422,16 @@ def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from symtdc.cli.declared import build
     from symtdc.lmi.check import check_lemma1
+    from symtdc.lmi.sampling import Sampling
     from symtdc.lmi.solvers import check_solver
 
     g, _, _, gf = _start(args)
     _file_scenario(args, gf)
     solver = check_solver(args.solver)
     check_json(args.json)
-    sampling = _sampling(args)
+    sampling = None if args.continuous_only else build(Sampling, args)  # --h, --substeps
     C, lip, how = _cbar(args, g.n)
     report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
     emit(args.json, _with_cbar(report.as_dict(), how, lip), f"{how}\n{report.format()}")
@@ -461,18 +455,12 @@ def _lipschitz(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _t_given(args: argparse.Namespace) -> bool:
-    """True when --set T=... or --gains (--observer-gains) supplies T."""
-    from symtdc.overrides import parse_sets
-
-    return args.gains_file is not None or "T" in parse_sets(args.sets or [])
-
-
 def _design(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_path
     from symtdc.cli.declared import build
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
+    from symtdc.overrides import parse_sets
 
     g, start, controller, gf = _start(args)
     solver = check_solver(args.solver)
@@ -482,7 +470,8 @@ def _design(args: argparse.Namespace) -> int:
     C, lip, how = _cbar(args, g.n)
     h = None if args.continuous_only else args.h
     spec = build(DesignSpec, args, lipschitz=C, h=h, substeps=args.substeps)
-    search = args.T is None and args.T_grid is None and not _t_given(args)
+    t_given = args.gains_file is not None or "T" in parse_sets(args.sets or [])  # T of --gains
+    search = args.T is None and args.T_grid is None and not t_given  # or of --set T=...
     res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
     emit(args.json, _with_cbar(res.as_dict(), how, lip), f"{how}\n{res.format()}")
     if args.save_gains is not None:
