@@ -134,11 +134,15 @@ def run(args: argparse.Namespace) -> int:
 
     def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
         from symtdc._atomic import write_atomic
+        from symtdc.certificates import from_gate
+        from symtdc.tuning.output import write_gains
 
         checks.update(final_check(exp, res, result.gains, args.cache_dir))
         path = result.out / "final_check.json"
         write_atomic(path, json.dumps(checks, indent=2, default=str) + "\n")
-        _certify_gains(result, spec, checks)
+        # gains.json again, with the gate's certificates (Lemma 1, Lemma 2, the closed loop)
+        write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
+                    spec, from_gate(checks.get("gate", {})))  # fmt: skip
         return [path]
 
     from symtdc.sweep.local import Interrupts
@@ -163,16 +167,6 @@ def run(args: argparse.Namespace) -> int:
         for msg in checks.get("gate", {}).get("failures", []):
             print(f"symtdc: tuned gains fail the release gate: {msg}", file=sys.stderr)
     return EXIT_OK if result.feasible and certified else EXIT_VIOLATION
-
-
-def _certify_gains(result: Any, spec: Any, checks: dict[str, Any]) -> None:
-    """Write gains.json again with the release gate's certificates (symtdc.certificates:
-    Lemma 1's conditions, Lemma 2, the host closed loop)."""
-    from symtdc.certificates import from_gate
-    from symtdc.tuning.output import write_gains
-
-    write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
-                spec, from_gate(checks.get("gate", {})))  # fmt: skip
 
 
 def compare_to_start(improvement: float) -> str:
