@@ -15,7 +15,6 @@ import dataclasses
 import json
 import sys
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -149,15 +148,6 @@ def _one_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-@dataclass(frozen=True)
-class _Loop:
-    """The closed loop of the experiment: plant model, arm parameters, reference."""
-
-    model: Any
-    params: Any
-    reference: Any
-
-
 def _experiment(args: argparse.Namespace) -> Any:
     """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's),
     with the ``--gains`` file's loop for the options not given (its h and horizon too)."""
@@ -269,7 +259,6 @@ def _export(args: argparse.Namespace) -> int:
     export = export_controller(controller, args.out, options, gains_file=source, release=release)
     if not gate.passed:
         print(f"UNCERTIFIED export (--allow-uncertified): {'; '.join(gate.failures)}")
-    loop = _Loop(model, res.params, res.reference)
     summary["export"] = export.manifest
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
@@ -279,9 +268,9 @@ def _export(args: argparse.Namespace) -> int:
     else:
         failures += _build_m4f(export, summary)
     if args.verify:
-        failures += _verify(export, args, summary, loop)
+        failures += _verify(export, args, summary, model, res)
     if args.pil:
-        failures += _pil(export, args, summary, loop)
+        failures += _pil(export, args, summary, model, res)
     summary["failures"] = failures
     _write_summary(args.json, summary)
     for msg in failures:
@@ -338,14 +327,15 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> list[str]:
 
 
 def _verify(
-    export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop
+    export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
 ) -> list[str]:
+    """--verify on the closed loop of ``model``, ``res.params`` and ``res.reference``."""
     from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
 
     rec = record(
-        export.controller, loop.model, loop.params, samples=args.samples, reference=loop.reference
+        export.controller, model, res.params, samples=args.samples, reference=res.reference
     )
     report = verify_host(export, rec, seed=args.seed, build_dir=export.directory / "build")
     print("\n".join(report.lines()))
@@ -383,11 +373,13 @@ def _verify(
     return bad
 
 
-def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop) -> list[str]:
+def _pil(
+    export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
+) -> list[str]:
     from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
 
-    settings = PilSettings(time=args.pil_time, model_params=loop.params, reference=loop.reference)
-    result = run_pil(export, loop.model, export.directory / "build-pil", settings)
+    settings = PilSettings(time=args.pil_time, model_params=res.params, reference=res.reference)
+    result = run_pil(export, model, export.directory / "build-pil", settings)
     div = result.diverged_at
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
