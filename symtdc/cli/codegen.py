@@ -15,7 +15,6 @@ import dataclasses
 import json
 import sys
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -131,13 +130,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc codegen`` (or ``codegen report``) and return the exit code."""
     from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
-    from symtdc.errors import SymtdcInputError
 
-    try:
+    try:  # bad input: one line, exit 2, by symtdc.cli.main
         if getattr(args, "codegen_command", None) == "report":
             return _report(args)
         return _export(args)
-    except (SymtdcInputError, ToolchainNotFoundError) as exc:
+    except ToolchainNotFoundError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except (BuildError, TargetRunError) as exc:
@@ -148,15 +146,6 @@ def run(args: argparse.Namespace) -> int:
 def _one_line(exc: BaseException) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
-
-
-@dataclass(frozen=True)
-class _Loop:
-    """The closed loop of the experiment: plant model, arm parameters, reference."""
-
-    model: Any
-    params: Any
-    reference: Any
 
 
 def _experiment(args: argparse.Namespace) -> Any:
@@ -212,6 +201,7 @@ def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
 
 
 def _export(args: argparse.Namespace) -> int:
+    from symtdc import _validate as v
     from symtdc.cli.declared import build
     from symtdc.codegen.options import ExportOptions
     from symtdc.errors import ParameterError
@@ -220,8 +210,7 @@ def _export(args: argparse.Namespace) -> int:
         raise ParameterError(
             "codegen: --controller (or --gains) and --out are required (or use 'report')"
         )
-    if args.samples < 1:
-        raise ParameterError(f"--samples: expected a positive integer, got {args.samples}")
+    v.positive_int("--samples", args.samples)
     if args.seed < 0:
         raise ParameterError(f"--seed: expected an integer >= 0, got {args.seed}")
     options = build(ExportOptions, args)
@@ -250,9 +239,7 @@ def _export(args: argparse.Namespace) -> int:
     summary: dict[str, Any] = {"gate": gate.as_dict()}
     if not gate.passed and not args.allow_uncertified:
         summary["failures"] = gate.failures
-        if args.json is not None:
-            write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
-            print(f"wrote {args.json}")
+        _write_summary(args.json, summary)
         for msg in gate.failures:
             print(f"symtdc: codegen refused: {msg}", file=sys.stderr)
         print(
@@ -272,7 +259,6 @@ def _export(args: argparse.Namespace) -> int:
     export = export_controller(controller, args.out, options, gains_file=source, release=release)
     if not gate.passed:
         print(f"UNCERTIFIED export (--allow-uncertified): {'; '.join(gate.failures)}")
-    loop = _Loop(model, res.params, res.reference)
     summary["export"] = export.manifest
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
@@ -282,16 +268,21 @@ def _export(args: argparse.Namespace) -> int:
     else:
         failures += _build_m4f(export, summary)
     if args.verify:
-        failures += _verify(export, args, summary, loop)
+        failures += _verify(export, args, summary, model, res)
     if args.pil:
-        failures += _pil(export, args, summary, loop)
+        failures += _pil(export, args, summary, model, res)
     summary["failures"] = failures
-    if args.json is not None:
-        write_atomic(args.json, json.dumps(summary, indent=2, default=str) + "\n")
-        print(f"wrote {args.json}")
+    _write_summary(args.json, summary)
     for msg in failures:
         print(f"symtdc: codegen failed: {msg}", file=sys.stderr)
     return EXIT_VIOLATION if failures else EXIT_OK
+
+
+def _write_summary(path: Path | None, summary: dict[str, Any]) -> None:
+    """``--json``: the summary of the export, written and named (nothing without a path)."""
+    if path is not None:
+        write_atomic(path, json.dumps(summary, indent=2, default=str) + "\n")
+        print(f"wrote {path}")
 
 
 def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
@@ -336,14 +327,15 @@ def _build_m4f(export: Any, summary: dict[str, Any]) -> list[str]:
 
 
 def _verify(
-    export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop
+    export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
 ) -> list[str]:
+    """--verify on the closed loop of ``model``, ``res.params`` and ``res.reference``."""
     from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
 
     rec = record(
-        export.controller, loop.model, loop.params, samples=args.samples, reference=loop.reference
+        export.controller, model, res.params, samples=args.samples, reference=res.reference
     )
     report = verify_host(export, rec, seed=args.seed, build_dir=export.directory / "build")
     print("\n".join(report.lines()))
@@ -381,11 +373,13 @@ def _verify(
     return bad
 
 
-def _pil(export: Any, args: argparse.Namespace, summary: dict[str, Any], loop: _Loop) -> list[str]:
+def _pil(
+    export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
+) -> list[str]:
     from symtdc.codegen.pil import PIL_ATOL, PIL_RTOL, PilSettings, run_pil
 
-    settings = PilSettings(time=args.pil_time, model_params=loop.params, reference=loop.reference)
-    result = run_pil(export, loop.model, export.directory / "build-pil", settings)
+    settings = PilSettings(time=args.pil_time, model_params=res.params, reference=res.reference)
+    result = run_pil(export, model, export.directory / "build-pil", settings)
     div = result.diverged_at
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
@@ -425,9 +419,10 @@ def _same_bytes(result: Any) -> str:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from symtdc import _validate as v
     from symtdc.codegen.footprint import footprint_report, to_markdown, write_report
     from symtdc.controllers import CONTROLLER_NAMES
-    from symtdc.errors import ParameterError, UnknownNameError
+    from symtdc.errors import UnknownNameError
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLER_NAMES]
@@ -436,8 +431,7 @@ def _report(args: argparse.Namespace) -> int:
             f"--controllers: unknown {unknown or names}; expected names from "
             f"{list(CONTROLLER_NAMES)}"
         )
-    if args.report_samples < 1:
-        raise ParameterError(f"--samples: expected a positive integer, got {args.report_samples}")
+    v.positive_int("--samples", args.report_samples)
     from symtdc._outputs import check_output_path
 
     for label, path in (("--markdown", args.report_markdown), ("--json", args.report_json)):

@@ -8,12 +8,10 @@ hold (or the design passes its check), 3 a condition fails (or no gains meet the
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc._outputs import write_atomic
 from symtdc.cli.args import add_json_report, add_options, add_sets, floats
 from symtdc.cli.declared import default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
@@ -303,25 +301,23 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     got = None if path is None else open_gains(path)
     gf = got if isinstance(got, GainsFile) else None
     controller = getattr(args, "controller", None) or (gf.controller if gf else "velocity-free")
+    preset = gains_class(controller, "observer").default
     if scen is not None and path is None:
         n_arm = len(scen.q0)
         if n is not None and n != n_arm:
             raise DimensionError(f"--links {n}: the arm has {n_arm} joints")
-        full = gains_class(controller, "observer").default(n_arm)
+        full = preset(n_arm)
         full = full.replace(**scen.gains_for(full.layout().names))
         # check: the scenario's observer gains; design: from the preset, as the scenario's
         # own gains were designed (docs/robots.md), with the scenario's law gains
-        start = full.observer if args.lmi_command == "check" else None
-        if start is None:
-            start = preset_gains(args.preset, n_arm)
-        obs = apply_overrides(parse_sets(args.sets or []), gains=start).gains
-        return obs, full.replace(**obs.values()), controller, None
-    if gf is not None:
-        full = gf.apply(gains_class(controller, "observer").default(gf.joints), controller)
+        obs = full.observer if args.lmi_command == "check" else None
+        obs = preset_gains(args.preset, n_arm) if obs is None else obs
+    elif gf is not None:
+        full = gf.apply(preset(gf.joints), controller)
         obs = full.observer
     else:
         obs = got if got is not None else preset_gains(args.preset, LINKS if n is None else n)
-        full = gains_class(controller, "observer").default(obs.n).replace(**obs.values())
+        full = preset(obs.n)
     if n is not None and obs.n != n:
         raise DimensionError(f"--gains: {path} has gains for {obs.n} joints, --links is {n}")
     obs = apply_overrides(parse_sets(args.sets or []), gains=obs).gains
@@ -359,6 +355,14 @@ def _cbar(args: argparse.Namespace, n: int) -> tuple[float, Any, str]:
     return rep.used, rep, f"Cbar = {rep.used:.6g} for F = {F} ({why})"
 
 
+def _with_cbar(data: dict[str, Any], how: str, lip: Any) -> dict[str, Any]:
+    """A report's JSON with where C̄ came from and, when estimated, its report."""
+    data["lipschitz_source"] = how
+    if lip is not None:
+        data["lipschitz_report"] = lip.as_dict()
+    return data
+
+
 def _box_text(args: argparse.Namespace, rep: Any) -> str:
     """The box of ``rep`` and where it comes from."""
 
@@ -373,14 +377,6 @@ def _box_text(args: argparse.Namespace, rep: Any) -> str:
 
     return (f"{box}; {' and '.join(derived)} from --reference '{args.reference}' over "
             f"{args.time:g} s: {Q_MARGIN:g} max |q_d|, {DQ_MARGIN:g} max |dq_d|")  # fmt: skip
-
-
-def _sampling(args: argparse.Namespace) -> Any:
-    """The Sampling of --h and --substeps, or None with --continuous-only."""
-    from symtdc.cli.declared import build
-    from symtdc.lmi.sampling import Sampling
-
-    return None if args.continuous_only else build(Sampling, args)
 
 
 #: lmi check's options that a gains file's scenario fills: dest -> scenario key
@@ -426,21 +422,19 @@ def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from symtdc.cli.declared import build
     from symtdc.lmi.check import check_lemma1
+    from symtdc.lmi.sampling import Sampling
     from symtdc.lmi.solvers import check_solver
 
     g, _, _, gf = _start(args)
     _file_scenario(args, gf)
     solver = check_solver(args.solver)
     check_json(args.json)
-    sampling = _sampling(args)
+    sampling = None if args.continuous_only else build(Sampling, args)  # --h, --substeps
     C, lip, how = _cbar(args, g.n)
     report = check_lemma1(g, C, solver=solver, form=args.form, sampling=sampling)
-    data = report.as_dict()
-    data["lipschitz_source"] = how
-    if lip is not None:
-        data["lipschitz_report"] = lip.as_dict()
-    emit(args.json, data, f"{how}\n{report.format()}")
+    emit(args.json, _with_cbar(report.as_dict(), how, lip), f"{how}\n{report.format()}")
     return EXIT_OK if report.holds else EXIT_VIOLATION
 
 
@@ -461,18 +455,12 @@ def _lipschitz(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _t_given(args: argparse.Namespace) -> bool:
-    """True when --set T=... or --gains (--observer-gains) supplies T."""
-    from symtdc.overrides import parse_sets
-
-    return args.gains_file is not None or "T" in parse_sets(args.sets or [])
-
-
 def _design(args: argparse.Namespace) -> int:
     from symtdc._outputs import check_output_path
     from symtdc.cli.declared import build
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
+    from symtdc.overrides import parse_sets
 
     g, start, controller, gf = _start(args)
     solver = check_solver(args.solver)
@@ -482,17 +470,10 @@ def _design(args: argparse.Namespace) -> int:
     C, lip, how = _cbar(args, g.n)
     h = None if args.continuous_only else args.h
     spec = build(DesignSpec, args, lipschitz=C, h=h, substeps=args.substeps)
-    search = args.T is None and args.T_grid is None and not _t_given(args)
+    t_given = args.gains_file is not None or "T" in parse_sets(args.sets or [])  # T of --gains
+    search = args.T is None and args.T_grid is None and not t_given  # or of --set T=...
     res = design_gains(g, spec, T=args.T, T_grid=args.T_grid, search_T=search, solver=solver)
-    print(how)
-    print(res.format())
-    if args.json is not None:
-        data = res.as_dict()
-        data["lipschitz_source"] = how
-        if lip is not None:
-            data["lipschitz_report"] = lip.as_dict()
-        write_atomic(args.json, json.dumps(data, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    emit(args.json, _with_cbar(res.as_dict(), how, lip), f"{how}\n{res.format()}")
     if args.save_gains is not None:
         if res.ok and res.gains is not None:
             _save_design(args, res, start.replace(**res.gains.values()), controller, gf, how)

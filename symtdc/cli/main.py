@@ -9,6 +9,7 @@ input, 3 a check that found violations (``model check --strict``, ``--require-lm
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import os
 import sys
@@ -53,6 +54,15 @@ EPILOG = (
 #: commands whose options need only the core; any other first word (lmi, codegen, --help,
 #: a typo) builds the whole parser, so help and errors list every command
 CORE_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "sweep", "bench"})
+#: the commands that live in their own module: command -> (module, function(args) -> exit)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "lmi": ("symtdc.cli.lmi", "run"),
+    "codegen": ("symtdc.cli.codegen", "run"),
+    "sweep": ("symtdc.cli.batch", "run_sweep_command"),
+    "tune": ("symtdc.cli.tune", "run"),
+    "tde": ("symtdc.cli.tde", "run"),
+    "bench": ("symtdc.cli.batch", "run_bench_command"),
+}
 
 
 def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
@@ -192,24 +202,10 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             action="store_true",
             help="exit 3 when a property fails or the models differ",
         )
+    for module in ("lmi", "codegen", "tde", "batch", "tune"):  # imported on use: cvxpy, ...
+        if only is None or (module == "batch" and only in ("sweep", "bench")):
+            importlib.import_module(f"symtdc.cli.{module}").add_parser(sub)
     if only is None:
-        from symtdc.cli.lmi import add_parser as add_lmi_parser  # lazy: cvxpy only for 'lmi'
-
-        add_lmi_parser(sub)
-        from symtdc.cli.codegen import add_parser as add_codegen_parser  # lazy: codegen on use
-
-        add_codegen_parser(sub)
-        from symtdc.cli.tde import add_parser as add_tde_parser
-
-        add_tde_parser(sub)
-    if only in (None, "sweep", "bench"):
-        from symtdc.cli.batch import add_parsers as add_batch_parsers
-
-        add_batch_parsers(sub)
-    if only is None:
-        from symtdc.cli.tune import add_parser as add_tune_parser
-
-        add_tune_parser(sub)
         _add_study_parser(sub)
     return top
 
@@ -244,37 +240,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
         setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "paper":
-            return _paper(args)
-        if args.command == "lmi":
-            from symtdc.cli.lmi import run as run_lmi
-
-            return run_lmi(args)
-        if args.command == "codegen":
-            from symtdc.cli.codegen import run as run_codegen
-
-            return run_codegen(args)
-        if args.command == "sweep":
-            from symtdc.cli.batch import run_sweep_command
-
-            return run_sweep_command(args)
-        if args.command == "tune":
-            from symtdc.cli.tune import run as run_tune
-
-            return run_tune(args)
-        if args.command == "tde":
-            from symtdc.cli.tde import run as run_tde
-
-            return run_tde(args)
-        if args.command == "study":
-            return _study(args)
-        if args.command == "bench":
-            from symtdc.cli.batch import run_bench_command
-
-            return run_bench_command(args)
-        return _model_check(args)
+        if args.command in COMMANDS:  # imported on use: cvxpy, codegen, dask, ...
+            module, name = COMMANDS[args.command]
+            return getattr(importlib.import_module(module), name)(args)
+        own = {"simulate": _simulate, "paper": _paper, "study": _study}
+        return own.get(args.command, _model_check)(args)
     except SymtdcInputError as exc:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
@@ -359,17 +329,9 @@ def _simulate(args: argparse.Namespace) -> int:
     )  # fmt: skip
     status = EXIT_OK
     if resolved.model is not None and "Mbar" in resolved.gains.layout().names:
-        from symtdc.models.urdf.scenario import lemma2_line, lemma2_on
+        from symtdc.certificates import certificate_lines  # Lemma 2, 1, the sampled TDE loop
 
-        bounds = lemma2_on(
-            resolved.model,
-            resolved.reference,
-            resolved.settings.time,
-            resolved.gains.values()["Mbar"],
-            resolved.params.pack(),
-        )
-        print(lemma2_line(bounds))
-        _print_certificates(exp, resolved)
+        print("\n".join(certificate_lines(exp, resolved)))
     # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet
     run_log = logging.getLogger("symtdc.simulation.run")
     level = run_log.level
@@ -390,24 +352,6 @@ def _simulate(args: argparse.Namespace) -> int:
         _save_gains(args.save_gains, exp, resolved, gf, changes, certs, result)
     _print_metrics(result)
     return status
-
-
-def _print_certificates(exp: Experiment, resolved: Resolved) -> None:
-    """Lemma 1 and the sampled TDE loop beside Lemma 2 (URDF models; docs/robots.md)."""
-    from symtdc.cli.certificates import certificate_lines
-    from symtdc.lemma2 import trajectory_samples
-    from symtdc.models.urdf.scenario import inertia_samples
-    from symtdc.sampled_tde import eig_range
-
-    s = resolved.settings
-    _, Qt = trajectory_samples(resolved.reference, float(s.time), float(s.time) / 400)
-    Ms = inertia_samples(resolved.model, Qt.T, resolved.params.pack())
-    lam = eig_range(Ms, resolved.gains.values()["Mbar"])
-    for line in certificate_lines(
-        exp.controller, resolved.gains, resolved.velocity, exp.measurement,
-        resolved.observer, s.h, exp.delay_steps, lam,
-    ):  # fmt: skip
-        print(line)
 
 
 def _save_gains(
@@ -440,12 +384,8 @@ def _save_gains(
 def _paper(args: argparse.Namespace) -> int:
     from symtdc.reproduction import reproduce
 
-    lemma1 = None
-    if args.tuned:  # the core does not import symtdc.lmi: the command line hands it in
-        from symtdc.lmi.run_check import lemma1_constraint as lemma1
-
     rep = reproduce(args.out, time_s=args.time, sensitivity=args.sensitivity, noise=args.noise,
-                    tuned=args.tuned, quick=args.quick, lemma1=lemma1)  # fmt: skip
+                    tuned=args.tuned, quick=args.quick)  # fmt: skip
     print((rep.out / "table1.md").read_text())
     for name, o in rep.main.items():
         if o.diverged_at is not None:
