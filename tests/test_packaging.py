@@ -87,10 +87,12 @@ def test_only_the_command_line_imports_the_command_line() -> None:
     assert {k: v for k, v in offenders.items() if v} == {}
 
 
-#: the one exception (docs/architecture.md): a MuJoCo run's controller is the compiled
-#: RealtimeController, loaded inside the function that starts the run
+#: the two exceptions (docs/architecture.md), each loaded inside the function that needs
+#: it: a MuJoCo run's controller is the compiled RealtimeController, and the paper's tuned
+#: gains (``paper --tuned``) are searched under Lemma 1's constraint
 TOOL_USERS: dict[str, tuple[str, ...]] = {
     "symtdc.simulation.mujoco_experiment": ("symtdc.realtime",),
+    "symtdc.reproduction.tuned": ("symtdc.lmi.run_check",),
 }
 
 

@@ -2,7 +2,10 @@
 
 The library never prints its status lines and takes no ``say``/``progress`` callbacks:
 each module logs to ``logging.getLogger(__name__)`` (all under the ``symtdc`` logger), at
-INFO for status ("building ...", "running"), WARNING for what a user should act on.
+INFO for status ("building ...", "writing outputs"), WARNING for what a user should act on.
+A single run's own status lines ("building the compiled loop", "running") go to the
+``symtdc.simulation.run`` logger at DEBUG, since sweeps, tuning and the benchmarks call a
+run thousands of times; ``symtdc simulate`` shows that logger's lines too.
 :func:`configure` is the one place that decides how they look on the command line: one
 line each on stderr, stamped with the seconds since the command started, and nothing
 below WARNING under ``--quiet``. Used as a library, symtdc is silent at INFO unless the

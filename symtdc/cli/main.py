@@ -329,7 +329,7 @@ def _simulate(args: argparse.Namespace) -> int:
     )  # fmt: skip
     status = EXIT_OK
     if resolved.model is not None and "Mbar" in resolved.gains.layout().names:
-        from symtdc.certificates import certificate_lines  # Lemma 2, 1, the sampled TDE loop
+        from symtdc.lmi.robots import certificate_lines  # Lemma 2, 1, the sampled TDE loop
 
         print("\n".join(certificate_lines(exp, resolved)))
     # the run's status lines (logged at DEBUG by symtdc.simulation.run), unless --quiet

@@ -102,8 +102,8 @@ class Certificates:
 def certificates(robot: str) -> Certificates:
     """The certificates ``simulate --robot ROBOT --controller velocity-free --measurement
     difference`` reports, as numbers."""
-    from symtdc.certificates import run_certificates
     from symtdc.experiment import Experiment
+    from symtdc.lmi.robots import run_certificates
     from symtdc.models.urdf.robots import ROBOTS
     from symtdc.models.urdf.scenario import lemma2_range
 

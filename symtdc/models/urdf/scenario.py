@@ -38,7 +38,7 @@ The rule (docs/robots.md, docs/choices.md):
   diagonal of M(q_d(0)), K_P = ω² M_ii, K_D = 2ω M_ii.
 * **Lemma 2 check.** ‖I − M⁻¹ M̄‖₂ on 401 samples of the period, min and max reported;
   ``simulate`` adds Lemma 1 and the sampled TDE loop
-  (:func:`symtdc.certificates.certificate_lines`).
+  (:func:`symtdc.lmi.robots.certificate_lines`).
 """
 
 from __future__ import annotations
