@@ -548,7 +548,6 @@ class Experiment:
         experiment in another process starts from it without building
         (:class:`~symtdc.simulation.run.CompiledLoop`).
         """
-
         from symtdc.simulation.run import CompiledLoop, run_key
 
         self.check_kept()

@@ -93,3 +93,17 @@ def test_kept_traces_and_metrics_equal_the_single_runs(request, tmp_path, how, f
         for k, v in ref.metrics.items():
             np.testing.assert_allclose(row.metrics[k], v, rtol=1e-13, err_msg=k)
     assert [r.status for r in rows] == ["ok"] * 3 + ["diverged"] * failing
+
+
+def test_the_loop_key_follows_the_contents_of_a_named_file(tmp_path):
+    """A gains file edited in place between two sweeps of one long-lived worker gives
+    another key of the built-loop memo (and the same contents the same key)."""
+    from symtdc.sweep.runner import experiment_key
+
+    path = tmp_path / "g.json"
+    path.write_text('{"a": 1}')
+    exp = Experiment(controller="tdc", gains=str(path))
+    first = experiment_key(exp)
+    assert experiment_key(Experiment(controller="tdc", gains=str(path))) == first
+    path.write_text('{"a": 2}')
+    assert experiment_key(exp) != first

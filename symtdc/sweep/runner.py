@@ -16,10 +16,12 @@ kept traces (``traces=True``) are an option of both, not another path.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -85,8 +87,16 @@ def _loop(base: Experiment) -> tuple[ClosedLoop, Any]:
 
 
 def experiment_key(base: Experiment) -> str:
-    """A stable text key of an experiment (its fields)."""
-    return repr(sorted((k, repr(v)) for k, v in vars(base).items()))
+    """A stable text key of an experiment: its fields, and the SHA-256 of every file a
+    field names (a gains file, a URDF model), so that a file edited in place between two
+    sweeps of a long-lived worker is another key, not the old resolved gains."""
+    items = []
+    for k, v in sorted(vars(base).items()):
+        items.append((k, repr(v)))
+        path = Path(v.removeprefix("urdf:")) if isinstance(v, str) and v else None
+        if path is not None and path.is_file():
+            items.append((k + ":sha256", hashlib.sha256(path.read_bytes()).hexdigest()))
+    return repr(items)
 
 
 def prepare(base: Experiment, cases: Sequence[Case]) -> tuple[Cases, dict[int, Row]]:
