@@ -180,10 +180,12 @@ def test_the_key_covers_the_code_the_compiler_and_every_value(tmp_path, monkeypa
         runmod.code_identity.cache_clear()
         assert runmod.code_identity() != ident
         ident = runmod.code_identity()
-    (pkg / "cli").mkdir()  # a folder a run does not import
-    (pkg / "cli" / "d.py").write_text("y = 1\n")
-    runmod.code_identity.cache_clear()
-    assert runmod.code_identity() == ident
+    # folders a run does not import; codegen and lmi are inside the package in a wheel
+    for folder in ("cli", "codegen", "lmi"):
+        (pkg / folder).mkdir()
+        (pkg / folder / "d.py").write_text("y = 1\n")
+        runmod.code_identity.cache_clear()
+        assert runmod.code_identity() == ident
     monkeypatch.undo()
     runmod.code_identity.cache_clear()
     # another compiler on PATH gives another key

@@ -486,8 +486,10 @@ def _fields(layout: Layout) -> list[list[Any]]:
 def code_identity() -> str:
     """SHA-256 of the relative path and the contents of every ``.py``, ``.c`` and ``.j2``
     file of the installed ``symtdc`` package that a run is made of (all but the
-    ``benchmark``, ``cli``, ``realtime``, ``reproduction``, ``sweep`` and ``tuning``
-    folders, which a run of an experiment does not import)."""
+    ``benchmark``, ``cli``, ``codegen``, ``lmi``, ``realtime``, ``reproduction``, ``sweep``
+    and ``tuning`` folders, which a run of an experiment does not import: the same files
+    in an editable install, where ``codegen`` and ``lmi`` are folders beside the package,
+    and in a wheel's, where they are inside it)."""
     h = hashlib.sha256()
     root = _PACKAGE
     for dirpath, dirnames, filenames in os.walk(root):
@@ -506,7 +508,9 @@ def code_identity() -> str:
 
 
 _PACKAGE = str(Path(__file__).resolve().parents[1])
-_NOT_RUN = frozenset({"benchmark", "cli", "realtime", "reproduction", "sweep", "tuning"})
+_NOT_RUN = frozenset(
+    {"benchmark", "cli", "codegen", "lmi", "realtime", "reproduction", "sweep", "tuning"}
+)
 
 
 def run_key(material: Mapping[str, Any]) -> str:
