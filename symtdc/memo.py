@@ -27,7 +27,7 @@ class Memo(Generic[V]):
     Parameters
     ----------
     name
-        What it holds, for messages and :func:`memos`.
+        What it holds, for messages.
     maxsize
         The most entries kept; the least recently used one is dropped first.
     """
@@ -80,15 +80,10 @@ class Memo(Generic[V]):
             return key in self._data
 
 
-def memos() -> tuple[Memo, ...]:  # type: ignore[type-arg]
-    """Every memo created in this process."""
-    return tuple(_ALL)
-
-
 def clear_all() -> None:
     """Empty every memo."""
     for memo in _ALL:
         memo.clear()
 
 
-__all__ = ["Memo", "clear_all", "memos"]
+__all__ = ["Memo", "clear_all"]

@@ -42,9 +42,4 @@ def render(package: str, name: str, **context: Any) -> str:
     return str(environment(package).get_template(name).render(**context))
 
 
-def source(package: str, name: str) -> str:
-    """The raw text of template or static file ``name`` of ``package`` (no rendering)."""
-    return (resources.files(package) / FOLDER / name).read_text(encoding="utf-8")
-
-
-__all__ = ["FOLDER", "environment", "render", "source"]
+__all__ = ["FOLDER", "environment", "render"]

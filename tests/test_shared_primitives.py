@@ -26,7 +26,6 @@ def test_memo_builds_once_per_key_and_evicts_least_recent() -> None:
     m.get("c", lambda: build("c"))  # evicts b, not a
     assert "a" in m and "c" in m and "b" not in m
     assert calls == ["a", "b", "c"]
-    assert m in memo.memos()
     memo.clear_all()
     assert len(m) == 0
     with pytest.raises(ValueError, match="maxsize"):
@@ -60,7 +59,6 @@ def test_templates_are_strict_and_byte_exact(tmp_path, monkeypatch) -> None:
     assert templates.render("pkg_tpl", "t.c.j2", n=3, xs=[1, 2]) == "int n = 3;\nf(1);\nf(2);\n"
     with pytest.raises(jinja2.UndefinedError):
         templates.render("pkg_tpl", "t.c.j2", n=3)  # xs missing: an error, not empty
-    assert templates.source("pkg_tpl", "t.c.j2").startswith("int n = {{ n }}")
     templates.environment.cache_clear()
 
 
