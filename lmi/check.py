@@ -44,6 +44,8 @@ from symtdc.lmi.solvers import (
 
 #: relative slack of σ for C̄ = 0: P P / σ ⪯ SIGMA_REL · I
 SIGMA_REL = 1e-9
+#: why condition 3 fails when condition 1 has no certificate
+NO_R = "no certificate: condition 1 has none, so R of eq. (29) is undefined"
 
 
 def check_lemma1(
@@ -166,8 +168,7 @@ def _undecided(
     if not cond1.decided:
         cond3 = Condition("3", "undecided", None, CONDITIONS["3"][0], "solver failure", und)
     else:
-        no_r = "no certificate: condition 1 has none, so R of eq. (29) is undefined"
-        cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], "analytic bound", no_r)
+        cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], "analytic bound", NO_R)
     if r_an is not None and data.k1 <= r_an:
         cond3 = Condition(
             "3", "fails", None, CONDITIONS["3"][0], "analytic bound",
@@ -363,7 +364,7 @@ def _without_certificate(
         "1", "fails", best, CONDITIONS["1"][0], ev,
         f"no P, sigma gives Q < 0: max -lambda_max(Q) over tr P = 1 is {best:.4e} <= 0 ({why})",
     )  # fmt: skip
-    r_detail = "no certificate: condition 1 has none, so R of eq. (29) is undefined"
+    r_detail = NO_R
     if r_an is not None and data.k1 <= r_an:
         r_detail += f"; and every certificate would have R >= {r_an:.4g} >= k1 = {data.k1:.4g}"
     cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], ev, r_detail)
