@@ -162,7 +162,7 @@ class Experiment:
         q_d(t) as text, see :meth:`symtdc.reference.Reference.parse`.
     warm_start
         Fill the controller's measurement history from its first measurement
-        (:mod:`symtdc.controllers.tde`).
+        (:mod:`symtdc.controllers.base`).
     settings
         Horizon, sample time, integrator, initial state, sensor noise, compilation
         (:class:`symtdc.simulation.SimSettings`).

@@ -94,6 +94,8 @@ def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path):
     assert warm, "the section states the warm run's module count"
     again, again_calls = _walked(args, tmp_path)  # the run record and the library from the cache
     assert again < cold and len(again) == int(warm[1]), sorted(again)
-    assert "symtdc.controllers.velocity_free" not in again  # no controller built
-    built = "symtdc.simulation.observed.observed_step"  # nor the observed step
-    assert built in cold_calls and built not in again_calls
+    for built in (
+        "symtdc.controllers.age.build_age",  # no controller built
+        "symtdc.simulation.observed.observed_step",  # nor the observed step
+    ):
+        assert built in cold_calls and built not in again_calls

@@ -8,12 +8,18 @@ from __future__ import annotations
 
 from typing import Any
 
-from symtdc.controllers.adaptive import ADAPTIVE_LAWS
-from symtdc.controllers.age import AGEGains
+from symtdc.controllers.age import ADAPTIVE_LAWS, AGEGains, GEGains
 from symtdc.controllers.agsm import AGSM_LAWS, AGSMGains
-from symtdc.controllers.base import SENSOR_SIGNALS, Controller, Gains, make_controller
-from symtdc.controllers.family import VELOCITIES, ObservedGains, observed
-from symtdc.controllers.ge import GEGains
+from symtdc.controllers.base import (
+    MEASUREMENTS,
+    SENSOR_SIGNALS,
+    Controller,
+    Gains,
+    Measurement,
+    TDEFrontEnd,
+    make_controller,
+)
+from symtdc.controllers.family import VELOCITIES, BuildOptions, ObservedGains, observed
 from symtdc.controllers.observer import (
     ESTIMATES,
     F_VARIANTS,
@@ -21,7 +27,6 @@ from symtdc.controllers.observer import (
     ObserverGains,
     ObserverOptions,
 )
-from symtdc.controllers.options import BuildOptions
 from symtdc.controllers.pd_gravity import PDGravityGains
 from symtdc.controllers.table import (
     CONTROLLER_NAMES,
@@ -33,7 +38,6 @@ from symtdc.controllers.table import (
     gains_class,
 )
 from symtdc.controllers.tdc import TDCGains
-from symtdc.controllers.tde import MEASUREMENTS, Measurement, TDEFrontEnd
 
 
 def build_tdc(gains: Gains | None = None, **options: Any) -> Controller:

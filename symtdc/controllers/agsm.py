@@ -10,15 +10,20 @@ K̄ = 1/α, and the law is swappable by name.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 
-from symtdc.controllers.adaptive import AdaptiveInputs, adaptive_law
-from symtdc.controllers.base import Controller, Gains
-from symtdc.controllers.family import build_family, errors, pole_placement, tdc_torque
-from symtdc.controllers.options import BuildOptions
-from symtdc.controllers.pole_gains import PolePlacementGains, per_joint
+from symtdc.controllers.age import ADAPTIVE_LAWS, AdaptiveInputs
+from symtdc.controllers.base import Controller, Gains, gain, per_joint
+from symtdc.controllers.family import (
+    BuildOptions,
+    PolePlacementGains,
+    build_family,
+    errors,
+    pole_placement,
+    tdc_torque,
+)
 from symtdc.layout import Field
 
 #: laws that need no gradient-estimator signal
@@ -29,20 +34,9 @@ AGSM_LAWS: tuple[str, ...] = ("plestan",)
 class AGSMGains(PolePlacementGains):
     """M̄, K_S, β, and α, ψ, μ of the adaptive switching gain (μ is ours, not [9]'s)."""
 
-    alpha: float = field(
-        default=20.0, metadata={"doc": "alpha; gain growth rate 1/alpha", "unit": "1"}
-    )
-    psi: float = field(
-        default=1e-3, metadata={"doc": "psi, half-width of the S vicinity", "unit": "1"}
-    )
-    mu: float = field(
-        default=1e-2, metadata={"doc": "mu, lower bound of the switching gain", "unit": "1"}
-    )
-
-    def _check_own(self) -> None:
-        self._scalar("alpha")
-        self._scalar("psi")
-        self._scalar("mu", "nonnegative")
+    alpha: float = gain("alpha; gain growth rate 1/alpha", "1", "> 0", default=20.0)
+    psi: float = gain("psi, half-width of the S vicinity", "1", "> 0", default=1e-3)
+    mu: float = gain("mu, lower bound of the switching gain", "1", ">= 0", default=1e-2)
 
     @classmethod
     def printed(cls) -> AGSMGains:
@@ -68,7 +62,7 @@ class AGSMGains(PolePlacementGains):
 def build(options: BuildOptions, gains: Gains) -> Controller:
     """Build the adaptive-gain sliding-mode TDC with law ``options.adaptive``."""
     h, n = options.h, options.n
-    update = adaptive_law(str(options.adaptive), AGSM_LAWS)
+    update = ADAPTIVE_LAWS[str(options.adaptive)]
 
     def law(sig, z, r, p):  # type: ignore[no-untyped-def]
         KP, KD = pole_placement(p)

@@ -1,4 +1,10 @@
-"""What the TDC family shares: the signal source, pole-placement gains, observer gains in p.
+"""What the TDC family shares: build options, signal source, pole-placement gains, torque.
+
+Every controller builder of the table (:mod:`symtdc.controllers.table`) is
+``build(options, gains) -> Controller`` with :class:`BuildOptions`. The table resolves
+``velocity`` and ``adaptive`` against the controller's row and fills in the default gains
+before it calls the builder, so a builder sees concrete values and never looks anything
+up itself.
 
 Every TDC-family law is::
 
@@ -6,9 +12,14 @@ Every TDC-family law is::
 
 (eq. (6) with an extra term u), and differs only in u and in its own memory. The signals
 (q, dq, ddq_{t-L}, tau_{t-L}) come from a *source*: measured (``velocity="measured"``,
-:class:`~symtdc.controllers.tde.TDEFrontEnd`) or observed (``velocity="observer"``,
+:class:`~symtdc.controllers.base.TDEFrontEnd`) or observed (``velocity="observer"``,
 :class:`~symtdc.controllers.observer.ObserverFrontEnd`, which measures q only). Any law can
 take either, so the observer's effect can be tested like for like.
+
+The adaptive-gain sliding-mode TDC of ref. [9], the gradient-estimator TDC (13) and the
+adaptive one (14)–(15) all take M̄, K_S and β (:class:`PolePlacementGains`), plus their
+own gains, with K_P = β K_S, K_D = K_S + β I: our reading of eqs. (9)–(15)
+(docs/choices.md, "Gradient estimator and pole-placement gains").
 """
 
 from __future__ import annotations
@@ -20,60 +31,117 @@ from dataclasses import dataclass
 from typing import Any, Literal, get_args
 
 import casadi as ca
-import numpy as np
 
-from symtdc.controllers.base import Controller, Gains, make_controller
+from symtdc import _validate as v
+from symtdc import defaults
+from symtdc.controllers.base import (
+    MEASUREMENTS,
+    Blocks,
+    Controller,
+    Gains,
+    Measurement,
+    TDEFrontEnd,
+    TDESignals,
+    Vector,
+    gain,
+    make_controller,
+)
 from symtdc.controllers.observer import ObserverFrontEnd, ObserverGains, ObserverOptions
-from symtdc.controllers.options import BuildOptions
-from symtdc.controllers.tde import TDEFrontEnd, TDESignals
 from symtdc.errors import DimensionError, ParameterError, UnknownNameError
-from symtdc.layout import Field, Layout
+from symtdc.layout import Field
 
 Velocity = Literal["measured", "observer"]
 VELOCITIES: tuple[str, ...] = get_args(Velocity)
 
 SX = ca.SX
-Blocks = dict[str, ca.SX]
 #: law(signals, z, r, p) -> (u or tau, next values of the law's own z fields)
 CoreLaw = Callable[[TDESignals, Blocks, Blocks, Blocks], tuple[ca.SX, Blocks]]
 
 
 @dataclass(frozen=True)
-class MeasuredSource:
-    """The measured front end with the source interface of the observer."""
+class BuildOptions:
+    """Structural choices a controller is built with (its gains are separate).
 
-    tde: TDEFrontEnd
+    Parameters
+    ----------
+    n
+        Number of joints.
+    h
+        Sample time (s), > 0.
+    measurement
+        ``"ideal"`` or ``"difference"``, see :mod:`symtdc.controllers.base`.
+    delay_steps
+        d in L = d h, >= 1.
+    warm_start
+        Fill the measurement history from the first measurement
+        (:mod:`symtdc.controllers.base`).
+    velocity
+        ``"measured"`` or ``"observer"``; ``None`` takes the row's default (its first
+        allowed source, :class:`~symtdc.controllers.table.ControllerSpec`).
+    observer
+        Observer options when the velocity comes from the observer.
+    adaptive
+        Name of the adaptive law; ``None`` takes the row's default (its first law), and
+        controllers without one take ``None`` only.
+    model
+        Name of the nominal model for a law that uses one (``pd-gravity``'s G(q));
+        ``None``: ``"printed"`` for n = 2, ``"lagrange"`` otherwise. Its nominal
+        parameters are :meth:`symtdc.params.ArmParams.default` (docs/controllers.md).
+    """
 
-    def z_fields(self) -> tuple[Field, ...]:
-        return self.tde.z_fields()
+    n: int = defaults.LINKS
+    h: float = defaults.H
+    measurement: Measurement = "ideal"
+    delay_steps: int = 1
+    warm_start: bool = True
+    velocity: str | None = None
+    observer: ObserverOptions | None = None
+    adaptive: str | None = None
+    model: str | None = None
 
-    def y_fields(self) -> tuple[Field, ...]:
-        return self.tde.y_fields()
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, int) or self.n < 1:
+            raise ParameterError(f"n: expected >= 1 joints, got {self.n!r}")
+        object.__setattr__(self, "h", v.scalar("h", self.h, sign="positive"))
+        object.__setattr__(self, "delay_steps", v.positive_int("delay_steps", self.delay_steps))
+        if self.measurement not in MEASUREMENTS:
+            raise UnknownNameError(
+                f"measurement: unknown {self.measurement!r}; expected one of {list(MEASUREMENTS)}"
+            )
+        if self.observer is not None and not isinstance(self.observer, ObserverOptions):
+            raise ParameterError(
+                f"observer: expected ObserverOptions, got {type(self.observer).__name__}"
+            )
 
-    def signals(self, z: Blocks, y: Blocks, p: Blocks) -> TDESignals:
-        return self.tde.signals(z, y)
-
-    def update(self, z: Blocks, y: Blocks, tau: SX, p: Blocks) -> Blocks:
-        return self.tde.update(z, y, tau)
-
-    def describe(self) -> dict[str, object]:
-        return {**self.tde.options(), "velocity": "measured"}
+    @property
+    def nominal_model(self) -> str:
+        """The model name a model-based law uses (``model`` or its default)."""
+        if self.model is not None:
+            return self.model
+        return "printed" if self.n == 2 else "lagrange"
 
 
-Source = MeasuredSource | ObserverFrontEnd
+#: the proposed control's gains, section 5
+PROPOSED = {"Mbar": (0.05, 0.04), "KS": (5.0, 10.0), "beta": 20.0, "alpha": 20.0, "psi": 1e-3}
 
 
-def make_source(options: BuildOptions) -> Source:
-    """Signal source for a TDC-family law (module docstring), from resolved options."""
-    n, h, d = options.n, options.h, options.delay_steps
-    if options.velocity not in VELOCITIES:
-        raise UnknownNameError(
-            f"velocity: unknown {options.velocity!r}; expected one of {list(VELOCITIES)}"
-        )
-    if options.velocity == "measured":
-        return MeasuredSource(TDEFrontEnd(n, h, d, options.measurement, options.warm_start))
-    opts = options.observer if options.observer is not None else ObserverOptions()
-    return ObserverFrontEnd.build(n, h, d, options.measurement, options.warm_start, opts)
+@dataclass(frozen=True)
+class PolePlacementGains(Gains):
+    """M̄, K_S and β.
+
+    Parameters
+    ----------
+    Mbar
+        Diagonal of M̄ (kg m^2), > 0.
+    KS
+        Diagonal of K_S (1/s), > 0; S = ė + K_S e.
+    beta
+        β > 0 (1/s).
+    """
+
+    Mbar: Vector = gain("diagonal of Mbar (kg m^2)", "kg m^2")
+    KS: Vector = gain("diagonal of K_S (1/s)", "1/s")
+    beta: float = gain("beta (1/s); K_P = beta K_S, K_D = K_S + beta", "1/s", "> 0")
 
 
 @dataclass(frozen=True)
@@ -101,48 +169,14 @@ class ObservedGains(Gains):
         if clash:
             raise ParameterError(f"gains: law and observer both name {sorted(clash)}")
 
-    @classmethod
-    def default(cls, n: int) -> Gains:  # pragma: no cover - subclasses made by observed()
-        raise NotImplementedError("use observed(LawGains).default(n)")
+    def _fields(self) -> list[tuple[dataclasses.Field[Any], Any]]:
+        return self.law._fields() + self.observer._fields()
 
-    @property
-    def n(self) -> int:
-        return self.law.n
-
-    def layout(self) -> Layout:
-        return Layout(self.law.layout().fields + self.observer.layout().fields)
-
-    def pack(self) -> np.ndarray:
-        return np.concatenate([self.law.pack(), self.observer.pack()])
-
-    def from_p(self, p: object) -> Gains:
-        arr = np.asarray(p, dtype=float).ravel()
-        lay = self.layout()
-        if arr.size != lay.size:
-            raise DimensionError(f"p: expected {lay.size} gains {list(lay.names)}, got {arr.size}")
-        k = self.law.layout().size
-        return type(self)(self.law.from_p(arr[:k]), self.observer.from_p(arr[k:]))  # type: ignore[arg-type]
-
-    def replace(self, **changes: Any) -> Gains:
-        law_names = set(self.law.layout().names)
-        obs_names = set(self.observer.layout().names)
-        unknown = sorted(set(changes) - law_names - obs_names)
-        if unknown:
-            raise UnknownNameError(
-                f"unknown gain(s) {unknown}; expected one of {sorted(law_names | obs_names)}"
-            )
+    def _replaced(self, changes: dict[str, Any]) -> Gains:
+        law_names = set(self.law.values())
         law = self.law.replace(**{k: x for k, x in changes.items() if k in law_names})
-        obs = self.observer.replace(**{k: x for k, x in changes.items() if k in obs_names})
+        obs = self.observer.replace(**{k: x for k, x in changes.items() if k not in law_names})
         return type(self)(law, obs)  # type: ignore[arg-type]
-
-    def values(self) -> dict[str, Any]:
-        return {**self.law.values(), **self.observer.values()}
-
-    def units(self) -> dict[str, str]:
-        return {**self.law.units(), **self.observer.units()}
-
-    def as_dict(self) -> dict[str, Any]:
-        return {**self.law.as_dict(), **self.observer.as_dict()}
 
 
 @functools.cache
@@ -197,10 +231,17 @@ def build_family(
     """Assemble a TDC-family controller from its torque law and its own memory.
 
     ``law(signals, z, r, p)`` returns tau and the next value of each of ``law_fields``;
-    ``extra`` joins the controller's reported options.
+    ``extra`` joins the controller's reported options. The signal source (module
+    docstring) is the one ``options.velocity`` names, as the table resolved it.
     """
-    source = make_source(options)
+    n, h, d, warm = options.n, options.h, options.delay_steps, options.warm_start
     wants_observer = options.velocity == "observer"
+    source: TDEFrontEnd | ObserverFrontEnd
+    if wants_observer:
+        observer = options.observer if options.observer is not None else ObserverOptions()
+        source = ObserverFrontEnd.build(n, h, d, options.measurement, warm, observer)
+    else:
+        source = TDEFrontEnd(n, h, d, options.measurement, warm)
     if wants_observer != isinstance(gains, ObservedGains):
         need = "observer gains (ObservedGains)" if wants_observer else "no observer gains"
         raise ParameterError(
@@ -221,12 +262,13 @@ def build_family(
 
 
 __all__ = [
+    "PROPOSED",
     "VELOCITIES",
-    "MeasuredSource",
+    "BuildOptions",
     "ObservedGains",
+    "PolePlacementGains",
     "build_family",
     "errors",
-    "make_source",
     "observed",
     "pole_placement",
     "tdc_torque",

@@ -39,20 +39,18 @@ k − 1. No step needs the measurement it is computing with, so the step stays e
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal, get_args
 
 import casadi as ca
 
 from symtdc import _validate as v
-from symtdc.controllers.base import Gains
-from symtdc.controllers.tde import Measurement, TDEFrontEnd, TDESignals, _cols
+from symtdc.controllers.base import Gains, Measurement, TDEFrontEnd, TDESignals, Vector, _cols, gain
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.layout import Field
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 
-Vector = tuple[float, ...]
 FVariant = Literal["paper", "tde", "model"]
 F_VARIANTS: tuple[str, ...] = get_args(FVariant)
 Estimate = Literal["state", "derivative"]
@@ -77,33 +75,17 @@ class ObserverGains(Gains):
         Exponent γ of v2, 0 < γ < 1.
     """
 
-    T: Vector = field(metadata={"doc": "diagonal of T (1/s)", "unit": "1/s"})
-    L1: Vector = field(metadata={"doc": "diagonal of L1 (1/s)", "unit": "1/s"})
-    L2: Vector = field(metadata={"doc": "diagonal of L2 (1/s^2)", "unit": "1/s^2"})
-    chi: Vector = field(metadata={"doc": "diagonal of chi (rad/s^2)", "unit": "rad/s^2"})
-    k1: float = field(
-        default=1e-4, metadata={"doc": "k1 of v1 = -k1 sign(e_x1) (rad/s)", "unit": "rad/s"}
-    )
-    k2: float = field(default=1.0, metadata={"doc": "k2 of v2 (1/s)", "unit": "1/s"})
-    k3: float = field(
-        default=3.0, metadata={"doc": "k3 of v2", "unit": "rad^(1-gamma) s^(gamma-2)"}
-    )
-    gamma: float = field(
-        default=0.5, metadata={"doc": "exponent gamma of v2, in (0, 1)", "unit": "1"}
-    )
+    T: Vector = gain("diagonal of T (1/s)", "1/s")
+    L1: Vector = gain("diagonal of L1 (1/s)", "1/s")
+    L2: Vector = gain("diagonal of L2 (1/s^2)", "1/s^2")
+    chi: Vector = gain("diagonal of chi (rad/s^2)", "rad/s^2", "diagonal >= 0")
+    k1: float = gain("k1 of v1 = -k1 sign(e_x1) (rad/s)", "rad/s", ">= 0", default=1e-4)
+    k2: float = gain("k2 of v2 (1/s)", "1/s", ">= 0", default=1.0)
+    k3: float = gain("k3 of v2", "rad^(1-gamma) s^(gamma-2)", ">= 0", default=3.0)
+    gamma: float = gain("exponent gamma of v2, in (0, 1)", "1", None, default=0.5)
 
     def __post_init__(self) -> None:
-        vals = {
-            "T": v.diagonal("T", self.T),
-            "L1": v.diagonal("L1", self.L1),
-            "L2": v.diagonal("L2", self.L2),
-            "chi": v.diagonal("chi", self.chi, positive_definite=False),
-        }
-        v.same_length("ObserverGains", **vals)
-        for k, val in vals.items():
-            object.__setattr__(self, k, val)
-        for k in ("k1", "k2", "k3"):
-            object.__setattr__(self, k, v.scalar(k, getattr(self, k), sign="nonnegative"))
+        super().__post_init__()
         gamma = v.scalar("gamma", self.gamma)
         if not 0.0 < gamma < 1.0:
             raise ParameterError(f"gamma: must satisfy 0 < gamma < 1, got {gamma}")
@@ -117,13 +99,6 @@ class ObserverGains(Gains):
             T=(0.01, 0.1), L1=(1.0, 1.0), L2=(1e-3, 1e-3), chi=(1e-4, 1e-4),
             k1=1e-4, k2=1.0, k3=3.0, gamma=0.5,
         )  # fmt: skip
-
-    @classmethod
-    def default(cls, n: int) -> ObserverGains:
-        """The paper's gains for n = 2; otherwise joint 1's values on every joint."""
-        if n == 2:
-            return cls.paper()
-        return cls(T=(0.01,) * n, L1=(1.0,) * n, L2=(1e-3,) * n, chi=(1e-4,) * n)
 
 
 @dataclass(frozen=True)
@@ -189,7 +164,7 @@ def observer_rhs(
 class ObserverFrontEnd:
     """Observer-based signal source for the TDC family: measures q only.
 
-    It gives a TDC law the same signals as :class:`~symtdc.controllers.tde.TDEFrontEnd`
+    It gives a TDC law the same signals as :class:`~symtdc.controllers.base.TDEFrontEnd`
     (q, q̇, q̈_{t−L}, τ_{t−L}), but q̇ and q̈_{t−L} are the observer's estimates. The
     front end ``tde`` supplies the torque history and, for F = ``paper`` or ``tde``,
     the delayed acceleration reading F is built from.
@@ -238,14 +213,9 @@ class ObserverFrontEnd:
             params = ArmParams.default(n)
         return cls(tde, options, model, params)
 
-    @property
-    def n(self) -> int:
-        """Number of joints."""
-        return self.tde.n
-
     def z_fields(self) -> tuple[Field, ...]:
         """Front-end memory plus x̂1, x̂2, the acceleration estimate and its history."""
-        n, d = self.n, self.tde.delay_steps
+        n, d = self.tde.n, self.tde.delay_steps
         fields = [
             *self.tde.z_fields(),
             Field("xh1", n, description="observer state x̂1, estimate of q at t_k (rad)"),
@@ -322,7 +292,7 @@ class ObserverFrontEnd:
 
     def describe(self) -> dict[str, object]:
         """Structural choices, for reports."""
-        return {**self.tde.options(), "velocity": "observer", "observer": self.options.as_dict()}
+        return {**self.tde.describe(), "velocity": "observer", "observer": self.options.as_dict()}
 
 
 __all__ = [

@@ -11,7 +11,7 @@ observer's F = ``model``, it is what the controller believes, not the simulated 
 per error (N m/rad, N m s/rad), not rates, and there is no time delay estimate.
 
 q̇ is measured (``ideal``) or the backward difference of q (``difference``), from the
-same front end as TDC (:mod:`symtdc.controllers.tde`); that front end also keeps the
+same front end as TDC (:mod:`symtdc.controllers.base`); that front end also keeps the
 torque history TDC reads, which this law leaves unused.
 
 This module and its row in :mod:`symtdc.controllers.table` are the whole controller:
@@ -20,17 +20,13 @@ the worked example of docs/controllers.md, "Adding a controller".
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 
-from symtdc import _validate as v
-from symtdc.controllers.base import Controller, Gains, make_controller
-from symtdc.controllers.options import BuildOptions
-from symtdc.controllers.tde import TDEFrontEnd
+from symtdc.controllers.base import Controller, Gains, TDEFrontEnd, Vector, gain, make_controller
+from symtdc.controllers.family import BuildOptions
 from symtdc.models.source import default_params, load_model
-
-Vector = tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -45,15 +41,8 @@ class PDGravityGains(Gains):
         Diagonal of K_D (N m s/rad), >= 0.
     """
 
-    KP: Vector = field(metadata={"doc": "diagonal of K_P (N m/rad)", "unit": "N m/rad"})
-    KD: Vector = field(metadata={"doc": "diagonal of K_D (N m s/rad)", "unit": "N m s/rad"})
-
-    def __post_init__(self) -> None:
-        kp = v.diagonal("KP", self.KP, positive_definite=False)
-        kd = v.diagonal("KD", self.KD, positive_definite=False)
-        v.same_length("PDGravityGains", KP=kp, KD=kd)
-        object.__setattr__(self, "KP", kp)
-        object.__setattr__(self, "KD", kd)
+    KP: Vector = gain("diagonal of K_P (N m/rad)", "N m/rad", "diagonal >= 0")
+    KD: Vector = gain("diagonal of K_D (N m s/rad)", "N m s/rad", "diagonal >= 0")
 
     @classmethod
     def default(cls, n: int) -> PDGravityGains:
@@ -81,7 +70,7 @@ def build(options: BuildOptions, gains: Gains) -> Controller:
         tau = p["KP"] * (r["qd"] - sig.q) + p["KD"] * (r["dqd"] - sig.dq) + gravity
         return tau, front.update(z, y, tau)
 
-    opts = {**front.options(), "velocity": "measured", "model": options.nominal_model}
+    opts = {**front.describe(), "model": options.nominal_model}
     return make_controller(
         "pd-gravity", n, options.h, options.delay_steps, gains, front.z_fields(),
         front.y_fields(), law, opts,

@@ -15,16 +15,15 @@ gains dataclass, plus one row here (docs/controllers.md, "Adding a controller").
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from symtdc.controllers import age, agsm, ge, pd_gravity, tdc, velocity_free
-from symtdc.controllers.adaptive import ADAPTIVE_LAWS
-from symtdc.controllers.base import Controller, Gains
-from symtdc.controllers.family import VELOCITIES, observed
-from symtdc.controllers.options import BuildOptions
-from symtdc.controllers.tde import MEASUREMENTS
+from symtdc.controllers import age, agsm, pd_gravity, tdc
+from symtdc.controllers.age import ADAPTIVE_LAWS
+from symtdc.controllers.base import MEASUREMENTS, Controller, Gains
+from symtdc.controllers.family import VELOCITIES, BuildOptions, observed
 from symtdc.errors import ParameterError, UnknownNameError
 
 #: build(options, gains) -> Controller, called with velocity, adaptive and gains resolved
@@ -66,10 +65,10 @@ class ControllerSpec:
     velocities
         Velocity sources the law may run on; the first is the default.
     adaptive_laws
-        Names of the adaptive laws it accepts (:mod:`symtdc.controllers.adaptive`); the
+        Names of the adaptive laws it accepts (:data:`~symtdc.controllers.age.ADAPTIVE_LAWS`); the
         first is the default; empty if it has none.
     measurement
-        What the shipped loop reads (:data:`~symtdc.controllers.tde.MEASUREMENTS`): the
+        What the shipped loop reads (:data:`~symtdc.controllers.base.MEASUREMENTS`): the
         default of ``symtdc codegen`` (the exported C's sensors) and of ``symtdc tune``
         (the loop it tunes), so the loop tuned is the loop exported. ``"difference"``
         reads encoder positions only; ``"ideal"`` also reads the velocity and the delayed
@@ -174,16 +173,16 @@ _ROWS = (
         tuning=TuningSpace(("Mbar=0.005:1", "KS=0.5:100", "beta=1:500", "alpha=0.1:1000")),
     ),
     ControllerSpec(
-        "ge", ge.build, ge.GEGains,
+        "ge", age.build_ge, age.GEGains,
         "TDC with a fixed gradient estimator, eq. (13)",
     ),
     ControllerSpec(
-        "age", age.build, age.AGEGains,
+        "age", age.build_age, age.AGEGains,
         "TDC with the adaptive gradient estimator, eqs. (14)-(15)",
         adaptive_laws=tuple(ADAPTIVE_LAWS),
     ),
     ControllerSpec(
-        "velocity-free", velocity_free.build, age.AGEGains,
+        "velocity-free", functools.partial(age.build_age, name="velocity-free"), age.AGEGains,
         "the paper's velocity-free adaptive TDC, eq. (21): age on the observer (18)",
         velocities=("observer",), adaptive_laws=tuple(ADAPTIVE_LAWS),
         measurement="difference",  # encoders only: the paper's velocity-free point

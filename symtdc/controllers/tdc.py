@@ -8,14 +8,10 @@ desired error dynamics (5).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from symtdc import _validate as v
-from symtdc.controllers.base import Controller, Gains
-from symtdc.controllers.family import build_family, tdc_torque
-from symtdc.controllers.options import BuildOptions
-
-Vector = tuple[float, ...]
+from symtdc.controllers.base import Controller, Gains, Vector, gain
+from symtdc.controllers.family import BuildOptions, build_family, tdc_torque
 
 
 @dataclass(frozen=True)
@@ -31,18 +27,9 @@ class TDCGains(Gains):
         Diagonal gains of the desired error dynamics (5), >= 0.
     """
 
-    Mbar: Vector = field(metadata={"doc": "diagonal of Mbar (kg m^2)", "unit": "kg m^2"})
-    KD: Vector = field(metadata={"doc": "diagonal of K_D (1/s)", "unit": "1/s"})
-    KP: Vector = field(metadata={"doc": "diagonal of K_P (1/s^2)", "unit": "1/s^2"})
-
-    def __post_init__(self) -> None:
-        mbar = v.diagonal("Mbar", self.Mbar)
-        kd = v.diagonal("KD", self.KD, positive_definite=False)
-        kp = v.diagonal("KP", self.KP, positive_definite=False)
-        v.same_length("TDCGains", Mbar=mbar, KD=kd, KP=kp)
-        object.__setattr__(self, "Mbar", mbar)
-        object.__setattr__(self, "KD", kd)
-        object.__setattr__(self, "KP", kp)
+    Mbar: Vector = gain("diagonal of Mbar (kg m^2)", "kg m^2")
+    KD: Vector = gain("diagonal of K_D (1/s)", "1/s", "diagonal >= 0")
+    KP: Vector = gain("diagonal of K_P (1/s^2)", "1/s^2", "diagonal >= 0")
 
     @classmethod
     def paper(cls) -> TDCGains:
