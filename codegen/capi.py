@@ -31,7 +31,7 @@ from symtdc.codegen.cnames import field_identifiers
 from symtdc.codegen.errors import CodegenError
 from symtdc.controllers.base import SENSOR_SIGNALS
 from symtdc.layout import Layout
-from symtdc.templates import render
+from symtdc.toolchain import render
 
 #: the package whose ``templates/`` folder holds the generated files' templates
 PACKAGE = "symtdc.codegen"

@@ -27,7 +27,7 @@ from symtdc.codegen.floatify import math_call, to_float
 from symtdc.codegen.options import Math, Real
 from symtdc.codegen.portable import portable_source
 from symtdc.instructions import OP_NAMES, program
-from symtdc.templates import render
+from symtdc.toolchain import render
 
 _NOT_ARITHMETIC = {"input", "output", "const", "parameter", "assign"}
 

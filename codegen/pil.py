@@ -28,13 +28,13 @@ from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.codegen.replay import decode
 from symtdc.codegen.sensors import C_ARRAYS, sensor_plan
 from symtdc.errors import DivergenceError
+from symtdc.layout import state_layout
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.signals import state_layout
 from symtdc.simulation import IntegratorOptions, SimSettings, build_closed_loop, plant_step
 from symtdc.simulation import simulate as host_simulate
-from symtdc.templates import render
+from symtdc.toolchain import render
 
 #: relative and absolute parts of the PIL tolerance on e_abs_max (docs/codegen.md)
 PIL_RTOL = 1e-3

@@ -30,12 +30,12 @@ from symtdc.codegen.errors import TargetRunError
 from symtdc.codegen.export import Export
 from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.controllers.base import Controller
+from symtdc.layout import read_sensors
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.signals import read_sensors
 from symtdc.simulation import SimSettings, build_closed_loop
-from symtdc.templates import render
+from symtdc.toolchain import render
 
 ICOUNT_SHIFT = 10
 EMPTY_INSTRUCTIONS = 2

@@ -1,6 +1,6 @@
 """How the C programs of the generator fill y, from the sensor table.
 
-The sensor table (:data:`symtdc.signals.SENSORS`) says which field of the closed-loop
+The sensor table (:data:`symtdc.layout.SENSORS`) says which field of the closed-loop
 state each sensor reads. The replay and processor-in-the-loop programs keep the plant
 part of that state in two C arrays: ``x`` holds the plant state (:func:`plant_layout`,
 x = (q, dq)) and ``a`` the acceleration reading a_prev.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from symtdc.codegen.errors import CodegenError
 from symtdc.controllers.base import Controller
-from symtdc.signals import SENSORS, plant_layout
+from symtdc.layout import SENSORS, plant_layout
 
 #: C array -> the closed-loop state fields it holds, in order
 C_ARRAYS: dict[str, tuple[str, ...]] = {"x": plant_layout(1).names, "a": ("a_prev",)}

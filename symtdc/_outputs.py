@@ -125,62 +125,44 @@ def atomic_open(path: str | Path, mode: str = "w", **kw: object) -> Iterator[IO]
     A ``path`` that exists and is not a regular file (``/dev/stdout``, a pipe,
     ``/dev/full``) is written in place: it cannot be replaced, only written to.
     """
+    import tempfile  # imported when a file is written, not by every command at start-up
+
     path = Path(path)
     try:
         if path.exists() and not path.is_file():
             with open(path, mode, **kw) as fh:  # type: ignore[call-overload]
                 yield fh
             return
-        with _replacing(path, mode, **kw) as fh:
-            yield fh
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would
+            with open(fd, mode, **kw) as fh:  # type: ignore[call-overload]
+                yield fh
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        with contextlib.suppress(OSError):  # the rename to disk, where the platform allows it
+            folder = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(folder)
+            finally:
+                os.close(folder)
     except OSError as exc:
         if exc.filename is None:  # a failed write names no file: name the target
             exc.filename = str(path)
         raise
 
 
-@contextlib.contextmanager
-def _replacing(path: Path, mode: str, **kw: object) -> Iterator[IO]:  # type: ignore[type-arg]
-    import tempfile  # imported when a file is written, not by every command at start-up
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give what open() would
-        with open(fd, mode, **kw) as fh:  # type: ignore[call-overload]
-            yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    fsync_dir(path.parent)
-
-
 def write_atomic(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` atomically (:func:`atomic_open`); returns ``path``."""
-    if isinstance(data, bytes):
-        with atomic_open(path, "wb") as fh:
-            fh.write(data)
-    else:
-        with atomic_open(path, "w", newline="") as fh:
-            fh.write(data)
+    binary = isinstance(data, bytes)
+    with atomic_open(path, "wb" if binary else "w", **({} if binary else {"newline": ""})) as fh:
+        fh.write(data)
     return Path(path)
-
-
-def fsync_dir(folder: str | Path) -> None:
-    """Flush a folder's entries (a rename) to disk, where the platform allows it."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def plain(v: Any, finite: bool = False) -> Any:

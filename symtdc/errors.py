@@ -41,7 +41,16 @@ class UnsupportedOperationError(NotImplementedError):
     SX, or an operation without a rule."""
 
 
-class DivergenceError(RuntimeError):
+class _Stopped:
+    """A run that stopped early: ``time`` (s) and the partial ``result`` beside the message."""
+
+    def __init__(self, message: str, time: float, result: Any) -> None:
+        super().__init__(message)
+        self.time = time
+        self.result = result
+
+
+class DivergenceError(_Stopped, RuntimeError):
     """A closed-loop run went non-finite or exploded.
 
     Parameters
@@ -55,13 +64,8 @@ class DivergenceError(RuntimeError):
         excluding the first bad sample.
     """
 
-    def __init__(self, message: str, time: float, result: Any) -> None:
-        super().__init__(message)
-        self.time = time
-        self.result = result
 
-
-class RunInterrupted(KeyboardInterrupt):
+class RunInterrupted(_Stopped, KeyboardInterrupt):
     """A closed-loop run stopped by Ctrl-C (SIGINT) between two chunks.
 
     A :class:`KeyboardInterrupt`, so that code which does not know it still stops.
@@ -75,8 +79,3 @@ class RunInterrupted(KeyboardInterrupt):
     result
         The partial :class:`~symtdc.simulation.result.SimulationResult`, every sample run.
     """
-
-    def __init__(self, message: str, time: float, result: Any) -> None:
-        super().__init__(message)
-        self.time = time
-        self.result = result

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from symtdc import _validate as v
-from symtdc import limits
 from symtdc._outputs import plain, record
 from symtdc.controllers import (
     ADAPTIVE_LAWS,
@@ -45,8 +44,7 @@ from symtdc.models.source import (
     model_scenario,
 )
 from symtdc.models.urdf.robots import ROBOT_NAMES
-from symtdc.options import flag_of, option, options_of
-from symtdc.overrides import apply_overrides
+from symtdc.options import apply_overrides, flag_of, option, options_of
 from symtdc.params import ArmParams
 from symtdc.reference import Reference, check_range
 from symtdc.simulation import (
@@ -326,7 +324,7 @@ class Experiment:
         """Validate every field and build gains, parameters, settings and reference.
 
         Each step checks its fields once, in this order: the names, the model and its
-        joint count, the costs of the run (:mod:`symtdc.limits`), the velocity source
+        joint count, the costs of the run (:mod:`symtdc._validate`), the velocity source
         and the observer, the gains and arm parameters, the initial state and the
         reference; then what a MuJoCo plant needs.
         """
@@ -397,7 +395,7 @@ class Experiment:
         with its scenario)."""
         if spec in PLANAR_NAMES:
             n = v.positive_int("links", self.links)
-            limits.check_build(n)  # the estimate is of the planar Lagrange arm
+            v.check_build(n)  # the estimate is of the planar Lagrange arm
             if spec == "printed" and n != 2:
                 raise ParameterError(
                     f"links: model 'printed' is eq. (48), a 2-link arm; got links={n}"
@@ -412,12 +410,12 @@ class Experiment:
         return _Arm(spec, model.n, model, model_scenario(spec, model))
 
     def _check_costs(self, n: int) -> None:
-        """The delay line and the run's time within their limits (:mod:`symtdc.limits`)."""
+        """The delay line and the run's time within their limits (:mod:`symtdc._validate`)."""
         s = self.settings
         v.positive_int("delay_steps (--delay-steps)", self.delay_steps)
-        limits.check_delay(self.delay_steps, n, s.samples, s.h)
+        v.check_delay(self.delay_steps, n, s.samples, s.h)
         m = s.integrator.substeps if s.integrator.name == "rk" else 4  # variable-step: as rk's
-        limits.check_run(s.samples, m, n, s.compiled)
+        v.check_run(s.samples, m, n, s.compiled)
 
     def _sources(self, arm: _Arm) -> tuple[str, str | None, ObserverOptions | None]:
         """The velocity source, the adaptive law, and the observer's options (None on
@@ -528,7 +526,7 @@ class Experiment:
         return ctrl, model, res
 
     def check_kept(self) -> None:
-        """Refuse a run whose kept samples would not fit in memory (:mod:`symtdc.limits`);
+        """Refuse a run whose kept samples would not fit in memory (:mod:`symtdc._validate`);
         cheap, before :meth:`resolve`. Sweeps keep no samples and skip it.
 
         A URDF model's joint count is known only once it is loaded: this check takes one
@@ -537,7 +535,7 @@ class Experiment:
         """
         s = self.settings
         n = self.links if self.robot is None and self.model in PLANAR_NAMES else 1
-        limits.check_kept(s.samples, s.log_every, n, s.h)
+        v.check_kept(s.samples, s.log_every, n, s.h)
 
     def run(self, cache: str | None = None, resolved: Resolved | None = None) -> SimulationResult:
         """Resolve, build and simulate; raises DivergenceError with the partial result.

@@ -97,9 +97,7 @@ class ArmParams:
 
     def pack(self) -> np.ndarray:
         """Flat parameter vector ``theta`` in the order of :func:`arm_layout`."""
-        return arm_layout(self.n).pack(
-            {k: getattr(self, k) for k in ("m", "l", "lc", "I", "g", "Fc", "Fv")}
-        )
+        return arm_layout(self.n).pack(dataclasses.asdict(self))
 
     #: Plain-JSON view
     as_dict = record

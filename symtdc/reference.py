@@ -17,19 +17,11 @@ import numpy as np
 from symtdc.errors import DimensionError, ParameterError, UnsupportedOperationError
 from symtdc.instructions import NUMPY, Program, program
 
-#: Names allowed in a reference written as text (``--reference``).
-_TEXT_NAMESPACE: dict[str, object] = {
-    "pi": math.pi,
-    "sin": ca.sin,
-    "cos": ca.cos,
-    "tan": ca.tan,
-    "exp": ca.exp,
-    "log": ca.log,
-    "sqrt": ca.sqrt,
-    "tanh": ca.tanh,
-    "atan": ca.atan,
-    "fmin": ca.fmin,
-    "fmax": ca.fmax,
+#: Names allowed in a reference written as text (``--reference``): pi, and CasADi's
+#: functions of these names.
+_TEXT_NAMESPACE: dict[str, object] = {"pi": math.pi} | {
+    name: getattr(ca, name)
+    for name in ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "atan", "fmin", "fmax")
 }
 
 
@@ -53,35 +45,6 @@ class Reference:
         """Number of joints."""
         return int(self.fn.size1_out(0))
 
-    def first_out_of_range(
-        self, h: float, samples: int, limit: float = math.inf, block: int = 100_000
-    ) -> tuple[float, str] | None:
-        """The first sample time t = k h (k < ``samples``) where q_d, its velocity or its
-        acceleration is not finite, or |q_d| or |q̇_d| exceeds ``limit``, with what is
-        wrong there; None when the reference is fine over the horizon.
-
-        Evaluated block by block on the sample grid (the controller sees the reference at
-        the samples only), so memory stays bounded for any horizon.
-        """
-        n = self.n
-        block = max(1, min(block, samples))
-        for k0 in range(0, samples, block):
-            t = (k0 + np.arange(min(block, samples - k0))) * h
-            with np.errstate(all="ignore"):  # non-finite values are what is looked for
-                R = self.sample(t)
-                finite = np.isfinite(R).all(axis=0)
-                within = (np.abs(R[: 2 * n]) <= limit).all(axis=0)
-            ok = finite & within
-            if not ok.all():
-                j = int(np.argmin(ok))
-                if not finite[j]:
-                    return float((k0 + j) * h), "not finite"
-                row = int(np.argmax(np.abs(R[: 2 * n, j]) > limit))
-                what, unit = ("q_d", "rad") if row < n else ("dq_d/dt", "rad/s")
-                value = float(R[row, j])
-                return float((k0 + j) * h), f"{what} = {value:g} {unit} on joint {row % n + 1}"
-        return None
-
     def sample(self, t: np.ndarray) -> np.ndarray:
         """(3 n, N) array of q_d, q̇_d, q̈_d at the times t (shape (N,)).
 
@@ -96,8 +59,19 @@ class Reference:
 
     @cached_property
     def _program(self) -> Program | None:
-        """``fn``'s instruction list for numpy, read once per Reference."""
-        return _numpy_program(self.fn)
+        """``fn``'s instruction list, read once per Reference and checked for numpy
+        (:meth:`symtdc.instructions.Program.evaluate` applies each operation to whole
+        arrays: CasADi's arithmetic, but numpy's and the C library's elementary functions
+        may differ in the last bit); None when ``fn`` is not an SX Function of one scalar
+        input or uses an operation numpy does not mirror."""
+        if self.fn.n_in() != 1 or self.fn.nnz_in(0) != 1:
+            return None
+        try:
+            code = program(self.fn)
+            code.require(NUMPY, "numpy", UnsupportedOperationError)
+        except UnsupportedOperationError:
+            return None
+        return code
 
     @classmethod
     def from_expression(cls, t: ca.SX, qd: ca.SX, text: str = "user expression") -> Reference:
@@ -121,7 +95,8 @@ class Reference:
     def from_callable(cls, n: int, fun: Callable[[ca.SX], object], text: str = "") -> Reference:
         """Build from a Python function of t returning n expressions."""
         t = ca.SX.sym("t")
-        qd = ca.vec(ca.vertcat(*_as_list(fun(t))))
+        out = fun(t)
+        qd = ca.vec(ca.vertcat(*(out if isinstance(out, (list, tuple)) else [out])))
         if qd.numel() == 1 and n > 1:
             qd = ca.repmat(qd, n, 1)
         if qd.numel() != n:
@@ -187,47 +162,39 @@ class Reference:
 
 def check_range(reference: Reference, h: float, samples: int, limit: float) -> None:
     """Refuse a reference a run cannot track within its divergence test: q_d, q̇_d or q̈_d
-    not finite at a sample of the horizon, or |q_d| or |q̇_d| beyond ``limit`` (rad, rad/s),
-    where the simulator calls a run diverged.
+    not finite at a sample t = k h (k < ``samples``), or |q_d| or |q̇_d| beyond ``limit``
+    (rad, rad/s), where the simulator calls a run diverged.
+
+    Evaluated on the sample grid (the controller sees the reference at the samples only),
+    100,000 samples at a time, so memory stays bounded for any horizon.
 
     Raises
     ------
     ParameterError
         Naming the first such sample and what is wrong there.
     """
-    bad = reference.first_out_of_range(h, samples, limit)
-    if bad is None:
-        return
-    t, why = bad
+    n, shown = reference.n, f"reference (--reference): q_d(t) = {reference.text!r}"
     horizon = f"inside the horizon 0 .. {samples * h:g} s"
-    if why == "not finite":
+    block = max(1, min(100_000, samples))
+    for k0 in range(0, samples, block):
+        t = (k0 + np.arange(min(block, samples - k0))) * h
+        with np.errstate(all="ignore"):  # non-finite values are what is looked for
+            R = reference.sample(t)
+            finite = np.isfinite(R).all(axis=0)
+            within = (np.abs(R[: 2 * n]) <= limit).all(axis=0)
+        ok = finite & within
+        if ok.all():
+            continue
+        j = int(np.argmin(ok))
+        at = float((k0 + j) * h)
+        if not finite[j]:
+            raise ParameterError(
+                f"{shown} or its derivatives are not finite at t = {at:g} s, {horizon}"
+            )
+        row = int(np.argmax(np.abs(R[: 2 * n, j]) > limit))
+        what, unit = ("q_d", "rad") if row < n else ("dq_d/dt", "rad/s")
         raise ParameterError(
-            f"reference (--reference): q_d(t) = {reference.text!r} or its derivatives are "
-            f"not finite at t = {t:g} s, {horizon}"
+            f"{shown} has {what} = {float(R[row, j]):g} {unit} on joint {row % n + 1} at "
+            f"t = {at:g} s ({horizon}), beyond the divergence limit {limit:g} (|q| rad, "
+            "|dq| rad/s) past which a run counts as diverged"
         )
-    raise ParameterError(
-        f"reference (--reference): q_d(t) = {reference.text!r} has {why} at t = {t:g} s "
-        f"({horizon}), beyond the divergence limit {limit:g} (|q| rad, |dq| rad/s) past "
-        "which a run counts as diverged"
-    )
-
-
-def _numpy_program(fn: ca.Function) -> Program | None:
-    """``fn``'s instruction list checked for numpy (:meth:`symtdc.instructions.Program.evaluate`
-    applies each operation to whole arrays: CasADi's arithmetic, but numpy's and the C
-    library's elementary functions may differ in the last bit); None when ``fn`` is not an
-    SX Function of one scalar input or uses an operation numpy does not mirror."""
-    if fn.n_in() != 1 or fn.nnz_in(0) != 1:
-        return None
-    try:
-        code = program(fn)
-        code.require(NUMPY, "numpy", UnsupportedOperationError)
-    except UnsupportedOperationError:
-        return None
-    return code
-
-
-def _as_list(value: object) -> list[object]:
-    if isinstance(value, (list, tuple)):
-        return list(value)
-    return [value]

@@ -26,8 +26,7 @@ from typing import Any
 from symtdc._outputs import plain
 from symtdc.experiment import INTEGRATOR_NAMES, Experiment
 from symtdc.gains_io import GainsFile
-from symtdc.options import Option, options_of
-from symtdc.overrides import split_joint
+from symtdc.options import Option, options_of, split_joint
 from symtdc.simulation import IntegratorOptions, SimSettings
 
 #: the classes whose option fields make up a scenario, in this order

@@ -1,15 +1,56 @@
-"""Finding external programs (compilers, emulators) on PATH.
+"""The toolchain of generated code: template files write its text, programs on PATH build it.
 
-The one lookup of the project: the simulator's compiled and JIT modes, the cache of
+Every file the toolkit generates (C sources, headers, Makefiles, READMEs) is written from
+a Jinja2 template that lives beside the code as package data, in the ``templates/``
+folder of the package that generates it (``symtdc.codegen``, ``symtdc.simulation``,
+``symtdc.realtime``, ...): C stays C, readable and greppable, and no Python source holds
+C text. One environment per package (:func:`render`):
+
+- ``StrictUndefined``: a name missing from the context is an error, never an empty string;
+- ``keep_trailing_newline``: a template's final newline is kept, so output is byte-exact;
+- ``trim_blocks`` and ``lstrip_blocks``: a line holding only a ``{% ... %}`` tag leaves
+  nothing in the output, so loops and conditions can sit on their own lines;
+- no autoescaping (this is C, not HTML).
+
+The programs that build and run it (compilers, emulators) are found by the one lookup of
+the project, :func:`find_tool`: the simulator's compiled and JIT modes, the cache of
 compiled Functions and the C generator all ask here, so a missing program always gives
 the same message, naming the Debian package that provides it.
 """
 
 from __future__ import annotations
 
+import functools
 import shutil
+from typing import Any
 
 from symtdc.errors import ToolchainNotFoundError
+
+FOLDER = "templates"
+
+
+@functools.cache  # keyed by the package name (a value)
+def environment(package: str) -> Any:
+    """The Jinja2 environment of ``package``'s ``templates/`` folder."""
+    from importlib import resources  # not at start-up: only a build renders
+
+    import jinja2
+
+    root = resources.files(package) / FOLDER
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(root)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+
+
+def render(package: str, name: str, **context: Any) -> str:
+    """Render template ``name`` of ``package`` (e.g. ``"symtdc.codegen"``, ``"capi.h.j2"``)."""
+    return str(environment(package).get_template(name).render(**context))
+
 
 #: program -> Debian package that provides it
 DEBIAN_PACKAGES: dict[str, str] = {

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from symtdc import limits
+from symtdc import _validate as limits
 from symtdc.cli.main import main
 from symtdc.errors import ParameterError
 from symtdc.experiment import Experiment

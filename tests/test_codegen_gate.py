@@ -182,16 +182,16 @@ def _parsed(argv):  # type: ignore[no-untyped-def]
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_tune_defaults_to_the_sensing_codegen_exports(name):  # type: ignore[no-untyped-def]
     """One declaration (the table's ``measurement`` column) gives both defaults."""
-    from symtdc.cli.args import experiment_from_args
+    from symtdc.cli.args import experiment_and_file
     from symtdc.cli.codegen import _experiment
     from symtdc.cli.tune import export_sensing_args
 
-    tuned = experiment_from_args(export_sensing_args(_parsed(["tune", "--controller", name])))
+    tuned = experiment_and_file(export_sensing_args(_parsed(["tune", "--controller", name])))[0]
     exported = _experiment(_parsed(["codegen", "--controller", name, "--out", "x"]))
     assert tuned.measurement == exported.measurement == controller_spec(name).measurement
     assert tuned.resolve().velocity == exported.resolve().velocity
     explicit = _parsed(["tune", "--controller", name, "--measurement", "ideal"])
-    assert experiment_from_args(export_sensing_args(explicit)).measurement == "ideal"
+    assert experiment_and_file(export_sensing_args(explicit))[0].measurement == "ideal"
     if name == "velocity-free":
         assert tuned.measurement == "difference"  # encoders only, the paper's point
 

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from symtdc import limits
+from symtdc import _validate as limits
 from symtdc.cli.main import main
 from symtdc.cli.tune import compare_to_start
 from symtdc.errors import ParameterError

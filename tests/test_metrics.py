@@ -10,8 +10,7 @@ import pytest
 
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
-from symtdc.layout import Field, Layout
-from symtdc.signals import SENSOR_SIGNALS, SENSORS, read_sensors, state_layout
+from symtdc.layout import SENSOR_SIGNALS, SENSORS, Field, Layout, read_sensors, state_layout
 from symtdc.simulation.metrics import (
     METRIC_DOCS,
     MetricAccumulator,

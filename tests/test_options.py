@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 
 from symtdc._outputs import plain, record
-from symtdc.cli.args import experiment_from_args
+from symtdc.cli.args import experiment_and_file
 from symtdc.cli.main import _parser
 from symtdc.controllers import default_gains
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.experiment import Experiment
 from symtdc.lmi.certificate import Certificate
-from symtdc.options import default_of, flag_of, options_of
-from symtdc.overrides import ARM_NAMES, apply_overrides
+from symtdc.options import ARM_NAMES, apply_overrides, default_of, flag_of, options_of
 from symtdc.params import ArmParams
 from symtdc.simulation import IntegratorOptions, SimSettings
 from symtdc.simulation.plant import PlantOptions
@@ -29,7 +28,7 @@ def _parse(*argv: str):
 
 
 def test_no_options_give_the_default_experiment() -> None:
-    assert experiment_from_args(_parse()) == Experiment()
+    assert experiment_and_file(_parse())[0] == Experiment()
 
 
 @pytest.mark.parametrize("command", ["simulate", "sweep"])
@@ -53,7 +52,7 @@ def test_the_command_line_defaults_are_the_fields_defaults() -> None:
 
 
 def test_options_read_back_into_each_layer() -> None:
-    exp = experiment_from_args(
+    exp = experiment_and_file(
         _parse(
             "--step",
             "0.002",
@@ -69,7 +68,7 @@ def test_options_read_back_into_each_layer() -> None:
             "--integrator",
             "rk",
         )
-    )
+    )[0]
     assert exp.settings.h == 0.002
     assert not hasattr(exp, "h")  # the settings stay nested
     assert exp.settings.time == 0.5

@@ -7,8 +7,8 @@ import threading
 
 import pytest
 
-from symtdc import memo, templates
-from symtdc.cli import logs
+from symtdc import memo, toolchain
+from symtdc.cli import main as cli_main
 
 
 def test_memo_builds_once_per_key_and_evicts_least_recent() -> None:
@@ -49,22 +49,22 @@ def test_templates_are_strict_and_byte_exact(tmp_path, monkeypatch) -> None:
     import jinja2
 
     root = tmp_path / "pkg_tpl"
-    (root / templates.FOLDER).mkdir(parents=True)
+    (root / toolchain.FOLDER).mkdir(parents=True)
     (root / "__init__.py").write_text("")
-    (root / templates.FOLDER / "t.c.j2").write_text(
+    (root / toolchain.FOLDER / "t.c.j2").write_text(
         "int n = {{ n }};\n{% for x in xs %}\nf({{ x }});\n{% endfor %}\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
-    templates.environment.cache_clear()
-    assert templates.render("pkg_tpl", "t.c.j2", n=3, xs=[1, 2]) == "int n = 3;\nf(1);\nf(2);\n"
+    toolchain.environment.cache_clear()
+    assert toolchain.render("pkg_tpl", "t.c.j2", n=3, xs=[1, 2]) == "int n = 3;\nf(1);\nf(2);\n"
     with pytest.raises(jinja2.UndefinedError):
-        templates.render("pkg_tpl", "t.c.j2", n=3)  # xs missing: an error, not empty
-    templates.environment.cache_clear()
+        toolchain.render("pkg_tpl", "t.c.j2", n=3)  # xs missing: an error, not empty
+    toolchain.environment.cache_clear()
 
 
 @pytest.fixture
 def restore_symtdc_logger():
-    root = logging.getLogger(logs.ROOT)
+    root = logging.getLogger(cli_main.ROOT)
     saved = (list(root.handlers), root.level, root.propagate)
     yield
     root.handlers[:], root.level, root.propagate = saved[0], saved[1], saved[2]
@@ -72,15 +72,16 @@ def restore_symtdc_logger():
 
 def test_cli_log_lines_are_stamped_and_quiet_keeps_warnings(capsys, restore_symtdc_logger) -> None:
     log = logging.getLogger("symtdc.some.module")
-    logs.configure(quiet=False)
+    cli_main.configure(quiet=False)
     log.info("building")
     err = capsys.readouterr().err
     assert err.startswith("[") and " s] building" in err
-    logs.configure(quiet=True)
+    cli_main.configure(quiet=True)
     log.info("hidden")
     log.warning("shown")
     assert capsys.readouterr().err.strip().endswith("shown")
     # configure twice: one handler of ours (pytest adds its capture handlers to every
     # logger that does not propagate, as symtdc's does once configured)
-    ours = [h for h in logging.getLogger("symtdc").handlers if type(h).__module__ == logs.__name__]
+    handlers = logging.getLogger("symtdc").handlers
+    ours = [h for h in handlers if type(h).__module__ == cli_main.__name__]
     assert len(ours) == 1

@@ -137,7 +137,7 @@ def test_an_empty_convergence_plot_has_no_legend_warning(tmp_path):
 
 
 def test_a_warning_left_is_one_line_of_ours_without_a_path(capsys):
-    from symtdc.cli.logs import as_tool_notes
+    from symtdc.cli.main import as_tool_notes
 
     with warnings.catch_warnings():
         warnings.simplefilter("always")

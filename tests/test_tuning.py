@@ -270,7 +270,7 @@ def test_tune_lemma1_is_the_require_lmi_check_with_the_sampled_condition() -> No
     the four printed conditions but its sampled linear part I + hA has spectral radius 1.49
     (computed here in numpy), so both refuse it; a certified set passes both."""
     from symtdc.lmi.run_check import lemma1_constraint, run_lemma1
-    from symtdc.overrides import apply_overrides
+    from symtdc.options import apply_overrides
 
     exp = Experiment.from_fields(controller="velocity-free", time=2.0, measurement="difference",
                      encoder_counts=4096, noise_std=3e-4, seed=1)  # fmt: skip

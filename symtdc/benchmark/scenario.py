@@ -31,7 +31,7 @@ import numpy as np
 
 from symtdc.benchmark.common import cpu_children, operations, wall_and_cpu
 from symtdc.benchmark.reference import plain_python_run, run_reference
-from symtdc.signals import plant_layout, read_sensors
+from symtdc.layout import plant_layout, read_sensors
 
 
 def _casadi_loop(ctrl: Any, model: Any, res: Any, loop: Any) -> Any:

@@ -13,8 +13,7 @@ from typing import Any
 
 from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Experiment
-from symtdc.options import default_of, flag_of, options_of
-from symtdc.overrides import parse_sets
+from symtdc.options import default_of, flag_of, options_of, parse_sets
 from symtdc.simulation import IntegratorOptions, SimSettings
 from symtdc.simulation.plant import PlantOptions
 
@@ -57,7 +56,7 @@ def add_sets(
     metavar: str = "NAME=VALUES",
 ) -> None:
     """The repeatable ``--set NAME=VALUES`` option of every command (read back by
-    :func:`symtdc.overrides.parse_sets`); ``help`` says which names it takes."""
+    :func:`symtdc.options.parse_sets`); ``help`` says which names it takes."""
     p.add_argument(flag, dest=dest, action="append", default=None, metavar=metavar, help=help)
 
 
@@ -116,19 +115,18 @@ def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
         help="cache of compiled code; default $SYMTDC_CACHE_DIR or the platform's cache "
         "(~/.cache/symtdc on Linux)",
     )
-    add_allow_uncertified(p)
-
-
-def experiment_from_args(args: argparse.Namespace) -> Experiment:
-    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe,
-    with the ``--gains`` file's scenario for every option not given
-    (:func:`experiment_and_file`)."""
-    return experiment_and_file(args)[0]
+    p.add_argument(
+        "--allow-uncertified",
+        action="store_true",
+        help="use a gains file that is marked infeasible (a tune that found no feasible "
+        "gains); without it such a file is refused with exit 3",
+    )
 
 
 def experiment_and_file(args: argparse.Namespace) -> tuple[Experiment, Any, list[str]]:
-    """The experiment of the options, the gains file it reads (or None) and the keys
-    where the run leaves the file's loop (:func:`file_scenario`)."""
+    """The :class:`Experiment` the options of :func:`add_experiment_arguments` describe,
+    with the ``--gains`` file's scenario for every option not given, the file (or None)
+    and the keys where the run leaves the file's loop (:func:`file_scenario`)."""
     with _flags_in_messages(SimSettings, IntegratorOptions):
         integrator = IntegratorOptions(**read_options(args, IntegratorOptions))
         settings = SimSettings(integrator=integrator, **read_options(args, SimSettings))
@@ -144,12 +142,8 @@ GIVEN = "_given_dests"
 def given_dests(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> frozenset[str]:
     """The dests of the options ``argv`` gives, parsed by ``parser`` with every default
     removed (``parser`` is changed: build one for this call)."""
-    seen: set[int] = set()
 
-    def strip(p: argparse.ArgumentParser) -> None:
-        if id(p) in seen:
-            return
-        seen.add(id(p))
+    def strip(p: argparse.ArgumentParser) -> None:  # every parser, subcommands' too
         p._defaults.clear()
         for action in p._actions:
             action.default = argparse.SUPPRESS
@@ -171,43 +165,24 @@ def given_keys(args: argparse.Namespace, only: Collection[str] | None = None) ->
 
     given = getattr(args, GIVEN, None)
     out = set()
-    keys = {"controller": _field(Experiment, "controller")}
+    keys = {f.name: f for f in dataclasses.fields(Experiment) if f.name == "controller"}
     keys.update({k: f for k, (_, f, _) in scenario_options().items()})
     for key, f in keys.items():
-        if only is not None and key not in only:
-            continue
         dest = _dest(f)
-        if not hasattr(args, dest):
+        if (only is not None and key not in only) or not hasattr(args, dest):
             continue
-        if given is None:
+        if given is None:  # the value as argparse holds it: a tuple default as a list
             default = default_of(f)
-            default = list(default) if isinstance(default, tuple) else default
-            value = getattr(args, dest)
-            if value is not None and value != default:
+            plain = list(default) if isinstance(default, tuple) else default
+            if getattr(args, dest) not in (None, plain):
                 out.add(key)
         elif dest in given:
             out.add(key)
     return out
 
 
-def _field(cls: type, name: str) -> dataclasses.Field[Any]:
-    return next(f for f in dataclasses.fields(cls) if f.name == name)
-
-
 class InfeasibleGainsError(RuntimeError):
     """A gains file marked infeasible, used without ``--allow-uncertified`` (exit 3)."""
-
-
-def add_allow_uncertified(p: argparse.ArgumentParser) -> None:
-    """``--allow-uncertified`` (once: a parser that has it already is left alone)."""
-    if "--allow-uncertified" in p._option_string_actions:
-        return
-    p.add_argument(
-        "--allow-uncertified",
-        action="store_true",
-        help="use a gains file that is marked infeasible (a tune that found no feasible "
-        "gains); without it such a file is refused with exit 3",
-    )
 
 
 def check_usable(gf: Any, args: argparse.Namespace, *, check: bool = False) -> None:

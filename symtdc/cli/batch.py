@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from symtdc.cli.args import add_experiment_arguments, experiment_from_args, folder
+from symtdc.cli.args import add_experiment_arguments, experiment_and_file, folder
 from symtdc.cli.main import EXIT_INTERRUPTED
 from symtdc.errors import SymtdcInputError
 from symtdc.experiment import Resolved
@@ -109,7 +109,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     from symtdc.sweep import SweepInterrupted, run_sweep
     from symtdc.sweep.spec import csv_cases, grid_cases, parse_grid
 
-    exp = experiment_from_args(args)
+    exp = experiment_and_file(args)[0]
     res = exp.resolve()
     n, names = res.params.n, res.gains.layout().names
     cases = monte_carlo_of(args, res)

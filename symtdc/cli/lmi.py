@@ -293,7 +293,7 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     from symtdc.controllers import gains_class
     from symtdc.errors import DimensionError
     from symtdc.gains_io import GainsFile, open_gains, preset_gains
-    from symtdc.overrides import apply_overrides, parse_sets
+    from symtdc.options import apply_overrides, parse_sets
 
     n = None if args.links is None else v.positive_int("--links", args.links)
     path = args.gains_file
@@ -460,7 +460,7 @@ def _design(args: argparse.Namespace) -> int:
     from symtdc.cli.declared import build
     from symtdc.lmi.design import DesignSpec, design_gains
     from symtdc.lmi.solvers import check_solver
-    from symtdc.overrides import parse_sets
+    from symtdc.options import parse_sets
 
     g, start, controller, gf = _start(args)
     solver = check_solver(args.solver)

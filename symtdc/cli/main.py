@@ -1,9 +1,18 @@
 """The ``symtdc`` command. Thin: parse, call the library, print.
 
-Exit codes: 0 ok, 1 a run that failed (diverged, solver failure, a full disk), 2 bad
-input, 3 a check that found violations (``model check --strict``, ``--require-lmi``,
-``--require-tde``, ``tde check``) or a gains file marked infeasible without
-``--allow-uncertified``, 130 interrupted.
+The library's messages reach the command line through ``logging``: each module logs to
+``logging.getLogger(__name__)`` under the ``symtdc`` logger, at INFO for status
+("building ...", "writing outputs"), WARNING for what a user should act on, and takes no
+``say``/``progress`` callbacks. A single run's own status lines go to the
+``symtdc.simulation.run`` logger at DEBUG (sweeps, tuning and the benchmarks run
+thousands), which ``symtdc simulate`` shows too. :func:`configure` is the one place that
+decides how they look; used as a library, symtdc is silent at INFO unless the caller
+configures logging. :func:`as_tool_notes` is the net under the warnings the toolkit does
+not prevent where they arise (an overflowing metric is ``inf``, a solver's inaccurate
+status goes into the report): any one left, from numpy, cvxpy, matplotlib or ours, is
+printed once as ``symtdc: note: <message>``, without Python's source path and line.
+
+Exit codes: :data:`EPILOG`.
 """
 
 from __future__ import annotations
@@ -13,9 +22,11 @@ import importlib
 import logging
 import os
 import sys
+import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from symtdc import __version__
 from symtdc._outputs import check_distinct, check_output_path, plot_formats
@@ -35,7 +46,7 @@ from symtdc.errors import DivergenceError, RunInterrupted, SymtdcInputError
 from symtdc.experiment import Experiment, Resolved
 from symtdc.gains_io import GainsFile
 from symtdc.models import MODEL_NAMES
-from symtdc.overrides import apply_overrides, parse_sets
+from symtdc.options import apply_overrides, parse_sets
 from symtdc.simulation import METRIC_DOCS, SimulationResult
 from symtdc.simulation.plant import MUJOCO_INSTALL_HINT as MUJOCO_HINT
 
@@ -91,18 +102,12 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             formatter_class=argparse.ArgumentDefaultsHelpFormatter,
         )
         add_experiment_arguments(sim)
-        sim.add_argument(
-            "--require-lmi",
-            action="store_true",
-            help="check Lemma 1 for the observer's gains first (lmi check) and refuse to run, "
-            "exit 3, when a condition fails",
-        )
-        sim.add_argument(
-            "--require-tde",
-            action="store_true",
-            help="check Lemma 2 for Mbar over the reference trajectory first (tde check) and "
-            "refuse to run, exit 3, when it fails",
-        )
+        _switches(sim, {
+            "--require-lmi": "check Lemma 1 for the observer's gains first (lmi check) and "
+            "refuse to run, exit 3, when a condition fails",
+            "--require-tde": "check Lemma 2 for Mbar over the reference trajectory first (tde "
+            "check) and refuse to run, exit 3, when it fails",
+        })  # fmt: skip
         sim.add_argument(
             "--save-gains",
             type=Path,
@@ -131,28 +136,17 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         )
         paper.add_argument("--out", type=folder, default=Path("out/paper"), help="output directory")
         paper.add_argument("--time", type=float, default=TIME, help="horizon of every run (s)")
-        paper.add_argument(
-            "--sensitivity",
-            action="store_true",
-            help="add Remark 4's study: alpha, beta, psi, k1, k2, k3, gamma x10 and /10",
-        )
-        paper.add_argument(
-            "--noise",
-            action="store_true",
-            help="add the sensor study: 4096-count encoder and Gaussian noise on q, "
+        _switches(paper, {
+            "--sensitivity": "add Remark 4's study: alpha, beta, psi, k1, k2, k3, gamma x10 "
+            "and /10",
+            "--noise": "add the sensor study: 4096-count encoder and Gaussian noise on q, "
             "differenced TDC against the velocity-free control",
-        )
-        paper.add_argument(
-            "--tuned",
-            action="store_true",
-            help="add the like-for-like comparison: each controller tuned by 'symtdc tune' with "
-            "the same budget and objective under encoder + noise sensing (tuned.md, tuned.csv, "
-            "pareto.png); resumes from the tune_* folders in --out",
-        )
-        paper.add_argument(
-            "--quick", action="store_true", help="with --tuned: the small CI budget (about 1 min)"
-        )
-        paper.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+            "--tuned": "add the like-for-like comparison: each controller tuned by 'symtdc tune' "
+            "with the same budget and objective under encoder + noise sensing (tuned.md, "
+            "tuned.csv, pareto.png); resumes from the tune_* folders in --out",
+            "--quick": "with --tuned: the small CI budget (about 1 min)",
+            "--quiet": "no progress lines on stderr",
+        })  # fmt: skip
 
     if only in (None, "model"):
         from symtdc.cli.args import add_options
@@ -197,17 +191,19 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
             "payload_m, payload_c, payload_I, g); repeatable",
         )
         add_json_report(chk)
-        chk.add_argument(
-            "--strict",
-            action="store_true",
-            help="exit 3 when a property fails or the models differ",
-        )
+        _switches(chk, {"--strict": "exit 3 when a property fails or the models differ"})
     for module in ("lmi", "codegen", "tde", "batch", "tune"):  # imported on use: cvxpy, ...
         if only is None or (module == "batch" and only in ("sweep", "bench")):
             importlib.import_module(f"symtdc.cli.{module}").add_parser(sub)
     if only is None:
         _add_study_parser(sub)
     return top
+
+
+def _switches(p: argparse.ArgumentParser, helps: dict[str, str]) -> None:
+    """An on/off option (``store_true``) for each flag, with its help."""
+    for flag, text in helps.items():
+        p.add_argument(flag, action="store_true", help=text)
 
 
 def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -228,14 +224,76 @@ def _add_study_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     um.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
+ROOT = "symtdc"
+
+
+class _Stamped(logging.Formatter):
+    """``[  1.23 s] message``: seconds since :func:`configure` was called."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.t0 = time.perf_counter()
+
+    def format(self, record: logging.LogRecord) -> str:
+        return f"[{time.perf_counter() - self.t0:6.2f} s] {record.getMessage()}"
+
+
+class _Stderr(logging.StreamHandler):  # type: ignore[type-arg]
+    """A handler on whatever ``sys.stderr`` is at the time of each record (so pytest's
+    capture and redirections see it), that never raises on a closed stream."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.stream = sys.stderr
+        try:
+            super().emit(record)
+        except (OSError, ValueError):  # stderr closed: nothing to tell
+            pass
+
+
+def configure(quiet: bool = False) -> logging.Logger:
+    """Send the ``symtdc`` loggers' records to stderr, one line each, prefixed with the
+    seconds since this call; with ``quiet`` (``--quiet``), only warnings and errors."""
+    logger = logging.getLogger(ROOT)
+    for old in [h for h in logger.handlers if isinstance(h, _Stderr)]:
+        logger.removeHandler(old)
+    handler = _Stderr()
+    handler.setFormatter(_Stamped())
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+    logger.propagate = False
+    return logger
+
+
+def as_tool_notes() -> None:
+    """Show every later warning as ``symtdc: note: <first line of its message>``."""
+    seen: set[str] = set()
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        text = str(message).strip().splitlines()
+        note = text[0] if text else category.__name__
+        if note in seen:
+            return
+        seen.add(note)
+        stream: Any = file if file is not None else sys.stderr
+        try:
+            print(f"symtdc: note: {note}", file=stream)
+        except (OSError, ValueError):  # stderr closed: nothing to tell
+            pass
+
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``symtdc`` console script."""
-    from symtdc.cli.logs import as_tool_notes
-
     as_tool_notes()  # a library's warning, if one is left, as one line of ours
     args = _parser(argv).parse_args(argv)
-    from symtdc.cli.logs import configure
-
     configure(quiet=bool(getattr(args, "quiet", False)))  # the library's messages, on stderr
     if any(getattr(args, k, None) for k in ("gains", "observer_gains", "gains_file")):
         setattr(args, GIVEN, given_dests(_parser(argv), argv))  # what the file may not fill

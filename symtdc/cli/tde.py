@@ -95,17 +95,17 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
     the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
     """
-    from symtdc import limits
+    from symtdc._validate import check_tde
     from symtdc.cli.args import file_scenario
     from symtdc.cli.declared import build
     from symtdc.errors import ParameterError
     from symtdc.experiment import Experiment
     from symtdc.lemma2 import Region
     from symtdc.models import build_model
-    from symtdc.overrides import parse_sets
+    from symtdc.options import parse_sets
 
     if args.robot is None and args.model in ("printed", "lagrange") and args.links >= 1:
-        limits.check_tde(args.time, args.step, args.samples, args.links)  # before the model
+        check_tde(args.time, args.step, args.samples, args.links)  # before the model
     sets = parse_sets(args.sets or [])
     exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
                               "links": args.links, "robot": args.robot, "sets": sets,
@@ -126,7 +126,7 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
         raise ParameterError(f"--q-max: expected 1 or {n} values, got {len(args.q_max)}")
     q_max = None if args.q_max is None else args.q_max * (n if len(args.q_max) == 1 else 1)
     region = build(Region, args, time=res.settings.time, q_max=q_max)
-    limits.check_tde(args.time, args.step, args.samples, n)
+    check_tde(args.time, args.step, args.samples, n)
     check_json(args.json)
     model = res.model if res.model is not None else build_model(res.model_spec, n)
     return model, res.params, res.gains.values()["Mbar"], res.reference, region

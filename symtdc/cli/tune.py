@@ -98,15 +98,15 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
 def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
     from symtdc._outputs import check_output_dir
-    from symtdc.cli.args import experiment_from_args
+    from symtdc.cli.args import experiment_and_file
     from symtdc.cli.batch import monte_carlo_of
     from symtdc.cli.declared import default
     from symtdc.codegen.gate import final_check
     from symtdc.lmi.run_check import lemma1_constraint
-    from symtdc.overrides import parse_sets
+    from symtdc.options import parse_sets
     from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
-    exp = experiment_from_args(export_sensing_args(args))
+    exp = experiment_and_file(export_sensing_args(args))[0]
     res = exp.resolve()
     scenarios: list[dict[str, Any]] = [{}]
     scenarios += [dict(c.changes) for c in monte_carlo_of(args, res) or []]

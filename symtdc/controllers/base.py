@@ -45,8 +45,7 @@ import numpy as np
 from symtdc import _validate as v
 from symtdc._outputs import plain
 from symtdc.errors import DimensionError, UnknownNameError
-from symtdc.layout import Field, Layout
-from symtdc.signals import SENSOR_SIGNALS
+from symtdc.layout import SENSOR_SIGNALS, Field, Layout
 
 Measurement = Literal["ideal", "difference"]
 MEASUREMENTS: tuple[str, ...] = get_args(Measurement)

@@ -38,7 +38,7 @@ from symtdc.codegen.toolchain import host_gcc, run
 from symtdc.controllers.base import Controller
 from symtdc.errors import SymtdcInputError
 from symtdc.simulation import compiled
-from symtdc.templates import render
+from symtdc.toolchain import render
 
 Backend = Literal["auto", "extension", "ctypes"]
 BACKENDS: tuple[str, ...] = ("auto", "extension", "ctypes")

@@ -4,7 +4,7 @@ At sample k (t_k = k h) the sensor reads the plant, the controller's step comput
 tau_k, and the plant is integrated over [t_k, t_{k+1}) with tau_k held (ZOH). The
 closed-loop state is s = (x, a_prev, z): plant state x = (q, dq), the acceleration
 reading a_prev for the next sample, and the controller memory z; its layout, those of
-the inputs and the trace, and the sensor table are in :mod:`symtdc.signals`. ``Function.mapaccum``
+the inputs and the trace, and the sensor table are in :mod:`symtdc.layout`. ``Function.mapaccum``
 chains N such steps into one Function, so a 10 s run is one call into CasADi.
 
 The simulator consumes the controller contract only: it fills y from the sensor
@@ -32,19 +32,19 @@ from symtdc import defaults
 from symtdc._outputs import record
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError
-from symtdc.layout import Layout
-from symtdc.memo import Memo
-from symtdc.models.base import RobotModel
-from symtdc.options import option
-from symtdc.params import ArmParams
-from symtdc.reference import Reference
-from symtdc.signals import (
+from symtdc.layout import (
+    Layout,
     input_layout,
     plant_state,
     read_sensors,
     state_layout,
     trace_layout,
 )
+from symtdc.memo import Memo
+from symtdc.models.base import RobotModel
+from symtdc.options import option
+from symtdc.params import ArmParams
+from symtdc.reference import Reference
 from symtdc.simulation.plant import IntegratorOptions, plant_step, splits
 from symtdc.toolchain import have_tool
 

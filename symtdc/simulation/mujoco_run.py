@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from symtdc.controllers.base import Controller
+from symtdc.layout import read_sensors, state_layout, trace_layout
 from symtdc.reference import Reference
-from symtdc.signals import read_sensors, state_layout, trace_layout
 from symtdc.simulation.loop import SimSettings, sample_inputs
 from symtdc.simulation.metrics import MetricAccumulator
 from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
@@ -189,7 +189,7 @@ def _chunk(
     trace: Any,
     a_prev: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """m samples of the loop from the inputs U (:func:`~symtdc.signals.input_layout`, m
+    """m samples of the loop from the inputs U (:func:`~symtdc.layout.input_layout`, m
     columns): their trace columns, and the acceleration reading after the last."""
     mj, model, d = plant.mj, plant.model, plant.data
     n, m, substeps = controller.n, U.shape[1], plant.substeps

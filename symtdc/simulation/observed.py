@@ -77,7 +77,7 @@ def run_driver(observed: ca.Function) -> str:
     """The C run driver (``templates/run_driver.c.j2``) for ``observed``: its
     ``SYMTDC_*`` defines are the work sizes (at least the 6 argument and 4 result
     pointers it passes), the array sizes and the step's name."""
-    from symtdc.templates import render  # importlib.resources, tempfile: not at start-up
+    from symtdc.toolchain import render  # importlib.resources, tempfile: not at start-up
 
     sizes = {
         "SZ_ARG": max(observed.sz_arg(), 6),

@@ -41,15 +41,14 @@ from typing import Any
 import numpy as np
 
 from symtdc._outputs import plain
+from symtdc._validate import check_kept
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, DivergenceError, RunInterrupted, ToolchainNotFoundError
-from symtdc.layout import Field, Layout
-from symtdc.limits import check_kept
+from symtdc.layout import Field, Layout, plant_state
 from symtdc.memo import Memo
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.signals import plant_state
 from symtdc.simulation.compiled import add_extra, default_cache_dir, open_entry, read_extra
 from symtdc.simulation.loop import (
     ClosedLoop,

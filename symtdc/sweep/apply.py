@@ -10,7 +10,7 @@ import numpy as np
 
 from symtdc.controllers.base import Gains
 from symtdc.errors import ParameterError, SymtdcInputError
-from symtdc.overrides import apply_overrides, split_joint
+from symtdc.options import apply_overrides, split_joint
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
 from symtdc.sweep.spec import EXTRA_NAMES, Case
@@ -113,7 +113,6 @@ def _apply(
         changes,
         gains=gains,
         params=params,
-        n=n,
         extra_names=EXTRA_NAMES,
         per_joint=True,
         broadcast=True,

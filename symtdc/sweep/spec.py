@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
-from symtdc.overrides import ARM_NAMES, ARM_SCALARS
+from symtdc.options import ARM_NAMES, ARM_SCALARS
 from symtdc.simulation.plant import UNMODELED
 from symtdc.sweep.mc_schema import check_override, load_spec_text, validate_spec
 

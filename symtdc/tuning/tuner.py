@@ -108,10 +108,10 @@ class TuneSpec:
         made: free gains the resolved gains do not have (:class:`SearchSpace`), a
         settling time at or past the horizon when it counts (given explicitly,
         or with ``e_max`` among the terms: no sample would be "after settling"), and
-        the runs' time (:func:`symtdc.limits.check_tune`: popsize x free gains
+        the runs' time (:func:`symtdc._validate.check_tune`: popsize x free gains
         candidates on every scenario, for the initial population and each generation).
         """
-        from symtdc import limits
+        from symtdc._validate import check_tune, run_seconds
 
         SearchSpace(self.free, resolved.gains)
         settle, horizon = self.objective.settle, self.base.settings.time
@@ -124,8 +124,8 @@ class TuneSpec:
         s = resolved.settings
         m = s.integrator.substeps if s.integrator.name == "rk" else 4
         runs = self.popsize * len(self.free) * (self.generations + 1) * len(self.scenarios)
-        one = limits.run_seconds(s.samples, m, resolved.params.n, s.compiled)
-        limits.check_tune(runs, one, workers or os.cpu_count() or 1)
+        one = run_seconds(s.samples, m, resolved.params.n, s.compiled)
+        check_tune(runs, one, workers or os.cpu_count() or 1)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON view (written to tune.json and compared on resume)."""
