@@ -66,13 +66,12 @@ TRACED = [
 )
 @pytest.mark.parametrize("failing", [False, True], ids=["", "a-failing-case"])
 def test_kept_traces_and_metrics_equal_the_single_runs(request, tmp_path, how, failing):
-    """Both ways of the one batch runner (the C loop; the mapped fold, fixed or variable
-    step) keep each case's trajectory up to its first bad sample, and their metrics and
-    divergence times are those of the single run of the case: its samples bit for bit
-    (the same step), its metrics to 1e-13 (the single interpreted run sums them with
-    numpy's pairwise sums, the batch in sample order: 1.6e-15 apart on these cases). A
-    case that diverges (and makes the variable-step solver fail, so that every case of
-    the batch runs alone to locate it) changes no other case's row."""
+    """The one batch runner, in each loop of single runs (the C loop; CasADi's, fixed or
+    variable step, interpreted or JIT), keeps each case's trajectory up to its first bad
+    sample, and its metrics and divergence times are those of the single run of the
+    case: its samples bit for bit (the same step), its metrics to 1e-13. A case that
+    diverges (and makes the variable-step solver fail over a sample, where its row
+    ends) changes no other case's row."""
     if how.get("compiled") or how.get("jit"):
         request.getfixturevalue("gcc")
     how = {"controller": "tdc", "time": 0.3, **how}

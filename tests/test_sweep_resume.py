@@ -139,10 +139,10 @@ def test_table_rewrites_are_atomic(tmp_path, monkeypatch):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(atomic.os, "fsync", full_disk)
-    from symtdc.sweep.table import sort_table
+    from symtdc.sweep.table import read_table, repair
 
     with pytest.raises(OSError):
-        sort_table(path)
+        repair(path, read_table(path))  # the sort at the end of an interrupted sweep
     assert path.read_bytes() == before  # the old table, whole
     assert [p.name for p in tmp_path.iterdir() if p.suffix == ".tmp"] == []
 

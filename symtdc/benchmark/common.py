@@ -15,16 +15,6 @@ import numpy as np
 Log = Callable[[str], None]
 
 
-def median_time(fn: Callable[[], object], repeats: int) -> float:
-    """Median wall time (s) of ``repeats`` calls of ``fn``."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def machine() -> dict[str, Any]:
     """What the numbers were measured on."""
     import casadi
@@ -53,21 +43,14 @@ def fit_exponent(x: list[float], y: list[float]) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
 
 
-def cpu_self() -> float:
-    """CPU time (s) of this process so far, all its threads, user + system."""
+def cpu_children(also_self: bool = False) -> float:
+    """CPU time (s), user + system, of this process's finished child processes so far
+    (compilers, the C reference, the command-line runs); with ``also_self``, plus this
+    process's own, all its threads."""
     import resource
 
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-
-
-def cpu_children() -> float:
-    """CPU time (s) of this process's finished child processes so far (compilers, the C
-    reference, the command-line runs)."""
-    import resource
-
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
+    who = [resource.RUSAGE_CHILDREN, *([resource.RUSAGE_SELF] if also_self else [])]
+    return sum(r.ru_utime + r.ru_stime for r in map(resource.getrusage, who))
 
 
 def wall_and_cpu(fn: Callable[[], object], repeats: int) -> tuple[float, float]:

@@ -10,11 +10,11 @@ evaluation in CasADi's virtual machine.
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 
 import numpy as np
 
+from symtdc.benchmark.common import wall_and_cpu
 from symtdc.models import build_model
 from symtdc.params import ArmParams
 
@@ -33,14 +33,10 @@ def main() -> None:
         th = ArmParams.default(n).pack()
         rng = np.random.default_rng(n)
         q, dq, tau = rng.uniform(-1, 1, (3, n))
-        times = []
-        for _ in range(200):
-            t0 = time.perf_counter()
-            m.fd(q, dq, tau, th)
-            times.append(time.perf_counter() - t0)
+        fd_s = wall_and_cpu(lambda m=m, q=q, dq=dq, tau=tau, th=th: m.fd(q, dq, tau, th), 200)[0]
         print(
             f"{n:>3}{build:12.3f}{m.fd.n_instructions():10d}{m.M.n_instructions():9d}"
-            f"{1e6 * statistics.median(times):14.1f}"
+            f"{1e6 * fd_s:14.1f}"
         )
 
 

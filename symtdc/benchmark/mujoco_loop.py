@@ -12,10 +12,11 @@ the median of the paired ratios (docs/performance.md).
 from __future__ import annotations
 
 import statistics
-import time
 from typing import Any
 
 import numpy as np
+
+from symtdc.benchmark.common import wall_and_cpu
 
 
 def mujoco_loop(repeats: int, cache: str | None = None, time_s: float = 10.0) -> dict[str, Any]:
@@ -46,10 +47,7 @@ def mujoco_loop(repeats: int, cache: str | None = None, time_s: float = 10.0) ->
     for _ in range(repeats):
         row = {}
         for name, fn in (("loop", loop), ("mj_step", alone)):
-            c0, t0 = time.process_time(), time.perf_counter()
-            fn()
-            row[f"{name}_s"] = time.perf_counter() - t0
-            row[f"{name}_cpu_s"] = time.process_time() - c0
+            row[f"{name}_s"], row[f"{name}_cpu_s"] = wall_and_cpu(fn, 1)
         rows.append(row)
     med = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
     return {

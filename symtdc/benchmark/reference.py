@@ -52,13 +52,6 @@ def run_reference(exe: str | Path, controller: str, runs: int = 1, seconds: floa
     return json.loads(out.stdout)
 
 
-def parallel_reference(
-    exe: str | Path, controller: str, processes: int, runs_each: int, seconds: float = 10.0
-) -> float:
-    """Wall time (s) of ``processes`` C processes started together, ``runs_each`` each."""
-    return parallel_reference_runs(exe, controller, processes, runs_each, seconds)["wall_s"]
-
-
 def parallel_reference_runs(
     exe: str | Path, controller: str, processes: int, runs_each: int, seconds: float = 10.0
 ) -> dict[str, float]:
@@ -196,7 +189,6 @@ __all__ = [
     "CONTROLLERS",
     "SOURCE",
     "build_reference",
-    "parallel_reference",
     "parallel_reference_runs",
     "plain_python_run",
     "run_reference",

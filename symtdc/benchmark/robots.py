@@ -28,6 +28,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from symtdc.benchmark.common import wall_and_cpu
 from symtdc.models.urdf import import_pinocchio, load_pinocchio, load_urdf
 from symtdc.models.urdf.robots import ROBOTS, load_robot, robot_urdf
 
@@ -145,13 +146,9 @@ def panda_loop(cache: str) -> dict[str, float]:
     native, compiled = compile_loop(observed_step(loop), cache)  # the loop simulate() runs
     s0, U = loop.initial_state(res.params), np.asfortranarray(loop.inputs())
     p, th, lim = ctrl.p.copy(), res.params.pack(), np.array([res.settings.divergence_limit])
-    runs = []
-    for _ in range(3):
-        s = s0.copy()
-        t0 = time.perf_counter()
-        done = native.run(s, U, p, th, lim, initial(ctrl.n))
-        runs.append(time.perf_counter() - t0)
-    assert done == U.shape[1] and np.isfinite(s).all()
+    s = s0.copy()
+    assert native.run(s, U, p, th, lim, initial(ctrl.n)) == U.shape[1] and np.isfinite(s).all()
+    run = wall_and_cpu(lambda: native.run(s0.copy(), U, p, th, lim, initial(ctrl.n)), 3)[0]
     evals = U.shape[1] * res.settings.integrator.substeps * 4  # RK4: 4 stages
     pin = import_pinocchio()
     r = ROBOTS["panda"]
@@ -163,7 +160,6 @@ def panda_loop(cache: str) -> dict[str, float]:
     for _ in range(evals):
         pin.aba(pm, pd, q, v, tau)
     pin_s = time.perf_counter() - t0
-    run = float(np.median(runs))
     return {
         "fd_instructions": model.fd.n_instructions(),
         "fd_arithmetic": arithmetic(model.fd),

@@ -11,13 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from symtdc.benchmark.common import (
-    cpu_children,
-    cpu_self,
-    fit_exponent,
-    operations,
-    wall_and_cpu,
-)
+from symtdc.benchmark.common import cpu_children, fit_exponent, operations, wall_and_cpu
 
 
 def _monte_carlo(runs: int) -> tuple[Any, list[Any]]:
@@ -67,9 +61,9 @@ def batch_throughput(runs: int, cache: str, exe: str | Path, rounds: int = 3) ->
 
     def sweep(backend: str) -> tuple[float, float, int]:
         d = tempfile.mkdtemp(prefix="symtdc-bench-")
-        c0, k0, t0 = cpu_self(), cpu_children(), time.perf_counter()
+        c0, t0 = cpu_children(also_self=True), time.perf_counter()
         r = run_sweep(base, cases, Path(d) / "s", backend=backend, cache=cache, progress=False)
-        return time.perf_counter() - t0, cpu_self() - c0 + (cpu_children() - k0), r.diverged
+        return time.perf_counter() - t0, cpu_children(also_self=True) - c0, r.diverged
 
     measure_c()
     walls, cpus = [], []
@@ -79,20 +73,15 @@ def batch_throughput(runs: int, cache: str, exe: str | Path, rounds: int = 3) ->
         cpus.append(cpu / runs)
         measure_c()  # the C again, right after: the load of both halves
 
-    def around(values: list[float], j: int) -> float:  # mean of before and after round j
-        return (values[j] + values[j + 1]) / 2
+    def paired(xs: list[float], c: list[float]) -> float:
+        """Median over the rounds of x_j against the mean of the C before and after it."""
+        return float(np.median([x / ((c[j] + c[j + 1]) / 2) for j, x in enumerate(xs)]))
 
     busy = [c["cpu_per_run_s"] for c in c_two]
     two_wall = [c["wall_s"] for c in c_two]
-    out["thread_cpu_to_c_busy_paired"] = float(
-        np.median([cpus[j] / around(busy, j) for j in range(rounds)])
-    )
-    out["thread_cpu_to_c_alone_paired"] = float(
-        np.median([cpus[j] / around(c_cpu, j) for j in range(rounds)])
-    )
-    out["thread_wall_to_limit_paired"] = float(
-        np.median([walls[j] / (1.3 * around(two_wall, j) + 0.5) for j in range(rounds)])
-    )
+    out["thread_cpu_to_c_busy_paired"] = paired(cpus, busy)
+    out["thread_cpu_to_c_alone_paired"] = paired(cpus, c_cpu)
+    out["thread_wall_to_limit_paired"] = paired(walls, [1.3 * w + 0.5 for w in two_wall])
     out["thread_wall_s"] = float(np.median(walls))
     out["thread_cpu_per_run_s"] = float(np.median(cpus))
     out["thread_cpu_s"] = out["thread_cpu_per_run_s"] * runs
@@ -172,17 +161,15 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
         compile_loop(observed, fresh)
         compile_s, compile_cpu = time.perf_counter() - t0, cpu_children() - k0
 
-        def run(ctrl: Any = ctrl, model: Any = model, res: Any = res, fresh: str = fresh) -> None:
+        def run(ctrl: Any = ctrl, model: Any = model, res: Any = res, fresh: str = fresh) -> bool:
+            """Whether it diverged (timed all the same; reported below)."""
             try:
                 simulate(ctrl, model, res.params, res.settings, res.reference, cache=fresh)
-            except DivergenceError:  # timed all the same; reported below
-                pass
+            except DivergenceError:
+                return True
+            return False
 
-        try:
-            simulate(ctrl, model, res.params, res.settings, res.reference, cache=fresh)
-            diverged = False
-        except DivergenceError:
-            diverged = True
+        diverged = run()
         runs.append(run)
         rows.append(
             {"n": n, "build_s": build, "step_ops": operations(loop.step),

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -76,11 +77,9 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
     vm_settings = res.settings
     c_settings = dataclasses.replace(vm_settings, compiled=True)
 
-    def run_compiled() -> None:
-        simulate(ctrl, model, res.params, c_settings, res.reference, cache=cache)
-
-    def run_vm() -> None:
-        simulate(ctrl, model, res.params, vm_settings, res.reference)
+    run = partial(simulate, ctrl, model, res.params)
+    run_compiled = partial(run, c_settings, res.reference, cache=cache)
+    run_vm = partial(run, vm_settings, res.reference)
 
     # cold compile of the compiled loop, wall and the compiler's CPU time
     from symtdc.simulation.loop import build_closed_loop

@@ -3,6 +3,7 @@ C reference measured in the same run; the target table, a table per item and plo
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import tempfile
 from collections.abc import Callable, Mapping
@@ -52,13 +53,6 @@ def _plots(data: dict[str, Any], out: Path) -> list[Path]:
     return [path]
 
 
-def _have_mujoco() -> bool:
-    """Whether the ``mujoco`` extra is installed (its benchmark runs only then)."""
-    import importlib.util
-
-    return importlib.util.find_spec("mujoco") is not None
-
-
 #: a benchmark the caller adds to the suite: (cache, repeats, quick, log) -> its numbers
 Item = Callable[[str, int, bool, Log], dict[str, Any]]
 
@@ -103,7 +97,7 @@ def run_suite(
         f"{s['command']}: {s['simulate_s']:.3f} s wall ({s['simulate_cpu_s']:.3f} s CPU), "
         f"import casadi, numpy {s['import_s']:.3f} s ({s['import_cpu_s']:.3f} s CPU)"
     )
-    if _have_mujoco():
+    if importlib.util.find_spec("mujoco") is not None:  # the extra is installed
         from symtdc.benchmark.mujoco_loop import mujoco_loop
 
         data["mujoco_loop"] = mj = mujoco_loop(max(1, repeats // 2 if quick else repeats), cache)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import statistics
 from dataclasses import dataclass
+from operator import truediv
 from typing import Any
 
 from symtdc._outputs import record
@@ -162,12 +163,7 @@ def targets(data: dict[str, Any]) -> list[Target]:
                 )
             )
         if 6 in by_n and 2 in by_n:
-            pairs = [
-                a / b
-                for a, b in zip(
-                    by_n[6]["run_10s_cpu_each_s"], by_n[2]["run_10s_cpu_each_s"], strict=True
-                )
-            ]
+            pairs = map(truediv, by_n[6]["run_10s_cpu_each_s"], by_n[2]["run_10s_cpu_each_s"])
             rows.append(
                 _row(
                     "10 s compiled run at n = 6 against n = 2",

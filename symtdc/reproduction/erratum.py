@@ -107,29 +107,24 @@ def evidence(outcomes: list[Outcome] | None = None, time_s: float = TIME) -> lis
     region = Region(time=1.0)  # q_d = sin 2πt repeats every second
     found = []
     for (label, (mb, what)), o in zip(CANDIDATES.items(), outs, strict=False):
-        found.append(_evidence(label, mb, what, o, tdc_chatter, printed, lagrange, params, region))
+        l2, l2l = (check_lemma2(m, params, mb, region=region, optimise=False).worst.norm
+                   for m in (printed, lagrange))  # fmt: skip
+        e = tuple(float(x) for x in o.e_max())
+        ch = tuple(float(x) for x in o.metrics["tau_chatter"])
+        found.append(Evidence(
+            label=label,
+            Mbar=mb,
+            misprint=what,
+            lemma2_worst=l2,
+            lemma2_worst_lagrange=l2l,
+            status=o.status,
+            e_max=e,  # type: ignore[arg-type]
+            distance=distance(e) if o.diverged_at is None else float("inf"),  # type: ignore[arg-type]
+            joint1_larger=e[0] > e[1],
+            chatter=ch,  # type: ignore[arg-type]
+            chatter_below_tdc=bool(np.all(np.asarray(ch) < tdc_chatter)),
+        ))  # fmt: skip
     return found
-
-
-def _evidence(label, mb, what, o: Outcome, tdc_chatter, printed, lagrange, params, region):  # type: ignore[no-untyped-def]
-    l2 = check_lemma2(printed, params, mb, region=region, optimise=False)
-    l2l = check_lemma2(lagrange, params, mb, region=region, optimise=False)
-    ok = o.diverged_at is None
-    e = tuple(float(x) for x in o.e_max())
-    ch = tuple(float(x) for x in o.metrics["tau_chatter"])
-    return Evidence(
-        label=label,
-        Mbar=mb,
-        misprint=what,
-        lemma2_worst=l2.worst.norm,
-        lemma2_worst_lagrange=l2l.worst.norm,
-        status=o.status,
-        e_max=e,  # type: ignore[arg-type]
-        distance=distance(e) if ok else float("inf"),  # type: ignore[arg-type]
-        joint1_larger=e[0] > e[1],
-        chatter=ch,  # type: ignore[arg-type]
-        chatter_below_tdc=bool(np.all(np.asarray(ch) < tdc_chatter)),
-    )
 
 
 def scale_scan(factors: np.ndarray, time_s: float = TIME) -> list[tuple[float, str, float]]:

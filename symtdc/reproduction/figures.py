@@ -22,12 +22,6 @@ def _mark_divergence(ax, out: Outcome) -> None:  # type: ignore[no-untyped-def]
         )  # fmt: skip
 
 
-def _two_panels(title: str):  # type: ignore[no-untyped-def]
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, constrained_layout=True)
-    fig.suptitle(title)
-    return fig, axes
-
-
 def _estimates(out: Outcome) -> dict[str, np.ndarray]:
     """Observer estimates at each sample and the true values they estimate."""
     r = out.result
@@ -49,7 +43,6 @@ def figure(number: int, out: Outcome, path: Path) -> Path:
     title = f"Figure {number}: {CAPTIONS[kind]} ({TITLES[name]})"
     if kind == "error":
         fig, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
-        fig.suptitle(title)
         for i in range(r.n):
             ax.plot(t, r["e"][:, i], label=f"e{i + 1}")
         ax.set_xlabel("t (s)")
@@ -57,7 +50,7 @@ def figure(number: int, out: Outcome, path: Path) -> Path:
         ax.legend()
         _mark_divergence(ax, out)
     else:
-        fig, axes = _two_panels(title)
+        fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, constrained_layout=True)
         est = _estimates(out) if kind in ("velocity", "acceleration") else {}
         for i, ax in enumerate(axes):
             if kind == "position":
@@ -83,6 +76,7 @@ def figure(number: int, out: Outcome, path: Path) -> Path:
                 ax.legend(fontsize=8)
             _mark_divergence(ax, out)
         axes[-1].set_xlabel("t (s)")
+    fig.suptitle(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

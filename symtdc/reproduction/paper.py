@@ -110,14 +110,12 @@ def reproduce(
         log.info("[%2d/%d] %s: %s (%.1f s)", done[0], plan, o.label, o.status, o.seconds)
         return o
 
-    def run(case: Case) -> Outcome:
-        return report(run_case(case))
-
     def study(cases: list[Case], traces: bool = False) -> list[Outcome]:
         return [report(o) for o in run_study(cases, traces)]
 
     main = {
-        name: run(Case(name, Experiment.from_fields(controller=name, time=time_s))) for name in MAIN
+        name: report(run_case(Case(name, Experiment.from_fields(controller=name, time=time_s))))
+        for name in MAIN
     }
     model = build_model("printed")
     lagrange = build_model("lagrange", 2)
@@ -125,16 +123,22 @@ def reproduce(
     region = Region(time=min(time_s, 1.0))  # q_d = sin 2πt repeats every second
     lemma2 = {
         name: {
-            m.name: check_lemma2(m, params, _mbar(name), region=region, optimise=False)
+            m.name: check_lemma2(
+                m, params, default_gains(name, 2).values()["Mbar"], region=region, optimise=False
+            )
             for m in (model, lagrange)
         }
         for name in MAIN
     }
-    files.append(outdir / "table1.csv")
-    files.append(outdir / "table1.md")
+    files += [outdir / "table1.csv", outdir / "table1.md"]
     t1 = write_table1(main, outdir)
     files += write_figures(main, outdir)
-    header = _header(time_s)
+    header = (
+        f"symtdc {__version__}, CasADi {casadi.__version__}, numpy {np.__version__}, "
+        f"Python {platform.python_version()}. Scenario: q_d = sin 2πt on both joints, "
+        f"{time_s:g} s at h = L = 1 ms, model `printed` (eq. (48) as printed), the paper's "
+        "gains for each controller. Regenerate with `symtdc paper --out DIR`."
+    )
     parts = ReportParts(header, main, t1, lemma2)
     files.append(_write_report(outdir, parts))
     files.append(write_json(outdir / "runs.json", main.values()))
@@ -181,19 +185,6 @@ def reproduce(
     parts.notes.append(f"wall time {secs:.1f} s for {done[0]} runs")
     _write_report(outdir, parts)
     return Reproduction(outdir, main, ablation, sens, noise_out, sorted(set(files)), secs)
-
-
-def _mbar(name: str) -> tuple[float, ...]:
-    return default_gains(name, 2).values()["Mbar"]
-
-
-def _header(time_s: float) -> str:
-    return (
-        f"symtdc {__version__}, CasADi {casadi.__version__}, numpy {np.__version__}, "
-        f"Python {platform.python_version()}. Scenario: q_d = sin 2πt on both joints, "
-        f"{time_s:g} s at h = L = 1 ms, model `printed` (eq. (48) as printed), the paper's "
-        "gains for each controller. Regenerate with `symtdc paper --out DIR`."
-    )
 
 
 def _write_report(outdir: Path, parts: ReportParts) -> Path:

@@ -88,17 +88,14 @@ def run_study(cases: Sequence[Case], traces: bool = False) -> list[Outcome]:
     from symtdc.sweep import run_batch
     from symtdc.sweep.spec import Case as SweepCase
 
-    groups: list[tuple[Experiment, list[int]]] = []  # Experiment holds a dict: no hash
+    groups: dict[str, list[int]] = {}  # by the experiment's text: it holds a dict, no hash
     for i, c in enumerate(cases):
-        match = next((g for g in groups if g[0] == c.experiment), None)
-        if match is None:
-            groups.append((c.experiment, [i]))
-        else:
-            match[1].append(i)
+        groups.setdefault(repr(c.experiment), []).append(i)
     outcomes: dict[int, Outcome] = {}
-    for exp, idx in groups:
+    for idx in groups.values():
         t0 = time.perf_counter()
-        rows = run_batch(exp, [SweepCase(i, dict(cases[i].changes)) for i in idx], traces=traces)
+        batch = [SweepCase(i, dict(cases[i].changes)) for i in idx]
+        rows = run_batch(cases[idx[0]].experiment, batch, traces=traces)
         each = (time.perf_counter() - t0) / len(idx)
         for i, row in zip(idx, rows, strict=True):
             invalid = row.status[len("invalid: ") :] if row.status.startswith("invalid") else None

@@ -145,15 +145,8 @@ def noise_cases(time: float, seed: int = 1) -> list[Case]:
 def noise_figures(outcomes: list[Outcome], out: Path) -> list[Path]:
     """Error and torque-chatter figures of the noise study."""
     paths = []
-    sensors = sorted(
-        {o.label.split(" | ")[1] for o in outcomes},
-        key=[o.label.split(" | ")[1] for o in outcomes].index,
-    )
-    ctrls = sorted(
-        {o.label.split(" | ")[0] for o in outcomes},
-        key=[o.label.split(" | ")[0] for o in outcomes].index,
-    )
     by = {tuple(o.label.split(" | ")): o for o in outcomes}
+    ctrls, sensors = (list(dict.fromkeys(key[i] for key in by)) for i in (0, 1))
     for kind in ("error", "torque"):
         fig, axes = plt.subplots(
             len(sensors), 1, figsize=(8, 2.6 * len(sensors)), sharex=True, constrained_layout=True

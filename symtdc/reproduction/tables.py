@@ -51,22 +51,17 @@ def write_table1(outcomes: dict[str, Outcome], out: Path) -> str:
     for name, o in outcomes.items():
         m = o.metrics
         paper = TABLE1[name]
-        values = [
+        rest = [*m["e_rms"][:2], *m["tau_abs_max"][:2], *m["tau_tv"][:2]]
+        csv_rows.append([
+            name, o.status,
             m["e_abs_min"][0], m["e_abs_max"][0], paper[0][0], paper[0][1],
-            m["e_abs_min"][1], m["e_abs_max"][1], paper[1][0], paper[1][1],
-            m["e_rms"][0], m["e_rms"][1], m["tau_abs_max"][0], m["tau_abs_max"][1],
-            m["tau_tv"][0], m["tau_tv"][1],
-        ]  # fmt: skip
-        csv_rows.append([name, o.status, *values])
-        md_rows.append(
-            [
-                TITLES[name], o.status,
-                _range(m["e_abs_min"][0], m["e_abs_max"][0]), _range(*paper[0]),
-                _range(m["e_abs_min"][1], m["e_abs_max"][1]), _range(*paper[1]),
-                m["e_rms"][0], m["e_rms"][1], m["tau_abs_max"][0], m["tau_abs_max"][1],
-                m["tau_tv"][0], m["tau_tv"][1],
-            ]
-        )  # fmt: skip
+            m["e_abs_min"][1], m["e_abs_max"][1], paper[1][0], paper[1][1], *rest,
+        ])  # fmt: skip
+        md_rows.append([
+            TITLES[name], o.status,
+            _range(m["e_abs_min"][0], m["e_abs_max"][0]), _range(*paper[0]),
+            _range(m["e_abs_min"][1], m["e_abs_max"][1]), _range(*paper[1]), *rest,
+        ])  # fmt: skip
     csv_header = [
         "controller", "status",
         "e_min1", "e_max1", "paper_e_min1", "paper_e_max1",

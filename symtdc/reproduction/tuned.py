@@ -171,18 +171,17 @@ HEADER = ["controller", "gains", "noise (rad)", "status", "Σ e_rms (rad)",
           "Lemma 2 worst"]  # fmt: skip
 
 
-def _cells(r: TunedRow) -> list[object]:
-    return [r.controller, r.gains, r.noise, r.status, r.e_rms, r.e_max, r.chatter, r.tau_peak,
-            r.objective, r.lemma1, r.lemma2]  # fmt: skip
+def _table(rows: list[TunedRow]) -> str:
+    """The rows as markdown, each controller by its title."""
+    return markdown(HEADER, [[TITLES[r.controller], *dataclasses.astuple(r)[1:]] for r in rows])
 
 
 def _write(out: Path, rows: list[TunedRow]) -> list[Path]:
-    csv_path = write_csv(out / "tuned.csv", HEADER, [_cells(r) for r in rows])
+    csv_path = write_csv(out / "tuned.csv", HEADER, [dataclasses.astuple(r) for r in rows])
     md = out / "tuned.md"
     write_atomic(
         md,
-        "# Tuned comparison: same budget, same objective, encoder 4096 + noise\n\n"
-        + markdown(HEADER, [[TITLES[r.controller], *_cells(r)[1:]] for r in rows]),
+        "# Tuned comparison: same budget, same objective, encoder 4096 + noise\n\n" + _table(rows),
     )
     return [csv_path, md, _pareto(out / "pareto.png", rows)]
 
@@ -243,7 +242,7 @@ def _verdict(rows: list[TunedRow]) -> str:
 def section(study: TunedStudy) -> str:
     """The report.md section of the tuned comparison."""
     tuned = [r for r in study.rows if r.gains == "tuned"]
-    table = markdown(HEADER, [[TITLES[r.controller], *_cells(r)[1:]] for r in tuned])
+    table = _table(tuned)
     imp = ", ".join(
         f"{TITLES[k]} {v:.2f}×" for k, v in study.improvements.items() if not math.isnan(v)
     )

@@ -18,8 +18,8 @@ from pathlib import Path
 from symtdc import _validate as v
 from symtdc._outputs import atomic_open, check_output_dir, write_atomic
 from symtdc.defaults import TIME
-from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
+from symtdc.reproduction.runs import Case, run_case
 from symtdc.reproduction.tables import markdown, write_csv
 from symtdc.simulation.plant import PlantOptions
 
@@ -69,11 +69,9 @@ def study_unmodeled(
                 time=time,
                 plant=PlantOptions(name="mujoco", unmodeled=unmodeled),
             )
-            try:
-                res, status = exp.run(), "ok"
-            except DivergenceError as exc:
-                res, status = exc.result, f"diverged at t = {exc.time:.4g} s"
-            rows.append(StudyRow(name, plant, status, tuple(res.metrics["e_abs_max"])))
+            o = run_case(Case(name, exp))
+            status = "ok" if o.diverged_at is None else f"diverged at t = {o.diverged_at:.4g} s"
+            rows.append(StudyRow(name, plant, status, tuple(o.metrics["e_abs_max"])))
     return [_csv(outdir, rows), _markdown(outdir, rows), _plot(outdir, rows)]
 
 

@@ -5,8 +5,8 @@ samples (a min, a max or a sum of a term of e, tau or the change of tau). Each r
 is one row of :data:`ACCUMULATORS`, and the running state is a flat vector with the
 named layout :func:`metric_layout`. From that one table come:
 
-* :func:`accumulate`: one sample, in CasADi, for the sweep's ``fold`` (no trajectory
-  leaves CasADi);
+* :func:`accumulate`: one sample, in CasADi, for the observed step of every loop (no
+  trajectory leaves it);
 * :func:`accumulate_chunk`: m samples at once, in numpy, for the single run and the
   sweep's trace path (:class:`MetricAccumulator`, :func:`compute_metrics`);
 * :func:`finalise`: the metrics from the running state, for all three.

@@ -95,82 +95,70 @@ def apply_case(
         With the case id, when a value is invalid (e.g. a negative mass).
     """
     try:
-        return _apply(case.changes, params, gains, n, q0, dq0, reference)
+        applied = apply_overrides(
+            case.changes,
+            gains=gains,
+            params=params,
+            extra_names=EXTRA_NAMES,
+            per_joint=True,
+            broadcast=True,
+            label="sweep",
+        )
+        extra: dict[str, Any] = {"q0": q0, "dq0": dq0, "payload": 0.0}
+        q0_entries: list[tuple[Any, int | None, str]] = []
+        for name, value in applied.extra.items():
+            base, index = split_joint(name)
+            if base not in EXTRA_NAMES:
+                base, index = name, None
+            if base.startswith("unmodeled_"):
+                term = base.removeprefix("unmodeled_")
+                um = extra.setdefault("unmodeled", {})
+                if np.any(np.asarray(value, dtype=float) < 0):
+                    raise ParameterError(f"sweep {name}: must be >= 0, got {value}")
+                if term == "payload":
+                    um[term] = (float(value),)
+                else:
+                    um[term] = _vector(um.get(term, (0.0,) * n), value, index, n, name)
+            elif base == "q0":
+                q0_entries.append((value, index, name))  # after the case's reference is known
+            elif base == "dq0":
+                start = extra[base] if extra[base] is not None else (0.0,) * n
+                extra[base] = _vector(start, value, index, n, name)
+            elif base == "reference":
+                extra["reference"] = Reference.parse(str(value), n)
+            elif base in ("seed", "encoder_counts"):
+                count = float(value)
+                if count < 0 or count != int(count):
+                    raise ParameterError(f"sweep {base}: expected an integer >= 0, got {value}")
+                extra[base] = int(count)
+            elif base == "noise_std":
+                if float(value) < 0:
+                    raise ParameterError(f"sweep noise_std: must be >= 0, got {value}")
+                extra["noise_std"] = float(value)
+            else:  # payload
+                extra["payload"] = float(value)
+        for value, index, name in q0_entries:
+            start = extra["q0"]
+            if start is None and index is not None:
+                ref = extra.get("reference") or reference
+                start = (0.0,) * n if ref is None else tuple(np.asarray(ref.fn(0.0)[0]).ravel())
+            extra["q0"] = _vector(start, value, index, n, name)
+        new_params = applied.params
+        if extra["payload"]:
+            new_params = add_payload(new_params, extra["payload"])
+        return CaseInputs(
+            new_params,
+            applied.gains,
+            extra["q0"],
+            extra["dq0"],
+            extra.get("reference"),
+            extra.get("seed"),
+            extra.get("noise_std"),
+            extra.get("encoder_counts"),
+            unmodeled=extra.get("unmodeled"),
+        )
     except SymtdcInputError as exc:
         raise type(exc)(f"case {case.id}: {exc}") from None
-
-
-def _apply(
-    changes: Mapping[str, Any],
-    params: Any,
-    gains: Gains,
-    n: int,
-    q0: tuple[float, ...] | None,
-    dq0: tuple[float, ...] | None,
-    base_reference: Reference | None = None,
-) -> CaseInputs:
-    applied = apply_overrides(
-        changes,
-        gains=gains,
-        params=params,
-        extra_names=EXTRA_NAMES,
-        per_joint=True,
-        broadcast=True,
-        label="sweep",
-    )
-    extra: dict[str, Any] = {"q0": q0, "dq0": dq0, "payload": 0.0}
-    q0_entries: list[tuple[Any, int | None, str]] = []
-    for name, value in applied.extra.items():
-        base, index = split_joint(name)
-        if base not in EXTRA_NAMES:
-            base, index = name, None
-        if base.startswith("unmodeled_"):
-            term = base.removeprefix("unmodeled_")
-            um = extra.setdefault("unmodeled", {})
-            if np.any(np.asarray(value, dtype=float) < 0):
-                raise ParameterError(f"sweep {name}: must be >= 0, got {value}")
-            if term == "payload":
-                um[term] = (float(value),)
-            else:
-                um[term] = _vector(um.get(term, (0.0,) * n), value, index, n, name)
-        elif base == "q0":
-            q0_entries.append((value, index, name))  # after the case's reference is known
-        elif base == "dq0":
-            start = extra[base] if extra[base] is not None else (0.0,) * n
-            extra[base] = _vector(start, value, index, n, name)
-        elif base == "reference":
-            extra["reference"] = Reference.parse(str(value), n)
-        elif base in ("seed", "encoder_counts"):
-            count = float(value)
-            if count < 0 or count != int(count):
-                raise ParameterError(f"sweep {base}: expected an integer >= 0, got {value}")
-            extra[base] = int(count)
-        elif base == "noise_std":
-            if float(value) < 0:
-                raise ParameterError(f"sweep noise_std: must be >= 0, got {value}")
-            extra["noise_std"] = float(value)
-        else:  # payload
-            extra["payload"] = float(value)
-    for value, index, name in q0_entries:
-        start = extra["q0"]
-        if start is None and index is not None:
-            ref = extra.get("reference") or base_reference
-            start = (0.0,) * n if ref is None else tuple(np.asarray(ref.fn(0.0)[0]).ravel())
-        extra["q0"] = _vector(start, value, index, n, name)
-    new_params = applied.params
-    if extra["payload"]:
-        new_params = add_payload(new_params, extra["payload"])
-    return CaseInputs(
-        new_params,
-        applied.gains,
-        extra["q0"],
-        extra["dq0"],
-        extra.get("reference"),
-        extra.get("seed"),
-        extra.get("noise_std"),
-        extra.get("encoder_counts"),
-        unmodeled=extra.get("unmodeled"),
-    )
 
 
 def nominal_values(params: Any, gains: Gains) -> dict[str, Any]:

@@ -23,6 +23,7 @@ import functools
 import json
 import os
 import re
+import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -35,7 +36,6 @@ from symtdc.experiment import Experiment
 from symtdc.sweep.fingerprint import differences, fingerprint, step_hash
 from symtdc.sweep.local import Interrupts, Workers, check_backend
 from symtdc.sweep.lock import folder_lock
-from symtdc.sweep.progress import Progress
 from symtdc.sweep.runner import Row, _loop, compile_loop, run_batch
 from symtdc.sweep.spec import Case
 from symtdc.sweep.table import (
@@ -46,7 +46,6 @@ from symtdc.sweep.table import (
     metric_columns,
     read_table,
     repair,
-    sort_table,
     summary_plots,
 )
 
@@ -82,6 +81,37 @@ class SweepInterrupted(KeyboardInterrupt):
         return str(self.args[0])
 
 
+class Progress:
+    """A one-line progress bar on stderr (a line per 10 % when not a terminal)."""
+
+    def __init__(self, total: int, enabled: bool = True) -> None:
+        self.total, self.done, self.diverged = total, 0, 0
+        self.enabled = enabled and total > 0
+        self.t0 = time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self._last_decile = -1
+
+    def update(self, rows: Sequence[Row]) -> None:
+        """Count a finished batch and redraw."""
+        self.done += len(rows)
+        self.diverged += sum(r.status == "diverged" for r in rows)
+        if not self.enabled:
+            return
+        frac = self.done / self.total
+        el = time.perf_counter() - self.t0
+        eta = el / frac - el if frac > 0 else 0.0
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        line = (
+            f"[{bar}] {self.done}/{self.total} cases, {self.diverged} diverged, "
+            f"{el:.1f} s, eta {eta:.0f} s"
+        )
+        if self.tty:
+            print("\r" + line, end="" if self.done < self.total else "\n", file=sys.stderr)
+        elif int(10 * frac) > self._last_decile:
+            self._last_decile = int(10 * frac)
+            print(line, file=sys.stderr)
+
+
 def check_options(
     backend: str, workers: int | None, batch: int, scheduler: str | None, cases: Sequence[Case]
 ) -> None:
@@ -92,10 +122,8 @@ def check_options(
             f"--scheduler: {scheduler!r} is not a Dask scheduler address; expected "
             "tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT"
         )
-    if isinstance(workers, bool) or (workers is not None and (int(workers) != workers)):
+    if isinstance(workers, bool) or (workers is not None and not (int(workers) == workers >= 1)):
         raise ParameterError(f"--workers: expected a positive integer, got {workers!r}")
-    if workers is not None and workers < 1:
-        raise ParameterError(f"--workers: expected a positive integer, got {workers}")
     if isinstance(batch, bool) or int(batch) != batch or batch < 1:
         raise ParameterError(f"--batch: expected a positive integer, got {batch!r}")
     if not cases:
@@ -142,14 +170,6 @@ def check_rows(table: Table, cases: Sequence[Case], path: Path, n: int) -> None:
                     f"{cid} has {col} = {here}; resume with the same cases, or choose "
                     "another --out"
                 )
-
-
-def _read_meta(path: Path) -> Mapping[str, Any] | None:
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return meta if isinstance(meta, dict) and isinstance(meta.get("fingerprint"), dict) else None
 
 
 def _refuse_other(table: Path, diffs: list[str]) -> ParameterError:
@@ -235,11 +255,50 @@ def run_sweep(
         fp = fingerprint(base, resolved)
         try:
             stored, table = _check_resume(path, meta_path, fp, cases, resume, resolved.params.n)
-            return _run(
-                base, cases, outdir, table, fp, stored, irq, t0,
-                backend=backend, workers=workers, batch=batch, scheduler=scheduler,
-                cache=cache, progress=progress, on_batch=on_batch, plots=plots,
+            todo = [c for c in cases if c.id not in table.rows]
+            fp["step"] = step_hash(_loop(base)[0].step)  # built here: a bad one fails fast
+            theirs = stored["fingerprint"].get("step") if stored is not None else None
+            if theirs is not None and theirs != fp["step"]:
+                raise _refuse_other(
+                    path, ["the closed-loop step (model, controller or symtdc code) differs"]
+                )
+            if table.dropped or (path.exists() and not table.rows and not table.header):
+                with irq.critical():
+                    repair(path, table)
+            _write_meta(meta_path, fp, irq, state="running", cases=len(cases))
+            compile_loop(base, cache)  # once, here; every worker then finds it in the cache
+            writer = TableWriter(path, table)
+            bar = Progress(len(todo), progress)
+            counts = {"diverged": 0, "invalid": 0}
+
+            def finished(rows: list[Row]) -> None:
+                with irq.critical():
+                    writer.append(rows)
+                counts["diverged"] += sum(r.status == "diverged" for r in rows)
+                counts["invalid"] += sum(r.status.startswith("invalid") for r in rows)
+                bar.update(rows)
+                if on_batch:
+                    on_batch(rows)
+
+            threads = workers if backend == "thread" else 1
+            run = functools.partial(run_batch, cache=cache, threads=threads)
+            batches = [(base, todo[i : i + batch]) for i in range(0, len(todo), batch)]
+            with Workers(backend, workers, scheduler) as pool:
+                pool.run(run, batches, finished)
+            with irq.critical():
+                writer.finish()
+            files = [path]
+            if plots and path.exists():
+                files += summary_plots(path, outdir, resolved.params.n)
+            secs = time.perf_counter() - t0
+            _write_meta(
+                meta_path, fp, irq, state="complete", experiment=base.as_dict(),
+                cases=len(cases), ran=len(todo), skipped_as_finished=len(table.rows),
+                diverged=counts["diverged"], invalid=counts["invalid"], backend=backend,
+                workers=workers, batch=batch, seconds=secs,
             )  # fmt: skip
+            return SweepResult(path, len(todo), len(table.rows), counts["diverged"],
+                               counts["invalid"], secs, backend, [*files, meta_path])  # fmt: skip
         except OSError as exc:  # a full disk: the table is whole up to its last row
             if exc.filename is None:
                 exc.filename = str(path)
@@ -249,11 +308,11 @@ def run_sweep(
             raise
         except KeyboardInterrupt:
             with irq.critical():
-                saved = len(read_table(path).rows) if path.exists() else 0
-                if saved:
-                    sort_table(path)
+                saved = read_table(path)
+                if saved.rows:
+                    repair(path, saved)  # sorted, whole rows only
                 _write_meta(meta_path, fp, irq, state="interrupted")
-            raise SweepInterrupted(saved, len(cases), path) from None
+            raise SweepInterrupted(len(saved.rows), len(cases), path) from None
 
 
 def _check_resume(
@@ -272,8 +331,11 @@ def _check_resume(
         )
     if not path.exists():
         return None, Table()
-    stored = _read_meta(meta_path)
-    if stored is None:
+    try:
+        stored = json.loads(meta_path.read_text())
+    except (OSError, ValueError):
+        stored = None
+    if not (isinstance(stored, dict) and isinstance(stored.get("fingerprint"), dict)):
         raise ParameterError(
             f"--resume: {meta_path} is missing or unreadable, so {path} cannot be "
             "checked to come from this experiment; choose another --out"
@@ -292,76 +354,3 @@ def _write_meta(path: Path, fp: Mapping[str, Any], irq: Interrupts, **meta: Any)
     if "step" in fp:
         with irq.critical():
             write_atomic(path, json.dumps({"fingerprint": fp, **meta}, indent=2) + "\n")
-
-
-def _run(
-    base: Experiment,
-    cases: Sequence[Case],
-    outdir: Path,
-    table: Table,
-    fp: dict[str, Any],
-    stored: Mapping[str, Any] | None,
-    irq: Interrupts,
-    t0: float,
-    *,
-    backend: str,
-    workers: int,
-    batch: int,
-    scheduler: str | None,
-    cache: str | None,
-    progress: bool,
-    on_batch: Callable[[list[Row]], None] | None,
-    plots: bool,
-) -> SweepResult:
-    path, meta_path = outdir / "sweep.csv", outdir / "sweep.json"
-    todo = [c for c in cases if c.id not in table.rows]
-    loop, res = _loop(base)  # built here, so a bad experiment fails fast
-    fp["step"] = step_hash(loop.step)
-    theirs = stored["fingerprint"].get("step") if stored is not None else None
-    if theirs is not None and theirs != fp["step"]:
-        raise _refuse_other(
-            path, ["the closed-loop step (model, controller or symtdc code) differs"]
-        )
-    if table.dropped or (path.exists() and not table.rows and not table.header):
-        with irq.critical():
-            repair(path, table)
-    _write_meta(meta_path, fp, irq, state="running", cases=len(cases))
-    compile_loop(base, cache)  # once, here; every worker then finds it in the cache
-    writer = TableWriter(path, table)
-    bar = Progress(len(todo), progress)
-    counts = {"diverged": 0, "invalid": 0}
-
-    def finished(rows: list[Row]) -> None:
-        with irq.critical():
-            writer.append(rows)
-        counts["diverged"] += sum(r.status == "diverged" for r in rows)
-        counts["invalid"] += sum(r.status.startswith("invalid") for r in rows)
-        bar.update(rows)
-        if on_batch:
-            on_batch(rows)
-
-    run = functools.partial(run_batch, cache=cache, threads=workers if backend == "thread" else 1)
-    with Workers(backend, workers, scheduler) as pool:
-        pool.run(run, [(base, todo[i : i + batch]) for i in range(0, len(todo), batch)], finished)
-    with irq.critical():
-        writer.finish()
-    files = [path]
-    if plots and path.exists():
-        files += summary_plots(path, outdir, res.params.n)
-    secs = time.perf_counter() - t0
-    _write_meta(
-        meta_path, fp, irq, state="complete", experiment=base.as_dict(), cases=len(cases),
-        ran=len(todo), skipped_as_finished=len(table.rows), diverged=counts["diverged"],
-        invalid=counts["invalid"], backend=backend, workers=workers, batch=batch, seconds=secs,
-    )  # fmt: skip
-    files.append(meta_path)
-    return SweepResult(
-        path,
-        len(todo),
-        len(table.rows),
-        counts["diverged"],
-        counts["invalid"],
-        secs,
-        backend,
-        files,
-    )

@@ -108,7 +108,7 @@ def check_backend(label: str, backend: str, known: Sequence[str], scheduler: str
         raise ParameterError(f"{label}: backend 'dask' needs a scheduler address (--scheduler)")
 
 
-class Workers:
+class Workers(contextlib.AbstractContextManager):  # type: ignore[type-arg]
     """Where batches run, for sweeps and tuning alike: ``serial`` or ``thread`` (in this
     process), ``process`` (a pool of worker processes, kept open until :meth:`close`) or
     ``dask`` (a client of the cluster at ``scheduler``).
@@ -120,10 +120,19 @@ class Workers:
         self.backend, self.workers = backend, workers
         self._pool: ProcessPoolExecutor | None = None
         self._client: Any = None
-        if backend == "dask":
-            from symtdc.sweep.dask_backend import connect
-
-            self._client = connect(scheduler)  # type: ignore[arg-type]
+        if backend == "dask":  # the workers need symtdc; each compiles into its own cache
+            try:
+                from distributed import Client
+            except ImportError:
+                raise ParameterError(
+                    "--scheduler: needs Dask distributed; pip install 'symtdc[dask]'"
+                ) from None
+            try:
+                self._client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as exc:
+                raise ParameterError(
+                    f"--scheduler: cannot reach a Dask scheduler at {scheduler} ({exc})"
+                ) from None
             self.workers = max(1, len(self._client.scheduler_info().get("workers", {})))
 
     def run(
@@ -172,9 +181,6 @@ class Workers:
         if self._client is not None:
             self._client.close()
             self._client = None
-
-    def __enter__(self) -> Workers:
-        return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()

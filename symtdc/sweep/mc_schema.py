@@ -51,35 +51,22 @@ SCHEMA: dict[str, Any] = {
                 "std": {"type": "number", "minimum": 0},
             },
             "oneOf": [{"required": ["dist"]}, {"required": ["scale"]}],
+            # each kind: the keys it needs, and the other kind's keys, which it refuses
             "allOf": [
                 {
-                    "if": {
-                        "anyOf": [
-                            {"properties": {"dist": {"const": "uniform"}}, "required": ["dist"]},
-                            {"properties": {"scale": {"const": "uniform"}}, "required": ["scale"]},
-                        ]
-                    },
-                    "then": {"required": ["low", "high"], "not": {"anyOf": [
-                        {"required": ["mean"]}, {"required": ["std"]}]}},
-                },
-                {
-                    "if": {
-                        "anyOf": [
-                            {"properties": {"dist": {"const": "normal"}}, "required": ["dist"]},
-                            {"properties": {"scale": {"const": "normal"}}, "required": ["scale"]},
-                        ]
-                    },
-                    "then": {"required": ["std"], "not": {"anyOf": [
-                        {"required": ["low"]}, {"required": ["high"]}]}},
-                },
+                    "if": {"anyOf": [{"properties": {k: {"const": kind}}, "required": [k]}
+                                     for k in ("dist", "scale")]},
+                    "then": {"required": needs,
+                             "not": {"anyOf": [{"required": [k]} for k in refuses]}},
+                }
+                for kind, needs, refuses in (
+                    ("uniform", ["low", "high"], ["mean", "std"]),
+                    ("normal", ["std"], ["low", "high"]),
+                )
             ],
         }
     },
 }  # fmt: skip
-
-
-def _where(path: Any) -> str:
-    return ".".join(str(p) for p in path) or "the spec"
 
 
 _TYPES = {"integer": "an integer", "number": "a number", "object": "an object {...}"}
@@ -87,7 +74,7 @@ _TYPES = {"integer": "an integer", "number": "a number", "object": "an object {.
 
 def _explain(error: Any) -> str:
     """A one-line reason for a schema error."""
-    where = _where(error.absolute_path)
+    where = ".".join(str(p) for p in error.absolute_path) or "the spec"
     v = error.validator
     if v == "additionalProperties":
         return f"{where}: {error.message}"

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from symtdc.errors import ParameterError, UnknownNameError
-from symtdc.options import ARM_NAMES, ARM_SCALARS
+from symtdc.options import ARM_NAMES, ARM_SCALARS, split_joint
 from symtdc.simulation.plant import UNMODELED
 from symtdc.sweep.mc_schema import check_override, load_spec_text, validate_spec
 
@@ -86,10 +86,7 @@ def check_name(
     by default those of the planar arm.
     """
     sizes = param_sizes(params, n)
-    base, index = name, None
-    head, _, tail = name.rpartition("_")
-    if head and tail.isdigit():
-        base, index = head, int(tail) - 1
+    base, index = split_joint(name)
     known = set(gain_names) | set(sizes) | set(EXTRA_NAMES)
     if base not in known and index is not None and name in known:
         base, index = name, None
@@ -124,13 +121,11 @@ def check_names(
     seen: dict[tuple[str, int | None], str] = {}
     for name in names:
         base, index = check_name(name, gain_names, n, params)
-        clash = seen.get((base, index))
-        if clash is None:
-            whole = (base, None)
-            if index is None:
-                clash = next((v for (b, _), v in seen.items() if b == base), None)
-            else:
-                clash = seen.get(whole)
+        # the same entry, or the whole name and one of its joints (in either order)
+        clash = next(
+            (v for (b, i), v in seen.items() if b == base and (i == index or None in (i, index))),
+            None,
+        )
         if clash is not None:
             what = "is given twice" if clash == name else f"and {clash!r} both set {base!r}"
             raise ParameterError(

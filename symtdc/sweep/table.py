@@ -200,13 +200,6 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return [r for _, r in sorted(read_table(path).rows.items())]
 
 
-def sort_table(path: Path) -> None:
-    """Rewrite the table sorted by case id, atomically, keeping only its whole rows."""
-    table = read_table(path)
-    if table.header:
-        rewrite(path, table.header, table.rows.values())
-
-
 def summary_plots(path: Path, out: Path, n: int, worst: int = 10) -> list[Path]:
     """Histograms of e_max per joint and the worst cases, as PNG."""
     import matplotlib

@@ -15,6 +15,7 @@ the same gains, and the experiment).
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 from pathlib import Path
@@ -119,10 +120,8 @@ def write_convergence(path: Path, history: Path, title: str) -> Path:
             if ok and math.isfinite(j):
                 pts.append((g, j))
                 gens[g] = min(gens[g], j)
-    best, run = [], math.inf
-    for g in sorted(gens):
-        run = min(run, gens[g])
-        best.append((g, run))
+    order = sorted(gens)
+    best = list(zip(order, itertools.accumulate((gens[g] for g in order), min), strict=True))
     fig, ax = plt.subplots(figsize=(6.5, 3.8), constrained_layout=True)
     if pts:
         ax.scatter(*zip(*pts, strict=True), s=6, alpha=0.35, label="feasible candidates")

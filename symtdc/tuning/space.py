@@ -16,6 +16,7 @@ import numpy as np
 
 from symtdc.controllers import Gains
 from symtdc.errors import ParameterError
+from symtdc.options import split_joint
 from symtdc.sweep.apply import apply_case
 from symtdc.sweep.spec import Case, check_name
 
@@ -100,8 +101,7 @@ class SearchSpace:
         names = self.base.layout().names
         n = self._n()
         for f in self.free:
-            head, _, tail = f.name.rpartition("_")
-            base = head if head and tail.isdigit() else f.name
+            base = split_joint(f.name)[0]
             if base not in names:
                 raise ParameterError(
                     f"--free {f.name}: not a gain of this controller; its gains are {list(names)}"

@@ -344,7 +344,24 @@ def tune(
         outdir.mkdir(parents=True, exist_ok=True)
         with folder_lock(outdir, "tune"):  # one writer; again, now that it is ours
             _check_folder(spec_file, history, spec_d, resume)
-            res = _search_and_write(search, spec_d, spec_file, resume, t0)
+            _write_json(spec_file, {"spec": spec_d})
+            if resume:
+                for rec in read_history(history, search.space.names):
+                    search.cache[rec.x] = rec
+            result = _run_de(search, search.space.start(spec.start))
+            best = search.cache[tuple(float(v) for v in result.x)]
+            start = _start_record(search)
+            gains = search.space.gains(best.x)
+            ctrl = spec.base.controller
+            files = [spec_file, history,
+                     write_gains(outdir / "gains.json", ctrl, gains, best, spec),
+                     write_convergence(outdir / "convergence.png", history, ctrl)]  # fmt: skip
+            observer = write_observer(outdir / "observer.json", gains)
+            if observer is not None:
+                files.append(observer)
+            res = TuneResult(outdir, gains, best, start, search.generation, len(search.cache),
+                             search.simulated, time.perf_counter() - t0, files)  # fmt: skip
+            _write_json(spec_file, {"spec": spec_d, "result": result_dict(res, search.space)})
             if finish is not None:  # written under the lock, as every other file of the run
                 res = dataclasses.replace(res, files=[*res.files, *finish(res)])
     finally:
@@ -362,37 +379,6 @@ def _check_folder(spec_file: Path, history: Path, spec_d: Mapping[str, Any], res
         old = json.loads(spec_file.read_text()).get("spec")
         if old != spec_d:
             raise ParameterError(f"tune --resume: {spec_file} describes another tuning run")
-
-
-def _search_and_write(
-    search: _Search,
-    spec_d: Mapping[str, Any],
-    spec_file: Path,
-    resume: bool,
-    t0: float,
-) -> TuneResult:
-    """Run the search in its locked folder and write its files."""
-    spec, history, outdir = search.spec, search.history, spec_file.parent
-    _write_json(spec_file, {"spec": spec_d})
-    if resume:
-        for rec in read_history(history, search.space.names):
-            search.cache[rec.x] = rec
-    x0 = search.space.start(spec.start)
-    result = _run_de(search, x0)
-    best = search.cache[tuple(float(v) for v in result.x)]
-    start = _start_record(search)
-    gains = search.space.gains(best.x)
-    files = [spec_file, history]
-    files.append(write_gains(outdir / "gains.json", spec.base.controller, gains, best, spec))
-    files.append(write_convergence(outdir / "convergence.png", history, spec.base.controller))
-    observer = write_observer(outdir / "observer.json", gains)
-    if observer is not None:
-        files.append(observer)
-    secs = time.perf_counter() - t0
-    res = TuneResult(outdir, gains, best, start, search.generation, len(search.cache),
-                     search.simulated, secs, files)  # fmt: skip
-    _write_json(spec_file, {"spec": spec_d, "result": result_dict(res, search.space)})
-    return res
 
 
 def _run_de(search: _Search, x0: np.ndarray) -> Any:
