@@ -16,31 +16,23 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-#: public name -> defining module; imported on first use, so that ``import lmi.cli``
-#: (done by ``symtdc --help``) does not load cvxpy
-_EXPORTS: dict[str, str] = {
-    "TOLERANCES": "symtdc.lmi.certificate",
-    "Certificate": "symtdc.lmi.certificate",
-    "Verification": "symtdc.lmi.certificate",
-    "verify_certificate": "symtdc.lmi.certificate",
-    "check_lemma1": "symtdc.lmi.check",
-    "check_lemma2": "symtdc.lemma2",
-    "Lemma2Report": "symtdc.lemma2",
-    "DesignResult": "symtdc.lmi.design",
-    "DesignSpec": "symtdc.lmi.design",
-    "design_gains": "symtdc.lmi.design",
-    "SolverError": "symtdc.lmi.errors",
-    "load_observer_gains": "symtdc.gains_io",
-    "LipschitzReport": "symtdc.lmi.lipschitz",
-    "lipschitz_bound": "symtdc.lmi.lipschitz",
-    "Condition": "symtdc.lmi.report",
-    "Sampling": "symtdc.lmi.sampling",
-    "SampledReport": "symtdc.lmi.sampled",
-    "Lemma1Report": "symtdc.lmi.report",
-    "DEFAULT_SOLVER": "symtdc.lmi.solvers",
-    "SDP_SOLVERS": "symtdc.lmi.solvers",
-    "available_solvers": "symtdc.lmi.solvers",
+#: defining module -> its public names, each imported on first use, so that ``import
+#: lmi.cli`` (done by ``symtdc --help``) does not load cvxpy
+_MODULES: dict[str, tuple[str, ...]] = {
+    "symtdc.lmi.certificate": ("TOLERANCES", "Certificate", "Verification", "verify_certificate"),
+    "symtdc.lmi.check": ("check_lemma1",),
+    "symtdc.lemma2": ("check_lemma2", "Lemma2Report"),
+    "symtdc.lmi.design": ("DesignResult", "DesignSpec", "design_gains"),
+    "symtdc.lmi.errors": ("SolverError",),
+    "symtdc.gains_io": ("load_observer_gains",),
+    "symtdc.lmi.lipschitz": ("LipschitzReport", "lipschitz_bound"),
+    "symtdc.lmi.report": ("Condition", "Lemma1Report"),
+    "symtdc.lmi.sampling": ("Sampling",),
+    "symtdc.lmi.sampled": ("SampledReport",),
+    "symtdc.lmi.solvers": ("DEFAULT_SOLVER", "SDP_SOLVERS", "available_solvers"),
 }
+#: public name -> defining module
+_EXPORTS = {name: module for module, names in _MODULES.items() for name in names}
 
 
 def __getattr__(name: str) -> Any:

@@ -75,14 +75,13 @@ class LemmaData:
                 raise ParameterError(
                     f"{name}: Lemma 1 assumes {name} > 0, got {getattr(obs, name)}"
                 )
-        chi = np.asarray(obs.chi, dtype=float)
+        t, l1, l2, chi = (np.asarray(x, dtype=float) for x in (obs.T, obs.L1, obs.L2, obs.chi))
         if np.any(chi <= 0):
             raise ParameterError(
                 f"chi: Lemma 1 assumes chi positive definite (all entries > 0), got {list(obs.chi)}"
             )
         with np.errstate(over="ignore", invalid="ignore"):  # overflow is what is looked for
-            A = a_matrix(np.asarray(obs.T, float), np.asarray(obs.L1, float),
-                         np.asarray(obs.L2, float))  # fmt: skip
+            A = a_matrix(t, l1, l2)
             a_ok = bool(np.isfinite(A).all() and np.isfinite(A * A).all())
             k = np.array([obs.k1, obs.k2, obs.k3], dtype=float)
             w = k[0] * k[1] + k[0] ** float(obs.gamma) * k[2]
@@ -99,9 +98,9 @@ class LemmaData:
                 "overflows double precision in R of eq. (29); Lemma 1 cannot be checked on them"
             )
         return cls(
-            t=np.asarray(obs.T, dtype=float),
-            l1=np.asarray(obs.L1, dtype=float),
-            l2=np.asarray(obs.L2, dtype=float),
+            t=t,
+            l1=l1,
+            l2=l2,
             chi=chi,
             k1=float(obs.k1),
             k2=float(obs.k2),
@@ -125,8 +124,10 @@ class LemmaData:
         return a_matrix(self.t, self.l1, self.l2)
 
     def numerator(self, p2: np.ndarray) -> float:
-        """Numerator of eq. (29): 2 k1 ‖k2 p2‖ + 2 k1^γ ‖k3 p2‖ + 2 ‖χ ∘ p2‖."""
-        return r_numerator(p2, self.w, self.chi)
+        """Numerator of eq. (29): 2 k1 ‖k2 p2‖ + 2 k1^γ ‖k3 p2‖ + 2 ‖χ ∘ p2‖, that is
+        2 w ‖p2‖ + 2 ‖χ ∘ p2‖ with w = k1 k2 + k1^γ k3."""
+        p2 = np.asarray(p2, dtype=float)
+        return float(2.0 * self.w * np.linalg.norm(p2) + 2.0 * np.linalg.norm(self.chi * p2))
 
     def analytic_r_lower(self) -> float | None:
         """A lower bound on R over every certificate, or None if t_i <= C̄ for some i.
@@ -144,12 +145,6 @@ class LemmaData:
 def switching_weight(k1: float, k2: float, k3: float, gamma: float) -> float:
     """k1 k2 + k1^γ k3, the weight of ‖p2‖ in the numerator of R (eq. (29))."""
     return k1 * k2 + k1**gamma * k3
-
-
-def r_numerator(p2: np.ndarray, w: float, chi: np.ndarray) -> float:
-    """2 w ‖p2‖ + 2 ‖χ ∘ p2‖ (eq. (29) with w = k1 k2 + k1^γ k3)."""
-    p2 = np.asarray(p2, dtype=float)
-    return float(2.0 * w * np.linalg.norm(p2) + 2.0 * np.linalg.norm(np.asarray(chi) * p2))
 
 
 def a_matrix(t: np.ndarray, l1: np.ndarray, l2: np.ndarray) -> np.ndarray:

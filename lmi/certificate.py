@@ -155,13 +155,6 @@ class Verification:
     as_dict = record
 
 
-def q_matrix(data: LemmaData, cert: Certificate) -> np.ndarray:
-    """Q = P A + Aᵀ P + P P / σ + φ with φ = diag{0, σ C̄² I}, formed densely."""
-    P, A, n = cert.P(), data.A(), data.n
-    phi = np.diag(np.r_[np.zeros(n), np.full(n, cert.sigma * data.C**2)])
-    return P @ A + A.T @ P + P @ P / cert.sigma + phi
-
-
 def verify(data: LemmaData, cert: Certificate) -> Verification:
     """Re-verify ``cert`` in numpy (module docstring for the tolerances).
 
@@ -176,7 +169,8 @@ def verify(data: LemmaData, cert: Certificate) -> Verification:
     p_cond = float(p.max() / p.min()) if p.min() > 0 else math.inf
     p_ok = bool(p.min() > 0 and p_cond <= P_COND_MAX)
     P, A, sigma, C = cert.P(), data.A(), cert.sigma, data.C
-    Q = q_matrix(data, cert)
+    phi = np.diag(np.r_[np.zeros(data.n), np.full(data.n, sigma * C**2)])
+    Q = P @ A + A.T @ P + P @ P / sigma + phi  # formed densely, then symmetrised
     Q = 0.5 * (Q + Q.T)
     lam = float(np.linalg.eigvalsh(Q).max())
     scale = float(2 * np.linalg.norm(P @ A, 2) + np.linalg.norm(P, 2) ** 2 / sigma + sigma * C**2)

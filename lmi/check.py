@@ -20,12 +20,14 @@ import numpy as np
 
 from symtdc.errors import UnknownNameError
 from symtdc.lmi._data import LemmaData
-from symtdc.lmi.certificate import Certificate, verify
+from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.errors import SolverError
 from symtdc.lmi.programs import (
     FORMS,
     Form,
     LemmaProgram,
+    MaxMargin,
+    MinR,
     Solution,
     dual_margin_upper,
     dual_r_lower,
@@ -104,7 +106,6 @@ def check_lemma1(
     solver = check_solver(solver)
     if form not in FORMS:
         raise UnknownNameError(f"form: unknown {form!r}; expected one of {list(FORMS)}")
-    cond2 = _condition2(data)
     r_an = data.analytic_r_lower()
     failures: list[SolverError] = []
     report = None
@@ -120,16 +121,16 @@ def check_lemma1(
             notes.append(f"conditions 1-4 by {name}: {failures[-1].solver} could not decide")
         try:
             prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2, form=form)
-            res = prog.min_r(data.chi).solve(data.w, name)
+            res = MinR(prog, data.chi).solve(data.w, name)
             if isinstance(res, Solution):
-                report = _with_certificate(data, obs, prog, res, cond2, r_an, notes)
+                report = _with_certificate(data, obs, prog, res, r_an, notes)
             else:
-                report = _without_certificate(data, obs, prog, res, name, cond2, r_an, notes)
+                report = _without_certificate(data, obs, prog, res, name, r_an, notes)
             break
         except SolverError as exc:
             failures.append(exc)
     if report is None:
-        report = _undecided(data, obs, cond2, r_an, failures)
+        report = _undecided(data, obs, r_an, failures)
     if sampling is not None:
         cond5, rep5 = sampled_condition(data, sampling, report.certificate, solver, retry=retry)
         report = dataclasses.replace(
@@ -146,7 +147,6 @@ def check_lemma1(
 def _undecided(
     data: LemmaData,
     obs: object,
-    cond2: Condition,
     r_an: float | None,
     failures: list[SolverError],
 ) -> Lemma1Report:
@@ -165,51 +165,36 @@ def _undecided(
         )  # fmt: skip
     else:
         cond1 = Condition("1", "undecided", None, CONDITIONS["1"][0], "solver failure", und)
-    if not cond1.decided:
-        cond3 = Condition("3", "undecided", None, CONDITIONS["3"][0], "solver failure", und)
-    else:
-        cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], "analytic bound", NO_R)
     if r_an is not None and data.k1 <= r_an:
         cond3 = Condition(
             "3", "fails", None, CONDITIONS["3"][0], "analytic bound",
             f"every certificate has R >= {r_an:.4g} >= k1 = {data.k1:.4g}",
         )  # fmt: skip
-    if np.any(tgap <= 0):
-        i = int(np.argmin(tgap))
-        cond4 = Condition(
-            "4", "fails", float(2 * tgap[i]), CONDITIONS["4"][0], "analytic bound",
-            f"t_{i + 1} = {data.t[i]:.4g} <= Cbar = {data.C:.4g} (AM-GM)",
-        )  # fmt: skip
+    elif cond1.decided:
+        cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], "analytic bound", NO_R)
     else:
-        cond4 = Condition("4", "undecided", None, CONDITIONS["4"][0], "solver failure", und)
+        cond3 = Condition("3", "undecided", None, CONDITIONS["3"][0], "solver failure", und)
+    cond4 = _cond4_fails(data) or Condition(
+        "4", "undecided", None, CONDITIONS["4"][0], "solver failure", und
+    )
     solves = tuple(failed_info(e, "min R") for e in failures)
     notes = [f"conditions 1-4: every solver failed ({why})"]
-    return _no_certificate(data, obs, (cond1, cond2, cond3, cond4), r_an, solves, notes)
+    return _report(data, obs, (cond1, cond3, cond4), solves, notes, r_an)
 
 
-def _no_certificate(
+def _report(
     data: LemmaData,
     obs: object,
-    conditions: tuple[Condition, ...],
-    r_an: float | None,
+    c134: tuple[Condition, Condition, Condition],
     solves: tuple[SolveInfo, ...],
     notes: list[str],
+    r_lower: float | None,
+    r_ev: str = "analytic bound",
+    cert: Certificate | None = None,
+    ver: Verification | None = None,
 ) -> Lemma1Report:
-    """The report when condition 1 has no certificate: R's bound is the analytic one."""
-    return Lemma1Report(
-        conditions=conditions,
-        gains=obs.as_dict(),  # type: ignore[attr-defined]
-        lipschitz=data.C,
-        certificate=None,
-        verification=None,
-        R_lower=r_an,
-        R_lower_evidence="analytic bound" if r_an is not None else "",
-        solves=solves,
-        notes=tuple(notes),
-    )
-
-
-def _condition2(data: LemmaData) -> Condition:
+    """The report on conditions 1, 3, 4 and condition 2 (the data alone); without a
+    certificate, R's bound is the analytic one."""
     gap = data.l1 - data.t
     worst = int(np.argmin(gap))
     ok = bool(np.all(gap > 0))
@@ -218,8 +203,32 @@ def _condition2(data: LemmaData) -> Condition:
         if ok
         else f"l1_{worst + 1} - t_{worst + 1} = {gap[worst]:.4g} <= 0"
     )
-    return Condition("2", "holds" if ok else "fails", float(gap[worst]), CONDITIONS["2"][0],
-                     "data", detail)  # fmt: skip
+    cond2 = Condition("2", "holds" if ok else "fails", float(gap[worst]), CONDITIONS["2"][0],
+                      "data", detail)  # fmt: skip
+    return Lemma1Report(
+        conditions=(c134[0], cond2, *c134[1:]),
+        gains=obs.as_dict(),  # type: ignore[attr-defined]
+        lipschitz=data.C,
+        certificate=cert,
+        verification=ver,
+        R_lower=r_lower,
+        R_lower_evidence=r_ev if r_lower is not None else "",
+        solves=solves,
+        notes=tuple(notes),
+    )
+
+
+def _cond4_fails(data: LemmaData) -> Condition | None:
+    """Condition 4 when some t_i <= C̄: it fails for every P2, σ (AM-GM); else None."""
+    tgap = data.t - data.C
+    if np.all(tgap > 0):
+        return None
+    i = int(np.argmin(tgap))
+    return Condition(
+        "4", "fails", float(2 * tgap[i]), CONDITIONS["4"][0], "analytic bound",
+        f"t_{i + 1} = {data.t[i]:.4g} <= Cbar = {data.C:.4g}: -2 p2 t + p2^2/sigma + sigma "
+        f"Cbar^2 >= 2 p2 (Cbar - t) >= 0 for every p2, sigma (AM-GM)",
+    )  # fmt: skip
 
 
 def _with_certificate(
@@ -227,40 +236,32 @@ def _with_certificate(
     obs: object,
     prog: LemmaProgram,
     res: Solution,
-    cond2: Condition,
     r_an: float | None,
     notes: list[str],
 ) -> Lemma1Report:
+    info = res.info
     p = np.r_[res.p1, res.p2]
     sigma = sigma_for(data.C, res.s, p, SIGMA_REL)
     if not (np.isfinite(sigma) and sigma > 0 and np.all(np.isfinite(p))):
-        raise SolverError(
-            f"min R: {res.info.solver} returned {res.info.status!r} with an unusable "
-            f"certificate (sigma = {sigma!r})",
-            res.info.solver,
-            res.info.status,
-        )
+        raise _unusable(info, f"returned {info.status!r} with an unusable certificate "
+                        f"(sigma = {sigma!r})")  # fmt: skip
     cert = Certificate(
         p1=tuple(res.p1),
         p2=tuple(res.p2),
         sigma=sigma,
         claimed_Lambda=1.0 - (SIGMA_REL if data.C == 0 else 0.0),
         claimed_R=res.value / (1.0 - (SIGMA_REL if data.C == 0 else 0.0)),
-        source=f"{res.info.solver}: min R subject to Q <= -I",
+        source=f"{info.solver}: min R subject to Q <= -I",
     )
     ver = verify(data, cert)
     if not ver.holds["1"]:
-        raise SolverError(
-            f"min R: {res.info.solver} returned {res.info.status!r}, but its certificate "
-            f"fails re-verification in numpy (lambda_max(Q) = {ver.lambda_max_Q:.3e}, "
-            f"P positive: {ver.p_ok}); the solution is not usable",
-            res.info.solver,
-            res.info.status,
-        )
+        raise _unusable(info, f"returned {info.status!r}, but its certificate fails "
+                        f"re-verification in numpy (lambda_max(Q) = {ver.lambda_max_Q:.3e}, "
+                        f"P positive: {ver.p_ok}); the solution is not usable")  # fmt: skip
     if ver.mismatches:
         notes.append("certificate claims not met within tolerance: " + "; ".join(ver.mismatches))
-    if not res.info.accurate:
-        notes.append(f"solver status {res.info.status!r}: margins near zero are not reliable")
+    if not info.accurate:
+        notes.append(f"solver status {info.status!r}: margins near zero are not reliable")
     cond1 = Condition(
         "1", "holds", ver.decay_rate, CONDITIONS["1"][0], "certificate",
         f"lambda_max(Q) = {ver.lambda_max_Q:.4e} < 0, decay rate {ver.decay_rate:.4g} 1/s",
@@ -275,7 +276,8 @@ def _with_certificate(
     r_dual = None
     if res.duals is not None:
         r_dual = dual_r_lower(prog.blocks, res.duals, data.w, data.chi, data.C)
-    r_lower, r_ev = _best_lower(r_an, r_dual)
+    lows = [(v, k) for v, k in ((r_an, "analytic bound"), (r_dual, "dual bound")) if v is not None]
+    r_lower, r_ev = max(lows) if lows else (None, "")
     assert ver.R is not None and ver.eta is not None
     if ver.holds["3"]:
         cond3 = Condition(
@@ -288,12 +290,12 @@ def _with_certificate(
         elif r_dual is not None and data.k1 <= r_dual:
             ev = "dual bound"
         else:
-            if not res.info.accurate:
+            if not info.accurate:
                 raise SolverError(
-                    f"min R: status {res.info.status!r}, and no independent bound confirms "
+                    f"min R: status {info.status!r}, and no independent bound confirms "
                     f"that k1 = {data.k1:.6g} <= min R (R of the certificate {ver.R:.6g})",
-                    res.info.solver,
-                    res.info.status,
+                    info.solver,
+                    info.status,
                 )
             ev = "solver optimum"
         bound = f"; every certificate has R >= {r_lower:.4g}" if r_lower is not None else ""
@@ -305,22 +307,13 @@ def _with_certificate(
         "one certificate for all conditions: the one minimising R; conditions 2 and 4 are "
         "diagonal blocks of condition 1, so it proves them too"
     )
-    return Lemma1Report(
-        conditions=(cond1, cond2, cond3, cond4),
-        gains=obs.as_dict(),  # type: ignore[attr-defined]
-        lipschitz=data.C,
-        certificate=cert,
-        verification=ver,
-        R_lower=r_lower,
-        R_lower_evidence=r_ev,
-        solves=(res.info,),
-        notes=tuple(notes),
-    )
+    conds = (cond1, cond3, cond4)
+    return _report(data, obs, conds, (info,), notes, r_lower, r_ev, cert, ver)
 
 
-def _best_lower(r_an: float | None, r_dual: float | None) -> tuple[float | None, str]:
-    cands = [(v, k) for v, k in ((r_an, "analytic bound"), (r_dual, "dual bound")) if v is not None]
-    return max(cands) if cands else (None, "")
+def _unusable(info: SolveInfo, what: str) -> SolverError:
+    """min R's answer from ``info.solver`` that cannot be used: ``what`` it returned."""
+    return SolverError(f"min R: {info.solver} {what}", info.solver, info.status)
 
 
 def _without_certificate(
@@ -329,11 +322,10 @@ def _without_certificate(
     prog: LemmaProgram,
     info: SolveInfo,
     solver: str,
-    cond2: Condition,
     r_an: float | None,
     notes: list[str],
 ) -> Lemma1Report:
-    mm = prog.max_margin("trace").solve(solver)
+    mm = MaxMargin(prog, "trace").solve(solver)
     solves = (info, mm.info)
     best = mm.value
     nu = dual_margin_upper(prog.blocks, mm.duals, data.C) if mm.duals is not None else None
@@ -369,18 +361,10 @@ def _without_certificate(
         r_detail += f"; and every certificate would have R >= {r_an:.4g} >= k1 = {data.k1:.4g}"
     cond3 = Condition("3", "fails", None, CONDITIONS["3"][0], ev, r_detail)
     own = float(2 * np.min(tgap))
-    if own > 0:
-        cond4 = Condition(
-            "4", "holds", own, CONDITIONS["4"][0], "analytic bound",
-            f"holds only with its own P2, sigma (p2_i = sigma Cbar; best margin 2 (min t - Cbar)"
-            f" = {own:.4g}), which is no certificate of condition 1",
-        )  # fmt: skip
-    else:
-        i = int(np.argmin(tgap))
-        cond4 = Condition(
-            "4", "fails", own, CONDITIONS["4"][0], "analytic bound",
-            f"t_{i + 1} = {data.t[i]:.4g} <= Cbar = {data.C:.4g}: -2 p2 t + p2^2/sigma + sigma "
-            f"Cbar^2 >= 2 p2 (Cbar - t) >= 0 for every p2, sigma (AM-GM)",
-        )  # fmt: skip
+    cond4 = _cond4_fails(data) or Condition(
+        "4", "holds", own, CONDITIONS["4"][0], "analytic bound",
+        f"holds only with its own P2, sigma (p2_i = sigma Cbar; best margin 2 (min t - Cbar)"
+        f" = {own:.4g}), which is no certificate of condition 1",
+    )  # fmt: skip
     notes.append(f"condition 1 infeasible; best margin from {mm.info.solver} ({mm.info.status})")
-    return _no_certificate(data, obs, (cond1, cond2, cond3, cond4), r_an, solves, notes)
+    return _report(data, obs, (cond1, cond3, cond4), solves, notes, r_an)

@@ -37,7 +37,7 @@ from symtdc.lmi._data import LemmaData, check_lipschitz, switching_weight
 from symtdc.lmi.certificate import Certificate, Verification, verify
 from symtdc.lmi.check import SIGMA_REL, check_lemma1
 from symtdc.lmi.errors import SolverError
-from symtdc.lmi.programs import DesignBounds, LemmaProgram, Solution, sigma_for
+from symtdc.lmi.programs import LemmaProgram, MaxMargin, MinR, Solution, sigma_for
 from symtdc.lmi.report import Lemma1Report
 from symtdc.lmi.sampling import Sampling, sample_matrix, spectral_radius
 from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
@@ -303,10 +303,8 @@ def design_gains(
             f"l1_max: must exceed max(T) + l1_margin = "
             f"{float(np.max(t0)) * max(scales) + spec.l1_margin:.4g}, got {spec.l1_max}"
         )
-    if spec.solve_for == "k1":
-        LemmaData.from_gains(base.replace(k1=max(base.k1, 1e-12)), spec.lipschitz)
-    else:
-        LemmaData.from_gains(base, spec.lipschitz)
+    k1_free = spec.solve_for == "k1"  # the gains are checked with any k1 > 0 then
+    LemmaData.from_gains(base.replace(k1=max(base.k1, 1e-12)) if k1_free else base, spec.lipschitz)
     k1_top = spec.k1_max if spec.solve_for == "k1" else base.k1
     if spec.eta_min >= k1_top:  # R >= 0: k1 - R >= eta_min needs k1 > eta_min; no solve
         which = f"k1 <= k1_max = {spec.k1_max:g}" if spec.solve_for == "k1" else f"k1 = {base.k1:g}"
@@ -314,7 +312,7 @@ def design_gains(
             f"the target is infeasible: no {which} gives k1 - R >= eta_min = {spec.eta_min:g}, "
             "since R >= 0 (raise k1_max or lower eta_min)"
         )
-        return DesignResult(False, reason, None, None, None, None, spec)
+        return _fail(spec, reason)
     count = _Counter()
     subs: tuple[int | None, ...] = (None,)
     if spec.h is not None:
@@ -362,13 +360,6 @@ def design_gains(
                         sampling=sampling)  # fmt: skip
 
 
-def _key(spec: DesignSpec, res: DesignResult) -> float:
-    assert res.gains is not None and res.verification is not None
-    if spec.objective == "decay":
-        return res.verification.decay_rate
-    return res.gains.chi[0] if spec.solve_for == "chi" else -res.gains.k1
-
-
 def _search(
     base: ObserverGains,
     spec: DesignSpec,
@@ -381,6 +372,7 @@ def _search(
     """One design per scale of T; the best by the objective (None if none is feasible)."""
     rows: list[dict[str, Any]] = []
     results: list[tuple[float, DesignResult]] = []
+    key = "decay" if spec.objective == "decay" else spec.solve_for  # the largest, k1 the smallest
     for s in scales:
         failure = None
         try:
@@ -398,7 +390,7 @@ def _search(
         if res.gains is not None and res.verification is not None:
             row.update(k1=res.gains.k1, chi=res.gains.chi[0], decay=res.verification.decay_rate)
             if res.ok:
-                results.append((_key(spec, res), res))
+                results.append((-row[key] if key == "k1" else row[key], res))
         rows.append(row)
     best = max(results, key=lambda kr: kr[0])[1] if results else None
     return best, rows
@@ -450,7 +442,7 @@ def _why_T(
         "decay": "the largest decay rate of V1",
         "chi": "the largest chi",
         "k1": "the smallest k1 (k1 - R >= eta_min)",
-    }["decay" if spec.objective == "decay" else spec.solve_for]
+    }["decay" if spec.objective == "decay" else spec.solve_for]  # as _search chooses
     ok = sum(1 for r in rows if r["ok"])
     return (
         f"T searched over t I, t = t_min x {list(T_SEARCH[: len(rows)])}, t_min = Cbar + "
@@ -471,8 +463,6 @@ def _sampled_rules_out(
 ) -> str:
     """When only the sampled-data condition rules gains out, say so with numbers."""
     best, rows = _search(base, replace(spec, h=None), t0, scales, None, solver, count)
-    if spec.h is None:
-        return ""
     if best is None or best.gains is None:
         why = "; ".join(f"T = {r['T'][0]:.4g}: {r['reason']}" for r in rows)
         return f"conditions 1-4 alone admit no gains within the bounds ({why})"
@@ -506,14 +496,13 @@ def _design_one(
         i = int(np.argmin(t))
         return _fail(spec, f"t_{i + 1} = {t[i]:.4g} <= Cbar = {C:.4g}: condition 4 cannot hold "
                      "for any P2, sigma (AM-GM); raise T")  # fmt: skip
-    bounds = DesignBounds(spec.l1_margin, spec.l1_max, spec.l2_min, spec.l2_max)
     # V's decay rate is at most 2 (min t - Cbar) (the x2 entries); ask for a quarter of it
     rate = min(spec.sampled_decay_min, 0.5 * float(np.min(t) - C))
     sampled = None if sampling is None else (sampling, rate)
-    dprog = LemmaProgram(t, C, bounds=bounds, decay=spec.decay_min, sampled=sampled)
+    dprog = LemmaProgram(t, C, bounds=spec, decay=spec.decay_min, sampled=sampled)
     notes: list[str] = []
     if spec.objective == "decay":
-        mm = count.add(dprog.max_margin("box").solve(solver))
+        mm = count.add(MaxMargin(dprog, "box").solve(solver))
         if mm.value <= 0:
             return _fail(spec, f"no L1, L2 within the bounds give Q + {spec.decay_min:g} P < 0 "
                          f"(best margin {mm.value:.3e})")  # fmt: skip
@@ -523,14 +512,12 @@ def _design_one(
     else:
         prog = dprog
     # min ||p2|| over the certificates: the slope of R in k1 at infinity, and chi's budget
-    zero = prog.min_r(np.zeros(t.size))
-    sol0 = count.add(zero.solve(0.5, solver, retry=False))
+    sol0 = count.add(MinR(prog, np.zeros(t.size)).solve(0.5, solver, retry=False))
     if not isinstance(sol0, Solution):
         return _fail(spec, f"no L1, L2 within the bounds (l1 <= {spec.l1_max:g}, l2 <= "
                      f"{spec.l2_max:g}) satisfy Q + {spec.decay_min:g} P <= -I (condition 1 "
                      "infeasible at this T)")  # fmt: skip
     a_min = sol0.value
-    mr = prog.min_r(np.asarray(base.chi, dtype=float))
     if spec.solve_for == "chi":
         w = switching_weight(base.k1, base.k2, base.k3, base.gamma)
         c = (base.k1 - spec.eta_min * (1 + 1e-4)) / (2 * a_min) - w
@@ -539,8 +526,7 @@ def _design_one(
             return _fail(spec, f"with k1 = {base.k1:.4g} no chi > 0 works: k1 - 2 w min||p2|| "
                          f"= {short:.4g} < eta_min = {spec.eta_min:.4g}")  # fmt: skip
         chi = np.full(t.size, c * (1 - 1e-6))
-        mr = prog.min_r(chi)
-        sol = count.add(mr.solve(w, solver, retry=False))
+        sol = count.add(MinR(prog, chi).solve(w, solver, retry=False))
         k1 = base.k1
     else:
         slope = 1 - 2 * base.k2 * a_min
@@ -549,7 +535,7 @@ def _design_one(
                          f"{2 * base.k2 * a_min:.4g} k1 >= k1; lower k2 below "
                          f"{1 / (2 * a_min):.4g} or raise T")  # fmt: skip
         chi = np.asarray(base.chi, dtype=float)
-        found = _smallest_k1(mr, base, spec, solver, count)
+        found = _smallest_k1(MinR(prog, chi), base, spec, solver, count)
         if isinstance(found, str):
             return _fail(spec, found)
         k1, sol = found
@@ -586,7 +572,7 @@ def _gains_of(
 
 
 def _smallest_k1(
-    mr: Any, base: ObserverGains, spec: DesignSpec, solver: str, count: _Counter
+    mr: MinR, base: ObserverGains, spec: DesignSpec, solver: str, count: _Counter
 ) -> tuple[float, Solution] | str:
     """Smallest k1 with k1 − R(k1) >= η_min, by Newton's method from the right."""
     k2, k3, g = base.k2, base.k3, base.gamma
@@ -600,15 +586,14 @@ def _smallest_k1(
         return k - sol.value, 1 - 2 * dw * float(np.linalg.norm(sol.p2)), sol
 
     k = max(base.k1, spec.eta_min, 1e-6)
+    none = f"no k1 <= k1_max = {spec.k1_max:g} gives k1 - R >= eta_min = {spec.eta_min:g}"
     if spec.eta_min >= spec.k1_max:  # R >= 0, so k1 - R >= eta_min needs k1 >= eta_min
-        return (f"no k1 <= k1_max = {spec.k1_max:g} gives k1 - R >= eta_min = "
-                f"{spec.eta_min:g}: R >= 0, so k1 would have to exceed eta_min")  # fmt: skip
+        return f"{none}: R >= 0, so k1 would have to exceed eta_min"
     k = min(k, spec.k1_max)
     hk, dk, sol = h(k)
     while hk < target:
         if k >= spec.k1_max:  # k1 - R(k1) is convex: below target up to k1_max, none works
-            return (f"no k1 <= k1_max = {spec.k1_max:g} gives k1 - R >= eta_min = "
-                    f"{spec.eta_min:g}")  # fmt: skip
+            return none
         k = min(4 * k, spec.k1_max)
         hk, dk, sol = h(k)
     for _ in range(60):

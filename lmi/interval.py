@@ -102,8 +102,7 @@ def _fabs(a: Interval) -> Interval:
 
 
 def _pow(a: Interval, b: Interval) -> Interval:
-    const = np.all(b[0] == b[1])
-    if const:
+    if np.all(b[0] == b[1]):  # a constant exponent
         e = float(b[0].flat[0]) if b[0].size else 1.0
         if np.all(b[0] == e):
             if e == int(e):

@@ -33,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from symtdc import _validate as v
+from symtdc._outputs import record
 from symtdc.controllers.observer import F_VARIANTS
 from symtdc.errors import DimensionError, ParameterError, UnknownNameError
 from symtdc.lmi.interval import IntervalFunction, IntervalUnsupportedError
@@ -102,25 +103,12 @@ class LipschitzReport:
         return "guaranteed" if self.guaranteed is not None else "sampled"
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            "F": self.F,
-            "n": self.n,
-            "model": self.model,
-            "friction": self.friction,
-            "box": {"q_max": list(self.q_max), "dq_max": list(self.dq_max)},
-            "sampled_sup": self.sampled_sup,
-            "argmax": self.argmax,
-            "guaranteed": self.guaranteed,
-            "guaranteed_method": self.guaranteed_method,
-            "used": self.used,
-            "used_kind": self.used_kind,
-            "reason": self.reason,
-            "discontinuity": self.discontinuity,
-            "samples": self.samples,
-            "boxes": self.boxes,
-            "notes": list(self.notes),
-        }
+        """Plain-JSON view: the fields, the box as one entry, and ``used``, ``used_kind``."""
+        d = record(self) | {"used": self.used, "used_kind": self.used_kind}
+        d["box"] = {"q_max": d.pop("q_max"), "dq_max": d.pop("dq_max")}
+        first = ("F", "n", "model", "friction", "box", "sampled_sup", "argmax", "guaranteed")
+        # these keys first, then the rest of d in field order (a repeated key keeps its place)
+        return {k: d[k] for k in (*first, "guaranteed_method", "used", "used_kind", *d)}
 
     def format(self) -> str:
         """Readable lines."""
@@ -292,12 +280,12 @@ def lipschitz_bound(
     jump = 0.0
     fc = np.asarray(params.Fc)
     if friction == "sign" and np.any(fc > 0):
+        from symtdc.lemma2 import inertia_at  # loads scipy: only here
+
         mdl = build_model(model, n)
-        th = ca.DM(params.pack())
-        qs = pts[:n, : min(pts.shape[1], 2000)]
-        minv = [np.linalg.norm(np.linalg.inv(np.asarray(mdl.M(qs[:, i], th).full())), 2)
-                for i in range(qs.shape[1])]  # fmt: skip
-        jump = float(max(minv) * np.linalg.norm(2 * fc))
+        Ms = inertia_at(mdl, params.pack(), pts[:n, :2000].T)  # M(q) at the first 2000 points
+        minv = np.linalg.norm(np.linalg.inv(Ms), ord=2, axis=(1, 2))
+        jump = float(minv.max() * np.linalg.norm(2 * fc))
         notes.append(
             f"sign friction: F jumps by up to ~{jump:.3g} rad/s^2 where a component of "
             "dq_hat crosses 0, so F is not Lipschitz there; Cbar bounds the smooth part only"

@@ -22,7 +22,7 @@ min over certificates of the numerator of (29) subject to Q ⪯ −I is min R.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import cvxpy as cp
 import numpy as np
@@ -30,6 +30,9 @@ import numpy as np
 from symtdc.lmi._data import a_matrix
 from symtdc.lmi.errors import SolverError
 from symtdc.lmi.solvers import SolveInfo, fallback_solvers, solve
+
+if TYPE_CHECKING:
+    from symtdc.lmi.design import DesignSpec
 
 Form = Literal["joint", "full"]
 FORMS: tuple[str, ...] = ("joint", "full")
@@ -78,6 +81,11 @@ def joint_blocks(
     return JointBlocks(F, B)
 
 
+def affine(F: dict[str, np.ndarray], x: dict[str, Any], start: Any = 0) -> Any:
+    """``start`` + Σ_k x_k F_k over the keys of ``F`` (terms whose x_k is None left out)."""
+    return sum((x[k] * Fk for k, Fk in F.items() if x[k] is not None), start)
+
+
 @dataclass(frozen=True)
 class Solution:
     """Primal values (and per-joint duals of the LMIs, when available) of one solve."""
@@ -90,19 +98,6 @@ class Solution:
     value: float
     info: SolveInfo
     duals: tuple[np.ndarray, ...] | None
-
-
-@dataclass(frozen=True)
-class DesignBounds:
-    """Linear constraints of the design on y1 = p1 l1 and y2 = p2 l2.
-
-    l1_i >= t_i + l1_margin, l1_i <= l1_max, l2_min <= l2_i <= l2_max.
-    """
-
-    l1_margin: float
-    l1_max: float
-    l2_min: float
-    l2_max: float
 
 
 class LemmaProgram:
@@ -119,7 +114,9 @@ class LemmaProgram:
         separate from the normalisation Q + r I ⪯ 0 so that both stay homogeneous and
         min R keeps its meaning.
     bounds
-        Design bounds on L1, L2.
+        The design's bounds on L1, L2 (its :class:`~symtdc.lmi.design.DesignSpec`):
+        l1_i >= t_i + l1_margin, l1_i <= l1_max, l2_min <= l2_i <= l2_max, linear in
+        y1 = p1 l1 and y2 = p2 l2.
     sampled
         ``(Sampling, rate)`` (design only): adds condition 5 on the same P and Y,
         V(e⁺) <= (1 − dt rate) V(e) per substep (lmi/sampled.py).
@@ -137,7 +134,7 @@ class LemmaProgram:
         l1: np.ndarray | None = None,
         l2: np.ndarray | None = None,
         decay: float = 0.0,
-        bounds: DesignBounds | None = None,
+        bounds: DesignSpec | None = None,
         form: Form = "joint",
         sampled: tuple[Any, float] | None = None,
     ) -> None:
@@ -164,20 +161,16 @@ class LemmaProgram:
         self.sampled = sampled
 
     def _joint(self, i: int, decay: float) -> JointBlocks:
-        return joint_blocks(
-            self.t[i],
-            self.C,
-            l1=None if self.l1 is None else self.l1[i],
-            l2=None if self.l2 is None else self.l2[i],
-            decay=decay,
-        )
+        l1, l2 = (None, None) if self.design else (self.l1[i], self.l2[i])  # type: ignore[index]
+        return joint_blocks(self.t[i], self.C, l1=l1, l2=l2, decay=decay)
 
     # -- constraints ------------------------------------------------------------------
-    def _var(self, key: str, i: int) -> cp.Expression:
-        var = {"p1": self.p1, "p2": self.p2, "y1": self.y1, "y2": self.y2}.get(key)
-        if var is not None:
-            return var[i]
-        return self.s  # type: ignore[return-value]
+    def x(self, i: int) -> dict[str, Any]:
+        """Joint ``i``'s variables under the keys of its coefficient matrices."""
+        x = {"p1": self.p1[i], "p2": self.p2[i], "s": self.s}
+        if self.design:
+            x.update(y1=self.y1[i], y2=self.y2[i])  # type: ignore[index]
+        return x
 
     def lmis(self, r: float | cp.Expression) -> list[cp.Constraint]:
         """Q_i + r I ⪯ 0 for every joint (or the one full LMI), then Q_i + α P_i ⪯ 0.
@@ -190,11 +183,7 @@ class LemmaProgram:
             return out + ([self._full_lmi(0.0, self.decay)] if self.decay > 0 else [])
         out = []
         for blocks, rr in ((self.blocks, r), (self.decay_blocks, 0.0)):
-            for i, blk in enumerate(blocks):
-                expr = rr * blk.B
-                for key, Fk in blk.F.items():
-                    expr = expr + self._var(key, i) * Fk
-                out.append(expr << 0)
+            out += [affine(blk.F, self.x(i), rr * blk.B) << 0 for i, blk in enumerate(blocks)]
         return out
 
     def _full_lmi(self, r: float | cp.Expression, decay: float) -> cp.Constraint:
@@ -229,15 +218,6 @@ class LemmaProgram:
             self.y2 <= b.l2_max * self.p2,
         ]
 
-    # -- problems -----------------------------------------------------------------------
-    def min_r(self, chi: np.ndarray) -> MinR:
-        """min 2 w ‖p2‖ + 2 ‖χ ∘ p2‖ subject to Q ⪯ −I and Q + α P ⪯ 0 (w a parameter)."""
-        return MinR(self, np.asarray(chi, dtype=float))
-
-    def max_margin(self, normalise: Literal["trace", "box"]) -> MaxMargin:
-        """max Λ subject to Q ⪯ −Λ I, Q + α P ⪯ 0, and tr P = 1 (``"trace"``) or P ⪯ I."""
-        return MaxMargin(self, normalise)
-
     def _solution(self, value: float, info: SolveInfo, cons: list[cp.Constraint]) -> Solution:
         duals = None
         if self.form == "joint":
@@ -257,7 +237,8 @@ class LemmaProgram:
 
 
 class MinR:
-    """min over certificates of the numerator of (29) with Λ >= 1; value = min R.
+    """min over certificates of the numerator of (29) with Λ >= 1; value = min R: min
+    2 w ‖p2‖ + 2 ‖χ ∘ p2‖ subject to Q ⪯ −I and Q + α P ⪯ 0 (w a parameter).
 
     The objective is ``2 w ‖p2‖ + 2 c ‖χ ∘ p2‖`` with c = 1; when a solve fails it is
     retried with the objective divided by w + max χ (w / that and c = 1 / that: the same
@@ -269,7 +250,7 @@ class MinR:
         self.prog = prog
         self.w = cp.Parameter(nonneg=True, name="w")
         self.c = cp.Parameter(nonneg=True, name="c", value=1.0)
-        self.chi = chi
+        self.chi = chi = np.asarray(chi, dtype=float)
         self.cons = prog.lmis(1.0) + prog.design_constraints()
         obj = 2 * self.w * cp.norm(prog.p2, 2) + 2 * self.c * cp.norm(cp.multiply(chi, prog.p2), 2)
         self.problem = cp.Problem(cp.Minimize(obj), self.cons)
@@ -306,7 +287,8 @@ class MinR:
 
 
 class MaxMargin:
-    """max Λ with Q + Λ I ⪯ 0 and Q + α P ⪯ 0 under a normalisation of P (always feasible)."""
+    """max Λ with Q + Λ I ⪯ 0 and Q + α P ⪯ 0 under a normalisation of P, tr P = 1
+    (``"trace"``) or P ⪯ I (``"box"``): always feasible."""
 
     def __init__(self, prog: LemmaProgram, normalise: Literal["trace", "box"]) -> None:
         self.prog = prog

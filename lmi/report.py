@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
-from symtdc._outputs import plain
+from symtdc._outputs import plain, record
 from symtdc.lmi.certificate import TOLERANCES, Certificate, Verification
 from symtdc.lmi.solvers import SolveInfo
 
@@ -82,16 +82,10 @@ class Condition:
         return CONDITIONS[self.name][1]
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
-            "name": self.name,
-            "expression": self.expression,
-            "verdict": self.verdict,
-            "margin": self.margin,
-            "margin_definition": self.margin_definition,
-            "evidence": self.evidence,
-            "detail": self.detail,
-        }
+        """Plain-JSON view: the fields and ``margin_definition``, the expression second."""
+        d = {**record(self), "margin_definition": self.margin_definition}
+        keys = ("name", "expression", "verdict", "margin", "margin_definition", "evidence")
+        return {k: d[k] for k in (*keys, "detail")}
 
 
 @dataclass(frozen=True)

@@ -30,11 +30,8 @@ def design_observer(n: int, solver: str = "CLARABEL") -> dict[str, Any]:
     if not res.ok or res.gains is None:
         raise ParameterError(f"observer design for n = {n}: no gains pass Lemma 1")
     g = res.gains
-
-    def r4(x: tuple[float, ...]) -> tuple[float, ...]:
-        return tuple(float(f"{v:.4g}") for v in x)
-
-    return {"T": r4(g.T), "L1": r4(g.L1), "L2": r4(g.L2), "k1": math.ceil(g.k1 * 1e4) / 1e4}
+    r4 = {k: tuple(float(f"{v:.4g}") for v in getattr(g, k)) for k in ("T", "L1", "L2")}
+    return {**r4, "k1": math.ceil(g.k1 * 1e4) / 1e4}
 
 
 def run_certificates(experiment: Any, resolved: Any) -> tuple[Any, Any, Any]:
@@ -81,5 +78,3 @@ def certificate_lines(experiment: Any, resolved: Any) -> list[str]:
         )
     return [*lines, loop.line()]
 
-
-__all__ = ["certificate_lines", "design_observer", "run_certificates"]

@@ -42,6 +42,7 @@ numpy only:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,11 +53,11 @@ from symtdc._outputs import json_name, plain, record
 from symtdc.lmi._data import LemmaData
 from symtdc.lmi.certificate import EIG_RTOL, P_COND_MAX, Certificate
 from symtdc.lmi.errors import SolverError
+from symtdc.lmi.programs import LemmaProgram, affine
 from symtdc.lmi.report import Condition, _fmt
 from symtdc.lmi.sampling import (
     Sampling,
     b_matrix,
-    finite_or_none,
     h_rho_max,
     sample_matrix,
     spectral_radius,
@@ -164,7 +165,7 @@ def normalised_m(
 
 
 def verify_sampled(
-    data: LemmaData, sampling: Sampling, p1: np.ndarray, p2: np.ndarray, sigma: float
+    data: LemmaData, sampling: Sampling, p1: Sequence[float], p2: Sequence[float], sigma: float
 ) -> SampledVerification:
     """Re-verify a certificate of condition 5 in numpy (module docstring)."""
     dt = sampling.dt
@@ -249,9 +250,10 @@ def joint_sampled_blocks(
 
 
 def sampled_constraints(
-    prog: Any, sampling: Sampling, rate: float, lam: float | cp.Expression = 0.0
+    prog: LemmaProgram, sampling: Sampling, rate: float, lam: cp.Expression | None = None
 ) -> tuple[list[cp.Constraint], cp.Variable | None]:
-    """Condition 5 for every joint on the variables of a LemmaProgram (check or design).
+    """Condition 5 for every joint on the variables of a LemmaProgram (check or design),
+    with the term in ``lam`` when one is given.
 
     Returns the constraints and ν = τ / dt² (``None`` when C̄ = 0).
     """
@@ -262,16 +264,7 @@ def sampled_constraints(
             prog.t[i], prog.C, sampling.dt, rate,
             l1=None if prog.design else prog.l1[i], l2=None if prog.design else prog.l2[i],
         )  # fmt: skip
-        vars_ = {"p1": prog.p1[i], "p2": prog.p2[i], "nu": nu, "lam": lam}
-        if prog.design:
-            vars_.update(y1=prog.y1[i], y2=prog.y2[i])
-        expr = 0
-        for key, Fk in F.items():
-            x = vars_[key]
-            if isinstance(x, float | int) and x == 0:
-                continue
-            expr = expr + x * Fk
-        out.append(expr >> 0)
+        out.append(affine(F, {**prog.x(i), "nu": nu, "lam": lam}) >> 0)
     return out, nu
 
 
@@ -316,8 +309,6 @@ def _max_margin(
 ) -> tuple[SampledCertificate | None, SolveInfo, float | None]:
     """max λ of condition 5 in ``form`` (tr P = 1): the certificate if λ > 0, the solve,
     and λ (None when the solver returned no value)."""
-    from symtdc.lmi.programs import LemmaProgram
-
     prog = LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2)
     lam = cp.Variable(name="lambda")
     sig: cp.Variable | None = None
@@ -329,8 +320,7 @@ def _max_margin(
         cons = []
         for i in range(data.n):
             F = joint_rate_blocks(data.t[i], data.C, sampling.dt, data.l1[i], data.l2[i])
-            vars_ = {"p1": prog.p1[i], "p2": prog.p2[i], "sigma": sig, "lam": lam}
-            cons.append(sum(vars_[key] * Fk for key, Fk in F.items()) >> 0)
+            cons.append(affine(F, {**prog.x(i), "sigma": sig, "lam": lam}) >> 0)
     cons.append(cp.sum(prog.p1) + cp.sum(prog.p2) == 1)
     problem = cp.Problem(cp.Maximize(lam), cons)
     info = solve(problem, solver, f"sampled-data: max margin ({form})")
@@ -397,8 +387,7 @@ def own_certificate(
             solves.append(info)
             lam_txt = "no value" if value is None else f"max lambda = {value:.3e}"
             if cert is not None:
-                ver = verify_sampled(data, sampling, np.asarray(cert.p1), np.asarray(cert.p2),
-                                     cert.sigma)  # fmt: skip
+                ver = verify_sampled(data, sampling, cert.p1, cert.p2, cert.sigma)
                 if ver.holds:
                     return OwnSearch(cert, ver, tuple(solves), False, tuple(tried))
                 lam_txt += ", certificate does not verify"
@@ -423,18 +412,17 @@ class SampledReport:
     solves: tuple[SolveInfo, ...]
 
     def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {
+        """Plain-JSON view (infinities as None: no bound on h)."""
+        return plain({
             "sampling": self.sampling.as_dict(),
             "spectral_radius": self.rho,
             "spectral_radius_substep": self.rho_step,
-            "h_max_spectral": finite_or_none(self.h_rho),
-            "h_max_certificate": finite_or_none(self.verification.h_max)
-            if self.verification else None,
+            "h_max_spectral": self.h_rho,
+            "h_max_certificate": self.verification.h_max if self.verification else None,
             "same_P_as_conditions_1_to_4": self.same_as_lemma,
             "certificate": self.certificate.as_dict() if self.certificate else None,
             "verification": self.verification.as_dict() if self.verification else None,
-        }  # fmt: skip
+        }, finite=True)  # fmt: skip
 
     def format(self) -> str:
         """Two lines for the report."""
@@ -455,11 +443,6 @@ class SampledReport:
         return line
 
 
-def condition5_name(sampling: Sampling) -> str:
-    """The expression printed for condition 5."""
-    return f"sampled-data ({sampling.label()})"
-
-
 def sampled_condition(
     data: LemmaData,
     sampling: Sampling,
@@ -478,8 +461,7 @@ def sampled_condition(
     cert, ver, same = None, None, False
     if lemma_cert is not None and rho < 1:
         sig = lemma_cert.sigma if data.C > 0 else 0.0
-        ver = verify_sampled(data, sampling, np.asarray(lemma_cert.p1),
-                             np.asarray(lemma_cert.p2), sig)  # fmt: skip
+        ver = verify_sampled(data, sampling, lemma_cert.p1, lemma_cert.p2, sig)
         if ver.holds:
             src = "the certificate of conditions 1-4, tau = dt sigma"
             cert = SampledCertificate(lemma_cert.p1, lemma_cert.p2, sig, src)
@@ -493,7 +475,7 @@ def sampled_condition(
         if search.certificate is not None:
             cert, ver = search.certificate, search.verification
     rep = SampledReport(sampling, rho, rho_step, h_rho, cert, ver, same, tuple(solves))
-    name = condition5_name(sampling)
+    name = f"sampled-data ({sampling.label()})"  # the expression printed for condition 5
     rho_txt = f"rho(Phi) = {rho:.6g}"
     if cert is not None and ver is not None:
         which = (
@@ -505,8 +487,19 @@ def sampled_condition(
             f"rho < 1 for h < {h_rho:.4g} s"
         )
         return Condition("5", "holds", ver.decay_rate, name, "certificate", detail), rep
-    if rho >= 1:
-        why = _rho_reason(data, sampling, rho, h_rho)
+    if rho >= 1:  # the sampled linear part is unstable: why, and which h would do
+        gain = sampling.dt * (data.l1 - data.t)
+        i = int(np.argmax(gain))
+        hint = (
+            f"; dt (l1_{i + 1} - t_{i + 1}) = {gain[i]:.3g} (explicit Euler needs it below 2)"
+            if gain[i] >= 2
+            else ""
+        )
+        lim = f"h < {h_rho:.4g} s" if h_rho > 0 else "no h (A is not Hurwitz)"
+        why = (
+            f"rho(Phi) = {rho:.3g} >= 1: the sampled linear part (I + dt A)^{sampling.substeps} is "
+            f"unstable, no P of any structure exists; rho < 1 needs {lim}{hint}"
+        )
         return Condition("5", "fails", -math.log(rho) / sampling.h, name, "spectral radius",
                          why), rep  # fmt: skip
     assert search is not None
@@ -521,18 +514,3 @@ def sampled_condition(
         f"{len(search.tried)} attempts ({'; '.join(search.tried)})"
     )
     return Condition("5", "undecided", None, name, "solver failure", detail), rep
-
-
-def _rho_reason(data: LemmaData, sampling: Sampling, rho: float, h_rho: float) -> str:
-    gain = sampling.dt * (data.l1 - data.t)
-    i = int(np.argmax(gain))
-    hint = (
-        f"; dt (l1_{i + 1} - t_{i + 1}) = {gain[i]:.3g} (explicit Euler needs it below 2)"
-        if gain[i] >= 2
-        else ""
-    )
-    lim = f"h < {h_rho:.4g} s" if h_rho > 0 else "no h (A is not Hurwitz)"
-    return (
-        f"rho(Phi) = {rho:.3g} >= 1: the sampled linear part (I + dt A)^{sampling.substeps} is "
-        f"unstable, no P of any structure exists; rho < 1 needs {lim}{hint}"
-    )

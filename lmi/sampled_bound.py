@@ -58,11 +58,6 @@ class SwitchingBound:
         """Eventual bound on ‖e‖: R_d √(p_max / p_min)."""
         return self.R_d * math.sqrt(self.p_max / self.p_min)
 
-    def as_dict(self) -> dict[str, float]:
-        """Plain-JSON view."""
-        return {"R_d": self.R_d, "band": self.band, "lambda_d": self.lambda_d, "b": self.b,
-                "beta": self.beta, "residual": self.residual}  # fmt: skip
-
 
 def switching_bound(
     data: LemmaData,

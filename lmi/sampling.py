@@ -14,7 +14,6 @@ Everything here is numpy on the gains; no solver.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,8 +102,3 @@ def h_rho_max(A: np.ndarray, substeps: int) -> float:
 def b_matrix(n: int) -> np.ndarray:
     """B = [0; I] (2n × n): where ΔF enters."""
     return np.vstack([np.zeros((n, n)), np.eye(n)])
-
-
-def finite_or_none(x: float) -> float | None:
-    """x when finite, else None (for reports)."""
-    return x if math.isfinite(x) else None

@@ -82,6 +82,8 @@ class SolveInfo:
 
     Attributes
     ----------
+    what
+        The problem solved (``"min R"``, ...).
     solver, status
         As cvxpy reports them.
     accurate
@@ -95,18 +97,16 @@ class SolveInfo:
         Solver iterations, when reported.
     """
 
+    what: str = json_name("problem")
     solver: str
     status: str
     accurate: bool
     solve_time: float = json_name("solve_time_s")
     wall_time: float = json_name("wall_time_s")
     iterations: int | None
-    what: str = json_name("problem", default="")
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view, the problem first."""
-        out = record(self)
-        return {"problem": out.pop("problem"), **out}
+    #: Plain-JSON view
+    as_dict = record
 
 
 #: solvers whose C library prints on the process's stdout itself when it fails (SCS:
@@ -195,21 +195,19 @@ def _why(exc: Exception) -> str:
     """cvxpy's message without its advice to the caller ("Try another solver, or solve
     with verbose=True ..."): the checks try another solver themselves."""
     text = str(exc).split(" Try another solver")[0].strip()
-    generic = text in ("", f"Solver '{getattr(exc, 'solver', '')}' failed.") or text.endswith(
-        "' failed."
-    )
+    generic = text == "" or text.endswith("' failed.")  # "Solver 'SCS' failed."
     return "" if generic else f": {text}"
 
 
-def failed_info(exc: SolverError, what: str, wall: float = 0.0) -> SolveInfo:
+def failed_info(exc: SolverError, what: str) -> SolveInfo:
     """The :class:`SolveInfo` of a solve that raised ``exc``: status ``"failed"`` (or the
     status the solver stopped with), not accurate."""
     return SolveInfo(
         solver=exc.solver,
         status=exc.status or "failed",
         accurate=False,
-        solve_time=wall,
-        wall_time=wall,
+        solve_time=0.0,
+        wall_time=0.0,
         iterations=None,
         what=what,
     )

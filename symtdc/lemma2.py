@@ -210,11 +210,6 @@ class Lemma2Report:
         )
 
 
-def inertia(model: RobotModel, params: ArmParams, Q: np.ndarray) -> np.ndarray:
-    """M(q) at each row of ``Q`` (k × n), as a (k, n, n) array, in one mapped call."""
-    return inertia_at(model, params.pack(), Q)
-
-
 def inertia_at(model: RobotModel, theta: np.ndarray, Q: np.ndarray) -> np.ndarray:
     """M(q, θ) at each row of ``Q`` (k × n) for a packed parameter vector θ, (k, n, n)."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
@@ -227,7 +222,7 @@ def tde_norms(
     model: RobotModel, params: ArmParams, Mbar: Sequence[float], Q: np.ndarray
 ) -> np.ndarray:
     """‖I − M(q)⁻¹ diag(M̄)‖₂ at each row of ``Q``."""
-    return _norms(np.linalg.inv(inertia(model, params, Q)), np.asarray(Mbar, dtype=float))
+    return _norms(np.linalg.inv(inertia_at(model, params.pack(), Q)), np.asarray(Mbar, dtype=float))
 
 
 def _norms(Minv: np.ndarray, Mbar: np.ndarray) -> np.ndarray:
@@ -311,12 +306,13 @@ def check_lemma2(
         hi = np.broadcast_to(np.asarray(region.q_max, dtype=float), (n,)).copy()
         lo = -hi
     Qb = box_samples(hi, region.samples, region.seed, lo)
-    Minv_t = np.linalg.inv(inertia(model, params, Qt))
-    Minv_b = np.linalg.inv(inertia(model, params, Qb))
+    theta = params.pack()
+    Minv_t = np.linalg.inv(inertia_at(model, theta, Qt))
+    Minv_b = np.linalg.inv(inertia_at(model, theta, Qb))
     nt, nb = _norms(Minv_t, mbar), _norms(Minv_b, mbar)
-    traj = _refine_trajectory(model, params, mbar, reference, t, Qt, nt, region)
+    traj = _refine_trajectory(model, params, mbar, reference, t, nt)
     box = _refine_box(model, params, mbar, Qb, nb, lo, hi)
-    refined = np.linalg.inv(inertia(model, params, np.array([traj.q, box.q])))
+    refined = np.linalg.inv(inertia_at(model, theta, np.array([traj.q, box.q])))
     Minv = np.concatenate([Minv_t, Minv_b, refined])
     scale = scale_range(Minv, mbar) if scales else None
     opt_mbar = opt_norm = opt_status = None
@@ -342,7 +338,7 @@ def check_lemma2(
     )
 
 
-def _refine_trajectory(model, params, mbar, reference, t, Qt, nt, region) -> Worst:  # type: ignore[no-untyped-def]
+def _refine_trajectory(model, params, mbar, reference, t, nt) -> Worst:  # type: ignore[no-untyped-def]
     """The worst trajectory sample, refined in t between its neighbours."""
     k = int(np.argmax(nt))
     lo, hi = t[max(k - 1, 0)], t[min(k + 1, t.size - 1)]
@@ -394,7 +390,7 @@ def inverse_inertia(
         else np.broadcast_to(np.asarray(region.q_max, dtype=float), (model.n,))
     )
     Q = np.vstack([Qt, box_samples(q_max, region.samples, region.seed)])
-    return np.linalg.inv(inertia(model, params, Q))
+    return np.linalg.inv(inertia_at(model, params.pack(), Q))
 
 
 def worst_norm(Minv: np.ndarray, Mbar: Sequence[float]) -> float:
@@ -496,20 +492,3 @@ def _min_worst(
         return None, math.inf, str(prob.status)
     return np.asarray(d.value, dtype=float) * scale, float(t.value), str(prob.status)
 
-
-__all__ = [
-    "Lemma2Report",
-    "Region",
-    "Worst",
-    "best_diagonal_solve",
-    "box_samples",
-    "check_lemma2",
-    "inertia",
-    "inertia_at",
-    "inverse_inertia",
-    "norm_range",
-    "scale_range",
-    "tde_norms",
-    "trajectory_samples",
-    "worst_norm",
-]

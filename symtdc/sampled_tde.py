@@ -26,7 +26,6 @@ proof: the robots' designed observer gains differ in their fourth digit at most)
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,22 +40,6 @@ GRID = 64
 RADIUS_TOL = 1e-9
 #: z fields set to 1 at the linearization point (the loop has started)
 FLAGS = ("primed", "started")
-
-
-def joint_gains(gains: Gains, j: int) -> dict[str, Any]:
-    """Joint ``j``'s entries of every gain (scalars as they are)."""
-    out: dict[str, Any] = {}
-    for name, value in gains.values().items():
-        out[name] = (value[j],) if isinstance(value, tuple) else value
-    return out
-
-
-def _rest_point(ctrl: Controller) -> np.ndarray:
-    z = np.zeros(ctrl.z_layout.size)
-    for f in FLAGS:
-        if f in ctrl.z_layout.names:
-            z[ctrl.z_layout.slice(f)] = 1.0
-    return z
 
 
 def loop_function(ctrl: Controller, p: np.ndarray) -> Any:
@@ -83,7 +66,10 @@ def loop_function(ctrl: Controller, p: np.ndarray) -> Any:
     xn = ca.vertcat(x[0] + h * x[1] + 0.5 * h * h * b * tau, x[1] + h * b * tau)
     state = ca.vertcat(x, z)
     A = ca.jacobian(ca.vertcat(xn, zn), state)
-    rest = np.concatenate([[0.0, 0.0], _rest_point(ctrl)])
+    rest = np.zeros(2 + ctrl.z_layout.size)  # (q, dq, z), the FLAGS set to 1
+    for f in FLAGS:
+        if f in ctrl.z_layout.names:
+            rest[2:][ctrl.z_layout.slice(f)] = 1.0
     return ca.Function("loop_map", [lam], [ca.substitute(A, state, ca.DM(rest))])
 
 
@@ -154,10 +140,6 @@ class SampledTDEReport:
             f"spectral radius {self.radius:.6f} at eig {self.at_lam:.4f}{lim}: {verdict}"
         )
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain-JSON view."""
-        return {**dataclasses.asdict(self), "holds": self.holds}
-
 
 def eig_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
     """(min, max) of the eigenvalues of M_k⁻¹ M̄ over the stacked M_k."""
@@ -182,8 +164,8 @@ def check_loop(
             r = loop_radius(loop, float(lam))
             if r > worst:
                 worst, at = r, float(lam)
-    top = stable_limit(loops, 0.5 * (lo + hi) if hi > lo else lo)
-    probe = 0.5 * (lo + hi)
+    probe = 0.5 * (lo + hi)  # lo itself when hi == lo
+    top = stable_limit(loops, probe)
     bottom = lower_limit(loops, probe) if _stable(loops, probe) else None
     return SampledTDEReport((lo, hi), worst, at, top, bottom, front_end)
 
@@ -228,29 +210,13 @@ def one_joint_loops(name: str, gains: Gains, **build: Any) -> list[Any]:
     options of :func:`symtdc.controllers.table.build_controller`, ``n`` excepted)."""
     from symtdc.controllers.table import build_controller, gains_class
 
-    out = []
-    seen: list[dict[str, Any]] = []
     cls = gains_class(name, build.get("velocity"))
-    for j in range(gains.n):
-        vals = joint_gains(gains, j)
-        if vals in seen:
-            continue
-        seen.append(vals)
-        g1 = cls.default(1).replace(**vals)
-        ctrl = build_controller(name, n=1, gains=g1, **build)
-        out.append(loop_function(ctrl, ctrl.p))
-    return out
+    distinct: list[dict[str, Any]] = []
+    for j in range(gains.n):  # joint j's entries of every gain (scalars as they are)
+        vals = {k: (x[j],) if isinstance(x, tuple) else x for k, x in gains.values().items()}
+        if vals not in distinct:
+            distinct.append(vals)
+    ctrls = [build_controller(name, n=1, gains=cls.default(1).replace(**v), **build)
+             for v in distinct]  # fmt: skip
+    return [loop_function(ctrl, ctrl.p) for ctrl in ctrls]
 
-
-__all__ = [
-    "SampledTDEReport",
-    "check_loop",
-    "eig_range",
-    "joint_gains",
-    "loop_function",
-    "loop_part",
-    "loop_radius",
-    "lower_limit",
-    "one_joint_loops",
-    "stable_limit",
-]

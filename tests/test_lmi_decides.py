@@ -216,11 +216,11 @@ def test_min_r_is_retried_rescaled_then_with_a_second_solver(monkeypatch):
     g = preset_gains("paper", 2).replace(k1=10.0)  # w = k1 k2 + k1^gamma k3 = 19.5
     data = LemmaData.from_gains(g, 0.0)
     prog = programs.LemmaProgram(data.t, data.C, l1=data.l1, l2=data.l2)
-    sol = prog.min_r(data.chi).solve(data.w, "CLARABEL")
+    sol = programs.MinR(prog, data.chi).solve(data.w, "CLARABEL")
     scale = data.w + max(data.chi)
     assert seen == [("CLARABEL", 1.0), ("CLARABEL", pytest.approx(1 / scale))]  # rescaled
     monkeypatch.setattr(programs, "solve", real)
-    ref = prog.min_r(data.chi).solve(data.w, "CLARABEL")
+    ref = programs.MinR(prog, data.chi).solve(data.w, "CLARABEL")
     assert sol.value == pytest.approx(ref.value, rel=1e-6)  # value scaled back
 
 

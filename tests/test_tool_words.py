@@ -96,13 +96,13 @@ import sys
 import numpy as np
 from symtdc.lmi import solvers
 from symtdc.lmi.errors import SolverError
-from symtdc.lmi.programs import LemmaProgram
+from symtdc.lmi.programs import LemmaProgram, MinR
 if sys.argv[1] == "unguarded":
     solvers._NATIVE_OUTPUT = frozenset()
 prog = LemmaProgram(np.array([0.01, 0.1]), 0.0, l1=np.array([1e300, 1e300]),
                     l2=np.array([1e-3, 1e-3]))
 try:
-    prog.min_r(np.array([1e-4, 1e-4])).solve(0.03, "SCS")
+    MinR(prog, np.array([1e-4, 1e-4])).solve(0.03, "SCS")
     print("solved")
 except SolverError as exc:
     print("failed:", exc.solver)
