@@ -34,15 +34,15 @@ from symtdc.controllers.observer import Estimate, FVariant
 from symtdc.defaults import LINKS, REFERENCE
 from symtdc.errors import ParameterError, UnknownNameError
 from symtdc.gains_io import GainsFile, open_gains
-from symtdc.models.base import Friction, RobotModel
-from symtdc.models.source import (
-    PLANAR_NAMES,
+from symtdc.models import (
+    MODEL_NAMES,
     ROBOT_PREFIX,
     check_spec,
     default_params,
     load_model,
     model_scenario,
 )
+from symtdc.models.base import Friction, RobotModel
 from symtdc.models.urdf.robots import ROBOT_NAMES
 from symtdc.options import apply_overrides, flag_of, option, options_of
 from symtdc.params import ArmParams
@@ -393,7 +393,7 @@ class Experiment:
     def _arm(self, spec: str, friction: Friction) -> _Arm:
         """The joint count: ``links`` of a planar arm, that of a URDF model (loaded here,
         with its scenario)."""
-        if spec in PLANAR_NAMES:
+        if spec in MODEL_NAMES:
             n = v.positive_int("links", self.links)
             v.check_build(n)  # the estimate is of the planar Lagrange arm
             if spec == "printed" and n != 2:
@@ -427,7 +427,7 @@ class Experiment:
                 "observer_substeps (--observer-substeps)", self.observer_substeps
             ),
             estimate=self.observer_estimate,
-            model=self.model if arm.spec in PLANAR_NAMES else "printed",
+            model=self.model if arm.spec in MODEL_NAMES else "printed",
         )
         if velocity == "observer":
             return velocity, adaptive, observer
@@ -534,7 +534,7 @@ class Experiment:
         with the exact count before it builds anything.
         """
         s = self.settings
-        n = self.links if self.robot is None and self.model in PLANAR_NAMES else 1
+        n = self.links if self.robot is None and self.model in MODEL_NAMES else 1
         v.check_kept(s.samples, s.log_every, n, s.h)
 
     def run(self, cache: str | None = None, resolved: Resolved | None = None) -> SimulationResult:

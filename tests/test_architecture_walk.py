@@ -96,6 +96,6 @@ def test_the_documented_walk_is_the_one_the_code_runs(gcc, tmp_path):
     assert again < cold and len(again) == int(warm[1]), sorted(again)
     for built in (
         "symtdc.controllers.age.build_age",  # no controller built
-        "symtdc.simulation.observed.observed_step",  # nor the observed step
+        "symtdc.simulation.loop.observed_step",  # nor the observed step
     ):
         assert built in cold_calls and built not in again_calls

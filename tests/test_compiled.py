@@ -123,7 +123,7 @@ def test_the_c_loop_equals_mapaccum_and_hits_the_cache(gcc, tmp_path):
     # the compiled run's C loop writes the trace of each sample and the state after the
     # last: the same as CasADi's mapaccum of the step; another experiment of the same
     # structure (other gains) loads the same library
-    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.result import initial
     from symtdc.simulation.run import CompiledLoop
 
     ctrl, model, res = _built(compiled=True)
@@ -211,7 +211,7 @@ def test_the_run_loop_without_a_trace_keeps_state_and_metrics_bit_for_bit(gcc, t
     # a sweep passes no trace buffer and the step then skips writing the trace; the state
     # and the running metrics must not depend on it (noise and quantization on: every
     # branch of the measurement runs)
-    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.result import initial
     from symtdc.simulation.run import native_loop  # what a batch runs, case after case
 
     ctrl, model, res = _built(noise_std=1e-4, encoder_counts=4096, compiled=True)
@@ -261,7 +261,7 @@ def test_the_run_driver_template_renders_the_c_the_python_text_gave():
 
     import casadi as ca
 
-    from symtdc.simulation.observed import run_driver
+    from symtdc.simulation.compiled import run_driver
 
     sizes = (("s", 7), ("u", 12), ("p", 5), ("theta", 9), ("acc", 11), ("limit", 1))
     ins = [ca.SX.sym(name, k) for name, k in sizes]
@@ -270,7 +270,9 @@ def test_the_run_driver_template_renders_the_c_the_python_text_gave():
     text = run_driver(observed)
     assert text.startswith("#define SYMTDC_SZ_ARG 6\n#define SYMTDC_SZ_RES 4\n")
     assert "#define SYMTDC_NY 14\n#define SYMTDC_NACC 11\n" in text
-    assert hashlib.sha256(text.encode()).hexdigest() == (
+    # one comment changed since: observed_step moved from simulation.observed to .loop
+    as_before = text.replace("(symtdc.simulation.loop).", "(symtdc.simulation.observed).")
+    assert hashlib.sha256(as_before.encode()).hexdigest() == (
         "76eccf4396973da8ced74aa1c7511d9621f2fb16fd548d34fe5453b732bbe24a"
     )
 

@@ -1,5 +1,5 @@
-"""The metrics, defined once: the per-sample CasADi update (the sweep's fold), the numpy
-chunk update (the single run) and the finaliser agree with the formulas of METRIC_DOCS,
+"""The metrics, defined once: the per-sample CasADi update (folded here), that update
+folded over arrays (MetricAccumulator) and the finaliser agree with the formulas of METRIC_DOCS,
 and a sweep row carries the single run's metrics, also for a run that diverged."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from symtdc.errors import DivergenceError
 from symtdc.experiment import Experiment
 from symtdc.layout import SENSOR_SIGNALS, SENSORS, Field, Layout, read_sensors, state_layout
-from symtdc.simulation.metrics import (
+from symtdc.simulation.result import (
     METRIC_DOCS,
     MetricAccumulator,
     accumulate,

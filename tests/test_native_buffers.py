@@ -14,9 +14,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from symtdc.experiment import Experiment
+from symtdc.simulation.compiled import load_native_loop
 from symtdc.simulation.loop import build_closed_loop
-from symtdc.simulation.metrics import initial
-from symtdc.simulation.observed import load_native_loop
+from symtdc.simulation.result import initial
 from symtdc.simulation.run import CompiledLoop
 
 pytestmark = pytest.mark.toolchain

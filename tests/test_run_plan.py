@@ -279,8 +279,14 @@ def test_a_record_whose_sizes_disagree_with_its_library_is_not_used(tmp_path):
     settings = exp.resolve().settings
     assert CompiledLoop.load(str(cache), key, settings) is not None
     entry = path.parent
-    for i in range(6):
-        bad = {**doc, "sizes": [s + (j == i) for j, s in enumerate(doc["sizes"])]}
+    trace = doc["layouts"]["trace"] + [["extra", 1, 1]]
+    for i, bad in enumerate([
+        {**doc, "s0": doc["s0"] + [0.0]},  # the state
+        {**doc, "n": doc["n"] + 1},  # the inputs and the metric accumulators
+        {**doc, "layouts": {**doc["layouts"], "trace": trace}},  # the trace
+        {**doc, "p": doc["p"] + [0.0]},  # the gains
+        {**doc, "theta": doc["theta"] + [0.0]},  # the parameters
+    ]):  # fmt: skip
         assert compiled.add_extra(entry, entry.name, path.name, json.dumps(bad))
         assert CompiledLoop.load(str(cache), key, settings) is None, i
 

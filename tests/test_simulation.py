@@ -86,8 +86,8 @@ def test_variable_step_solver_refuses_sign_friction(printed):
 def test_horizon_equals_a_per_sample_loop(printed, paper_arm):
     # the interpreted run's chunk (the observed step's mapaccum, CasadiLoop) against the
     # closed-loop step called once per sample
-    from symtdc.simulation.metrics import initial
-    from symtdc.simulation.observed import CasadiLoop
+    from symtdc.simulation.loop import CasadiLoop
+    from symtdc.simulation.result import initial
 
     c = build_tdc()
     s = SimSettings(time=0.2)

@@ -84,7 +84,7 @@ def test_bad_input_is_one_line(argv, needle, elsewhere, capsys):
 
 
 def test_robot_without_the_extra_says_what_to_install(monkeypatch, capsys):
-    from symtdc.models.source import _load_file_model
+    from symtdc.models import _load_file_model
 
     _load_file_model.cache_clear()
     monkeypatch.setitem(sys.modules, "pinocchio", None)
@@ -95,7 +95,7 @@ def test_robot_without_the_extra_says_what_to_install(monkeypatch, capsys):
 
 
 def test_robot_without_robot_data_says_what_to_install(monkeypatch, capsys):
-    from symtdc.models.source import _load_file_model
+    from symtdc.models import _load_file_model
 
     _load_file_model.cache_clear()
     real = metadata.distribution

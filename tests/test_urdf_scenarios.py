@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from symtdc.models.source import model_scenario
+from symtdc.models import model_scenario
 from symtdc.models.urdf.robots import ROBOTS, load_robot
 from symtdc.models.urdf.scenario import (
     CHECK_SAMPLES,

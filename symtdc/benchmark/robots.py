@@ -134,9 +134,9 @@ def chain_cost(ns: list[int]) -> dict[str, object]:
 
 def panda_loop(cache: str) -> dict[str, float]:
     from symtdc.experiment import Experiment
-    from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.metrics import initial
-    from symtdc.simulation.observed import compile_loop, observed_step
+    from symtdc.simulation.compiled import compile_loop
+    from symtdc.simulation.loop import build_closed_loop, observed_step
+    from symtdc.simulation.result import initial
 
     exp = Experiment.from_fields(controller="velocity-free", robot="panda", time=10.0)
     t0 = time.perf_counter()

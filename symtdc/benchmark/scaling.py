@@ -104,7 +104,7 @@ def horizon_scaling(lengths: list[float], cache: str, repeats: int) -> dict[str,
     samples."""
     from symtdc.experiment import Experiment
     from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.metrics import initial
+    from symtdc.simulation.result import initial
     from symtdc.simulation.run import native_loop
 
     exp = Experiment.from_fields(controller="velocity-free", time=max(lengths), compiled=True)
@@ -139,8 +139,8 @@ def links_scaling(links: list[int], cache: str, repeats: int = 3) -> dict[str, A
     from symtdc.errors import DivergenceError
     from symtdc.experiment import Experiment
     from symtdc.simulation import simulate
-    from symtdc.simulation.loop import build_closed_loop
-    from symtdc.simulation.observed import compile_loop, observed_step
+    from symtdc.simulation.compiled import compile_loop
+    from symtdc.simulation.loop import build_closed_loop, observed_step
 
     def experiment(model: str, n: int) -> Any:
         sets = {k: (v,) * n for k, v in LINK_GAINS.items()}

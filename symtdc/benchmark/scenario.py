@@ -68,8 +68,9 @@ def paper_scenario(controller: str, repeats: int, cache: str, exe: str | Path) -
 
     from symtdc.experiment import Experiment
     from symtdc.simulation import simulate
-    from symtdc.simulation.metrics import initial
-    from symtdc.simulation.observed import compile_loop, observed_step
+    from symtdc.simulation.compiled import compile_loop
+    from symtdc.simulation.loop import observed_step
+    from symtdc.simulation.result import initial
     from symtdc.simulation.run import native_loop
 
     exp = Experiment(controller=controller)

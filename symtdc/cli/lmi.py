@@ -258,7 +258,7 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
             "--F model is built on the planar arms; a URDF arm's observer runs F = paper "
             "or tde (Cbar = 0)"
         )
-    from symtdc.models.source import ROBOT_PREFIX, check_spec, load_model, model_scenario
+    from symtdc.models import ROBOT_PREFIX, check_spec, load_model, model_scenario
 
     spec = check_spec(ROBOT_PREFIX + robot if robot is not None else model)
     plant = load_model(spec, None)

@@ -486,8 +486,8 @@ def _print_metrics(result: SimulationResult) -> None:
 
 
 def _model_check(args: argparse.Namespace) -> int:
+    from symtdc.models import ROBOT_PREFIX, check_spec, default_params, load_model
     from symtdc.models.checks import check_report
-    from symtdc.models.source import ROBOT_PREFIX, check_spec, default_params, load_model
 
     if args.robot is not None and args.model != "printed":
         raise SymtdcInputError(f"--robot {args.robot} and --model {args.model}: give one of them")

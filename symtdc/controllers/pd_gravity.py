@@ -26,7 +26,7 @@ import casadi as ca
 
 from symtdc.controllers.base import Controller, Gains, TDEFrontEnd, Vector, gain, make_controller
 from symtdc.controllers.family import BuildOptions
-from symtdc.models.source import default_params, load_model
+from symtdc.models import default_params, load_model
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,13 @@
 """Closed-loop simulation through CasADi integrators."""
 
 from symtdc.simulation.loop import ClosedLoop, SimSettings, build_closed_loop, trace_layout
-from symtdc.simulation.metrics import METRIC_DOCS, MetricAccumulator, compute_metrics
 from symtdc.simulation.plant import INTEGRATORS, IntegratorOptions, plant_step
-from symtdc.simulation.result import SimulationResult
+from symtdc.simulation.result import (
+    METRIC_DOCS,
+    MetricAccumulator,
+    SimulationResult,
+    compute_metrics,
+)
 from symtdc.simulation.run import CompiledLoop, simulate
 
 __all__ = [

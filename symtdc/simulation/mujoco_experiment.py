@@ -15,6 +15,7 @@ from symtdc.simulation.mujoco_plant import PlantSource
 from symtdc.simulation.mujoco_run import STATUS, CasadiController, plant_for, simulate_mujoco
 from symtdc.simulation.plant import check_unmodeled, require_mujoco
 from symtdc.simulation.result import SimulationResult
+from symtdc.simulation.run import run_meta
 
 
 def check_mujoco(exp: Any, resolved: Any) -> None:
@@ -56,29 +57,6 @@ def plant_source(resolved: Any, mjcf: str | None) -> PlantSource:
     return PlantSource(str(model.source), tuple(model.joint_names), locked, q_locked, payload, mjcf)
 
 
-def meta_of(exp: Any, ctrl: Any, model: Any, res: Any, backend: str) -> dict[str, Any]:
-    """The result's settings record, as symtdc's plant writes it, with the plant's."""
-    import mujoco
-
-    return {
-        "controller": ctrl.describe(),
-        "model": {
-            "name": model.name,
-            "n": model.n,
-            "friction": model.friction,
-            "friction_velocity": model.friction_velocity,
-        },
-        "params": res.params.as_dict(),
-        "reference": res.reference.text,
-        "simulation": res.settings.as_dict(),
-        "plant": {
-            **exp.plant.as_dict(),
-            "mujoco_version": mujoco.__version__,
-            "controller_backend": backend,
-        },
-    }
-
-
 def runner_for(exp: Any, ctrl: Any, cache: str | None, p: Any = None) -> tuple[Any, str]:
     """The controller of the loop, with gain vector ``p`` (default the controller's), and
     its kind: the compiled controller of :mod:`symtdc.realtime` where it can be built,
@@ -100,11 +78,16 @@ def run_on_mujoco(
     cache: str | None = None,
 ) -> SimulationResult:
     """Build and run ``exp`` on the MuJoCo plant; raises DivergenceError with the
-    partial result like :meth:`Experiment.run`."""
+    partial result like :meth:`Experiment.run`. The result's settings record is the one
+    of symtdc's plant (:func:`~symtdc.simulation.run.run_meta`) with the plant's."""
+    import mujoco
+
     check_mujoco(exp, resolved)
     ctrl, model, res = exp.build(resolved)
     STATUS.debug("building the MuJoCo plant")
     plant = plant_for(plant_source(res, exp.plant.mjcf), res.params.values, exp.plant, res.settings)
     runner, backend = runner_for(exp, ctrl, cache)
-    meta = meta_of(exp, ctrl, model, res, backend)
+    meta = run_meta(ctrl, model, res.params, res.reference, res.settings)
+    info = {"mujoco_version": mujoco.__version__, "controller_backend": backend}
+    meta["plant"] = {**exp.plant.as_dict(), **info}
     return simulate_mujoco(ctrl, runner, plant, res.settings, res.reference, meta)

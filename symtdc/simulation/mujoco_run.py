@@ -7,7 +7,7 @@ acceleration at the end of the last interval under the torque applied over it (o
 ``mj_forward`` after the interval, only when the controller's y asks for
 ``ddq_prev``). The controller's compiled step (:mod:`symtdc.realtime`) gives tau_k,
 held over [t_k, t_k + h) as ``qfrc_applied`` through ``substeps`` MuJoCo steps. The
-trace, the metrics (:mod:`symtdc.simulation.metrics`), the divergence check and the
+trace, the metrics (:mod:`symtdc.simulation.result`), the divergence check and the
 result are those of :mod:`symtdc.simulation.run`.
 """
 
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -25,11 +24,10 @@ from symtdc.controllers.base import Controller
 from symtdc.layout import read_sensors, state_layout, trace_layout
 from symtdc.reference import Reference
 from symtdc.simulation.loop import SimSettings, sample_inputs
-from symtdc.simulation.metrics import MetricAccumulator
 from symtdc.simulation.mujoco_plant import PlantSource, build_mujoco_model
 from symtdc.simulation.plant import PlantOptions, require_mujoco
-from symtdc.simulation.result import SimulationResult
-from symtdc.simulation.run import RunShape, _finish, _finite_within, _first_bad
+from symtdc.simulation.result import MetricAccumulator, SimulationResult
+from symtdc.simulation.run import RunShape, _Clock, _finish, _finite_within, first_bad
 
 #: a run's status lines go where :func:`~symtdc.simulation.simulate`'s go (at DEBUG: the
 #: command line shows them, a library caller sees them on request)
@@ -50,12 +48,10 @@ class MujocoPlant:
     """
 
     def __init__(self, model: Any, qadr: np.ndarray, vadr: np.ndarray, substeps: int) -> None:
-        mujoco = require_mujoco()
-        self.mj = mujoco
+        self.mj = require_mujoco()
         self.model = model
-        self.data = mujoco.MjData(model)  # type: ignore[attr-defined]
+        self.data = self.mj.MjData(model)  # type: ignore[attr-defined]
         self.qadr, self.vadr, self.substeps = qadr, vadr, substeps
-        self.n = qadr.size
 
     def reset(self, q0: np.ndarray, dq0: np.ndarray) -> np.ndarray:
         """Set x(0) and return the acceleration under zero torque there."""
@@ -64,17 +60,8 @@ class MujocoPlant:
         d.qpos[self.qadr] = q0
         d.qvel[self.vadr] = dq0
         d.qfrc_applied[:] = 0.0
-        return self.acceleration()
-
-    def acceleration(self) -> np.ndarray:
-        """ddq at the current state under the current torque (one ``mj_forward``)."""
-        self.mj.mj_forward(self.model, self.data)  # type: ignore[attr-defined]
-        return self.data.qacc[self.vadr].copy()
-
-    def step(self, tau: np.ndarray) -> None:
-        """Hold ``tau`` over one sample."""
-        self.data.qfrc_applied[self.vadr] = tau
-        self.mj.mj_step(self.model, self.data, nstep=self.substeps)  # type: ignore[attr-defined]
+        self.mj.mj_forward(self.model, d)  # type: ignore[attr-defined]
+        return d.qacc[self.vadr].copy()
 
 
 class CasadiController:
@@ -85,7 +72,6 @@ class CasadiController:
     def __init__(self, controller: Controller, p: np.ndarray | None = None) -> None:
         self.controller = controller
         self.p = controller.p if p is None else np.asarray(p, dtype=float)
-        self.y_layout, self.r_layout = controller.y_layout, controller.r_layout
         self._z = controller.z0()
 
     def reset(self) -> None:
@@ -134,7 +120,6 @@ def simulate_mujoco(
         As :func:`symtdc.simulation.simulate`: the state non-finite or beyond
         ``settings.divergence_limit``, with the partial result.
     """
-    say = STATUS.debug
     n, N = controller.n, settings.samples
     trace = trace_layout(controller)
     shape = RunShape(
@@ -154,14 +139,14 @@ def simulate_mujoco(
     d = plant.data
     qadr, vadr = plant.qadr, plant.vadr
     k, k_bad = 0, None
-    last_say = time.perf_counter()
-    say("running on MuJoCo")
+    clock = _Clock(settings)
+    STATUS.debug("running on MuJoCo")
     while k < N:
         m = min(K, N - k)
         U = sample_inputs(settings, n, reference, slice(k, k + m))
         with _quiet_warnings(plant.mj):
             Y, a_prev = _chunk(controller, runner, plant, U, trace, a_prev)
-        bad = _first_bad_trace(trace, Y, lim)
+        bad = first_bad(trace, Y, lim)
         if bad is not None:
             Y = Y[:, :bad]
             k_bad = k + bad
@@ -171,14 +156,12 @@ def simulate_mujoco(
         if k_bad is not None:
             break
         k += m
-        if time.perf_counter() - last_say > 1.0:
-            say(f"t = {k * settings.h:g} s of {N * settings.h:g} s")
-            last_say = time.perf_counter()
+        clock.tick(k)
     x_end = np.concatenate([d.qpos[qadr], d.qvel[vadr]])
     if k_bad is None and not _finite_within(x_end, lim):
         k_bad = N
     Yall = np.hstack(cols) if cols else np.zeros((trace.size, 0))
-    return _finish(shape, meta, Yall, acc.metrics(), acc.count, k_bad, None)
+    return _finish(shape, meta, Yall, acc.state, k_bad, None)
 
 
 def _chunk(
@@ -255,14 +238,3 @@ def _quiet_warnings(mj: Any) -> Iterator[None]:
         yield
     finally:
         mj.set_mju_user_warning(before)
-
-
-class _TraceOnly:
-    """What :func:`symtdc.simulation.run._first_bad` reads of a loop: its trace layout."""
-
-    def __init__(self, trace: Any) -> None:
-        self.trace = trace
-
-
-def _first_bad_trace(trace: Any, Y: np.ndarray, lim: float) -> int | None:
-    return _first_bad(_TraceOnly(trace), Y, lim)  # type: ignore[arg-type]

@@ -8,18 +8,9 @@ fields are the ``--plant``, ``--mjcf``, ``--mujoco-integrator``, ``--mujoco-time
 ``--contacts`` and ``--unmodeled`` options of ``simulate``, ``sweep`` and ``tune``.
 The MuJoCo plant itself is :mod:`symtdc.simulation.mujoco_plant` (docs/mujoco.md).
 
-The unmodeled dynamics, declared once in :data:`UNMODELED`, are what the MuJoCo plant
-adds to the model the controller was built for:
-
-==================  =====  ======================================================
-name                size   meaning
-==================  =====  ======================================================
-``damping``         1 | n  viscous joint damping added (N m s/rad)
-``armature``        1 | n  rotor inertia added to each joint (kg m^2)
-``frictionloss``    1 | n  MuJoCo's dry friction added to each joint (N m)
-``payload``         1      point mass (kg) at the origin of the robot's payload frame
-``payload@BODY``    1      point mass (kg) at the origin of the MuJoCo body BODY
-==================  =====  ======================================================
+The unmodeled dynamics, declared once in :data:`UNMODELED` (their names, sizes and units
+are tabled in docs/mujoco.md), are what the MuJoCo plant adds to the model the
+controller was built for.
 
 **symtdc's own plant**, over one sample interval, integrated by ``casadi.integrator``. The
 state is x = (q, dq). Over [t_k, t_k + h) the torque is held (zero-order hold), so the

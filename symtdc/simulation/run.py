@@ -38,35 +38,39 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from symtdc._outputs import plain
 from symtdc._validate import check_kept
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, DivergenceError, RunInterrupted, ToolchainNotFoundError
-from symtdc.layout import Field, Layout, plant_state
+from symtdc.layout import Field, Layout, input_layout, plant_state
 from symtdc.memo import Memo
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
-from symtdc.simulation.compiled import add_extra, default_cache_dir, open_entry, read_extra
+from symtdc.simulation.compiled import (
+    CompilerOptions,
+    NativeLoop,
+    add_extra,
+    compile_loop,
+    default_cache_dir,
+    load_native_loop,
+    open_entry,
+    read_extra,
+)
 from symtdc.simulation.loop import (
+    CasadiLoop,
     ClosedLoop,
     SimSettings,
+    StepFailedError,
     build_closed_loop,
+    observed_step,
     sample_inputs,
     value_key,
 )
-from symtdc.simulation.metrics import finalise, initial, metric_layout
-from symtdc.simulation.observed import (
-    CasadiLoop,
-    NativeLoop,
-    StepFailedError,
-    compile_loop,
-    load_native_loop,
-    observed_step,
-)
-from symtdc.simulation.result import SimulationResult
+from symtdc.simulation.result import SimulationResult, finalise, initial, metric_layout
 from symtdc.toolchain import find_tool
 
 #: the status lines of one run ("building ...", "running", "t = ..."), at DEBUG: a batch
@@ -149,18 +153,13 @@ class _Clock:
             self.last = time.perf_counter()
 
 
-class _Stop:
-    """Whether Ctrl-C asked the run to stop at the next chunk boundary."""
-
-    requested = False
-
-
 @contextlib.contextmanager
-def stop_on_sigint() -> Iterator[_Stop]:
-    """While the block runs, a first SIGINT only asks the run to stop between chunks (a
-    second one interrupts at once). In the main thread, and only where SIGINT has
-    Python's default handler; elsewhere the block runs as it would without this."""
-    stop = _Stop()
+def stop_on_sigint() -> Iterator[threading.Event]:
+    """While the block runs, a first SIGINT only asks the run to stop between chunks (it
+    sets the event; a second one interrupts at once). In the main thread, and only where
+    SIGINT has Python's default handler; elsewhere the block runs as it would without
+    this."""
+    stop = threading.Event()
     if (
         threading.current_thread() is not threading.main_thread()
         or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
@@ -169,9 +168,9 @@ def stop_on_sigint() -> Iterator[_Stop]:
         return
 
     def handler(signum: int, frame: Any) -> None:
-        if stop.requested:
+        if stop.is_set():
             raise KeyboardInterrupt
-        stop.requested = True
+        stop.set()
 
     old = signal.signal(signal.SIGINT, handler)
     try:
@@ -180,18 +179,11 @@ def stop_on_sigint() -> Iterator[_Stop]:
         signal.signal(signal.SIGINT, old)
 
 
-def _interrupted(result: SimulationResult, k: int, N: int, h: float) -> None:
-    """Raise :class:`~symtdc.errors.RunInterrupted` with the partial ``result``."""
-    t = k * h
-    result.settings["interrupted_at"] = t
-    raise RunInterrupted(f"interrupted at t = {t:g} s of {N * h:g} s ({k} samples run)", t, result)
-
-
 @dataclass(frozen=True)
 class RunShape:
     """What turns a run's raw output into its result: the layouts and the names.
 
-    Built from a :class:`ClosedLoop` (:meth:`of`) or read back from a run record
+    Made from a :class:`ClosedLoop` or read back from a run record
     (:meth:`CompiledLoop.load`); it holds no CasADi object.
     """
 
@@ -202,19 +194,6 @@ class RunShape:
     state: Layout
     z: Layout
     settings: SimSettings
-
-    @classmethod
-    def of(cls, loop: ClosedLoop) -> RunShape:
-        """The shape of ``loop``'s runs."""
-        ctrl = loop.controller
-        return cls(
-            ctrl.n, ctrl.name, loop.model.name, loop.trace, loop.state, ctrl.z_layout,
-            loop.settings,
-        )  # fmt: skip
-
-    def plant_state(self, s: np.ndarray) -> np.ndarray:
-        """x = (q, dq) of a state s."""
-        return plant_state(self.state, s)
 
 
 #: where a run starts: s_0, p, theta, the result's shape and settings record
@@ -235,30 +214,41 @@ def _prepared(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _St
     return _PREPARED.get(key, lambda: _prepare(loop, params, None))
 
 
-def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Start:
-    meta: dict[str, Any] = {
-        "controller": loop.controller.describe(),
-        "model": {
-            "name": loop.model.name,
-            "n": loop.model.n,
-            "friction": loop.model.friction,
-            "friction_velocity": loop.model.friction_velocity,
-        },
+def run_meta(
+    controller: Controller,
+    model: RobotModel,
+    params: Any,
+    reference: Reference,
+    settings: SimSettings,
+) -> dict[str, Any]:
+    """The settings record of a run's result: the controller, the model, the parameters,
+    the reference and the settings it was run with."""
+    return {
+        "controller": controller.describe(),
+        "model": {k: getattr(model, k) for k in ("name", "n", "friction", "friction_velocity")},
         "params": params.as_dict(),
-        "reference": loop.reference.text,
-        "simulation": loop.settings.as_dict(),
+        "reference": reference.text,
+        "simulation": settings.as_dict(),
     }
-    s0, p, theta = loop.initial_state(params, z0), loop.controller.p, params.pack()
+
+
+def _prepare(loop: ClosedLoop, params: ArmParams, z0: np.ndarray | None) -> _Start:
+    ctrl = loop.controller
+    meta = run_meta(ctrl, loop.model, params, loop.reference, loop.settings)
+    s0, p, theta = loop.initial_state(params, z0), ctrl.p, params.pack()
     for arr in (s0, p, theta):
         arr.flags.writeable = False
-    return s0, p, theta, RunShape.of(loop), meta
+    shape = RunShape(
+        ctrl.n, ctrl.name, loop.model.name, loop.trace, loop.state, ctrl.z_layout, loop.settings
+    )
+    return s0, p, theta, shape, meta
 
 
 #: fewest samples per call of the compiled loop (its inputs: (5 n + 2) x 8 bytes each)
 NATIVE_CHUNK = 16384
 
 #: format tag of a compiled loop's run records
-RECORD_FORMAT = "symtdc-run/3"
+RECORD_FORMAT = "symtdc-run/4"
 
 #: compiled libraries by (closed-loop structure, cache folder): the C loop, its cache
 #: key and its entry
@@ -284,11 +274,11 @@ def _library(loop: ClosedLoop, cache: str | None) -> tuple[NativeLoop, str, Path
 class CompiledLoop:
     """A closed loop ready to run: its loop over the samples, and where its runs start.
 
-    The loop is the observed step (:mod:`symtdc.simulation.observed`: the step with the
-    metrics and the divergence test) in the C driver, compiled and cached
-    (:class:`~symtdc.simulation.observed.NativeLoop`, ``settings.compiled``; ``key`` and
+    The loop is the observed step (:func:`~symtdc.simulation.loop.observed_step`: the
+    step with the metrics and the divergence test) in the C driver, compiled and cached
+    (:class:`~symtdc.simulation.compiled.NativeLoop`, ``settings.compiled``; ``key`` and
     ``entry`` name its cache entry, :mod:`symtdc.simulation.compiled`), or in CasADi,
-    interpreted or JIT-compiled (:class:`~symtdc.simulation.observed.CasadiLoop`); both
+    interpreted or JIT-compiled (:class:`~symtdc.simulation.loop.CasadiLoop`); both
     take the same arguments and keep the same trace, metrics and divergence test. Beside
     it: the initial state s_0, the packed gains p and parameters theta, the result's
     shape and settings record. :meth:`build` makes it from a :class:`ClosedLoop`. A
@@ -340,7 +330,6 @@ class CompiledLoop:
             "format": RECORD_FORMAT,
             "name": name,
             "library_key": self.key,
-            "sizes": [getattr(self.driver, k) for k in _SIZES],
             "s0": self.s0.tolist(),
             "p": self.p.tolist(),
             "theta": self.theta.tolist(),
@@ -394,8 +383,8 @@ class CompiledLoop:
     def _from_record(
         cls, doc: dict[str, Any], name: str, entry: Path, settings: SimSettings
     ) -> CompiledLoop | None:
-        key, sizes = str(doc["library_key"]), [int(x) for x in doc["sizes"]]
-        if doc["name"] != name or key != entry.name or len(sizes) != len(_SIZES):
+        key = str(doc["library_key"])
+        if doc["name"] != name or key != entry.name or not isinstance(doc["meta"], dict):
             return None
         layouts = {k: _layout(v) for k, v in doc["layouts"].items()}
         shape = RunShape(
@@ -403,11 +392,11 @@ class CompiledLoop:
             layouts["state"], layouts["z"], settings,
         )  # fmt: skip
         s0, p, theta = (np.array(doc[k], dtype=float) for k in ("s0", "p", "theta"))
-        ns, _, ny, _, np_, nth = sizes
-        if (s0.size, p.size, theta.size, shape.trace.size) != (ns, np_, nth, ny):
-            return None
-        if not isinstance(doc["meta"], dict):
-            return None
+        n = shape.n
+        sizes = [
+            s0.size, input_layout(n).size, shape.trace.size, metric_layout(n).size, p.size,
+            theta.size,
+        ]  # fmt: skip
         native, _ = open_entry(
             entry, key, "", lambda _n, lib: load_native_loop(lib, *sizes), _no_build
         )
@@ -437,7 +426,7 @@ class CompiledLoop:
         log.debug("running")
         clock = _Clock(settings)
         with stop_on_sigint() as stop:
-            while k < N and not stop.requested:
+            while k < N and not stop.is_set():
                 m = min(K, N - k)
                 U = _native_inputs(settings, n, reference, k, m)
                 first = (-k) % every
@@ -455,16 +444,19 @@ class CompiledLoop:
                     k_bad = k
                     break
                 clock.tick(k)
-        count = round(float(acc[metric_layout(n).slice("count")][0]))
         if k < N and k_bad is None:  # Ctrl-C between chunks: keep what ran
-            part = _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, None, None)
-            _interrupted(part, k, N, settings.h)
-        if k_bad is None and not _finite_within(shape.plant_state(s), settings.divergence_limit):
+            part, t = _finish(shape, self.meta, Y[:, :col], acc, None, None), k * settings.h
+            part.settings["interrupted_at"] = t
+            raise RunInterrupted(
+                f"interrupted at t = {t:g} s of {N * settings.h:g} s ({k} samples run)", t, part
+            )
+        x = plant_state(shape.state, s)
+        if k_bad is None and not _finite_within(x, settings.divergence_limit):
             k_bad = N  # the state after the last sample is bad: the last interval failed
-        return _finish(shape, self.meta, Y[:, :col], finalise(acc, n), count, k_bad, failure)
+        return _finish(shape, self.meta, Y[:, :col], acc, k_bad, failure)
 
 
-#: the sizes a run record states and its library checks: state, input, trace, metric
+#: the sizes of a run record's arrays that its library checks: state, input, trace, metric
 #: accumulators, gains, parameters
 _SIZES = ("ns", "nu", "ny", "nacc", "np_", "nth")
 
@@ -519,10 +511,6 @@ def run_key(material: Mapping[str, Any]) -> str:
     and of the C compiler (its path, size and modification time). Other code, another
     CasADi or another compiler gives another name, so a record is never used for code it
     was not made by."""
-    import casadi as ca
-
-    from symtdc.simulation.compiled import CompilerOptions
-
     options = CompilerOptions()
     try:
         exe = Path(find_tool(options.compiler)).resolve()
@@ -565,12 +553,11 @@ def _native_inputs(
     return _INPUTS.get((value_key(reference), st.h, k, m, st.encoder_counts), sample)
 
 
-def _first_bad(loop: ClosedLoop, Y: np.ndarray, lim: float) -> int | None:
-    """Index of the first sample whose state is non-finite or beyond ``lim``, or whose
-    torque is non-finite."""
+def first_bad(tr: Layout, Y: np.ndarray, lim: float) -> int | None:
+    """Index of the first trace column (layout ``tr``) whose state is non-finite or
+    beyond ``lim``, or whose torque is non-finite."""
     if Y.shape[1] == 0:
         return None
-    tr = loop.trace
     x = np.vstack([Y[tr.slice("q")], Y[tr.slice("dq")]])
     bad = ~np.isfinite(x).all(axis=0) | (np.abs(x) > lim).any(axis=0)
     bad |= ~np.isfinite(Y[tr.slice("tau")]).all(axis=0)
@@ -585,12 +572,14 @@ def _finish(
     shape: RunShape,
     meta: dict[str, Any],
     Y: np.ndarray,
-    metrics: dict[str, list[float]],
-    count: int,
+    acc: np.ndarray,
     k_bad: int | None,
     failure: str | None,
 ) -> SimulationResult:
-    settings = shape.settings
+    """The result of a run from its kept trace columns ``Y`` and metric state ``acc``;
+    raises :class:`~symtdc.errors.DivergenceError` with it when ``k_bad`` is a sample."""
+    settings, n = shape.settings, shape.n
+    count = round(float(acc[metric_layout(n).slice("count")][0]))
     tr = shape.trace.unpack(Y)
     every = settings.log_every
     t = np.arange(Y.shape[1]) * settings.h * every
@@ -605,7 +594,7 @@ def _finish(
         signals=signals,
         z=z_tr,
         z_entries=shape.z.entry_names(),
-        metrics=metrics,
+        metrics=finalise(acc, n),
         settings=meta,
         diverged_at=t_bad,
     )

@@ -27,9 +27,8 @@ from symtdc.errors import DivergenceError, SymtdcInputError
 from symtdc.experiment import Experiment
 from symtdc.memo import Memo
 from symtdc.reference import check_range
-from symtdc.simulation.loop import ClosedLoop, build_closed_loop
-from symtdc.simulation.metrics import finalise, initial
-from symtdc.simulation.observed import CasadiLoop, StepFailedError
+from symtdc.simulation.loop import CasadiLoop, ClosedLoop, StepFailedError, build_closed_loop
+from symtdc.simulation.result import finalise, initial
 from symtdc.sweep.apply import CaseInputs, apply_case
 from symtdc.sweep.fingerprint import step_hash
 from symtdc.sweep.spec import Case
