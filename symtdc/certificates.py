@@ -37,18 +37,22 @@ def _finite(x: Any) -> float | None:
 def lemma1_record(report: Any) -> dict[str, Any]:
     """The ``lemma1`` record of a :class:`symtdc.lmi.Lemma1Report`."""
     sampled = getattr(report, "sampled", None)
-    sampling = None
-    if sampled is not None:
-        s = sampled.sampling
-        sampling = {"h": float(s.h), "substeps": int(s.substeps)}
+    s = None if sampled is None else sampled.sampling
+    conditions = [(c.name, c.holds, c.margin) for c in report.conditions]
     return {
         "holds": bool(report.holds),
         "lipschitz": float(report.lipschitz),
-        "sampling": sampling,
-        "conditions": {
-            c.name: {"holds": bool(c.holds), "margin": _finite(c.margin)} for c in report.conditions
-        },
-        "summary": report.summary(),
+        **_lemma1(None if s is None else (s.h, s.substeps), conditions, report.summary()),
+    }
+
+
+def _lemma1(sampling: Any, conditions: Any, summary: str) -> dict[str, Any]:
+    """``sampling`` (h, substeps) or None, ``conditions`` (name, holds, margin)."""
+    h_m = None if sampling is None else {"h": float(sampling[0]), "substeps": int(sampling[1])}
+    return {
+        "sampling": h_m,
+        "conditions": {n: {"holds": bool(ok), "margin": _finite(m)} for n, ok, m in conditions},
+        "summary": summary,
     }
 
 
@@ -89,18 +93,10 @@ def from_gate(gate: dict[str, Any]) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     if "Lemma 1" in checks and "conditions" in checks["Lemma 1"]:
         c = checks["Lemma 1"]
-        sampling = None
-        if scen.get("h") is not None and scen.get("observer_substeps") is not None:
-            sampling = {"h": float(scen["h"]), "substeps": int(scen["observer_substeps"])}
-        out["lemma1"] = {
-            "holds": bool(c["holds"]),
-            "sampling": sampling,
-            "conditions": {
-                d["name"]: {"holds": bool(d["holds"]), "margin": _finite(d["margin"])}
-                for d in c["conditions"]
-            },
-            "summary": c["summary"],
-        }
+        h_m = scen.get("h"), scen.get("observer_substeps")
+        conditions = [(d["name"], d["holds"], d["margin"]) for d in c["conditions"]]
+        sampling = None if None in h_m else h_m
+        out["lemma1"] = {"holds": bool(c["holds"]), **_lemma1(sampling, conditions, c["summary"])}
     if "Lemma 2" in checks:
         c = checks["Lemma 2"]
         out["lemma2"] = _lemma2(c["holds"], c["worst_norm"], c["margin"], c["summary"])
@@ -120,22 +116,3 @@ def passed(gf: GainsFile | None) -> bool:
     (``holds``, or a ``stable`` run)."""
     recs = recorded(gf)
     return bool(recs) and all(r.get("holds", r.get("stable")) is True for r in recs.values())
-
-
-def describe(gf: GainsFile) -> str:
-    """The recorded certificates in one line, e.g. ``Lemma 1 holds (5 conditions, worst
-    margin 1.2e-02); closed loop stable for 10 s``."""
-    parts = []
-    for kind, rec in recorded(gf).items():
-        if kind == "lemma1":
-            margins = [c["margin"] for c in rec["conditions"].values() if c["margin"] is not None]
-            worst = f", least margin {min(margins):.3g}" if margins else ""
-            verdict = "holds" if rec["holds"] else "fails"
-            parts.append(f"Lemma 1 {verdict} ({len(rec['conditions'])} conditions{worst})")
-        elif kind == "lemma2":
-            verdict = "holds" if rec["holds"] else "fails"
-            parts.append(f"Lemma 2 {verdict} (worst norm {rec['worst_norm']:.4f})")
-        else:
-            how = "stable" if rec["stable"] else "diverged"
-            parts.append(f"closed loop {how} for {rec['stable_for']:g} s")
-    return "; ".join(parts) or "no certificates"

@@ -52,7 +52,7 @@ from symtdc.simulation import (
     SimulationResult,
     simulate,
 )
-from symtdc.simulation.plant import PlantOptions
+from symtdc.simulation.plant import PlantOptions, require_mujoco
 
 if TYPE_CHECKING:
     from symtdc.models.urdf.params import UrdfParams
@@ -60,8 +60,6 @@ if TYPE_CHECKING:
 
 FrictionChoice = Literal["auto", "sign", "tanh"]
 FRICTIONS: tuple[str, ...] = get_args(FrictionChoice)
-#: q_d(t) of the planar arms when ``reference`` is not given
-DEFAULT_REFERENCE = REFERENCE
 #: keywords of :class:`SimSettings` that :meth:`Experiment.from_fields` takes beside the
 #: experiment's own (``time=2``)
 SETTINGS_NAMES: frozenset[str] = frozenset(
@@ -272,7 +270,7 @@ class Experiment:
     reference: str | None = option(
         None,
         help="q_d(t): one expression for all joints or one per joint separated by ';'; "
-        f"default {DEFAULT_REFERENCE} (planar arms) or the URDF model's scenario",
+        f"default {REFERENCE} (planar arms) or the URDF model's scenario",
     )
     warm_start: bool = option(
         True,
@@ -373,8 +371,6 @@ class Experiment:
                 f"robot ({self.robot!r}) and model ({self.model!r}): give one of them"
             )
         if self.plant.mujoco:  # the missing extra before anything is loaded
-            from symtdc.simulation.plant import require_mujoco
-
             require_mujoco()
         return check_spec(ROBOT_PREFIX + self.robot if self.robot else self.model)
 
@@ -473,7 +469,7 @@ class Experiment:
         """q_d(t), within the divergence limit over the whole horizon."""
         text = self.reference
         if text is None:
-            text = DEFAULT_REFERENCE if arm.scenario is None else arm.scenario.reference
+            text = REFERENCE if arm.scenario is None else arm.scenario.reference
         reference = Reference.parse(text, arm.n)
         check_range(reference, settings.h, settings.samples, settings.divergence_limit)
         return reference
@@ -496,10 +492,9 @@ class Experiment:
                 f"{flag}: {path} holds observer gains only, which needs the observer; "
                 f"{self.controller!r} runs on measured velocity (add --velocity observer)"
             )
-        og = got
-        if og.n != n:
-            raise ParameterError(f"{flag}: {path} has gains for {og.n} joints, the arm has {n}")
-        return gains.replace(**og.values()), None
+        if got.n != n:
+            raise ParameterError(f"{flag}: {path} has gains for {got.n} joints, the arm has {n}")
+        return gains.replace(**got.values()), None
 
     def build(self, resolved: Resolved | None = None) -> tuple[Controller, RobotModel, Resolved]:
         """Build the controller and the model (the CasADi work)."""

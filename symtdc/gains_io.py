@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from symtdc._outputs import plain
+from symtdc._outputs import plain, write_atomic
 from symtdc.controllers.observer import ObserverGains
 from symtdc.errors import DimensionError, ParameterError, SymtdcInputError, UnknownNameError
 
@@ -54,6 +54,8 @@ SECTIONS: tuple[str, ...] = ("gains", "observer")
 V2_KEYS: frozenset[str] = frozenset({"scenario", "certificates", "infeasible"})
 TOP_KEYS_V1: frozenset[str] = frozenset({"format", "controller", "joints", *SECTIONS, "provenance"})
 TOP_KEYS: frozenset[str] = TOP_KEYS_V1 | V2_KEYS
+#: the observer's gains, written under ``observer``
+OBSERVER_NAMES: frozenset[str] = frozenset(ObserverGains.__dataclass_fields__)
 
 
 class GainsFileError(SymtdcInputError):
@@ -140,8 +142,8 @@ class GainsFile:
         if observer_only:
             wanted = {"observer": ObserverGains.default(gains.n).units()}
         else:
-            law_units = {k: u for k, u in declared.items() if k not in _observer_names()}
-            obs_units = {k: u for k, u in declared.items() if k in _observer_names()}
+            law_units = {k: u for k, u in declared.items() if k not in OBSERVER_NAMES}
+            obs_units = {k: u for k, u in declared.items() if k in OBSERVER_NAMES}
             wanted = {"gains": law_units}
             if obs_units:
                 wanted["observer"] = obs_units
@@ -180,10 +182,6 @@ class GainsFile:
             raise GainsFileError(f"{where}: {exc}") from None
 
 
-def _observer_names() -> frozenset[str]:
-    return frozenset(ObserverGains.__dataclass_fields__)
-
-
 def _number(key: str, where: str, x: Any) -> float:
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         raise GainsFileError(f"{where}: {key}: expected a number, got {x!r}")
@@ -210,19 +208,6 @@ def _entry(key: str, where: str, entry: Any, joints: int) -> tuple[Any, str]:
     return _number(key, where, value), unit
 
 
-class _DuplicateKeyError(ValueError):
-    """A key named twice in one JSON object."""
-
-
-def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in pairs:
-        if k in out:
-            raise _DuplicateKeyError(k)
-        out[k] = v
-    return out
-
-
 def load_json(path: str | Path, what: str = "gains file") -> tuple[Any, bytes]:
     """The JSON of ``path`` and its bytes; any failure is one line naming the file.
 
@@ -247,13 +232,20 @@ def load_json(path: str | Path, what: str = "gains file") -> tuple[Any, bytes]:
             f"{what}: {where!r} is not a text file (byte {exc.start} is not UTF-8); "
             "expected the JSON of a gains file"
         ) from None
+
+    def unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, x in pairs:
+            if k in out:
+                raise GainsFileError(
+                    f"{where}: {k}: duplicate key (an object names it twice; which value "
+                    "is meant is unknown)"
+                )
+            out[k] = x
+        return out
+
     try:
-        return json.loads(text, object_pairs_hook=_no_duplicates), raw
-    except _DuplicateKeyError as exc:
-        raise GainsFileError(
-            f"{where}: {exc.args[0]}: duplicate key (an object names it twice; which value "
-            "is meant is unknown)"
-        ) from None
+        return json.loads(text, object_pairs_hook=unique), raw
     except json.JSONDecodeError as exc:
         raise GainsFileError(f"{what}: {where!r} is not JSON ({exc})") from None
 
@@ -268,9 +260,7 @@ def read_gains(path: str | Path) -> GainsFile:
         format, has a malformed, non-finite or unit-less entry, or (format 2) breaks the
         schema of :mod:`symtdc.gains_schema`.
     """
-    p = Path(path)
-    data, raw = load_json(p)
-    return _gains_file(p, data, raw)
+    return _gains_file(Path(path), *load_json(path))
 
 
 def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
@@ -293,20 +283,18 @@ def _gains_file(p: Path, data: Any, raw: bytes) -> GainsFile:
     joints = data.get("joints")
     if isinstance(joints, bool) or not isinstance(joints, int) or joints < 1:
         raise GainsFileError(f"{where}: joints: expected a positive integer, got {joints!r}")
-    sections: dict[str, dict[str, Any] | None] = {}
+    sections: dict[str, dict[str, Any] | None] = dict.fromkeys(SECTIONS)
     units: dict[str, str] = {}
     for section in SECTIONS:
         block = data.get(section)
         if block is None:
-            sections[section] = None
             continue
         if not isinstance(block, dict):
             raise GainsFileError(f"{where}: {section}: expected an object of entries")
-        values = {}
+        values: dict[str, Any] = {}
         for name, entry in block.items():
-            values[name], units[f"{section}.{name}"] = _entry(
-                f"{section}.{name}", where, entry, joints
-            )
+            key = f"{section}.{name}"
+            values[name], units[key] = _entry(key, where, entry, joints)
         sections[section] = values
     law = sections["gains"]
     if law is None:
@@ -349,7 +337,6 @@ def gains_document(
     certified; each is left out when not given.
     """
     values, units = plain(gains.values()), gains.units()
-    obs = _observer_names()
 
     def entries(names: Sequence[str]) -> dict[str, Any]:
         return {k: {"value": values[k], "unit": units[k]} for k in names}
@@ -358,10 +345,10 @@ def gains_document(
         "format": FORMAT,
         "controller": controller,
         "joints": gains.n,
-        "gains": entries([k for k in values if k not in obs]),
+        "gains": entries([k for k in values if k not in OBSERVER_NAMES]),
     }
-    if any(k in obs for k in values):
-        doc["observer"] = entries([k for k in values if k in obs])
+    if any(k in OBSERVER_NAMES for k in values):
+        doc["observer"] = entries([k for k in values if k in OBSERVER_NAMES])
     if scenario is not None:
         doc["scenario"] = dict(scenario)
     if certificates:
@@ -383,7 +370,6 @@ def write_gains(
     """Write a gains file atomically (folders created) and return its path; ``v2`` are
     the keywords ``scenario``, ``certificates``, ``infeasible`` of :func:`gains_document`.
     The document is validated against the schema before it is written."""
-    from symtdc._outputs import write_atomic
     from symtdc.gains_schema import validate
 
     p = Path(path)
@@ -420,18 +406,6 @@ def preset_gains(name: str, n: int) -> ObserverGains:
     return ObserverGains.default(n)
 
 
-def gains_from_dict(d: Mapping[str, Any]) -> ObserverGains:
-    """ObserverGains from ``ObserverGains.as_dict()`` (lists for the diagonals)."""
-    names = [f for f in ObserverGains.__dataclass_fields__]
-    unknown = sorted(set(d) - set(names))
-    if unknown:
-        raise UnknownNameError(f"gains: unknown observer gain(s) {unknown}; expected {names}")
-    missing = [k for k in ("T", "L1", "L2", "chi") if k not in d]
-    if missing:
-        raise ParameterError(f"gains: missing {missing}")
-    return ObserverGains(**{k: tuple(x) if isinstance(x, list) else x for k, x in d.items()})
-
-
 def open_gains(path: str | Path, flag: str = "--gains") -> GainsFile | ObserverGains:
     """A gains file (:func:`read_gains`), or the observer gains of an older ``symtdc lmi
     design --json`` report (an object ``"gains"`` and no ``"format"``).
@@ -451,7 +425,15 @@ def open_gains(path: str | Path, flag: str = "--gains") -> GainsFile | ObserverG
             f'{flag}: {str(p)!r} is neither a gains file ("format": "{FORMAT}") nor '
             "the JSON of 'symtdc lmi design --json' (an object \"gains\")"
         )
-    return gains_from_dict(data["gains"])
+    # the report's "gains" is ObserverGains.as_dict() (lists for the diagonals)
+    d, names = data["gains"], list(ObserverGains.__dataclass_fields__)
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise UnknownNameError(f"gains: unknown observer gain(s) {unknown}; expected {names}")
+    missing = [k for k in ("T", "L1", "L2", "chi") if k not in d]
+    if missing:
+        raise ParameterError(f"gains: missing {missing}")
+    return ObserverGains(**{k: tuple(x) if isinstance(x, list) else x for k, x in d.items()})
 
 
 def load_observer_gains(path: str | Path) -> ObserverGains:

@@ -20,7 +20,7 @@ one line::
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Collection, Mapping
+from collections.abc import Collection
 from typing import Any
 
 from symtdc._outputs import plain
@@ -51,11 +51,6 @@ def scenario_options() -> dict[str, tuple[type, dataclasses.Field[Any], Option]]
     return out
 
 
-def scenario_keys() -> tuple[str, ...]:
-    """The keys a scenario may hold (:func:`scenario_options`)."""
-    return tuple(scenario_options())
-
-
 def gain_names(gf: GainsFile) -> frozenset[str]:
     """Names of the gains the file holds (law and observer)."""
     return frozenset(gf.law) | frozenset(gf.observer or {})
@@ -74,20 +69,14 @@ def scenario_of(exp: Experiment, resolved: Any) -> dict[str, Any]:
     file's gains).
     """
     values = exp.as_dict()
-    out: dict[str, Any] = {}
     names = resolved.gains.layout().names
-    for key in scenario_options():
-        v = values[key]
-        if key == "velocity":
-            v = resolved.velocity
-        elif key == "adaptive":
-            v = resolved.adaptive
-        elif key == "reference":
-            v = resolved.reference.text
-        elif key == "sets":
-            v = {k: x for k, x in v.items() if not _is_gain(k, names)}
-        out[key] = plain(v)
-    return out
+    values.update(
+        velocity=resolved.velocity,
+        adaptive=resolved.adaptive,
+        reference=resolved.reference.text,
+        sets={k: x for k, x in values["sets"].items() if not _is_gain(k, names)},
+    )
+    return {key: plain(values[key]) for key in scenario_options()}
 
 
 def with_scenario(exp: Experiment, gf: GainsFile | None, given: Collection[str]) -> Experiment:
@@ -143,25 +132,31 @@ def scenario_changes(gf: GainsFile | None, exp: Experiment) -> list[str]:
     re-checks of ``simulate`` and ``codegen``: a certificate the file records holds for
     this run only if this list is empty.
     """
+    return [key for key, _, _ in _changed(gf, exp)]
+
+
+def _changed(gf: GainsFile | None, exp: Experiment) -> list[tuple[str, Any, Any]]:
+    """:func:`scenario_changes` as ``(key, file's value, run's value)`` triples."""
     if gf is None or gf.scenario is None:
         return []
     run = exp.as_dict()
+    mine = run["sets"]
     out = []
     if exp.controller != gf.controller:
-        out.append("controller")
+        out.append(("controller", gf.controller, exp.controller))
+    gains = gain_names(gf)
     for key, value in gf.scenario.items():
         if key == "sets":
-            for name, mine in run["sets"].items():
-                if name in value and not _same_values(value[name], mine):
-                    out.append(f"sets.{name}")
-                elif name not in value and not _is_gain(name, gain_names(gf)):
-                    out.append(f"sets.{name}")
+            for name, x in mine.items():
+                if name in value and not _same_values(value[name], x):
+                    out.append((f"sets.{name}", value[name], x))
+                elif name not in value and not _is_gain(name, gains):
+                    out.append((f"sets.{name}", None, x))
         elif key in run and run[key] != value:
-            out.append(key)
-    gains = gain_names(gf)
-    for name, mine in run["sets"].items():
-        if _is_gain(name, gains) and not _same_values(_file_gain(gf, name), mine):
-            out.append(name)
+            out.append((key, value, run[key]))
+    for name, x in mine.items():
+        if _is_gain(name, gains) and not _same_values(_file_gain(gf, name), x):
+            out.append((name, _file_gain(gf, name), x))
     return out
 
 
@@ -177,28 +172,14 @@ def _text(v: Any) -> str:
     return str(v)
 
 
-def _value(key: str, values: Mapping[str, Any], gf_side: bool, gf: GainsFile) -> Any:
-    if key.startswith("sets."):
-        name = key[5:]
-        return (gf.scenario or {}).get("sets", {}).get(name) if gf_side else values["sets"][name]
-    if key in values:
-        return values[key]
-    return _file_gain(gf, key) if gf_side else values["sets"].get(key)
-
-
-def change_notice(gf: GainsFile, exp: Experiment, changes: list[str] | None = None) -> str | None:
+def change_notice(gf: GainsFile, exp: Experiment) -> str | None:
     """One line naming what this run changes from the file's loop, or None::
 
         g.json: certified with measurement=ideal; this run uses difference
 
     ("certified" when the file records a certificate that holds, else "recorded").
     """
-    changes = scenario_changes(gf, exp) if changes is None else changes
-    file_values = {"controller": gf.controller, **(gf.scenario or {})}
-    run = exp.as_dict()
-    return notice_line(
-        gf, [(k, _value(k, file_values, True, gf), _value(k, run, False, gf)) for k in changes]
-    )
+    return notice_line(gf, _changed(gf, exp))
 
 
 def notice_line(gf: GainsFile, changed: list[tuple[str, Any, Any]]) -> str | None:

@@ -17,7 +17,7 @@ from symtdc.controllers import default_gains
 from symtdc.experiment import Experiment
 from symtdc.gains_io import FORMAT_V1, GainsFileError, gains_document, read_gains, write_gains
 from symtdc.options import options_of
-from symtdc.scenario import CLASSES, scenario_changes, scenario_keys, with_scenario
+from symtdc.scenario import CLASSES, scenario_changes, scenario_options, with_scenario
 from symtdc.simulation import IntegratorOptions, SimSettings
 
 VF = ["--controller", "velocity-free"]
@@ -44,7 +44,7 @@ def sim_file(tmp_path_factory):
 def test_the_scenario_keys_are_the_declared_options():
     """Every option of the experiment is in the scenario or marked out of it; the keys
     come from the declaration, so a new option is recorded with no second table."""
-    keys = set(scenario_keys())
+    keys = set(scenario_options())
     for cls in CLASSES:
         for f, opt in options_of(cls):
             name = (

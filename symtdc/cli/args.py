@@ -225,7 +225,7 @@ def file_scenario(
     check_usable(got, args, check=check)
     exp = with_scenario(exp, got, given_keys(args, only))
     changes = scenario_changes(got, exp)
-    line = change_notice(got, exp, changes)
+    line = change_notice(got, exp)
     if line is not None:
         print(f"symtdc: note: {line}", file=sys.stderr)
     return exp, got, changes

@@ -18,10 +18,23 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from symtdc._outputs import write_atomic
-from symtdc.cli.args import folder
+from symtdc import _validate as v
+from symtdc._outputs import check_output_path, write_atomic
+from symtdc.cli.args import add_options, file_scenario, folder, read_options
+from symtdc.cli.declared import build, export_sensing_option
 from symtdc.cli.main import EXIT_FAILED, EXIT_INPUT, EXIT_OK, EXIT_VIOLATION
+from symtdc.cli.report import check_json
+from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
+from symtdc.codegen.export import export_controller
+from symtdc.codegen.floatify import APPROX_FUNCTIONS
+from symtdc.codegen.gate import release_gate
+from symtdc.codegen.options import TARGETS, ExportOptions, default_measurement
+from symtdc.controllers import CONTROLLER_NAMES
 from symtdc.defaults import TIME
+from symtdc.errors import ParameterError, UnknownNameError
+from symtdc.experiment import Experiment
+from symtdc.models.urdf.robots import ROBOT_NAMES
+from symtdc.simulation import SimSettings
 
 OPT_LEVELS: tuple[str, ...] = ("O2", "Os", "O3")
 EPILOG = (
@@ -36,13 +49,6 @@ EPILOG = (
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``codegen`` command (and ``codegen report``) to ``symtdc``'s subparsers."""
-    from symtdc.cli.args import add_options
-    from symtdc.cli.declared import export_sensing_option
-    from symtdc.codegen.options import TARGETS, ExportOptions
-    from symtdc.controllers import CONTROLLER_NAMES
-    from symtdc.experiment import Experiment
-    from symtdc.models.urdf.robots import ROBOT_NAMES
-
     p = subparsers.add_parser(
         "codegen",
         help="generate C for a controller; verify it on the host; run it on an emulated "
@@ -129,8 +135,6 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc codegen`` (or ``codegen report``) and return the exit code."""
-    from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
-
     try:  # bad input: one line, exit 2, by symtdc.cli.main
         if getattr(args, "codegen_command", None) == "report":
             return _report(args)
@@ -139,22 +143,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"symtdc: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except (BuildError, TargetRunError) as exc:
-        print(f"symtdc: codegen failed: {_one_line(exc)}", file=sys.stderr)
+        text = str(exc).strip()
+        line = text.splitlines()[0] if text else type(exc).__name__
+        print(f"symtdc: codegen failed: {line}", file=sys.stderr)
         return EXIT_FAILED
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _experiment(args: argparse.Namespace) -> Any:
     """The :class:`~symtdc.experiment.Experiment` the options describe (as simulate's),
     with the ``--gains`` file's loop for the options not given (its h and horizon too)."""
-    from symtdc.cli.args import file_scenario, read_options
-    from symtdc.codegen.options import default_measurement
-    from symtdc.experiment import Experiment
-
     fields = read_options(args, Experiment)
     fields["controller"] = args.controller or "tdc"  # the file's when not given
     fields["measurement"] = args.measurement or "ideal"  # see below when not given
@@ -163,48 +160,22 @@ def _experiment(args: argparse.Namespace) -> Any:
     own = {f.name for f in dataclasses.fields(Experiment)}
     exp, gf, _ = file_scenario(Experiment.from_fields(**fields), args, only=own)
     if args.measurement is None and "measurement" not in ((gf and gf.scenario) or {}):
-        exp = Experiment.from_fields(
-            **{**exp.as_dict(), "measurement": default_measurement(exp.controller)}
-        )
+        exp = exp.replace(measurement=default_measurement(exp.controller))
     return exp
 
 
 def _check_out_dir(label: str, path: Path) -> None:
-    from symtdc.errors import ParameterError
-
     if path.exists() and not path.is_dir():
         raise ParameterError(f"{label}: {str(path)!r} exists and is not a folder")
-    probe = path
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not _writable(probe):
-        raise ParameterError(f"{label}: cannot create or write {str(path)!r}")
-
-
-def _writable(folder: Path) -> bool:
-    try:
-        with tempfile.TemporaryFile(dir=folder):
-            return True
+    try:  # in the nearest existing folder (a file there fails too), created nowhere
+        with tempfile.TemporaryFile(dir=next(p for p in (path, *path.parents) if p.exists())):
+            pass
     except OSError:
-        return False
-
-
-def _check_tools(need_host: bool, need_arm: bool, need_qemu: bool) -> None:
-    from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
-
-    if need_host:
-        host_gcc()
-    if need_arm:
-        ArmToolchain.find()
-    if need_qemu:
-        qemu_arm()
+        raise ParameterError(f"{label}: cannot create or write {str(path)!r}") from None
 
 
 def _export(args: argparse.Namespace) -> int:
-    from symtdc import _validate as v
-    from symtdc.cli.declared import build
-    from symtdc.codegen.options import ExportOptions
-    from symtdc.errors import ParameterError
+    from symtdc.codegen.toolchain import ArmToolchain, host_gcc, qemu_arm
 
     if (args.controller is None and args.gains is None) or args.out is None:
         raise ParameterError(
@@ -217,22 +188,16 @@ def _export(args: argparse.Namespace) -> int:
     experiment = _experiment(args)
     resolved = experiment.resolve()
     _check_out_dir("--out", args.out)
-    if args.json is not None:
-        from symtdc._outputs import check_output_path
-
-        check_output_path("--json", args.json)
-    arm = args.target == "cortex-m4f"
-    _check_tools(
-        need_host=args.target == "host" or args.verify or args.pil,
-        need_arm=arm or args.pil,
-        need_qemu=args.pil or (args.verify and arm),
-    )
-    from symtdc.codegen.export import export_controller
-    from symtdc.codegen.gate import release_gate
+    check_json(args.json)
+    arm = args.target == "cortex-m4f"  # the tools the run needs, before any work
+    if args.target == "host" or args.verify or args.pil:
+        host_gcc()
+    if arm or args.pil:
+        ArmToolchain.find()
+    if args.pil or (args.verify and arm):
+        qemu_arm()
 
     if args.pil:
-        from symtdc.simulation import SimSettings
-
         SimSettings(time=args.pil_time, h=resolved.settings.h)  # validates the horizon
     gate = release_gate(experiment, resolved)
     print("\n".join(gate.lines()))
@@ -262,11 +227,8 @@ def _export(args: argparse.Namespace) -> int:
     summary["export"] = export.manifest
     summary["files"] = {k: str(v) for k, v in export.files.items()}
     print(f"wrote {args.out}: " + ", ".join(sorted(p.name for p in export.files.values())))
-    failures: list[str] = []
-    if args.target == "host":
-        failures += _build_host(export, summary)
-    else:
-        failures += _build_m4f(export, summary)
+    build_for = _build_host if args.target == "host" else _build_m4f
+    failures = build_for(export, summary)
     if args.verify:
         failures += _verify(export, args, summary, model, res)
     if args.pil:
@@ -330,7 +292,6 @@ def _verify(
     export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
 ) -> list[str]:
     """--verify on the closed loop of ``model``, ``res.params`` and ``res.reference``."""
-    from symtdc.codegen.floatify import APPROX_FUNCTIONS
     from symtdc.codegen.replay import record, replay
     from symtdc.codegen.verify import verify_host
 
@@ -381,13 +342,16 @@ def _pil(
     settings = PilSettings(time=args.pil_time, model_params=res.params, reference=res.reference)
     result = run_pil(export, model, export.directory / "build-pil", settings)
     div = result.diverged_at
+    same = "yes" if result.mcu_matches_host else "NO"
+    if not result.mcu_matches_host and not result.same_bytes_required:
+        same = "no (not required: double and libm builds use each platform's sin and cos)"
     print(
         f"processor in the loop ({export.options.real}, QEMU mps2-an386, {args.pil_time:g} s): "
         f"{result.mcu.samples} samples, "
         + ("bounded" if div["mcu"] is None else f"diverged at t = {div['mcu']:.6g} s")
         + f"; host simulation {result.simulation.samples} samples, "
         + ("bounded" if div["simulation"] is None else f"diverged at t = {div['simulation']:.6g} s")
-        + f"; same bytes as the host build: {_same_bytes(result)}"
+        + f"; same bytes as the host build: {same}"
     )
     print(f"  {'joint':<6}{'e_abs_max MCU':>16}{'host double':>16}{'|diff|':>12}{'tolerance':>12}")
     for i in range(export.controller.n):
@@ -410,19 +374,8 @@ def _pil(
     return [] if result.failure is None else [result.failure]
 
 
-def _same_bytes(result: Any) -> str:
-    if result.mcu_matches_host:
-        return "yes"
-    if result.same_bytes_required:
-        return "NO"
-    return "no (not required: double and libm builds use each platform's sin and cos)"
-
-
 def _report(args: argparse.Namespace) -> int:
-    from symtdc import _validate as v
     from symtdc.codegen.footprint import footprint_report, to_markdown, write_report
-    from symtdc.controllers import CONTROLLER_NAMES
-    from symtdc.errors import UnknownNameError
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLER_NAMES]
@@ -432,8 +385,6 @@ def _report(args: argparse.Namespace) -> int:
             f"{list(CONTROLLER_NAMES)}"
         )
     v.positive_int("--samples", args.report_samples)
-    from symtdc._outputs import check_output_path
-
     for label, path in (("--markdown", args.report_markdown), ("--json", args.report_json)):
         if path is not None:
             check_output_path(label, path)

@@ -12,15 +12,26 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from symtdc.cli.args import add_json_report, add_options, add_sets, floats
-from symtdc.cli.declared import default
+from symtdc import _validate as v
+from symtdc._outputs import check_output_path
+from symtdc.cli.args import GIVEN, add_json_report, add_options, add_sets, check_usable, floats
+from symtdc.cli.declared import build, default
 from symtdc.cli.main import EXIT_FAILED, EXIT_OK, EXIT_VIOLATION
 from symtdc.cli.report import check_json, emit
-from symtdc.controllers import CONTROLLER_NAMES, F_VARIANTS
+from symtdc.controllers import CONTROLLER_NAMES, F_VARIANTS, gains_class
 from symtdc.defaults import LINKS, REFERENCE, TIME, H
+from symtdc.errors import DimensionError, ParameterError
+from symtdc.gains_io import GainsFile, open_gains, preset_gains, write_gains
+from symtdc.lmi._data import check_lipschitz
+from symtdc.lmi.check import check_lemma1
+from symtdc.lmi.design import DesignSpec, design_gains
+from symtdc.lmi.errors import SolverError
 from symtdc.lmi.lipschitz import lipschitz_bound
-from symtdc.models import MODEL_NAMES
+from symtdc.lmi.sampling import Sampling
+from symtdc.lmi.solvers import DEFAULT_SOLVER, check_solver
+from symtdc.models import MODEL_NAMES, ROBOT_PREFIX, check_spec, load_model, model_scenario
 from symtdc.models.urdf.robots import ROBOT_NAMES
+from symtdc.options import apply_overrides, parse_sets
 
 EPILOG = "Exit codes: 0 all conditions hold, 3 a condition fails, 2 bad input, 1 solver failure."
 
@@ -115,14 +126,10 @@ def _box_args(p: argparse.ArgumentParser, with_f: bool) -> None:
 
 
 def _solver_arg(p: argparse.ArgumentParser) -> None:
-    from symtdc.lmi.solvers import DEFAULT_SOLVER
-
     p.add_argument("--solver", default=DEFAULT_SOLVER, help="SDP solver known to cvxpy")
 
 
 def _sampling_args(p: argparse.ArgumentParser, design: bool) -> None:
-    from symtdc.lmi.sampling import Sampling
-
     add_options(p, Sampling)
     if design:
         p.set_defaults(substeps=None)
@@ -211,8 +218,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     des.add_argument(
         "--T-grid", type=floats, default=None, metavar="S1,S2,...", help="search T = s T"
     )
-    from symtdc.lmi.design import DesignSpec
-
     add_options(des, DesignSpec)
     des.add_argument("--json", type=Path, default=None, metavar="FILE", help="write JSON here")
     des.add_argument(
@@ -244,8 +249,6 @@ def _model_name(text: str) -> str:
 def _plant_scenario(args: argparse.Namespace) -> Any:
     """The URDF arm's default scenario for --robot or --model urdf:PATH (None without);
     its reference and horizon become the box's (docs/lmi.md §8)."""
-    from symtdc.errors import ParameterError
-
     robot = getattr(args, "robot", None)
     model = getattr(args, "model", None)
     urdf = model is not None and model.startswith("urdf:")
@@ -258,8 +261,6 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
             "--F model is built on the planar arms; a URDF arm's observer runs F = paper "
             "or tde (Cbar = 0)"
         )
-    from symtdc.models import ROBOT_PREFIX, check_spec, load_model, model_scenario
-
     spec = check_spec(ROBOT_PREFIX + robot if robot is not None else model)
     plant = load_model(spec, None)
     scen = model_scenario(spec, plant)
@@ -273,8 +274,6 @@ def _plant_scenario(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc lmi ...``; returns the exit code."""
-    from symtdc.lmi.errors import SolverError
-
     try:
         if args.lmi_command == "check":
             return _check(args)
@@ -289,12 +288,6 @@ def run(args: argparse.Namespace) -> int:
 def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
     """Observer gains (file or preset, then --set), the controller's whole gains with
     them, the controller's name, and the gains file read (or None)."""
-    from symtdc import _validate as v
-    from symtdc.controllers import gains_class
-    from symtdc.errors import DimensionError
-    from symtdc.gains_io import GainsFile, open_gains, preset_gains
-    from symtdc.options import apply_overrides, parse_sets
-
     n = None if args.links is None else v.positive_int("--links", args.links)
     path = args.gains_file
     scen = _plant_scenario(args)
@@ -325,8 +318,6 @@ def _start(args: argparse.Namespace) -> tuple[Any, Any, str, Any]:
 
 
 def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
-    from symtdc.lmi.lipschitz import lipschitz_bound
-
     model = args.model or ("printed" if n == 2 else "lagrange")
     q_max, dq_max = args.q_max, args.dq_max
     if q_max is None or dq_max is None:
@@ -344,8 +335,6 @@ def _lipschitz_report(args: argparse.Namespace, F: str, n: int) -> Any:
 
 
 def _cbar(args: argparse.Namespace, n: int) -> tuple[float, Any, str]:
-    from symtdc.lmi._data import check_lipschitz
-
     if args.lipschitz is not None:
         C = check_lipschitz(args.lipschitz)
         return C, None, f"Cbar = {C:.6g} (given by --lipschitz)"
@@ -394,7 +383,6 @@ FILE_OPTIONS: dict[str, str] = {
 def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
     """The gains file's loop as the defaults of :data:`FILE_OPTIONS` not given, and one
     line on stderr naming those given with another value."""
-    from symtdc.cli.args import GIVEN, check_usable
     from symtdc.scenario import notice_line
 
     check_usable(gf, args, check=True)
@@ -422,11 +410,6 @@ def _file_scenario(args: argparse.Namespace, gf: Any) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from symtdc.cli.declared import build
-    from symtdc.lmi.check import check_lemma1
-    from symtdc.lmi.sampling import Sampling
-    from symtdc.lmi.solvers import check_solver
-
     g, _, _, gf = _start(args)
     _file_scenario(args, gf)
     solver = check_solver(args.solver)
@@ -439,12 +422,8 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _lipschitz(args: argparse.Namespace) -> int:
-    from symtdc import _validate as v
-
     n = v.positive_int("--links", args.links)
     if args.model is not None and args.model.startswith("urdf:"):
-        from symtdc.errors import ParameterError
-
         raise ParameterError(
             f"--model {args.model}: F = model is built on the planar arms; a URDF arm's "
             "observer runs F = paper or tde, whose Cbar is 0"
@@ -456,12 +435,6 @@ def _lipschitz(args: argparse.Namespace) -> int:
 
 
 def _design(args: argparse.Namespace) -> int:
-    from symtdc._outputs import check_output_path
-    from symtdc.cli.declared import build
-    from symtdc.lmi.design import DesignSpec, design_gains
-    from symtdc.lmi.solvers import check_solver
-    from symtdc.options import parse_sets
-
     g, start, controller, gf = _start(args)
     solver = check_solver(args.solver)
     for label, path in (("--json", args.json), ("--save-gains", args.save_gains)):
@@ -530,7 +503,6 @@ def _save_design(
     args: argparse.Namespace, res: Any, gains: Any, controller: str, gf: Any, how: str
 ) -> None:
     from symtdc.certificates import lemma1_record
-    from symtdc.gains_io import write_gains
 
     provenance: dict[str, Any] = {
         "written_by": "symtdc lmi design",

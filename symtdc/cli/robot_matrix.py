@@ -17,10 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from symtdc.controllers import MEASUREMENTS
+from symtdc.controllers import CONTROLLER_NAMES, MEASUREMENTS
 from symtdc.defaults import TIME
-from symtdc.lmi.report import Lemma1Report
-from symtdc.models.urdf.robots import ROBOT_NAMES
+from symtdc.errors import DivergenceError
+from symtdc.experiment import Experiment
+from symtdc.models.urdf.robots import ROBOT_NAMES, ROBOTS
 
 #: the paper's arm, then every robot of the robot table
 ARMS: tuple[str, ...] = ("paper", *ROBOT_NAMES)
@@ -39,9 +40,6 @@ class Cell:
 
 def run_cell(arm: str, controller: str, measurement: str, cache: str | None = None) -> Cell:
     """One 10 s compiled run of the matrix (``arm`` "paper": the default model)."""
-    from symtdc.errors import DivergenceError
-    from symtdc.experiment import Experiment
-
     kw: dict[str, object] = {"controller": controller, "measurement": measurement}
     if arm != "paper":
         kw["robot"] = arm
@@ -55,11 +53,7 @@ def run_cell(arm: str, controller: str, measurement: str, cache: str | None = No
 
 def run_matrix(arms: tuple[str, ...] = ARMS, cache: str | None = None) -> list[Cell]:
     """Every cell of the matrix for ``arms``."""
-    from symtdc.controllers.table import CONTROLLER_NAMES
-
-    return [
-        run_cell(a, c, m, cache) for a in arms for c in CONTROLLER_NAMES for m in MEASUREMENTS
-    ]
+    return [run_cell(a, c, m, cache) for a in arms for c in CONTROLLER_NAMES for m in MEASUREMENTS]
 
 
 def cell_text(cell: Cell) -> str:
@@ -71,8 +65,6 @@ def cell_text(cell: Cell) -> str:
 
 def table(cells: list[Cell]) -> str:
     """The markdown table: one row per arm and measurement, one column per controller."""
-    from symtdc.controllers.table import CONTROLLER_NAMES
-
     by = {(c.arm, c.controller, c.measurement): c for c in cells}
     lines = [
         "| arm | measurement | " + " | ".join(CONTROLLER_NAMES) + " |",
@@ -93,6 +85,7 @@ class Certificates:
     KS: float
     lemma2: tuple[float, float]
     lemma1_holds: bool
+    #: condition 3's margin η = k1 − R
     eta: float
     lam_range: tuple[float, float]
     stable: tuple[float, float]
@@ -102,9 +95,7 @@ class Certificates:
 def certificates(robot: str) -> Certificates:
     """The certificates ``simulate --robot ROBOT --controller velocity-free --measurement
     difference`` reports, as numbers."""
-    from symtdc.experiment import Experiment
     from symtdc.lmi.robots import run_certificates
-    from symtdc.models.urdf.robots import ROBOTS
     from symtdc.models.urdf.scenario import lemma2_range
 
     exp = Experiment.from_fields(robot=robot, controller="velocity-free", measurement="difference")
@@ -112,17 +103,12 @@ def certificates(robot: str) -> Certificates:
     Ms, rep, loop = run_certificates(exp, res)
     Mbar = np.asarray(res.gains.values()["Mbar"], dtype=float)
     assert rep is not None and loop.lam_lower is not None and loop.lam_limit is not None
+    eta = rep.condition(3).margin  # condition 3 always has its margin
+    assert eta is not None
     return Certificates(
-        robot, ROBOTS[robot].KS, lemma2_range(Ms, Mbar), rep.holds, _eta(rep), loop.lam_range,
+        robot, ROBOTS[robot].KS, lemma2_range(Ms, Mbar), rep.holds, float(eta), loop.lam_range,
         (loop.lam_lower, loop.lam_limit), loop.radius,
     )  # fmt: skip
-
-
-def _eta(report: Lemma1Report) -> float:
-    """Condition 3's margin η = k1 − R of a Lemma 1 report."""
-    cond = next(c for c in report.conditions if c.name == "3")
-    assert cond.margin is not None  # condition 3 always has its margin
-    return float(cond.margin)
 
 
 def certificates_table(rows: list[Certificates]) -> str:

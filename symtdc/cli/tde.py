@@ -9,10 +9,18 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from symtdc.cli.args import add_json_report, add_options, add_sets
+from symtdc._validate import check_tde
+from symtdc.cli.args import add_json_report, add_options, add_sets, file_scenario
+from symtdc.cli.declared import build
 from symtdc.cli.main import EXIT_OK, EXIT_VIOLATION
 from symtdc.cli.report import check_json, emit
+from symtdc.controllers import CONTROLLER_NAMES
 from symtdc.defaults import LINKS
+from symtdc.errors import ParameterError
+from symtdc.experiment import Experiment
+from symtdc.lemma2 import Region, check_lemma2
+from symtdc.models import MODEL_NAMES, build_model
+from symtdc.options import parse_sets
 
 #: the experiment's keys that tde check's options set (its --step and --seed sample the
 #: check, not the run); a gains file's loop fills the rest
@@ -24,10 +32,6 @@ EPILOG = "Exit codes: 0 the condition holds, 3 it fails somewhere, 2 bad input."
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``tde`` and its ``check`` subcommand to the ``symtdc`` subparsers ``sub``."""
-    from symtdc.controllers import CONTROLLER_NAMES
-    from symtdc.lemma2 import Region
-    from symtdc.models import MODEL_NAMES
-
     tde = sub.add_parser(
         "tde",
         help="Lemma 2 of the time-delay estimate: ||I - M(q)^-1 Mbar||_2 < 1",
@@ -95,23 +99,13 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
     resolves them (:class:`symtdc.experiment.Experiment`), so every model source works:
     the planar arms, ``urdf:PATH`` and ``--robot`` with its scenario.
     """
-    from symtdc._validate import check_tde
-    from symtdc.cli.args import file_scenario
-    from symtdc.cli.declared import build
-    from symtdc.errors import ParameterError
-    from symtdc.experiment import Experiment
-    from symtdc.lemma2 import Region
-    from symtdc.models import build_model
-    from symtdc.options import parse_sets
-
     if args.robot is None and args.model in ("printed", "lagrange") and args.links >= 1:
         check_tde(args.time, args.step, args.samples, args.links)  # before the model
     sets = parse_sets(args.sets or [])
     exp_kw: dict[str, Any] = {"controller": args.controller, "model": args.model,
                               "links": args.links, "robot": args.robot, "sets": sets,
-                              "time": args.time, "gains": getattr(args, "gains", None)}  # fmt: skip
-    if args.reference is not None:
-        exp_kw["reference"] = args.reference
+                              "time": args.time, "gains": args.gains,
+                              "reference": args.reference}  # fmt: skip
     exp = file_scenario(Experiment.from_fields(**exp_kw), args, check=True, only=FILE_KEYS)[0]
     probe = Experiment.from_fields(**{**exp.as_dict(), "sets": {}}).resolve()
     names = probe.gains.layout().names
@@ -134,8 +128,6 @@ def resolve_check(args: argparse.Namespace) -> tuple[Any, Any, tuple[float, ...]
 
 def run(args: argparse.Namespace) -> int:
     """Run ``symtdc tde check``; returns the exit code."""
-    from symtdc.lemma2 import check_lemma2
-
     model, params, mbar, reference, region = resolve_check(args)
     report = check_lemma2(model, params, mbar, reference, region, optimise=not args.no_optimise)
     emit(args.json, report.as_dict(), report.format())

@@ -20,7 +20,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from symtdc._outputs import check_output_dir, write_atomic
+from symtdc.cli.args import add_experiment_arguments, experiment_and_file
+from symtdc.cli.batch import add_monte_carlo_counts, monte_carlo_of
+from symtdc.cli.declared import default, export_sensing_option
 from symtdc.cli.main import EXIT_INTERRUPTED, EXIT_OK, EXIT_VIOLATION
+from symtdc.codegen.gate import final_check
+from symtdc.controllers import controller_spec
+from symtdc.controllers.table import TUNABLE
+from symtdc.options import parse_sets
+from symtdc.sweep.local import Interrupts
+from symtdc.tuning import BACKENDS, Objective, TuneSpec, parse_free, parse_weights, tune
+from symtdc.tuning.output import write_gains
 
 log = logging.getLogger(__name__)
 EPILOG = (
@@ -36,12 +47,6 @@ EPILOG = (
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Register ``tune`` on the top-level subparsers."""
-    from symtdc.cli.args import add_experiment_arguments
-    from symtdc.cli.batch import add_monte_carlo_counts
-    from symtdc.cli.declared import default, export_sensing_option
-    from symtdc.controllers.table import TUNABLE
-    from symtdc.tuning import BACKENDS, Objective, TuneSpec
-
     p = sub.add_parser(
         "tune",
         help="certified gain tuning: differential evolution under Lemma 1, Lemma 2, no divergence",
@@ -88,8 +93,6 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
     """``args`` with ``measurement`` set to the controller's export sensing when the
     command line gave none (the ``measurement`` column of the controller table, the
     default of ``symtdc codegen`` too)."""
-    from symtdc.controllers import controller_spec
-
     if getattr(args, "measurement", None) is None:
         args.measurement = controller_spec(args.controller).measurement
     return args
@@ -97,20 +100,12 @@ def export_sensing_args(args: argparse.Namespace) -> argparse.Namespace:
 
 def run(args: argparse.Namespace) -> int:
     """``symtdc tune``."""
-    from symtdc._outputs import check_output_dir
-    from symtdc.cli.args import experiment_and_file
-    from symtdc.cli.batch import monte_carlo_of
-    from symtdc.cli.declared import default
-    from symtdc.codegen.gate import final_check
     from symtdc.lmi.run_check import lemma1_constraint
-    from symtdc.options import parse_sets
-    from symtdc.tuning import Objective, TuneSpec, parse_free, parse_weights, tune
 
     exp = experiment_and_file(export_sensing_args(args))[0]
     res = exp.resolve()
     scenarios: list[dict[str, Any]] = [{}]
     scenarios += [dict(c.changes) for c in monte_carlo_of(args, res) or []]
-    from symtdc.controllers import controller_spec
 
     free_texts, start, space = args.free, {}, controller_spec(exp.controller).tuning
     if not free_texts and space is not None:
@@ -133,9 +128,7 @@ def run(args: argparse.Namespace) -> int:
     checks: dict[str, Any] = {}
 
     def write_checks(result: Any) -> list[Path]:  # inside tune's folder lock
-        from symtdc._outputs import write_atomic
         from symtdc.certificates import from_gate
-        from symtdc.tuning.output import write_gains
 
         checks.update(final_check(exp, res, result.gains, args.cache_dir))
         path = result.out / "final_check.json"
@@ -144,8 +137,6 @@ def run(args: argparse.Namespace) -> int:
         write_gains(result.out / "gains.json", spec.base.controller, result.gains, result.best,
                     spec, from_gate(checks.get("gate", {})))  # fmt: skip
         return [path]
-
-    from symtdc.sweep.local import Interrupts
 
     try:
         with Interrupts():  # SIGTERM as Ctrl-C: stop the workers, keep the history
