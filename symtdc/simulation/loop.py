@@ -527,6 +527,12 @@ class CasadiLoop:
             ins = [ca.MX.sym(H.name_in(i), H.sparsity_in(i)) for i in range(H.n_in())]
             H = ca.Function("chunk_jit", ins, H.call(ins), H.name_in(), H.name_out(), JIT_OPTIONS)
         self.chunk = H
+        # a full call without a trace needs only the last state and metrics and the bad
+        # flags: ``lean`` returns just those (numpy conversion of every column was a third
+        # of a call); a call with a bad sample is made again in full, for its state there
+        ins = [ca.MX.sym(H.name_in(i), H.sparsity_in(i)) for i in range(H.n_in())]
+        S, _, A, B = H.call(ins)
+        self.lean = ca.Function("chunk_lean", ins, [S[:, -1], A[:, -1], B])
 
     def run(
         self,
@@ -551,6 +557,14 @@ class CasadiLoop:
             samples before it).
         """
         m = U.shape[1]
+        if Y is None and m == self.samples:
+            try:
+                s_m, a_m, B = (np.asarray(a) for a in self.lean(s, U, p, theta, acc, limit))
+                if not B.any():
+                    s[:], acc[:] = s_m.ravel(), a_m.ravel()
+                    return m
+            except RuntimeError:
+                pass  # the full call below finds the sample the solver failed over
         padded = np.hstack([U, np.repeat(U[:, -1:], self.samples - m, axis=1)])  # dropped
         try:
             S, T, A, B = (np.asarray(a) for a in self.chunk(s, padded, p, theta, acc, limit))
