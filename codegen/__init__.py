@@ -3,7 +3,7 @@
 ``export_controller`` writes the C (CasADi's kernel, our C API, a README for firmware
 authors, a Makefile fragment and a JSON manifest). ``HostController`` builds it with
 gcc and calls it through ctypes; ``codegen.replay`` and ``codegen.pil`` run it on QEMU's
-mps2-an386 board; ``codegen.footprint`` measures it. See docs/codegen.md.
+mps2-an386 board; ``codegen.benchmark`` measures it. See docs/codegen.md.
 """
 
 from symtdc.codegen.errors import (

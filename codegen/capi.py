@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from symtdc.codegen import flags
-from symtdc.codegen.cnames import field_identifiers
 from symtdc.codegen.errors import CodegenError
+from symtdc.codegen.options import field_identifiers
 from symtdc.controllers.base import SENSOR_SIGNALS
 from symtdc.layout import Layout
 from symtdc.toolchain import render
@@ -36,6 +36,8 @@ from symtdc.toolchain import render
 #: the package whose ``templates/`` folder holds the generated files' templates
 PACKAGE = "symtdc.codegen"
 
+#: the functions of the C API (after the prefix ``P_``)
+API_FUNCTIONS: tuple[str, ...] = ("init", "params_default", "step")
 #: return codes of the step, in order
 ERROR_CODES: dict[str, tuple[int, str]] = {
     "OK": (0, "success: out and the state hold the new values"),

@@ -1,7 +1,9 @@
 """Export a contract controller to C: kernel, C API, README, Makefile fragment, manifest.
 
 Only the contract is used: the step Function and the z, y, r, p layouts, z0() and the
-default gains. Any controller in the registry exports the same way.
+default gains. Any controller in the registry exports the same way. The C, the README
+and the Makefile fragment are templates (:func:`symtdc.codegen.capi.text`); the JSON
+manifest beside them is written from the same layouts (:func:`manifest`).
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from symtdc.codegen import artifacts, capi
-from symtdc.codegen.cnames import c_identifier
+import casadi as ca
+
+from symtdc.codegen import capi, flags
 from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
-from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.options import ExportOptions, c_identifier
 from symtdc.controllers.base import Controller
 from symtdc.layout import Field, Layout
 
@@ -133,6 +136,43 @@ def c_sources(
     return spec, kernel, texts
 
 
+def manifest(spec: capi.ApiSpec, kernel: KernelSource, describe: dict[str, Any]) -> dict[str, Any]:
+    """Plain-JSON description of an export."""
+    from symtdc import __version__
+
+    def lay(role: str) -> list[dict[str, Any]]:
+        layout = spec.layouts[role]
+        return [
+            {
+                "name": f.name,
+                "rows": f.rows,
+                "cols": f.cols,
+                "offset": layout.slice(f.name).start,
+                "description": f.description,
+            }
+            for f in layout.fields
+        ]
+
+    return {
+        "prefix": spec.prefix,
+        "controller": describe,
+        "real": spec.real,
+        "measurement": spec.measurement,
+        "baked_gains": spec.baked,
+        "kernel": kernel.name,
+        "work": dataclasses.asdict(kernel.sizes),
+        "casadi_ops": dataclasses.asdict(kernel.ops),
+        "math_functions": sorted(kernel.math_functions),
+        "portable_math": sorted(kernel.portable),
+        "layouts": {role: lay(role) for role in ("z", "p", "y", "r", "tau")},
+        "z0": [float(x) for x in spec.z0],
+        "p": [float(x) for x in spec.p_default],
+        "error_codes": {k: c for k, (c, _) in capi.ERROR_CODES.items()},
+        "cflags": flags.c_flags(spec.real == "float"),
+        "versions": {"symtdc": __version__, "casadi": ca.__version__},
+    }
+
+
 def export_controller(
     controller: Controller,
     out: Path | str,
@@ -173,7 +213,7 @@ def export_controller(
     if out.exists() and not out.is_dir():
         raise CodegenError(f"--out: {str(out)!r} exists and is not a folder")
     spec, kernel, c_texts = c_sources(controller, options)
-    meta = artifacts.manifest(spec, kernel, controller.describe())
+    meta = manifest(spec, kernel, controller.describe())
     meta["gains"] = {
         "values": controller.gains.as_dict(),
         "units": controller.gains.units(),

@@ -264,8 +264,9 @@ def _lemma1(res: Any) -> GateCheck:
     except (SolverError, ValueError) as exc:
         line = f"Lemma 1 not decided (solver failure: {exc})"
         return GateCheck("Lemma 1", False, f"{what}: not decided", (line,), {"rule": check.rule})
-    failures = tuple(
-        f"Lemma 1 condition {c.name} ({_short(c.expression)}) fails: {c.detail}"
+    failures = tuple(  # the head of each expression: "sampled-data", "k1 - R = eta > 0"
+        f"Lemma 1 condition {c.name} ({re.split(r'[:,(]', c.expression)[0].strip()}) fails: "
+        f"{c.detail}"
         for c in rep.conditions
         if not c.holds
     )
@@ -291,16 +292,9 @@ def _lemma1(res: Any) -> GateCheck:
 
 def _lemma2(res: Any) -> GateCheck:
     rep = run_lemma2(res)
-    w = rep.worst
-    details = {"worst_norm": w.norm, "margin": rep.margin, "Mbar": list(rep.Mbar)}
+    details = {"worst_norm": rep.worst.norm, "margin": rep.margin, "Mbar": list(rep.Mbar)}
     line = rep.summary()
     return GateCheck("Lemma 2", rep.holds, line, () if rep.holds else (line,), details)
-
-
-def _short(expression: str) -> str:
-    """The head of a condition's expression: ``sampled-data`` for condition 5,
-    ``k1 - R = eta > 0`` for condition 3."""
-    return re.split(r"[:,(]", expression)[0].strip()
 
 
 def final_check(

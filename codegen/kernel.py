@@ -7,7 +7,7 @@ constants. Its C comes from CasADi's code generator (``casadi_int=int``, static
 helpers), then :func:`codegen.ctext.silence_unused_parameters`,
 :func:`codegen.ctext.require_all_pointers` (the kernel then needs every argument and
 result pointer, which the C API always passes) and, for float,
-:func:`codegen.floatify.to_float`.
+:func:`codegen.ctext.to_float`.
 """
 
 from __future__ import annotations
@@ -20,10 +20,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from symtdc.codegen import ctext
 from symtdc.codegen.capi import PACKAGE
-from symtdc.codegen.ctext import require_all_pointers, silence_unused_parameters, tokenize
 from symtdc.codegen.errors import CodegenError
-from symtdc.codegen.floatify import math_call, to_float
 from symtdc.codegen.options import Math, Real
 from symtdc.codegen.portable import portable_source
 from symtdc.instructions import OP_NAMES, program
@@ -176,7 +175,7 @@ def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> Ker
     Raises
     ------
     CodegenError
-        If the float rewrite fails (:func:`codegen.floatify.to_float`).
+        If the float rewrite fails (:func:`codegen.ctext.to_float`).
     """
     name = fn.name()
     opts = {
@@ -192,19 +191,19 @@ def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> Ker
         cg.generate(str(Path(tmp)) + "/")
         source = (Path(tmp) / f"{name}.c").read_text()
         header = (Path(tmp) / f"{name}.h").read_text()
-    source = silence_unused_parameters(source)
-    source, _ = require_all_pointers(source)
+    source = ctext.silence_unused_parameters(source)
+    source, _ = ctext.require_all_pointers(source)
     used: frozenset[str] = frozenset()
     portable: frozenset[str] = frozenset()
     if real == "float":
-        fsrc = to_float(source, math)
+        fsrc = ctext.to_float(source, math)
         source, used, portable = fsrc.source, fsrc.functions, fsrc.portable
-        header = to_float(header, math).source
+        header = ctext.to_float(header, math).source
         if portable:
             source = _insert_after_math_include(source, portable_source(set(portable)))
     else:
-        toks = tokenize(source)
-        used = frozenset(t.text for i, t in enumerate(toks) if math_call(toks, i))
+        toks = ctext.tokenize(source)
+        used = frozenset(t.text for i, t in enumerate(toks) if ctext.math_call(toks, i))
     sizes = _declared_sizes(header, name)
     return KernelSource(name, fn, source, header, sizes, op_count(fn), used, portable)
 
@@ -212,7 +211,7 @@ def generate_kernel(fn: ca.Function, real: Real, math: Math = "portable") -> Ker
 def _directives(text: str) -> list[tuple[int, tuple[str, ...]]]:
     """The preprocessor lines of C ``text``: (offset of the line's end, its words)."""
     out, at = [], 0
-    for t in tokenize(text):
+    for t in ctext.tokenize(text):
         at += len(t.text)
         if t.kind == "pp":
             out.append((at, tuple(t.text.strip().lstrip("#").split())))
@@ -222,13 +221,11 @@ def _directives(text: str) -> list[tuple[int, tuple[str, ...]]]:
 def _declared_sizes(header: str, name: str) -> WorkSizes:
     """Work sizes as the generated header declares them (``<name>_SZ_W`` ...)."""
     defined = {w[1]: w[2] for _, w in _directives(header) if len(w) == 3 and w[0] == "define"}
-    found = {}
-    for key in ("ARG", "RES", "IW", "W"):
-        value = defined.get(f"{name}_SZ_{key}", "")
-        if not value.isdigit():
-            raise CodegenError(f"CasADi's header for {name} does not declare {name}_SZ_{key}")
-        found[key] = int(value)
-    return WorkSizes(found["ARG"], found["RES"], found["IW"], found["W"])
+    keys = [f"{name}_SZ_{k}" for k in ("ARG", "RES", "IW", "W")]
+    for key in keys:
+        if not defined.get(key, "").isdigit():
+            raise CodegenError(f"CasADi's header for {name} does not declare {key}")
+    return WorkSizes(*(int(defined[key]) for key in keys))
 
 
 def _insert_after_math_include(source: str, code: str) -> str:

@@ -9,6 +9,11 @@ plant over [t_k, t_k + h)) and prints e_abs_max, tau_abs_max and the sum of e^2 
 joint. The same program also runs on the host (float and double builds), which
 separates what float rounding does from what the MCU does: the host float build must
 print the same bytes as the MCU.
+
+The program fills y from the sensor table (:data:`symtdc.layout.SENSORS`, which says
+which field of the closed-loop state each sensor reads); it keeps the plant part of that
+state in two C arrays, :data:`C_ARRAYS`: ``x`` holds the plant state x = (q, dq) and ``a``
+the acceleration reading a_prev.
 """
 
 from __future__ import annotations
@@ -20,15 +25,14 @@ from typing import Any
 import numpy as np
 
 from symtdc.codegen.capi import PACKAGE, c_number, literals
-from symtdc.codegen.cortexm import build_programs
 from symtdc.codegen.errors import CodegenError, TargetRunError
 from symtdc.codegen.export import Export
 from symtdc.codegen.kernel import KernelSource, generate_kernel, kernel_function
-from symtdc.codegen.qemu import run_firmware, run_host
 from symtdc.codegen.replay import decode
-from symtdc.codegen.sensors import C_ARRAYS, sensor_plan
+from symtdc.codegen.toolchain import build_programs, run_firmware, run_host
+from symtdc.controllers.base import Controller
 from symtdc.errors import DivergenceError
-from symtdc.layout import state_layout
+from symtdc.layout import SENSORS, plant_layout, state_layout
 from symtdc.models.base import RobotModel
 from symtdc.params import ArmParams
 from symtdc.reference import Reference
@@ -39,6 +43,8 @@ from symtdc.toolchain import render
 #: relative and absolute parts of the PIL tolerance on e_abs_max (docs/codegen.md)
 PIL_RTOL = 1e-3
 PIL_ATOL = 1e-5
+#: C array of the PIL program -> the closed-loop state fields it holds, in order
+C_ARRAYS: dict[str, tuple[str, ...]] = {"x": plant_layout(1).names, "a": ("a_prev",)}
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,12 @@ class PilSettings:
     substeps: int = 4
     model_params: Any = None
     reference: Reference | None = None
+
+    def loop(self, n: int, h: float) -> tuple[Any, Reference, SimSettings]:
+        """The model parameters, the reference and the host simulation's settings of the
+        loop of a controller of ``n`` joints at sample time ``h``."""
+        sim = SimSettings(time=self.time, h=h, integrator=IntegratorOptions("rk", self.substeps))
+        return self.model_params or ArmParams.default(n), self.reference or Reference.sine(n), sim
 
 
 @dataclass(frozen=True)
@@ -166,14 +178,12 @@ class PilResult:
         the plant and reference kernels, which glibc and newlib need not round alike.
         """
         div = self.diverged_at
-        if div["mcu"] is not None or div["simulation"] is not None:
-            sides = []
-            for side, label in (("mcu", "the MCU loop"), ("simulation", "the host simulation")):
-                t = div[side]
-                sides.append(
-                    f"{label} stayed bounded" if t is None else f"{label} diverged at t = {t:.6g} s"
-                )
-            return "PIL: " + ", ".join(sides)
+        if any(t is not None for t in div.values()):
+            labels = {"mcu": "the MCU loop", "simulation": "the host simulation"}
+            return "PIL: " + ", ".join(
+                labels[k] + (" stayed bounded" if t is None else f" diverged at t = {t:.6g} s")
+                for k, t in div.items()
+            )
         if self.mcu.samples != self.simulation.samples:
             return (
                 f"PIL: {self.mcu.samples} samples on the MCU, {self.simulation.samples} in "
@@ -198,7 +208,15 @@ class PilResult:
 
     def as_dict(self) -> dict[str, object]:
         """Plain-JSON view."""
-        out: dict[str, object] = {
+        e_abs_max = {
+            "mcu": self.mcu.e_abs_max.tolist(),
+            "simulation": self.simulation.e_abs_max.tolist(),
+            "deviation": self.deviation.tolist(),
+            "tolerance": self.tolerance.tolist(),
+        }
+        if self.host_double is not None:
+            e_abs_max["host_double_c"] = self.host_double.e_abs_max.tolist()
+        return {
             "passed": self.passed,
             "failure": self.failure,
             "within_tolerance": self.within_tolerance,
@@ -207,20 +225,12 @@ class PilResult:
             "samples": {"mcu": self.mcu.samples, "simulation": self.simulation.samples},
             "diverged": {"mcu": self.mcu.status != 0, "simulation": self.simulation.diverged},
             "diverged_at": self.diverged_at,
-            "e_abs_max": {
-                "mcu": self.mcu.e_abs_max.tolist(),
-                "simulation": self.simulation.e_abs_max.tolist(),
-                "deviation": self.deviation.tolist(),
-                "tolerance": self.tolerance.tolist(),
-            },
+            "e_abs_max": e_abs_max,
             "tau_abs_max": {
                 "mcu": self.mcu.tau_abs_max.tolist(),
                 "simulation": self.simulation.tau_abs_max.tolist(),
             },
         }
-        if self.host_double is not None:
-            out["e_abs_max"]["host_double_c"] = self.host_double.e_abs_max.tolist()  # type: ignore[index]
-        return out
 
 
 def pil_tolerance(e_abs_max: np.ndarray) -> np.ndarray:
@@ -242,6 +252,33 @@ def plant_and_reference(
         if k.sizes.iw or k.sizes.w:
             raise CodegenError(f"{k.name} needs work arrays; the PIL program passes none")
     return kernels
+
+
+def sensor_plan(controller: Controller) -> list[tuple[int, str, int]]:
+    """For each entry of y: (index in y, C array ``x`` or ``a``, index in that array).
+
+    Raises
+    ------
+    CodegenError
+        For a sensor whose state field no C array holds.
+    """
+    n = controller.n
+    plan = []
+    for f in controller.y_layout.fields:
+        state = SENSORS[f.name].state if f.name in SENSORS else None
+        where = [(arr, fields.index(state)) for arr, fields in C_ARRAYS.items() if state in fields]
+        if not where:
+            known = sorted(
+                s.name for s in SENSORS.values() if any(s.state in v for v in C_ARRAYS.values())
+            )
+            raise CodegenError(
+                f"{controller.name}: sensor {f.name!r} has no source in codegen.pil.C_ARRAYS "
+                f"(known: {known})"
+            )
+        arr, block = where[0]
+        start = controller.y_layout.slice(f.name).start
+        plan += [(start + i, arr, block * n + i) for i in range(f.size)]
+    return plan
 
 
 def pil_config(
@@ -290,12 +327,6 @@ def parse_pil(text: str, real: str) -> PilRun:
     )
 
 
-def _sim_settings(settings: PilSettings, h: float) -> SimSettings:
-    return SimSettings(
-        time=settings.time, h=h, integrator=IntegratorOptions("rk", settings.substeps)
-    )
-
-
 def build_pil(
     export: Export,
     model: RobotModel,
@@ -306,9 +337,7 @@ def build_pil(
     """Generate and build the PIL program for ``export``: (host exe, MCU elf or None)."""
     settings = settings or PilSettings()
     c = export.controller
-    params = settings.model_params or ArmParams.default(c.n)
-    reference = settings.reference or Reference.sine(c.n)
-    sim = _sim_settings(settings, c.h)
+    params, reference, sim = settings.loop(c.n, c.h)
     loop = build_closed_loop(c, model, reference, sim)
     s0 = loop.initial_state(params)
     kernels = plant_and_reference(export, model, params, reference, settings.substeps)
@@ -330,12 +359,10 @@ def simulation_metrics(
     settings: PilSettings | None = None,
 ) -> SimulationMetrics:
     """The host double simulation of the same closed loop (CasADi)."""
-    settings = settings or PilSettings()
     c = export.controller
-    params = settings.model_params or ArmParams.default(c.n)
-    sim = _sim_settings(settings, c.h)
+    params, reference, sim = (settings or PilSettings()).loop(c.n, c.h)
     try:
-        result = host_simulate(c, model, params, sim, settings.reference)
+        result = host_simulate(c, model, params, sim, reference)
         diverged = False
     except DivergenceError as exc:
         result, diverged = exc.result, True
@@ -374,8 +401,7 @@ def run_pil(
     settings = settings or PilSettings()
     real = export.options.real
     exe, elf = build_pil(export, model, build_dir / real, settings)
-    if elf is None:  # pragma: no cover - build_pil builds it when mcu=True
-        raise TargetRunError("no firmware was built")
+    assert elf is not None  # build_pil builds it when mcu=True
     mcu = parse_pil(run_firmware(elf), real)
     host_same = parse_pil(run_host(exe), real)
     host_double = None

@@ -25,10 +25,9 @@ import numpy as np
 
 from symtdc.codegen import flags
 from symtdc.codegen.capi import PACKAGE, literals
-from symtdc.codegen.cortexm import build_programs
 from symtdc.codegen.errors import TargetRunError
 from symtdc.codegen.export import Export
-from symtdc.codegen.qemu import run_firmware, run_host
+from symtdc.codegen.toolchain import build_programs, run_firmware, run_host
 from symtdc.controllers.base import Controller
 from symtdc.layout import read_sensors
 from symtdc.models.base import RobotModel
@@ -123,9 +122,7 @@ class ReplayRun:
 
     def stack_bytes(self) -> int | None:
         """Stack the steps used on the MCU, beyond an empty call (measured)."""
-        if self.stack is None:
-            return None
-        return self.stack[1] - self.stack[0]
+        return None if self.stack is None else self.stack[1] - self.stack[0]
 
     def _per_tick(self) -> tuple[float, int, int]:
         """(ticks per instruction, ticks of the empty call, ticks of the known function)."""
@@ -192,11 +189,7 @@ class ReplayResult:
     def instructions(self) -> dict[str, float]:
         """Instructions per step on the M4: min, mean, max over the replay."""
         counts = self.mcu.instructions()
-        return {
-            "min": int(counts.min()),
-            "mean": float(counts.mean()),
-            "max": int(counts.max()),
-        }
+        return {"min": int(counts.min()), "mean": float(counts.mean()), "max": int(counts.max())}
 
 
 def replay(

@@ -86,8 +86,7 @@ class FloatBound:
             got = np.asarray(got, dtype=float).ravel()
             for j in range(got.size):
                 if ex[j]:
-                    same = got[j] == f[j] or (math.isnan(got[j]) and math.isnan(f[j]))
-                    if not same:
+                    if not _same(got[j], f[j]):
                         bad.append(
                             f"output {i}[{j}]: float {got[j]!r} is not the IEEE result "
                             f"{f[j]!r} (double {v[j]!r})"
@@ -98,10 +97,6 @@ class FloatBound:
                         f"{abs(got[j] - v[j]):.3e} > {factor:g} x bound {b[j]:.3e}"
                     )
         return bad
-
-
-def _fn_error(bound: ErrorBound, z: float, growth_arg: float = 0.0) -> float:
-    return (bound.ulps + bound.growth * growth_arg) * EPS * abs(z) + bound.absolute * EPS
 
 
 def _f32(x: float) -> float:
@@ -312,7 +307,8 @@ def _bounds(lib: Mapping[str, ErrorBound]) -> dict[int, _Bound]:
     library's bounds ``lib``; :class:`_UncertainError` where no small one exists."""
 
     def fn(name: str, z: float, growth_arg: float = 0.0) -> float:
-        return _fn_error(lib.get(name, LIBM_BOUND), z, growth_arg)
+        b = lib.get(name, LIBM_BOUND)  # ErrorBound's formula, in units of EPS
+        return (b.ulps + b.growth * growth_arg) * EPS * abs(z) + b.absolute * EPS
 
     def integer(f: Callable[[float], int]) -> _Bound:
         why = "floor/ceil of a value within its error of an integer"

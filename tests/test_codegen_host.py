@@ -15,10 +15,16 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from symtdc.codegen.export import export_controller
-from symtdc.codegen.host import ERROR, HostController
+from symtdc.codegen.host import (
+    DOUBLE_RTOL,
+    ERROR,
+    HostController,
+    Tally,
+    check_trajectory,
+    compare_once,
+)
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.replay import record
-from symtdc.codegen.verify import DOUBLE_RTOL, Tally, check_trajectory, compare_once
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 from symtdc.models import build_model
 

@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 from codegen_support import require_arm, require_host_gcc, require_qemu
 
-from symtdc.codegen.cortexm import compile_controller, double_symbols
+from symtdc.codegen.benchmark import measure
+from symtdc.codegen.ctext import APPROX_FUNCTIONS
 from symtdc.codegen.export import export_controller
-from symtdc.codegen.floatify import APPROX_FUNCTIONS
-from symtdc.codegen.footprint import measure
 from symtdc.codegen.host import HostController
 from symtdc.codegen.options import ExportOptions
 from symtdc.codegen.pil import PilSettings, build_pil, parse_pil, pil_tolerance, run_pil
-from symtdc.codegen.qemu import run_host
 from symtdc.codegen.replay import decode, record, replay
+from symtdc.codegen.toolchain import compile_controller, double_symbols, run_host
 from symtdc.controllers import CONTROLLER_NAMES, build_controller
 
 pytestmark = pytest.mark.toolchain
@@ -185,7 +184,7 @@ def test_encoder_only_velocity_free_meets_the_footprint_targets(tmp_path, printe
     are in the C state), stays within the targets, and passes PIL against the host
     simulation with the same measurement."""
     require_qemu()
-    from symtdc.codegen.footprint import targets
+    from symtdc.codegen.benchmark import targets
 
     row = measure("velocity-free", ExportOptions(real="float"), tmp_path / "fp", samples=200)
     assert row.measurement == "difference"

@@ -13,13 +13,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from symtdc.codegen.cnames import c_identifier, field_identifiers
-from symtdc.codegen.ctext import join, require_all_pointers, silence_unused_parameters, tokenize
+from symtdc.codegen.ctext import (
+    float_literal,
+    is_float_literal,
+    join,
+    require_all_pointers,
+    silence_unused_parameters,
+    to_float,
+    tokenize,
+)
 from symtdc.codegen.errors import CodegenError
 from symtdc.codegen.export import check_contract, export_controller
-from symtdc.codegen.floatify import float_literal, is_float_literal, to_float
 from symtdc.codegen.kernel import generate_kernel, kernel_function, op_count
-from symtdc.codegen.options import ExportOptions
+from symtdc.codegen.options import ExportOptions, c_identifier, field_identifiers
 from symtdc.codegen.portable import portable_source
 from symtdc.codegen.rounding import float_error_bound
 from symtdc.controllers import CONTROLLER_NAMES, build_controller

@@ -118,7 +118,7 @@ def test_rounding_table_bounds_the_float32_error(controller):  # type: ignore[no
         got = [o[:, j] for o in f32]
         for g, v, f, e, ex in zip(got, b.values, b.emulated, b.bounds, b.exact, strict=True):
             # IEEE-only entries exactly as emulated; the others within the factor 2 that
-            # codegen/verify.py allows for the second-order terms (numpy's float32 math
+            # codegen/host.py allows for the second-order terms (numpy's float32 math
             # functions are held to the libm bound)
             assert np.all(np.where(ex, g == f, np.abs(g - v) <= 2 * e))
     assert checked >= 20

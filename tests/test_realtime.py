@@ -32,7 +32,7 @@ from symtdc.realtime.build import python_headers
 pytestmark = pytest.mark.toolchain
 
 STEPS = 1000
-#: the ranges of codegen's random verification (symtdc.codegen.verify.RANDOM_SCALE)
+#: the ranges of codegen's random verification (symtdc.codegen.host.RANDOM_SCALE)
 SCALE = 3.0
 DOUBLE_RTOL = 1e-12
 #: every row of the table runs in CI; two of them in the default suite

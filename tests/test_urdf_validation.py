@@ -143,8 +143,8 @@ def test_a_locked_mimic_joint_is_accepted(tmp_path):
 
 
 def test_the_good_file_and_the_robots_pass(tmp_path):
+    from symtdc.models.urdf.load import check_urdf
     from symtdc.models.urdf.robots import ROBOTS, robot_urdf
-    from symtdc.models.urdf.validate import check_urdf
 
     check_urdf(PAPER_2LINK)
     for r in ROBOTS.values():

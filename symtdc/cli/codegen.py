@@ -24,9 +24,9 @@ from symtdc.cli.args import add_options, file_scenario, folder, read_options
 from symtdc.cli.declared import build, export_sensing_option
 from symtdc.cli.main import EXIT_FAILED, EXIT_INPUT, EXIT_OK, EXIT_VIOLATION
 from symtdc.cli.report import check_json
+from symtdc.codegen.ctext import APPROX_FUNCTIONS
 from symtdc.codegen.errors import BuildError, TargetRunError, ToolchainNotFoundError
 from symtdc.codegen.export import export_controller
-from symtdc.codegen.floatify import APPROX_FUNCTIONS
 from symtdc.codegen.gate import release_gate
 from symtdc.codegen.options import TARGETS, ExportOptions, default_measurement
 from symtdc.controllers import CONTROLLER_NAMES
@@ -261,7 +261,7 @@ def _build_host(export: Any, summary: dict[str, Any]) -> list[str]:
 
 
 def _build_m4f(export: Any, summary: dict[str, Any]) -> list[str]:
-    from symtdc.codegen.cortexm import compile_controller, double_symbols
+    from symtdc.codegen.toolchain import compile_controller, double_symbols
 
     obj = compile_controller(
         export.c_sources, export.directory / "build-m4f", export.prefix, export.options.is_float
@@ -292,8 +292,8 @@ def _verify(
     export: Any, args: argparse.Namespace, summary: dict[str, Any], model: Any, res: Any
 ) -> list[str]:
     """--verify on the closed loop of ``model``, ``res.params`` and ``res.reference``."""
+    from symtdc.codegen.host import verify_host
     from symtdc.codegen.replay import record, replay
-    from symtdc.codegen.verify import verify_host
 
     rec = record(
         export.controller, model, res.params, samples=args.samples, reference=res.reference
@@ -375,7 +375,7 @@ def _pil(
 
 
 def _report(args: argparse.Namespace) -> int:
-    from symtdc.codegen.footprint import footprint_report, to_markdown, write_report
+    from symtdc.codegen.benchmark import footprint_report, to_markdown, write_report
 
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     unknown = [n for n in names if n not in CONTROLLER_NAMES]

@@ -19,6 +19,7 @@ numpy's version.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import importlib.util
 import sys
@@ -26,7 +27,7 @@ import sysconfig
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,6 @@ from symtdc.errors import SymtdcInputError
 from symtdc.simulation import compiled
 from symtdc.toolchain import render
 
-Backend = Literal["auto", "extension", "ctypes"]
 BACKENDS: tuple[str, ...] = ("auto", "extension", "ctypes")
 #: flags of the binding (the controller's own C takes codegen's flags)
 BINDING_FLAGS: tuple[str, ...] = ("-std=c11", "-O2", "-Wall", "-Wextra", "-Werror")
@@ -64,11 +64,6 @@ class Sources:
     spec: capi.ApiSpec
     options: ExportOptions
     texts: dict[str, str]
-
-    @property
-    def c_files(self) -> list[str]:
-        """The two .c files of the controller (API, kernel)."""
-        return [f"{self.spec.prefix}.c", f"{self.spec.kernel}.c"]
 
 
 def generate(controller: Controller, options: ExportOptions) -> Sources:
@@ -130,8 +125,9 @@ def plan(sources: Sources, backend: str) -> Plan:
     gcc = host_gcc()
     ctrl_flags = [*flags.c_flags(sources.options.is_float), "-fPIC"]
     files = dict(sources.texts)
-    commands = [[gcc, *ctrl_flags, "-c", c, "-o", c[:-2] + ".o"] for c in sources.c_files]
-    objects = [c[:-2] + ".o" for c in sources.c_files]
+    c_files = [f"{sources.spec.prefix}.c", f"{sources.spec.kernel}.c"]  # API, kernel
+    commands = [[gcc, *ctrl_flags, "-c", c, "-o", c[:-2] + ".o"] for c in c_files]
+    objects = [c[:-2] + ".o" for c in c_files]
     identity = ["gcc " + compiled._compiler_version(gcc)]
     key_head = hashlib.sha256()
     for name in sorted(files):
@@ -214,6 +210,10 @@ def _build(p: Plan, entry: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _ctypes_load(_name: str, lib: Path) -> Any:
+    return ctypes.CDLL(str(lib))
+
+
 def _extension_loader(module: str) -> compiled.Loader:
     def load(_name: str, lib: Path) -> Any:
         spec = importlib.util.spec_from_file_location(module, lib)
@@ -227,12 +227,6 @@ def _extension_loader(module: str) -> compiled.Loader:
         return mod
 
     return load
-
-
-def _ctypes_loader(_name: str, lib: Path) -> Any:
-    import ctypes
-
-    return ctypes.CDLL(str(lib))
 
 
 @dataclass(frozen=True)
@@ -249,15 +243,12 @@ class Loaded:
         The cache entry (folder).
     cache_hit
         True when it was loaded without compiling.
-    seconds
-        Time to find (or build) and load it.
     """
 
     library: Any
     plan: Plan
     path: Path
     cache_hit: bool
-    seconds: float
 
 
 def load(sources: Sources, backend: str, cache: str | Path | None = None) -> Loaded:
@@ -268,14 +259,13 @@ def load(sources: Sources, backend: str, cache: str | Path | None = None) -> Loa
     symtdc.codegen.BuildError
         If gcc fails.
     """
-    t0 = time.perf_counter()
     p = plan(sources, backend)
     root = Path(cache) if cache is not None else compiled.default_cache_dir()
     if root.exists() and not root.is_dir():
         raise SymtdcInputError(f"cache: {root} exists and is not a directory")
     entry = root / p.key[:2] / p.key
-    loader = _extension_loader(p.module) if backend == "extension" else _ctypes_loader
+    loader = _extension_loader(p.module) if backend == "extension" else _ctypes_load
     lib, hit = compiled.open_entry(
         entry, p.key, p.sources.spec.prefix, loader, lambda: _build(p, entry)
     )
-    return Loaded(lib, p, entry, hit, time.perf_counter() - t0)
+    return Loaded(lib, p, entry, hit)

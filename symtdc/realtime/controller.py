@@ -9,14 +9,14 @@ See docs/realtime.md.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from symtdc.codegen.capi import ERROR_CODES
-from symtdc.codegen.options import ExportOptions, default_measurement
+from symtdc.codegen.host import bind
+from symtdc.codegen.options import ExportOptions, Math, Real, default_measurement
 from symtdc.controllers.base import Controller
 from symtdc.errors import DimensionError, ParameterError
 from symtdc.layout import Layout
@@ -66,21 +66,13 @@ class _CtypesCore:
         self.K, self._nan = K, nan_on_error
         self._dtype = np.float32 if sources.options.is_float else np.float64
         self._n = {k: lay[k].size for k in ("z", "p", "y", "r", "tau")}
-        wz = max(self._n["z"], 1)
-        self._st = np.zeros((K, 2 * wz), self._dtype)  # P_state: z, then z_next
-        self._prm = np.zeros((K, max(self._n["p"], 1)), self._dtype)
-        self._y = np.zeros((K, max(self._n["y"], 1)), self._dtype)
-        self._r = np.zeros((K, max(self._n["r"], 1)), self._dtype)
+        # a P_state is z, then z_next; C has no empty arrays
+        self._st, self._prm, self._y, self._r = (
+            np.zeros((K, (2 if k == "z" else 1) * max(self._n[k], 1)), self._dtype) for k in "zpyr"
+        )
         self._tau = np.zeros((K, self._n["tau"]), self._dtype)
         self._codes = np.zeros(K, np.int32)
-        P = spec.prefix
-        vp = ctypes.c_void_p
-        self._init = getattr(lib, f"{P}_init")
-        self._init.argtypes, self._init.restype = [vp], None
-        self._default = getattr(lib, f"{P}_params_default")
-        self._default.argtypes, self._default.restype = [vp], None
-        self._step = getattr(lib, f"{P}_step")
-        self._step.argtypes, self._step.restype = [vp] * 5, ctypes.c_int
+        self._init, self._default, self._step = bind(lib, spec.prefix, ctypes.c_void_p)
 
         def rows(a: np.ndarray) -> list[int]:
             return [a.ctypes.data + k * a.strides[0] for k in range(K)]
@@ -94,10 +86,8 @@ class _CtypesCore:
             self._init(st)
             self._default(prm)
 
-    def _take(self, a: Any, rows: int, what: str) -> np.ndarray:
-        n = self._n["y" if what.lower() == "y" else "r"]
+    def _take(self, a: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         arr = np.asarray(a, dtype=self._dtype)
-        shape = (rows, n) if rows else (n,)
         if arr.shape != shape:
             raise RealtimeInputError(f"{what}: expected shape {shape}, got {arr.shape}")
         return arr
@@ -121,8 +111,8 @@ class _CtypesCore:
     def step(self, y: Any, r: Any, out: np.ndarray | None = None) -> np.ndarray:
         if self.K != 1:
             raise TypeError("step: this holds a batch; use step_batch(Y, R)")
-        self._y[0, : self._ny] = self._take(y, 0, "y")
-        self._r[0, : self._nr] = self._take(r, 0, "r")
+        self._y[0, : self._ny] = self._take(y, (self._ny,), "y")
+        self._r[0, : self._nr] = self._take(r, (self._nr,), "r")
         code = self._step(*self._ptrs[0])
         self._codes[0] = code
         if code:
@@ -132,8 +122,8 @@ class _CtypesCore:
         return res
 
     def step_batch(self, Y: Any, R: Any, out: np.ndarray | None = None) -> np.ndarray:
-        self._y[:, : self._ny] = self._take(Y, self.K, "Y")
-        self._r[:, : self._nr] = self._take(R, self.K, "R")
+        self._y[:, : self._ny] = self._take(Y, (self.K, self._ny), "Y")
+        self._r[:, : self._nr] = self._take(R, (self.K, self._nr), "R")
         res = self._out(out, (self.K, self._n["tau"]))
         for k, ptrs in enumerate(self._ptrs):
             code = self._step(*ptrs)
@@ -151,34 +141,20 @@ class _CtypesCore:
             self._init(st)
         self._codes[:] = 0
 
-    def _rows(self, a: Any, n: int, what: str) -> np.ndarray:
-        arr = np.asarray(a, dtype=self._dtype)
-        if arr.shape != (self.K, n):
-            raise RealtimeInputError(f"{what}: expected shape {(self.K, n)}, got {arr.shape}")
-        return arr
-
     def get_state(self) -> np.ndarray:
         return self._st[:, : self._n["z"]].copy()
 
     def set_state(self, z: Any) -> None:
-        self._st[:, : self._n["z"]] = self._rows(z, self._n["z"], "state")
+        self._st[:, : self._n["z"]] = self._take(z, (self.K, self._n["z"]), "state")
 
     def get_params(self) -> np.ndarray:
         return self._prm[:, : self._n["p"]].copy()
 
     def set_params(self, p: Any) -> None:
-        self._prm[:, : self._n["p"]] = self._rows(p, self._n["p"], "p")
+        self._prm[:, : self._n["p"]] = self._take(p, (self.K, self._n["p"]), "p")
 
     def get_codes(self) -> np.ndarray:
         return self._codes.copy()
-
-
-def _core(sources: build.Sources, loaded: build.Loaded, K: int, nan_on_error: bool) -> Any:
-    if loaded.plan.backend == "extension":
-        mod = loaded.library
-        mod.set_errors(RealtimeInputError, RealtimeStepError)
-        return mod.Core(K, nan_on_error)
-    return _CtypesCore(loaded.library, sources, K, nan_on_error)
 
 
 def _layout(key: str, doc: str) -> property:
@@ -191,27 +167,40 @@ def _layout(key: str, doc: str) -> property:
 
 
 class _Base:
-    """What a single controller and a batch share: the C, the layouts, the gains."""
+    """What a single controller and a batch share: the C, the layouts, the gains, the
+    state. A single controller's arrays are 1-D (row 0 of the core's), a batch's (K, n)."""
+
+    _single = False
 
     def __init__(
         self,
         controller: Controller,
         options: ExportOptions | None = None,
-        *,
         K: int = 1,
+        *,
         nan_on_error: bool = False,
         backend: str = "auto",
         cache: str | Path | None = None,
         _sources: build.Sources | None = None,
     ) -> None:
+        if not isinstance(K, int | np.integer) or K < 1:
+            raise ParameterError(f"K: expected a positive integer, got {K!r}")
         options = options or ExportOptions()
         chosen = build.choose_backend(backend)
         self.controller = controller
         self.options = options
         self.sources = _sources or build.generate(controller, options)
         self.loaded = build.load(self.sources, chosen, cache)
-        self._core = _core(self.sources, self.loaded, K, nan_on_error)
+        self._K = int(K)
+        lib = self.loaded.library
+        if self.loaded.plan.backend == "extension":
+            lib.set_errors(RealtimeInputError, RealtimeStepError)
+            self._core = lib.Core(self._K, nan_on_error)
+        else:
+            self._core = _CtypesCore(lib, self.sources, self._K, nan_on_error)
         self.dtype = np.dtype(np.float32 if options.is_float else np.float64)
+        # the C method itself: no Python frame per call
+        self.step = self._core.step if self._single else self._core.step_batch
 
     @property
     def backend(self) -> str:
@@ -243,43 +232,45 @@ class _Base:
         self._core.reset()
 
     def __repr__(self) -> str:
-        K = getattr(self, "K", None)
         return (
             f"{type(self).__name__}({self.controller.name!r}, n={self.n}, "
-            f"{self.options.tag()}, {self.backend}" + (f", K={K})" if K else ")")
+            f"{self.options.tag()}, {self.backend}" + (")" if self._single else f", K={self._K})")
         )
 
-    def _check_gains_settable(self) -> None:
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the memory z (by :attr:`z_layout`); of a batch, the K states, (K, nz)."""
+        Z = self._core.get_state()
+        return Z[0] if self._single else Z
+
+    @state.setter
+    def state(self, z: Any) -> None:
+        self._core.set_state(self._rows("state", z, self.z_layout.size))
+
+    @property
+    def p(self) -> np.ndarray:
+        """A copy of the gain vector the step uses (by :attr:`p_layout`); of a batch, the K
+        gain vectors, (K, np) (assigning one vector sets every row)."""
+        P = self._core.get_params()
+        return P[0] if self._single else P
+
+    @p.setter
+    def p(self, p: Any) -> None:
         if self.options.bake_gains:
             raise ParameterError("p: the gains are baked into this build (bake_gains=True)")
+        p = np.asarray(p, dtype=self.dtype)
+        if not self._single and p.ndim == 1:
+            p = np.broadcast_to(p, (self._K, p.size)).copy()
+        self._core.set_params(self._rows("p", p, self.p_layout.size))
 
-
-def _build_parts(
-    experiment: Any, export: Mapping[str, Any], backend: str
-) -> tuple[Controller, ExportOptions]:
-    """Check every option, then build the controller (the CasADi work)."""
-    from symtdc.experiment import Experiment
-
-    if not isinstance(experiment, Experiment):
-        raise TypeError(
-            f"experiment: expected a symtdc.experiment.Experiment, got {type(experiment).__name__}"
-        )
-    options = ExportOptions(**export)
-    build.choose_backend(backend)
-    controller, _model, _res = experiment.build()
-    return controller, options
-
-
-def _experiment_for_gains(path: str | Path, options: dict[str, Any]) -> Any:
-    from symtdc.experiment import Experiment
-    from symtdc.gains_io import read_gains
-
-    gf = read_gains(path)
-    controller = options.pop("controller", gf.controller)
-    measurement = options.pop("measurement", None) or default_measurement(controller)
-    return Experiment.from_fields(
-        controller=controller, gains=str(path), measurement=measurement, **options
-    )
+    def _rows(self, what: str, value: Any, size: int) -> np.ndarray:
+        """``value`` as the rows the core takes (it checks a batch's shape itself)."""
+        a = np.asarray(value, dtype=self.dtype)
+        if not self._single:
+            return a
+        if a.shape != (size,):
+            raise RealtimeInputError(f"{what}: expected shape ({size},), got {a.shape}")
+        return a.reshape(1, -1)
 
 
 #: keywords of from_experiment / from_gains that are export options, not experiment ones
@@ -314,6 +305,8 @@ class RealtimeController(_Base):
     >>> tau = ctrl.step(np.zeros(ctrl.y_layout.size), np.zeros(ctrl.r_layout.size))
     """
 
+    _single = True
+
     def __init__(
         self,
         controller: Controller,
@@ -323,16 +316,15 @@ class RealtimeController(_Base):
         cache: str | Path | None = None,
     ) -> None:
         super().__init__(controller, options, backend=backend, cache=cache)
-        self.step = self._core.step  # the C method itself: no Python frame per call
 
     @classmethod
     def from_experiment(
         cls,
         experiment: Any,
         *,
-        real: str = "double",
+        real: Real = "double",
         bake_gains: bool = False,
-        math: str = "portable",
+        math: Math = "portable",
         prefix: str | None = None,
         backend: str = "auto",
         cache: str | Path | None = None,
@@ -345,12 +337,15 @@ class RealtimeController(_Base):
         symtdc.errors.SymtdcInputError
             For bad experiment or export options, before any CasADi work.
         """
-        ctrl, options = _build_parts(
-            experiment,
-            {"real": real, "bake_gains": bake_gains, "math": math, "prefix": prefix},
-            backend,
-        )
-        return cls(ctrl, options, backend=backend, cache=cache)
+        from symtdc.experiment import Experiment
+
+        if not isinstance(experiment, Experiment):
+            got = type(experiment).__name__
+            raise TypeError(f"experiment: expected a symtdc.experiment.Experiment, got {got}")
+        options = ExportOptions(real=real, bake_gains=bake_gains, math=math, prefix=prefix)
+        build.choose_backend(backend)
+        controller, _model, _res = experiment.build()  # the CasADi work, once all is checked
+        return cls(controller, options, backend=backend, cache=cache)
 
     @classmethod
     def from_gains(
@@ -369,10 +364,16 @@ class RealtimeController(_Base):
             As in ``codegen``, ``measurement`` defaults to ``"difference"`` for
             velocity-free and ``"ideal"`` otherwise.
         """
+        from symtdc.experiment import Experiment
+        from symtdc.gains_io import read_gains
+
         export = {k: options.pop(k) for k in EXPORT_KEYS if k in options}
-        experiment = _experiment_for_gains(path, options)
-        ctrl, opts = _build_parts(experiment, export, backend)
-        return cls(ctrl, opts, backend=backend, cache=cache)
+        controller = options.pop("controller", read_gains(path).controller)
+        measurement = options.pop("measurement", None) or default_measurement(controller)
+        experiment = Experiment.from_fields(
+            controller=controller, gains=str(path), measurement=measurement, **options
+        )
+        return cls.from_experiment(experiment, **export, backend=backend, cache=cache)
 
     def step(self, y: Any, r: Any, out: np.ndarray | None = None) -> np.ndarray:
         """One sample: tau from the measurement and the reference; the state advances.
@@ -403,33 +404,6 @@ class RealtimeController(_Base):
         return self._core.step(y, r, out)  # replaced per instance by the C method
 
     @property
-    def state(self) -> np.ndarray:
-        """A copy of the controller's memory z (by :attr:`z_layout`)."""
-        return self._core.get_state()[0]
-
-    @state.setter
-    def state(self, z: Any) -> None:
-        z = np.asarray(z, dtype=self.dtype)
-        if z.shape != (self.z_layout.size,):
-            raise RealtimeInputError(
-                f"state: expected shape ({self.z_layout.size},), got {z.shape}"
-            )
-        self._core.set_state(z.reshape(1, -1))
-
-    @property
-    def p(self) -> np.ndarray:
-        """A copy of the gain vector the step uses (by :attr:`p_layout`)."""
-        return self._core.get_params()[0]
-
-    @p.setter
-    def p(self, p: Any) -> None:
-        self._check_gains_settable()
-        p = np.asarray(p, dtype=self.dtype)
-        if p.shape != (self.p_layout.size,):
-            raise RealtimeInputError(f"p: expected shape ({self.p_layout.size},), got {p.shape}")
-        self._core.set_params(p.reshape(1, -1))
-
-    @property
     def last_code(self) -> int:
         """Return code of the last step (0: OK)."""
         return int(self._core.get_codes()[0])
@@ -457,25 +431,10 @@ class RealtimeBatch(_Base):
         state is left as it was, and :attr:`codes` tells which rows failed.
     """
 
-    def __init__(
-        self,
-        controller: Controller,
-        options: ExportOptions | None = None,
-        K: int = 1,
-        *,
-        nan_on_error: bool = False,
-        backend: str = "auto",
-        cache: str | Path | None = None,
-        _sources: build.Sources | None = None,
-    ) -> None:
-        if not isinstance(K, int | np.integer) or K < 1:
-            raise ParameterError(f"K: expected a positive integer, got {K!r}")
-        super().__init__(
-            controller, options, K=int(K), nan_on_error=nan_on_error, backend=backend,
-            cache=cache, _sources=_sources,
-        )  # fmt: skip
-        self.K = int(K)
-        self.step = self._core.step_batch  # the C method itself
+    @property
+    def K(self) -> int:
+        """Number of controllers."""
+        return self._K
 
     def step(self, Y: Any, R: Any, out: np.ndarray | None = None) -> np.ndarray:
         """One sample of every controller: Y (K, ny) and R (K, nr) in, tau (K, n) out.
@@ -485,28 +444,6 @@ class RealtimeBatch(_Base):
         return self._core.step_batch(Y, R, out)  # replaced per instance by the C method
 
     step_batch = step
-
-    @property
-    def state(self) -> np.ndarray:
-        """A copy of the K states, (K, nz)."""
-        return self._core.get_state()
-
-    @state.setter
-    def state(self, Z: Any) -> None:
-        self._core.set_state(np.asarray(Z, dtype=self.dtype))
-
-    @property
-    def p(self) -> np.ndarray:
-        """A copy of the K gain vectors, (K, np)."""
-        return self._core.get_params()
-
-    @p.setter
-    def p(self, P: Any) -> None:
-        self._check_gains_settable()
-        P = np.asarray(P, dtype=self.dtype)
-        if P.ndim == 1:
-            P = np.broadcast_to(P, (self.K, P.size)).copy()
-        self._core.set_params(P)
 
     @property
     def codes(self) -> np.ndarray:

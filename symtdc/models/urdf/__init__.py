@@ -12,15 +12,13 @@ from typing import Any
 
 #: exported name -> the module of this package that defines it
 _EXPORTS = {
-    "INSTALL_HINT": "load",
-    "MissingExtraError": "load",
-    "import_pinocchio": "load",
-    "load_pinocchio": "load",
-    "load_urdf": "load",
-    "build_tree_model": "model",
-    "URDF_THETA_FIELDS": "params",
-    "UrdfParams": "params",
-    "urdf_layout": "params",
+    name: module
+    for module, names in (
+        ("load", "INSTALL_HINT MissingExtraError import_pinocchio load_pinocchio"),
+        ("load", "build_tree_model load_urdf"),
+        ("params", "URDF_THETA_FIELDS UrdfParams urdf_layout"),
+    )
+    for name in names.split()
 }
 
 __all__ = sorted(_EXPORTS)

@@ -59,61 +59,21 @@ class Robot:
         return observer_for(len(self.Mbar))
 
 
-ROBOTS: dict[str, Robot] = {
-    r.name: r
-    for r in (
-        Robot(
-            "panda",
-            "panda_description/urdf/panda.urdf",
-            ("panda_finger_joint1", "panda_finger_joint2"),
-            (0.02, 0.02),
-            "panda_hand_tcp",
-            (0.0128, 0.0174, 0.0129, 0.0208, 0.00735, 0.0138, 0.00175),
-            "Franka Emika Panda, 7 joints, fingers locked half open",
-            1.9,
-        ),
-        Robot(
-            "ur5",
-            "ur_description/urdf/ur5_robot.urdf",
-            (),
-            (),
-            "tool0",
-            (0.46, 0.137, 0.086, 0.0228, 0.152, 0.00839),
-            "Universal Robots UR5, 6 joints",
-            5.0,
-        ),
-        Robot(
-            "ur10",
-            "ur_description/urdf/ur10_robot.urdf",
-            (),
-            (),
-            "tool0",
-            (0.889, 0.272, 0.208, 0.00503, 0.0035, 0.00025),
-            "Universal Robots UR10, 6 joints",
-            5.0,
-        ),
-        Robot(
-            "z1",
-            "z1_description/urdf/z1.urdf",
-            ("jointGripper",),
-            (0.0,),
-            "gripperMover",
-            (0.00308, 0.00779, 0.00561, 0.00459, 0.00286, 0.000171),
-            "Unitree Z1, 6 joints, gripper locked closed",
-            3.2,
-        ),
-        Robot(
-            "double_pendulum",
-            "double_pendulum_description/urdf/double_pendulum.urdf",
-            (),
-            (),
-            None,
-            (0.000295, 0.000274),
-            "double pendulum, 2 revolute joints about x",
-            5.0,
-        ),
-    )
-}
+#: name, URDF, locked joints, their positions, payload frame, M̄, description, K_S
+ROBOTS: dict[str, Robot] = {r[0]: Robot(*r) for r in (
+    ("panda", "panda_description/urdf/panda.urdf", ("panda_finger_joint1", "panda_finger_joint2"),
+     (0.02, 0.02), "panda_hand_tcp", (0.0128, 0.0174, 0.0129, 0.0208, 0.00735, 0.0138, 0.00175),
+     "Franka Emika Panda, 7 joints, fingers locked half open", 1.9),
+    ("ur5", "ur_description/urdf/ur5_robot.urdf", (), (), "tool0",
+     (0.46, 0.137, 0.086, 0.0228, 0.152, 0.00839), "Universal Robots UR5, 6 joints", 5.0),
+    ("ur10", "ur_description/urdf/ur10_robot.urdf", (), (), "tool0",
+     (0.889, 0.272, 0.208, 0.00503, 0.0035, 0.00025), "Universal Robots UR10, 6 joints", 5.0),
+    ("z1", "z1_description/urdf/z1.urdf", ("jointGripper",), (0.0,), "gripperMover",
+     (0.00308, 0.00779, 0.00561, 0.00459, 0.00286, 0.000171),
+     "Unitree Z1, 6 joints, gripper locked closed", 3.2),
+    ("double_pendulum", "double_pendulum_description/urdf/double_pendulum.urdf", (), (), None,
+     (0.000295, 0.000274), "double pendulum, 2 revolute joints about x", 5.0),
+)}  # fmt: skip
 ROBOT_NAMES: tuple[str, ...] = tuple(ROBOTS)
 
 

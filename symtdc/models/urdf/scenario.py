@@ -68,54 +68,17 @@ LAM_MARGIN = 0.98
 #: the observer gains of the rule for n = 1 … 8 joints (``symtdc lmi design --links n``:
 #: C̄ = 0, h = 1 ms, one substep; 4 significant digits, k1 up); a test recomputes them
 OBSERVER_BY_N: dict[int, dict[str, Any]] = {
-    1: {
-        "T": (16.0,),
-        "L1": (807.4,),
-        "L2": (35.43,),
-        "k1": 0.0422,
-    },
-    2: {
-        "T": (22.63, 22.63),
-        "L1": (1014.0, 1014.0),
-        "L2": (140.6, 140.6),
-        "k1": 0.0422,
-    },
-    3: {
-        "T": (27.71, 27.71, 27.71),
-        "L1": (1019.0, 1020.0, 1020.0),
-        "L2": (145.7, 146.1, 146.1),
-        "k1": 0.0422,
-    },
-    4: {
-        "T": (32.0, 32.0, 32.0, 32.0),
-        "L1": (1057.0, 1057.0, 1057.0, 1057.0),
-        "L2": (278.2, 279.3, 279.3, 279.3),
-        "k1": 0.0422,
-    },
-    5: {
-        "T": (35.78, 35.78, 35.78, 35.78, 35.78),
-        "L1": (1026.0, 1024.0, 1024.0, 1024.0, 1024.0),
-        "L2": (285.1, 292.2, 292.2, 292.2, 292.2),
-        "k1": 0.0422,
-    },
-    6: {
-        "T": (39.19, 39.19, 39.19, 39.19, 39.19, 39.19),
-        "L1": (1077.0, 1074.0, 1074.0, 1074.0, 1074.0, 1074.0),
-        "L2": (302.0, 361.2, 361.1, 361.1, 361.2, 361.2),
-        "k1": 0.0422,
-    },
-    7: {
-        "T": (42.33, 42.33, 42.33, 42.33, 42.33, 42.33, 42.33),
-        "L1": (1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0, 1129.0),
-        "L2": (518.0, 518.5, 518.5, 518.5, 518.5, 518.5, 518.5),
-        "k1": 0.0422,
-    },
-    8: {
-        "T": (45.25, 45.25, 45.25, 45.25, 45.25, 45.25, 45.25, 45.25),
-        "L1": (1121.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0, 1057.0),
-        "L2": (313.7, 365.5, 365.5, 365.5, 365.5, 365.5, 365.5, 365.5),
-        "k1": 0.0422,
-    },
+    len(L1): {"T": (T,) * len(L1), "L1": L1, "L2": L2, "k1": 0.0422}
+    for T, L1, L2 in (
+        (16.0, (807.4,), (35.43,)),
+        (22.63, (1014.0, 1014.0), (140.6, 140.6)),
+        (27.71, (1019.0, 1020.0, 1020.0), (145.7, 146.1, 146.1)),
+        (32.0, (1057.0,) * 4, (278.2, 279.3, 279.3, 279.3)),
+        (35.78, (1026.0, *(1024.0,) * 4), (285.1, *(292.2,) * 4)),
+        (39.19, (1077.0, *(1074.0,) * 5), (302.0, 361.2, 361.1, 361.1, 361.2, 361.2)),
+        (42.33, (1129.0,) * 7, (518.0, *(518.5,) * 6)),
+        (45.25, (1121.0, *(1057.0,) * 7), (313.7, *(365.5,) * 7)),
+    )
 }
 #: K_S keeps the loop's lower limit λ_lo at most this fraction of the smallest eigenvalue
 LOW_MARGIN = 0.5
@@ -141,8 +104,6 @@ class Scenario:
         Diagonal of M(q0), for gains in torque units.
     lemma2
         (min, max) of ‖I − M(q)⁻¹ M̄‖₂ over the reference; Lemma 2 needs max < 1.
-    Mdiag
-        Diagonal of M(q0), for gains in torque units.
     observer
         The observer gains (T, L1, L2, k1 by name) of the scenario, () for none.
     KS
@@ -192,10 +153,8 @@ def band(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     width[finite] = np.minimum(BAND, 0.5 * (hi[finite] - lo[finite]))
 
     # 6 significant digits, the same numbers in the reference text and the samples
-    def r6(x: np.ndarray) -> np.ndarray:
-        return np.array([float(f"{v:.6g}") for v in x])
-
-    return r6(centre - width / 2), r6(width)
+    lo, A = (np.array([float(f"{v:.6g}") for v in x]) for x in (centre - width / 2, width))
+    return lo, A
 
 
 def reference_text(model: RobotModel) -> str:
@@ -227,18 +186,27 @@ def lemma2_range(Ms: np.ndarray, Mbar: np.ndarray) -> tuple[float, float]:
     return norm_range(np.linalg.inv(Ms), Mbar)
 
 
+def _loops(n: int, observer: dict[str, Any], KS: float | None = None) -> Any:
+    """The one-joint velocity-free loops on the observer with ``difference`` sensing,
+    these observer gains (and K_S), at h = :data:`H`."""
+    from symtdc.controllers.table import gains_class
+    from symtdc.sampled_tde import one_joint_loops
+
+    gains = gains_class("velocity-free", "observer").default(n).replace(**observer)
+    if KS is not None:
+        gains = gains.replace(KS=(KS,) * n)
+    return one_joint_loops(
+        "velocity-free", gains, velocity="observer", measurement="difference", h=H
+    )
+
+
 def loop_limit(n: int, observer: dict[str, Any]) -> float:
     """λ_lim: the largest eigenvalue of M⁻¹M̄ for which the velocity-free loop on the
     observer with ``difference`` sensing and these observer gains is stable
     (:func:`symtdc.sampled_tde.stable_limit`)."""
-    from symtdc.controllers.table import gains_class
-    from symtdc.sampled_tde import one_joint_loops, stable_limit
+    from symtdc.sampled_tde import stable_limit
 
-    gains = gains_class("velocity-free", "observer").default(n).replace(**observer)
-    loops = one_joint_loops(
-        "velocity-free", gains, velocity="observer", measurement="difference", h=H
-    )
-    limit = stable_limit(loops, 0.1)
+    limit = stable_limit(_loops(n, observer), 0.1)
     return 2.0 if limit is None else limit
 
 
@@ -307,24 +275,16 @@ def observer_for(n: int) -> dict[str, Any]:
     h and substeps fixed): :data:`OBSERVER_BY_N` holds it for n ≤ 8 (a test recomputes
     the table with :func:`symtdc.lmi.robots.design_observer`); for larger n, {} (the
     preset, uncertified: ``symtdc lmi design --links n`` designs them)."""
-    if n in OBSERVER_BY_N:
-        return dict(OBSERVER_BY_N[n])
-    return {}
+    return dict(OBSERVER_BY_N.get(n, {}))
 
 
 def lower_limit_at(n: int, observer: dict[str, Any], KS: float) -> float:
     """λ_lo: the smallest eigenvalue of M⁻¹M̄ from which the velocity-free loop on the
     observer with ``difference`` sensing, these observer gains and this K_S is stable
     (:func:`symtdc.sampled_tde.lower_limit`)."""
-    from symtdc.controllers.table import gains_class
-    from symtdc.sampled_tde import lower_limit, one_joint_loops
+    from symtdc.sampled_tde import lower_limit
 
-    gains = gains_class("velocity-free", "observer").default(n).replace(**observer)
-    gains = gains.replace(KS=(KS,) * n)
-    loops = one_joint_loops(
-        "velocity-free", gains, velocity="observer", measurement="difference", h=H
-    )
-    return lower_limit(loops, 0.1)
+    return lower_limit(_loops(n, observer, KS), 0.1)
 
 
 def design_ks(model: RobotModel, Mbar: tuple[float, ...], observer: dict[str, Any]) -> float:

@@ -150,10 +150,8 @@ class KinematicTree:
     def last_link_frame(self) -> Frame:
         """The body frame of the last joint (the payload's default place)."""
         last = self.n - 1
-        for fr in self.frames:
-            if fr.joint == last:
-                return fr
-        return Frame(self.joints[last].name, last, np.eye(3), np.zeros(3))
+        own = Frame(self.joints[last].name, last, np.eye(3), np.zeros(3))
+        return next((fr for fr in self.frames if fr.joint == last), own)
 
 
 def _joint_kind(jmodel: Any, jdata: Any, q: np.ndarray) -> tuple[JointKind, np.ndarray]:
