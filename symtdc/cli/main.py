@@ -62,9 +62,16 @@ EPILOG = (
 )
 
 
-#: commands whose options need only the core; any other first word (lmi, codegen, --help,
-#: a typo) builds the whole parser, so help and errors list every command
-CORE_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "sweep", "bench"})
+#: the modules of symtdc.cli that declare commands' options, and those commands
+PARSER_MODULES: dict[str, tuple[str, ...]] = {
+    "lmi": ("lmi",), "codegen": ("codegen",), "tde": ("tde",), "batch": ("sweep", "bench"),
+    "tune": ("tune",),
+}  # fmt: skip
+#: every command; a first word that is one builds that command's parser only, any other
+#: (--help, a typo) the whole parser, so help and errors list every command
+ALL_COMMANDS: frozenset[str] = frozenset(
+    {"simulate", "paper", "model", "study", *(c for cs in PARSER_MODULES.values() for c in cs)}
+)
 #: the commands that live in their own module: command -> (module, function(args) -> exit)
 COMMANDS: dict[str, tuple[str, str]] = {
     "lmi": ("symtdc.cli.lmi", "run"),
@@ -77,11 +84,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
-    """The ``symtdc`` parser; for a core command in ``argv``, with that command only, so
-    a run imports nothing the other commands' options need (start-up time of
-    ``simulate``)."""
+    """The ``symtdc`` parser; for a command in ``argv``, with that command only, so a run
+    imports nothing the other commands' options need (start-up time: ``simulate`` loads
+    no cvxpy, ``tde check`` no matplotlib)."""
     words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
-    only = words[0] if words and words[0] in CORE_COMMANDS else None
+    only = words[0] if words and words[0] in ALL_COMMANDS else None
     top = argparse.ArgumentParser(
         prog="symtdc",
         description="Time-delay control of robot manipulators: symbolic models, "
@@ -192,10 +199,10 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         )
         add_json_report(chk)
         _switches(chk, {"--strict": "exit 3 when a property fails or the models differ"})
-    for module in ("lmi", "codegen", "tde", "batch", "tune"):  # imported on use: cvxpy, ...
-        if only is None or (module == "batch" and only in ("sweep", "bench")):
+    for module, commands in PARSER_MODULES.items():  # imported on use: cvxpy, codegen, ...
+        if only is None or only in commands:
             importlib.import_module(f"symtdc.cli.{module}").add_parser(sub)
-    if only is None:
+    if only in (None, "study"):
         _add_study_parser(sub)
     return top
 
