@@ -209,7 +209,7 @@ def test_cli_bad_input_exits_2(tmp_path, args) -> None:  # type: ignore[no-untyp
     assert not (tmp_path / "t" / "history.csv").exists()
 
 
-@pytest.mark.slow  # 15 s; README's 'paper --tuned' runs shortened in the default suite
+@pytest.mark.slow  # 15 s; README's 'paper --tuned' runs as written in the slow pass too
 def test_paper_tuned_quick_writes_the_table_figure_and_verdict(tmp_path) -> None:  # type: ignore[no-untyped-def]
     r = _cli("paper", "--tuned", "--quick", "--time", "1", "--out", "p", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
