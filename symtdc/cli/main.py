@@ -62,25 +62,19 @@ EPILOG = (
 )
 
 
-#: the modules of symtdc.cli that declare commands' options, and those commands
-PARSER_MODULES: dict[str, tuple[str, ...]] = {
-    "lmi": ("lmi",), "codegen": ("codegen",), "tde": ("tde",), "batch": ("sweep", "bench"),
-    "tune": ("tune",),
-}  # fmt: skip
-#: every command; a first word that is one builds that command's parser only, any other
-#: (--help, a typo) the whole parser, so help and errors list every command
-ALL_COMMANDS: frozenset[str] = frozenset(
-    {"simulate", "paper", "model", "study", *(c for cs in PARSER_MODULES.values() for c in cs)}
-)
-#: the commands that live in their own module: command -> (module, function(args) -> exit)
+#: the commands that live in their own module: command -> (module, function(args) -> exit);
+#: each module also declares its commands' options (``add_parser``), in this order
 COMMANDS: dict[str, tuple[str, str]] = {
     "lmi": ("symtdc.cli.lmi", "run"),
     "codegen": ("symtdc.cli.codegen", "run"),
-    "sweep": ("symtdc.cli.batch", "run_sweep_command"),
-    "tune": ("symtdc.cli.tune", "run"),
     "tde": ("symtdc.cli.tde", "run"),
+    "sweep": ("symtdc.cli.batch", "run_sweep_command"),
     "bench": ("symtdc.cli.batch", "run_bench_command"),
+    "tune": ("symtdc.cli.tune", "run"),
 }
+#: every command; a first word that is one builds that command's parser only, any other
+#: (--help, a typo) the whole parser, so help and errors list every command
+ALL_COMMANDS: frozenset[str] = frozenset({"simulate", "paper", "model", "study", *COMMANDS})
 
 
 def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
@@ -199,9 +193,9 @@ def _parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
         )
         add_json_report(chk)
         _switches(chk, {"--strict": "exit 3 when a property fails or the models differ"})
-    for module, commands in PARSER_MODULES.items():  # imported on use: cvxpy, codegen, ...
-        if only is None or only in commands:
-            importlib.import_module(f"symtdc.cli.{module}").add_parser(sub)
+    for module in dict.fromkeys(m for m, _ in COMMANDS.values()):  # imported on use: cvxpy, ...
+        if only is None or (only in COMMANDS and COMMANDS[only][0] == module):
+            importlib.import_module(module).add_parser(sub)
     if only in (None, "study"):
         _add_study_parser(sub)
     return top
