@@ -4,6 +4,8 @@ line and an exit code, decided before the heavy work (issue 12, items 8 and 12-1
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -203,3 +205,18 @@ def test_a_closed_pipe_on_stdout_is_no_traceback(tmp_path):
     )
     assert out.returncode == 0  # the pipeline's, i.e. true's
     assert out.stderr == ""
+
+
+def test_a_command_parses_without_the_other_commands_modules(tmp_path):
+    # symtdc.cli.main builds only the named command's parser: bad input to `tde check`
+    # exits 2 before cvxpy, matplotlib, codegen or another command's module is imported
+    code = (
+        "import sys; from symtdc.cli.main import main; c = main(['tde', 'check', "
+        "'--samples', '0']); print(c, sorted(m for m in ('cvxpy', 'matplotlib', "
+        "'symtdc.codegen', 'symtdc.tuning', 'symtdc.cli.lmi', 'symtdc.cli.batch') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=tmp_path, check=True)  # fmt: skip
+    assert out.stdout.split() == ["2", "[]"], out.stdout
+    assert out.stderr.startswith("symtdc: error: --samples") and "Traceback" not in out.stderr
