@@ -106,3 +106,19 @@ def test_the_loop_key_follows_the_contents_of_a_named_file(tmp_path):
     assert experiment_key(Experiment(controller="tdc", gains=str(path))) == first
     path.write_text('{"a": 2}')
     assert experiment_key(exp) != first
+
+
+@pytest.mark.parametrize("chunk", [1000, 40], ids=["one-call", "full-calls"])
+def test_rows_without_traces_equal_the_rows_with_them(tmp_path, chunk):
+    """Without traces, CasADi's loop takes only the last state and metrics of a full
+    call (``CasadiLoop.lean``) and makes a call again in full when one of its samples is
+    bad: with calls of 40 samples the diverging case goes bad inside a full call, and its
+    divergence time and metrics, like the other cases', are those of the traced rows."""
+    how = Experiment.from_fields(controller="tdc", time=0.3, chunk=chunk)
+    lean = run_batch(how, TRACED, cache=str(tmp_path), threads=1, traces=False)
+    full = run_batch(how, TRACED, cache=str(tmp_path), threads=1, traces=True)
+    assert [r.status for r in lean] == ["ok"] * 3 + ["diverged"]
+    for a, b in zip(lean, full, strict=True):
+        assert (a.status, a.diverged_at) == (b.status, b.diverged_at)
+        for k, v in b.metrics.items():
+            np.testing.assert_allclose(a.metrics[k], v, rtol=1e-13, err_msg=k)
